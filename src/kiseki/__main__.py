@@ -1,0 +1,5 @@
+import sys
+
+from kiseki.cli import main
+
+sys.exit(main())

@@ -1,0 +1,160 @@
+"""The ``kiseki`` command: ``study``, ``simulate`` and ``estimate``.
+
+Bad input prints one line naming the file and field and exits with code 2 (no traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from kiseki.errors import InputError
+
+EXIT_INPUT = 2
+
+
+def _progress_factory():
+    """A tqdm bar per configuration when tqdm is installed and stderr is a terminal."""
+    try:
+        from tqdm import tqdm
+    except ImportError:
+        return None
+
+    def factory(description: str, total: int):
+        bar = tqdm(total=total, desc=description, unit="epoch", leave=False, disable=None)
+
+        def update(k: int, n: int) -> None:
+            bar.update(k - bar.n)
+            if k == n:
+                bar.close()
+
+        return update
+
+    return factory
+
+
+def _cmd_study(args) -> int:
+    from kiseki.report import write_study
+    from kiseki.scenario import load_scenario
+    from kiseki.study import run_study
+
+    scenario = load_scenario(args.scenario)
+    out = Path(args.out or f"{scenario.name}-study")
+    print(f"kiseki study {scenario.name}: {args.runs or scenario.runs} runs per configuration",
+          file=sys.stderr)
+    result = run_study(scenario, runs=args.runs, rates_hz=args.rates, site_counts=args.sites,
+                       progress_factory=_progress_factory())
+    written = write_study(result, out, plots=not args.no_plots)
+    for c in result.configurations:
+        s = c.summary()["final_window"]
+        print(f"{c.sites} site(s) {c.rate_hz:>4g} Hz: last {s['seconds']:.0f} s RMS position "
+              f"max {s['max_rms_position_m']:8.1f} m, RMS velocity mean "
+              f"{s['mean_rms_velocity_m_s']:6.2f} max {s['max_rms_velocity_m_s']:6.2f} m/s, "
+              f"NEES in band {100 * float(c.nees_in_band.mean()):5.1f} % of epochs, "
+              f"rejected {int(c.rejected.sum())}")
+    print(f"wall time {result.wall_time_s:.1f} s; wrote {len(written)} files to {out}/")
+    return 0
+
+
+def _cmd_simulate(args) -> int:
+    from kiseki.scenario import load_scenario
+    from kiseki.simulate import write_simulation
+
+    scenario = load_scenario(args.scenario)
+    written = write_simulation(scenario, args.out, run=args.run, rate_hz=args.rate,
+                               sites=args.sites)
+    print(f"wrote {', '.join(p.name for p in written)} to {args.out}/")
+    return 0
+
+
+def _cmd_estimate(args) -> int:
+    from kiseki.estimation.ekf import FilterConfig
+    from kiseki.estimation.parameters import ParameterRegistry
+    from kiseki.io.inputs import read_initial, read_sensors, read_vehicle
+    from kiseki.pipeline import estimate, write_estimate
+
+    sensors = read_sensors(args.sensors)
+    initial = read_initial(args.initial)
+    vehicle = read_vehicle(args.vehicle)
+    names = [] if args.estimate == "none" else [args.estimate]
+    config = FilterConfig(parameters=ParameterRegistry.of(*names),
+                          gate_probability=args.gate_probability)
+    t0 = time.perf_counter()
+    est = estimate(sensors, initial, vehicle, args.measurements, config)
+    written = write_estimate(est, args.out, plots=not args.no_plots)
+    res = est.result
+    rejected = int((res.status == 2).sum())
+    print(f"{est.observations.count} measurements at {res.t_s.size} epochs, {rejected} "
+          f"rejected; {time.perf_counter() - t0:.2f} s; wrote {len(written)} files to "
+          f"{args.out}/")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="kiseki", description=(
+        "Trajectory estimation of entry capsules and fireballs from optical angles."))
+    sub = p.add_subparsers(dest="command", required=True)
+
+    s = sub.add_parser("study", help="Monte Carlo study of a scenario (default: hayabusa)")
+    s.add_argument("scenario", nargs="?", default="hayabusa",
+                   help="embedded scenario name or a scenario TOML file")
+    s.add_argument("--out", help="output folder (default: SCENARIO-study)")
+    s.add_argument("--runs", type=int, help="Monte Carlo runs per configuration")
+    s.add_argument("--rates", type=float, nargs="+", help="measurement rates, Hz")
+    s.add_argument("--sites", type=int, nargs="+", help="site counts (first N sensors)")
+    s.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    s.set_defaults(func=_cmd_study)
+
+    s = sub.add_parser("simulate", help="write one simulated run as estimate input files")
+    s.add_argument("scenario", help="embedded scenario name or a scenario TOML file")
+    s.add_argument("--out", required=True, help="output folder")
+    s.add_argument("--run", type=int, default=0, help="Monte Carlo run index (seeded)")
+    s.add_argument("--rate", type=float, help="measurement rate, Hz (default: the first)")
+    s.add_argument("--sites", type=int, help="use the first N sensors (default: all)")
+    s.set_defaults(func=_cmd_simulate)
+
+    s = sub.add_parser("estimate", help="estimate a trajectory from measurement files")
+    s.add_argument("measurements", nargs="+", help="CCSDS TDM (KVN) files")
+    s.add_argument("--sensors", required=True, help="sensors TOML")
+    s.add_argument("--initial", required=True, help="initial state TOML")
+    s.add_argument("--vehicle", required=True, help="vehicle TOML")
+    s.add_argument("--out", required=True, help="output folder")
+    s.add_argument("--estimate", choices=["log_density_scale", "cd", "none"],
+                   default="log_density_scale",
+                   help="parameter estimated beside position and velocity (default: "
+                        "log_density_scale, the density random walk in altitude)")
+    s.add_argument("--gate-probability", type=float, default=0.9999,
+                   help="per-sensor innovation gate probability (1 switches it off)")
+    s.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    s.set_defaults(func=_cmd_estimate)
+    return p
+
+
+def _check_args(args) -> None:
+    if getattr(args, "runs", None) is not None and args.runs < 1:
+        raise InputError("must be at least 1", field="--runs")
+    for r in getattr(args, "rates", None) or []:
+        if not r > 0:
+            raise InputError(f"rates must be > 0, got {r}", field="--rates")
+    if getattr(args, "gate_probability", None) is not None and not (
+            0.5 <= args.gate_probability <= 1.0):
+        raise InputError("must be between 0.5 and 1", field="--gate-probability")
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        _check_args(args)
+        return args.func(args)
+    except InputError as exc:
+        print(f"kiseki: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        print("kiseki: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

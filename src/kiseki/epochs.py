@@ -1,0 +1,83 @@
+"""Epochs: one reference instant with an explicit time scale, and SI seconds from it.
+
+Inside kiseki a time is ``t_s``: SI seconds elapsed since a reference epoch (an
+:class:`astropy.time.Time`). Elapsed SI seconds are uniform (they are TT/TAI seconds), so
+they are safe for integration; UTC only appears at the edges (files, plots), where
+:func:`to_time` and :func:`from_time` convert. Nothing inside uses naive datetimes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from astropy.time import Time, TimeDelta
+from astropy.utils import iers
+
+from kiseki import _offline  # noqa: F401  (configures astropy before any Time is used)
+from kiseki.errors import InputError
+
+
+def parse_utc(text: str, *, source: str | None = None, field: str | None = None) -> Time:
+    """Parse an ISO 8601 UTC string (``2010-06-13T13:51:00`` or with a trailing ``Z``)."""
+    cleaned = str(text).strip()
+    if cleaned.endswith("Z"):
+        cleaned = cleaned[:-1]
+    try:
+        t = Time(cleaned, format="isot", scale="utc")
+    except ValueError:
+        try:
+            t = Time(cleaned, scale="utc")
+        except ValueError as exc:
+            raise InputError(
+                f"'{text}' is not an ISO 8601 UTC epoch (expected e.g. 2010-06-13T13:51:00.000)",
+                source=source,
+                field=field,
+            ) from exc
+    return t
+
+
+@dataclass(frozen=True)
+class TimeFrame:
+    """A reference epoch; times inside kiseki are SI seconds from it.
+
+    Attributes
+    ----------
+    reference:
+        The reference instant (any astropy scale; kept as given).
+    """
+
+    reference: Time
+
+    def to_time(self, t_s: np.ndarray | float) -> Time:
+        """Absolute epochs for ``t_s`` seconds after the reference."""
+        return self.reference + TimeDelta(np.asarray(t_s, dtype=float), format="sec")
+
+    def from_time(self, t: Time) -> np.ndarray:
+        """SI seconds from the reference to ``t`` (array of the shape of ``t``)."""
+        return np.asarray((t - self.reference).to_value("s"), dtype=float)
+
+    def utc_strings(self, t_s: np.ndarray | float, precision: int = 3) -> list[str]:
+        """ISO 8601 UTC strings for ``t_s``."""
+        t = self.to_time(np.atleast_1d(t_s)).utc
+        t.precision = precision
+        return list(t.isot)
+
+
+def check_iers_coverage(t: Time, *, source: str | None = None) -> None:
+    """Raise :class:`InputError` when ``t`` lies outside the bundled Earth orientation tables.
+
+    kiseki never downloads tables; ``astropy-iers-data`` ships them. Update that package to
+    process epochs after its release date.
+    """
+    table = iers.earth_orientation_table.get()
+    mjd = np.atleast_1d(t.utc.mjd)
+    lo, hi = float(table["MJD"][0].value), float(table["MJD"][-1].value)
+    bad = (mjd < lo) | (mjd > hi)
+    if np.any(bad):
+        first = Time(mjd[bad][0], format="mjd", scale="utc").isot
+        raise InputError(
+            f"epoch {first} UTC is outside the bundled Earth orientation tables "
+            f"(MJD {lo:.0f} to {hi:.0f}); update the astropy-iers-data package",
+            source=source,
+        )

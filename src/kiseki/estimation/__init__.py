@@ -1,0 +1,1 @@
+"""Estimators: they read one parameter registry and consume an ObservationSet."""

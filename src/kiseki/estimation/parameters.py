@@ -1,0 +1,141 @@
+"""The registry of estimable parameters beyond position and velocity.
+
+Every estimator reads one :class:`ParameterRegistry`: which parameters are in the state, their
+priors and their random walks. Adding ``C_D`` or a density scale to the state is then only
+configuration (after Orekit's ``ParameterDriver``).
+
+Two parameters exist:
+
+``cd``
+    The drag coefficient, a random walk in time (paper Section 7.1, after its ref. [3]).
+``log_density_scale``
+    ``ln(rho / rho_model)``, a random walk in *altitude*: its variance grows by
+    ``walk**2`` per km of descent, the same model as the truth perturbation
+    (:class:`kiseki.atmosphere.DensityPerturbation`). This is the paper's "future work".
+
+**Observability.** Angles see drag only through the product ``C_D * rho * S / m``. Estimating
+``log_density_scale`` with ``C_D`` fixed is exactly estimating ``ln(C_D rho / (C_D0 rho_model))``,
+the product; estimating both at once leaves their split to the priors. Choose one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from kiseki.errors import InputError
+
+KNOWN = ("cd", "log_density_scale")
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One estimable parameter.
+
+    Attributes
+    ----------
+    name:
+        ``"cd"`` or ``"log_density_scale"``.
+    prior_mean:
+        Prior (reference) value; ``None`` means "take it from the model" (the vehicle's
+        ``C_D``, or 0 for the density scale).
+    prior_sigma:
+        Prior 1-sigma; ``None`` for the density scale means "the walk's variance accumulated
+        from ``walk_start_height_m`` down to the first estimate".
+    walk:
+        Random-walk intensity: per sqrt(s) for ``cd``, per sqrt(km) of descent for
+        ``log_density_scale``.
+    walk_start_height_m:
+        For ``log_density_scale``: where its walk starts at zero.
+    """
+
+    name: str
+    prior_mean: float | None = None
+    prior_sigma: float | None = None
+    walk: float = 0.0
+    walk_start_height_m: float = 200e3
+
+    def __post_init__(self) -> None:
+        if self.name not in KNOWN:
+            raise InputError(f"unknown parameter '{self.name}' (known: {', '.join(KNOWN)})",
+                             field="estimate")
+        for label, value in (("prior_sigma", self.prior_sigma), ("walk", self.walk)):
+            if value is not None and not (np.isfinite(value) and value >= 0):
+                raise InputError(f"must be a finite number >= 0, got {value}",
+                                 field=f"{self.name}.{label}")
+
+
+def default_parameter(name: str) -> Parameter:
+    """Documented defaults: C_D walk 1e-3 per sqrt(s) with a 10 % prior of the vehicle's
+    value; density-scale walk 0.02 per sqrt(km) from 200 km."""
+    if name == "cd":
+        return Parameter("cd", prior_mean=None, prior_sigma=None, walk=1e-3)
+    return Parameter("log_density_scale", walk=0.02, walk_start_height_m=200e3)
+
+
+@dataclass(frozen=True)
+class ParameterRegistry:
+    """The selected parameters, in state order after ``[r, v]``."""
+
+    parameters: tuple[Parameter, ...] = field(default_factory=tuple)
+
+    @classmethod
+    def of(cls, *names: str, **overrides) -> ParameterRegistry:
+        """Registry with the named parameters at their defaults (``overrides`` by name)."""
+        params = []
+        for name in names:
+            p = default_parameter(name) if name in KNOWN else Parameter(name)
+            if name in overrides:
+                p = replace(p, **overrides[name])
+            params.append(p)
+        return cls(tuple(params))
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(p.name for p in self.parameters)
+
+    @property
+    def size(self) -> int:
+        """Full state dimension, ``6 + len(parameters)``."""
+        return 6 + len(self.parameters)
+
+    def index(self, name: str) -> int | None:
+        """State index of ``name``, or ``None`` when it is not estimated."""
+        return 6 + self.names.index(name) if name in self.names else None
+
+    def get(self, name: str) -> Parameter | None:
+        i = self.index(name)
+        return None if i is None else self.parameters[i - 6]
+
+    def prior(self, nominal_cd: float, first_height_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """Prior mean ``(p,)`` and standard deviations ``(p,)`` of the parameters."""
+        mean, sigma = [], []
+        for p in self.parameters:
+            if p.name == "cd":
+                mean.append(nominal_cd if p.prior_mean is None else p.prior_mean)
+                sigma.append(0.1 * nominal_cd if p.prior_sigma is None else p.prior_sigma)
+            else:
+                mean.append(0.0 if p.prior_mean is None else p.prior_mean)
+                if p.prior_sigma is None:
+                    descent_km = max(p.walk_start_height_m - first_height_m, 0.0) / 1e3
+                    sigma.append(p.walk * np.sqrt(descent_km))
+                else:
+                    sigma.append(p.prior_sigma)
+        return np.array(mean, dtype=float), np.array(sigma, dtype=float)
+
+    def process_variance(self, dt_s: float, descent_m) -> np.ndarray:
+        """Random-walk variance added over a step: ``(..., p)``.
+
+        ``descent_m`` ``(...)`` is how far the object came down over the step.
+        """
+        descent_km = np.abs(np.asarray(descent_m, dtype=float)) / 1e3
+        cols = []
+        for p in self.parameters:
+            if p.name == "cd":
+                cols.append(np.full(descent_km.shape, p.walk**2 * abs(dt_s)))
+            else:
+                cols.append(p.walk**2 * descent_km)
+        if not cols:
+            return np.zeros(descent_km.shape + (0,))
+        return np.stack(cols, axis=-1)

@@ -1,0 +1,198 @@
+"""Reference frames: WGS84 geodetic coordinates, ITRS, and GCRS (the paper's inertial F_i).
+
+Plain array functions at the bottom, one small object on top:
+
+* :func:`geodetic_to_itrs`, :func:`itrs_to_geodetic`, :func:`enu_basis`: WGS84 geometry on
+  ``(..., 3)`` arrays (metres, radians).
+* :class:`EarthRotation`: the IAU 2006/2000A celestial-to-terrestrial rotation over one arc.
+
+The full rotation is ``[ITRS] = W R3(ERA) Q [GCRS]`` (IERS Conventions 2010, eq. 5.1, CIO
+based): ``Q`` is the bias-precession-nutation matrix (ERFA ``c2i06a``), ``ERA`` the Earth
+rotation angle (``era00``) and ``W`` the polar-motion matrix (``pom00``). Over an arc of
+minutes, ``Q`` and ``W`` change by micro-arcseconds, so :class:`EarthRotation` evaluates them
+once at its reference epoch and advances ``ERA`` linearly in time. ``tests/test_frames.py``
+proves the result within 1 m of astropy over +-10 minutes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import erfa
+import numpy as np
+from astropy.time import Time
+from astropy.utils import iers
+
+from kiseki.epochs import TimeFrame, check_iers_coverage
+
+#: WGS84 semi-major axis, m.
+WGS84_A_M = 6378137.0
+#: WGS84 flattening.
+WGS84_F = 1.0 / 298.257223563
+WGS84_B_M = WGS84_A_M * (1.0 - WGS84_F)
+WGS84_E2 = WGS84_F * (2.0 - WGS84_F)
+_EP2 = WGS84_E2 / (1.0 - WGS84_E2)
+
+#: Rate of the Earth rotation angle, rad per SI second of UT1 (IERS Conventions eq. 5.15).
+ERA_RATE_RAD_S = 2.0 * np.pi * 1.00273781191135448 / 86400.0
+
+
+def geodetic_to_itrs(lat_rad, lon_rad, height_m) -> np.ndarray:
+    """WGS84 geodetic latitude, longitude (rad) and ellipsoidal height (m) to ITRS (m).
+
+    Broadcasts its arguments; returns shape ``(..., 3)``.
+    """
+    lat = np.asarray(lat_rad, dtype=float)
+    lon = np.asarray(lon_rad, dtype=float)
+    h = np.asarray(height_m, dtype=float)
+    sl, cl = np.sin(lat), np.cos(lat)
+    n = WGS84_A_M / np.sqrt(1.0 - WGS84_E2 * sl * sl)
+    return np.stack(
+        np.broadcast_arrays(
+            (n + h) * cl * np.cos(lon),
+            (n + h) * cl * np.sin(lon),
+            (n * (1.0 - WGS84_E2) + h) * sl,
+        ),
+        axis=-1,
+    )
+
+
+def itrs_to_geodetic(r_itrs_m) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """ITRS position ``(..., 3)`` (m) to WGS84 latitude, longitude (rad) and height (m).
+
+    Bowring's method with two refinements: below 1 mm against ERFA ``gc2gd`` from -10 km to
+    2000 km height (``tests/test_frames.py``).
+    """
+    r = np.asarray(r_itrs_m, dtype=float)
+    x, y, z = r[..., 0], r[..., 1], r[..., 2]
+    p = np.hypot(x, y)
+    lon = np.arctan2(y, x)
+    # Bowring's parametric latitude start, then two fixed-point refinements.
+    beta = np.arctan2(z * WGS84_A_M, p * WGS84_B_M)
+    for _ in range(2):
+        sb, cb = np.sin(beta), np.cos(beta)
+        lat = np.arctan2(z + _EP2 * WGS84_B_M * sb**3, p - WGS84_E2 * WGS84_A_M * cb**3)
+        beta = np.arctan2((1.0 - WGS84_F) * np.sin(lat), np.cos(lat))
+    sl, cl = np.sin(lat), np.cos(lat)
+    n = WGS84_A_M / np.sqrt(1.0 - WGS84_E2 * sl * sl)
+    h = p * cl + z * sl - WGS84_A_M * WGS84_A_M / n
+    return lat, lon, h
+
+
+def geodetic_up(lat_rad, lon_rad) -> np.ndarray:
+    """Unit ellipsoid normal (geodetic up) in ITRS, shape ``(..., 3)``."""
+    lat = np.asarray(lat_rad, dtype=float)
+    lon = np.asarray(lon_rad, dtype=float)
+    cl = np.cos(lat)
+    return np.stack(
+        np.broadcast_arrays(cl * np.cos(lon), cl * np.sin(lon), np.sin(lat)), axis=-1
+    )
+
+
+def enu_basis(lat_rad, lon_rad) -> np.ndarray:
+    """Local east, north, up unit vectors in ITRS as rows: shape ``(..., 3, 3)``."""
+    lat = np.asarray(lat_rad, dtype=float)
+    lon = np.asarray(lon_rad, dtype=float)
+    sl, cl, so, co = np.sin(lat), np.cos(lat), np.sin(lon), np.cos(lon)
+    zero = np.zeros_like(sl * so)
+    east = np.stack(np.broadcast_arrays(-so, co, zero), axis=-1)
+    north = np.stack(np.broadcast_arrays(-sl * co, -sl * so, cl), axis=-1)
+    up = np.stack(np.broadcast_arrays(cl * co, cl * so, sl), axis=-1)
+    return np.stack([east, north, up], axis=-2)
+
+
+def rotation_z(angle_rad) -> np.ndarray:
+    """Frame rotation R3(angle) (IERS sign convention), shape ``(..., 3, 3)``."""
+    a = np.asarray(angle_rad, dtype=float)
+    c, s = np.cos(a), np.sin(a)
+    zero, one = np.zeros_like(a), np.ones_like(a)
+    return np.stack(
+        [
+            np.stack([c, s, zero], axis=-1),
+            np.stack([-s, c, zero], axis=-1),
+            np.stack([zero, zero, one], axis=-1),
+        ],
+        axis=-2,
+    )
+
+
+@dataclass(frozen=True)
+class EarthRotation:
+    """GCRS <-> ITRS over an arc of minutes around a reference epoch.
+
+    Build with :meth:`at`. Times are ``t_s``, SI seconds from ``time_frame.reference``.
+
+    Attributes
+    ----------
+    time_frame:
+        The reference epoch.
+    q:
+        GCRS -> CIRS matrix (bias, precession, nutation; ERFA ``c2i06a``) at the reference.
+    w:
+        TIRS -> ITRS polar-motion matrix (ERFA ``pom00``) at the reference.
+    era0_rad:
+        Earth rotation angle at the reference.
+    """
+
+    time_frame: TimeFrame
+    q: np.ndarray
+    w: np.ndarray
+    era0_rad: float
+
+    @classmethod
+    def at(cls, reference: Time) -> EarthRotation:
+        """The rotation model for an arc around ``reference`` (IERS data bundled, offline)."""
+        check_iers_coverage(reference)
+        tt = reference.tt
+        ut1 = reference.ut1
+        q = erfa.c2i06a(tt.jd1, tt.jd2)
+        xp, yp = iers.earth_orientation_table.get().pm_xy(reference)
+        sp = erfa.sp00(tt.jd1, tt.jd2)
+        w = erfa.pom00(xp.to_value("rad"), yp.to_value("rad"), sp)
+        era0 = float(erfa.era00(ut1.jd1, ut1.jd2))
+        return cls(TimeFrame(reference), np.asarray(q), np.asarray(w), era0)
+
+    def gcrs_to_itrs(self, t_s) -> np.ndarray:
+        """Rotation matrix GCRS -> ITRS at ``t_s``: shape ``(..., 3, 3)``."""
+        era = self.era0_rad + ERA_RATE_RAD_S * np.asarray(t_s, dtype=float)
+        return self.w @ rotation_z(era) @ self.q
+
+    def itrs_to_gcrs(self, t_s) -> np.ndarray:
+        """Rotation matrix ITRS -> GCRS at ``t_s``: shape ``(..., 3, 3)``."""
+        return np.swapaxes(self.gcrs_to_itrs(t_s), -1, -2)
+
+    @property
+    def omega_gcrs_rad_s(self) -> np.ndarray:
+        """Earth angular velocity in GCRS (rad/s), for ``v_er = v - omega x r`` (eq. 5).
+
+        The rotation is about the CIP, the third row of ``Q``.
+        """
+        return ERA_RATE_RAD_S * self.q[2]
+
+    def to_itrs(self, r_gcrs_m, t_s) -> np.ndarray:
+        """GCRS positions ``(..., 3)`` at ``t_s`` (broadcast) to ITRS."""
+        m = self.gcrs_to_itrs(t_s)
+        return np.einsum("...ij,...j->...i", m, np.asarray(r_gcrs_m, dtype=float))
+
+    def to_gcrs(self, r_itrs_m, t_s) -> np.ndarray:
+        """ITRS positions ``(..., 3)`` at ``t_s`` (broadcast) to GCRS."""
+        m = self.itrs_to_gcrs(t_s)
+        return np.einsum("...ij,...j->...i", m, np.asarray(r_itrs_m, dtype=float))
+
+    def geodetic(self, r_gcrs_m, t_s) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """WGS84 latitude, longitude (rad) and ellipsoidal height (m) of GCRS positions."""
+        return itrs_to_geodetic(self.to_itrs(r_gcrs_m, t_s))
+
+    def height_m(self, r_gcrs_m, t_s) -> np.ndarray:
+        """Height above the WGS84 ellipsoid (``h_ellp`` of eq. 9) of GCRS positions."""
+        return self.geodetic(r_gcrs_m, t_s)[2]
+
+    def site_gcrs(self, lat_rad, lon_rad, height_m, t_s) -> tuple[np.ndarray, np.ndarray]:
+        """GCRS position and velocity (m, m/s) of a fixed site at times ``t_s``.
+
+        ``t_s`` of shape ``(K,)`` and scalar site coordinates give ``(K, 3)`` arrays.
+        """
+        r_itrs = geodetic_to_itrs(lat_rad, lon_rad, height_m)
+        r = self.to_gcrs(r_itrs, t_s)
+        v = np.cross(self.omega_gcrs_rad_s, r)
+        return r, v

@@ -1,0 +1,1 @@
+"""File formats: TOML inputs, CCSDS TDM and OEM, CSV trajectories."""

@@ -1,0 +1,155 @@
+"""The TOML input files of ``kiseki estimate``: sensors, initial state and vehicle.
+
+The same tables appear inside a scenario file. Writers produce files these readers accept,
+so ``kiseki simulate`` and ``kiseki estimate`` round-trip.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from astropy.time import Time
+
+from kiseki.epochs import parse_utc
+from kiseki.errors import InputError
+from kiseki.io.fields import Fields, load_toml
+from kiseki.sensors import Sensor
+from kiseki.vehicle import Vehicle
+
+
+def parse_sensors(fields: Fields) -> tuple[Sensor, ...]:
+    """``[[sensor]]`` tables -> sensors (ids unique)."""
+    sensors = []
+    for t in fields.tables("sensor"):
+        s = Sensor(
+            id=t.string("id"),
+            latitude_deg=t.number("latitude_deg", minimum=-90.0, maximum=90.0),
+            longitude_deg=t.number("longitude_deg", minimum=-360.0, maximum=360.0),
+            height_m=t.number("height_m", minimum=-1000.0, maximum=50000.0),
+            sigma_arcsec=t.number("sigma_arcsec", positive=True),
+        )
+        if any(o.id == s.id for o in sensors):
+            raise t.error("id", f"duplicate sensor id '{s.id}'")
+        sensors.append(s)
+    return tuple(sensors)
+
+
+def read_sensors(path: str | Path) -> tuple[Sensor, ...]:
+    return parse_sensors(Fields(load_toml(path), str(path)))
+
+
+def parse_vehicle(t: Fields) -> Vehicle:
+    """Vehicle table: ``mass_kg``, and ``reference_area_m2`` or ``diameter_m``, ``cd``, ``cl``."""
+    mass = t.number("mass_kg", positive=True)
+    if t.has("reference_area_m2"):
+        area = t.number("reference_area_m2", positive=True)
+    elif t.has("diameter_m"):
+        area = float(np.pi * t.number("diameter_m", positive=True) ** 2 / 4.0)
+    else:
+        raise t.error("reference_area_m2", "missing (give reference_area_m2 or diameter_m)")
+    return Vehicle(mass, area, t.number("cd", positive=True), t.number("cl", 0.0),
+                   t.string("name", "capsule"))
+
+
+def read_vehicle(path: str | Path) -> Vehicle:
+    f = Fields(load_toml(path), str(path))
+    return parse_vehicle(f.sub("vehicle") if f.has("vehicle") else f)
+
+
+@dataclass(frozen=True)
+class InitialState:
+    """A Gaussian initial state in GCRS: epoch, mean ``(6,)`` (m, m/s), covariance ``(6, 6)``."""
+
+    epoch: Time
+    x: np.ndarray
+    covariance: np.ndarray
+
+
+def parse_initial(t: Fields) -> InitialState:
+    frame = t.string("frame", "GCRS")
+    if frame.upper() not in ("GCRS", "GCRF"):
+        raise t.error("frame", f"only GCRS is supported, got '{frame}'")
+    epoch = parse_utc(t.string("epoch_utc"), source=t.source, field=t._name("epoch_utc"))
+    x = np.array(t.numbers("position_m", 3) + t.numbers("velocity_m_s", 3))
+    if t.has("covariance"):
+        rows = t.table["covariance"]
+        if not isinstance(rows, list) or len(rows) != 6:
+            raise t.error("covariance", "expected 6 rows of 6 numbers (m, m/s units)")
+        cov = np.array([Fields({"row": r}, t.source, t._name("covariance")).numbers("row", 6)
+                        for r in rows])
+        if not np.allclose(cov, cov.T, rtol=1e-9, atol=0.0):
+            raise t.error("covariance", "matrix is not symmetric")
+        if np.any(np.linalg.eigvalsh(cov) <= 0):
+            raise t.error("covariance", "matrix is not positive definite")
+    else:
+        sp = t.number("sigma_position_m", positive=True)
+        sv = t.number("sigma_velocity_m_s", positive=True)
+        cov = np.diag([sp**2] * 3 + [sv**2] * 3)
+    if np.linalg.norm(x[:3]) < 6.0e6:
+        raise t.error("position_m", "position is inside the Earth (expected GCRS metres)")
+    return InitialState(epoch, x, cov)
+
+
+def read_initial(path: str | Path) -> InitialState:
+    f = Fields(load_toml(path), str(path))
+    return parse_initial(f.sub("initial") if f.has("initial") else f)
+
+
+def _fmt(value) -> str:
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, list | tuple | np.ndarray):
+        return "[" + ", ".join(_fmt(v) for v in value) + "]"
+    return repr(float(value))
+
+
+def _table(lines: list[str], header: str | None, items: dict) -> None:
+    if header:
+        lines.append(f"[{header}]" if not header.startswith("[") else header)
+    for key, value in items.items():
+        lines.append(f"{key} = {_fmt(value)}")
+    lines.append("")
+
+
+def write_sensors(path: str | Path, sensors) -> None:
+    lines = ["# kiseki sensors: WGS84 geodetic sites, isotropic 1-sigma angle noise", ""]
+    for s in sensors:
+        _table(lines, "[[sensor]]", {"id": s.id, "latitude_deg": s.latitude_deg,
+                                     "longitude_deg": s.longitude_deg, "height_m": s.height_m,
+                                     "sigma_arcsec": s.sigma_arcsec})
+    Path(path).write_text("\n".join(lines), encoding="utf-8")
+
+
+def write_vehicle(path: str | Path, vehicle: Vehicle) -> None:
+    lines = ["# kiseki vehicle", ""]
+    _table(lines, None, {"name": vehicle.name, "mass_kg": vehicle.mass_kg,
+                         "reference_area_m2": vehicle.reference_area_m2, "cd": vehicle.cd,
+                         "cl": vehicle.cl})
+    Path(path).write_text("\n".join(lines), encoding="utf-8")
+
+
+def write_initial(path: str | Path, initial: InitialState) -> None:
+    t = initial.epoch.utc
+    t.precision = 6
+    lines = ["# kiseki initial state: GCRS, metres and metres per second", ""]
+    _table(lines, None, {"epoch_utc": t.isot, "frame": "GCRS",
+                         "position_m": list(initial.x[:3]), "velocity_m_s": list(initial.x[3:6])})
+    lines.insert(-1, "covariance = [")
+    for row in initial.covariance:
+        lines.insert(-1, "  " + _fmt(list(row)) + ",")
+    lines.insert(-1, "]")
+    Path(path).write_text("\n".join(lines), encoding="utf-8")
+
+
+def require_known_sensor(sensor_id: str, sensors, source: str, line: int | None = None) -> int:
+    """Column index of ``sensor_id``; an unknown id is an :class:`InputError`."""
+    for i, s in enumerate(sensors):
+        if s.id == sensor_id:
+            return i
+    known = ", ".join(s.id for s in sensors)
+    raise InputError(f"unknown sensor id '{sensor_id}' (the sensor file has: {known})",
+                     source=source, line=line, field="PARTICIPANT_1")

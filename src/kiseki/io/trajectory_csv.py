@@ -1,0 +1,76 @@
+"""Trajectory CSV: ``epoch_utc, x_m, y_m, z_m, vx_m_s, vy_m_s, vz_m_s`` (GCRS) first, then
+extra columns (covariance diagonal, geodetic position, parameters)."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+
+from kiseki.epochs import TimeFrame, parse_utc
+from kiseki.errors import InputError
+from kiseki.frames import EarthRotation
+
+STATE_COLUMNS = ("x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s")
+
+
+def write_trajectory_csv(path: str | Path, earth: EarthRotation, t_s: np.ndarray,
+                         states: np.ndarray, covariances: np.ndarray | None = None,
+                         extra: dict[str, np.ndarray] | None = None) -> None:
+    """Write states ``(K, 6)`` at ``t_s`` (seconds from ``earth``'s reference).
+
+    With ``covariances`` ``(K, n, n)`` the 1-sigma of each state element is added as
+    ``sigma_<column>``; latitude, longitude and height above WGS84 always follow.
+    """
+    t_s = np.asarray(t_s, dtype=float)
+    epochs = earth.time_frame.utc_strings(t_s, precision=6)
+    lat, lon, h = earth.geodetic(states[:, 0:3], t_s)
+    cols: dict[str, np.ndarray] = {}
+    if covariances is not None:
+        sig = np.sqrt(np.diagonal(covariances, axis1=-2, axis2=-1))[:, :6]
+        for i, name in enumerate(STATE_COLUMNS):
+            cols[f"sigma_{name}"] = sig[:, i]
+    cols["latitude_deg"] = np.degrees(lat)
+    cols["longitude_deg"] = np.degrees(lon)
+    cols["height_m"] = h
+    cols.update(extra or {})
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(("epoch_utc",) + STATE_COLUMNS + tuple(cols))
+        for k in range(t_s.size):
+            w.writerow([epochs[k]] + [f"{v:.6f}" for v in states[k, :6]]
+                       + [f"{cols[c][k]:.9g}" for c in cols])
+
+
+def read_trajectory_csv(path: str | Path, time_frame: TimeFrame | None = None):
+    """Read a trajectory CSV: returns ``(epochs Time, states (K, 6), extra columns dict)``."""
+    path = Path(path)
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            rows = list(csv.reader(fh))
+    except OSError as exc:
+        raise InputError(f"cannot read file ({exc})", source=path) from exc
+    if not rows or tuple(rows[0][:7]) != ("epoch_utc",) + STATE_COLUMNS:
+        raise InputError("expected a header starting epoch_utc," + ",".join(STATE_COLUMNS),
+                         source=path, line=1)
+    header = rows[0]
+    epochs, states, extra = [], [], {c: [] for c in header[7:]}
+    for i, row in enumerate(rows[1:], start=2):
+        if not row:
+            continue
+        if len(row) != len(header):
+            raise InputError(f"expected {len(header)} columns, got {len(row)}", source=path,
+                             line=i)
+        epochs.append(parse_utc(row[0], source=str(path), field="epoch_utc").isot)
+        try:
+            values = [float(v) for v in row[1:]]
+        except ValueError as exc:
+            raise InputError(f"not a number ({exc})", source=path, line=i) from exc
+        states.append(values[:6])
+        for c, v in zip(header[7:], values[6:], strict=True):
+            extra[c].append(v)
+    from astropy.time import Time
+
+    return (Time(epochs, scale="utc"), np.array(states),
+            {c: np.array(v) for c, v in extra.items()})

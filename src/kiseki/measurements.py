@@ -1,0 +1,98 @@
+"""Optical measurement model: topocentric right ascension and declination, eqs. (11)-(12).
+
+``rho_n = r - r_n`` is the line of sight from sensor ``n`` to the capsule in GCRS axes;
+``alpha_t = atan2(rho_2, rho_1)``, ``delta_t = asin(rho_3 / |rho|)``. Angles are geometric
+(no light time, aberration or refraction: at tens of km these are below the fireball-camera
+noise; corrections will plug in as modifiers of the predicted angles).
+
+Noise is isotropic on the sky: one ``sigma`` applies to declination and to
+``RA * cos(dec)``, so the RA variance is ``(sigma / cos dec)^2``. Azimuth (east of north)
+and elevation convert to RA/Dec through the site's local WGS84 east-north-up frame.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from kiseki.frames import EarthRotation, enu_basis
+
+
+def radec(rho_m: np.ndarray) -> np.ndarray:
+    """Topocentric ``[alpha, delta]`` (rad) of line-of-sight vectors ``(..., 3)``, eq. (12).
+
+    RA is in ``[0, 2 pi)``.
+    """
+    x, y, z = rho_m[..., 0], rho_m[..., 1], rho_m[..., 2]
+    out = np.empty(rho_m.shape[:-1] + (2,))
+    out[..., 0] = np.mod(np.arctan2(y, x), 2.0 * np.pi)
+    out[..., 1] = np.arctan2(z, np.sqrt(x * x + y * y))
+    return out
+
+
+def radec_jacobian(rho_m: np.ndarray) -> np.ndarray:
+    """``d[alpha, delta] / d rho``, shape ``(..., 2, 3)`` (equal to ``d/dr`` of the capsule)."""
+    x, y, z = rho_m[..., 0], rho_m[..., 1], rho_m[..., 2]
+    p2 = x * x + y * y
+    inv_p2 = 1.0 / p2
+    r2 = p2 + z * z
+    k = -z / (np.sqrt(p2) * r2)
+    out = np.zeros(rho_m.shape[:-1] + (2, 3))
+    out[..., 0, 0] = -y * inv_p2
+    out[..., 0, 1] = x * inv_p2
+    out[..., 1, 0] = x * k
+    out[..., 1, 1] = y * k
+    out[..., 1, 2] = np.sqrt(p2) / r2
+    return out
+
+
+def wrap_angle(a):
+    """Wrap angle differences to ``(-pi, pi]`` (RA residuals across 0/360 deg)."""
+    return np.pi - np.mod(np.pi - np.asarray(a, dtype=float), 2.0 * np.pi)
+
+
+def radec_residual(observed: np.ndarray, predicted: np.ndarray) -> np.ndarray:
+    """``observed - predicted`` for ``[..., alpha, delta]`` with RA wrapped."""
+    d = observed - predicted
+    return np.stack([wrap_angle(d[..., 0]), d[..., 1]], axis=-1)
+
+
+def radec_covariance(dec_rad, sigma_rad) -> np.ndarray:
+    """Diagonal ``[var(alpha), var(delta)]`` for isotropic on-sky noise ``sigma``: ``(..., 2)``."""
+    s2 = np.asarray(sigma_rad, dtype=float) ** 2
+    c = np.cos(dec_rad)
+    out = np.empty(np.broadcast_shapes(np.shape(s2), np.shape(c)) + (2,))
+    out[..., 0] = s2 / (c * c)
+    out[..., 1] = s2
+    return out
+
+
+def azel_to_direction_itrs(az_rad, el_rad, lat_rad, lon_rad) -> np.ndarray:
+    """Unit line of sight in ITRS from azimuth (east of north) and elevation at a site."""
+    az = np.asarray(az_rad, dtype=float)
+    el = np.asarray(el_rad, dtype=float)
+    ce = np.cos(el)
+    enu = np.stack(np.broadcast_arrays(ce * np.sin(az), ce * np.cos(az), np.sin(el)), axis=-1)
+    return np.einsum("...i,...ij->...j", enu, enu_basis(lat_rad, lon_rad))
+
+
+def azel_to_radec(az_rad, el_rad, lat_rad, lon_rad, earth: EarthRotation, t_s) -> np.ndarray:
+    """Topocentric ``[alpha, delta]`` in GCRS axes from azimuth/elevation at times ``t_s``."""
+    u = azel_to_direction_itrs(az_rad, el_rad, lat_rad, lon_rad)
+    return radec(earth.to_gcrs(u, t_s))
+
+
+def radec_to_azel(radec_rad, lat_rad, lon_rad, earth: EarthRotation, t_s) -> np.ndarray:
+    """Azimuth (east of north, ``[0, 2 pi)``) and elevation of GCRS-axis directions."""
+    ra, dec = radec_rad[..., 0], radec_rad[..., 1]
+    u = np.stack([np.cos(dec) * np.cos(ra), np.cos(dec) * np.sin(ra), np.sin(dec)], axis=-1)
+    u_itrs = earth.to_itrs(u, t_s)
+    enu = np.einsum("...ij,...j->...i", enu_basis(lat_rad, lon_rad), u_itrs)
+    az = np.mod(np.arctan2(enu[..., 0], enu[..., 1]), 2.0 * np.pi)
+    el = np.arcsin(np.clip(enu[..., 2], -1.0, 1.0))
+    return np.stack([az, el], axis=-1)
+
+
+def elevation_rad(r_gcrs_m, site_gcrs_m, lat_rad, lon_rad, earth: EarthRotation, t_s):
+    """Elevation of a target above a site's horizon (geodetic), rad."""
+    rho = np.asarray(r_gcrs_m) - np.asarray(site_gcrs_m)
+    return radec_to_azel(radec(rho), lat_rad, lon_rad, earth, t_s)[..., 1]

@@ -1,0 +1,82 @@
+"""Observations ready for an estimator: epochs x sensors, with a validity mask.
+
+One :class:`ObservationSet` serves a single set of files and a Monte Carlo batch alike:
+measurement arrays may carry leading run axes, while epochs and sensor positions are
+shared. A sensor with nothing at an epoch is masked (``valid`` False), which the filters
+treat exactly as an absent measurement.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from kiseki.frames import EarthRotation
+from kiseki.sensors import Sensor
+
+
+@dataclass(frozen=True)
+class ObservationSet:
+    """Angle measurements on a common epoch grid.
+
+    Attributes
+    ----------
+    earth:
+        Earth rotation over the arc; its reference epoch is the origin of ``t_s``.
+    sensors:
+        The ``S`` sensors, in column order.
+    t_s:
+        Increasing epochs ``(K,)``, SI seconds from ``earth.time_frame.reference``.
+    site_m:
+        GCRS sensor positions ``(K, S, 3)``.
+    radec_rad:
+        Measured topocentric ``[alpha, delta]`` ``(..., K, S, 2)``.
+    sigma_rad:
+        Isotropic 1-sigma noise ``(..., K, S)``.
+    valid:
+        Which entries hold a measurement ``(..., K, S)``.
+    """
+
+    earth: EarthRotation
+    sensors: tuple[Sensor, ...]
+    t_s: np.ndarray
+    site_m: np.ndarray
+    radec_rad: np.ndarray
+    sigma_rad: np.ndarray
+    valid: np.ndarray
+
+    @property
+    def batch_shape(self) -> tuple[int, ...]:
+        return self.radec_rad.shape[:-3]
+
+    @property
+    def count(self) -> int:
+        """Number of valid measurements (pairs of angles) per run."""
+        return int(np.count_nonzero(self.valid)) // max(1, int(np.prod(self.batch_shape)))
+
+    def take_sensors(self, indices) -> ObservationSet:
+        """The same observations restricted to some sensors (by column index)."""
+        idx = list(indices)
+        return ObservationSet(
+            self.earth,
+            tuple(self.sensors[i] for i in idx),
+            self.t_s,
+            self.site_m[:, idx],
+            self.radec_rad[..., idx, :],
+            self.sigma_rad[..., idx],
+            self.valid[..., idx],
+        )
+
+    def take_epochs(self, mask_or_index) -> ObservationSet:
+        """The observations at some epochs."""
+        sel = np.asarray(mask_or_index)
+        return ObservationSet(
+            self.earth,
+            self.sensors,
+            self.t_s[sel],
+            self.site_m[sel],
+            self.radec_rad[..., sel, :, :],
+            self.sigma_rad[..., sel, :],
+            self.valid[..., sel, :],
+        )

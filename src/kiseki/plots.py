@@ -1,0 +1,185 @@
+"""Plots of study and estimation results (matplotlib, the ``plot`` extra).
+
+Every function writes one PNG and returns its path. Figures follow the seed paper: errors
+with +-3 sigma bounds for one run (Fig. 4), RMS errors over Monte Carlo runs per site count
+(Figs. 5 and 6), plus NEES against its 95 % band and the density-scale estimate.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _rate_tag(rate_hz: float) -> str:
+    return f"{rate_hz:g}hz".replace(".", "p")
+
+
+def single_run(config, out: Path, run: int = 0) -> Path:
+    """Position and velocity error per axis of one run with the filter's +-3 sigma (Fig. 4)."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(2, 3, figsize=(12, 6), sharex=True)
+    t = config.t_s
+    labels = ("x", "y", "z")
+    for row, (err, sig, unit, name) in enumerate((
+        (config.position_error_m, config.sigma_position_m, "m", "position"),
+        (config.velocity_error_m_s, config.sigma_velocity_m_s, "m/s", "velocity"),
+    )):
+        for i in range(3):
+            ax = axes[row, i]
+            ax.fill_between(t, -3 * sig[run, :, i], 3 * sig[run, :, i], color="tab:blue",
+                            alpha=0.2, label="±3σ (filter)")
+            ax.plot(t, err[run, :, i], color="k", lw=0.8, label="error")
+            ax.set_title(f"{name} {labels[i]} (GCRS)")
+            ax.set_ylabel(f"error [{unit}]")
+            ax.grid(alpha=0.3)
+    for ax in axes[1]:
+        ax.set_xlabel("time from first observation [s]")
+    axes[0, 0].legend(loc="upper right", fontsize=8)
+    fig.suptitle(f"Single run {run}: {config.sites} site(s), {config.rate_hz:g} Hz")
+    fig.tight_layout()
+    path = out / "single_run.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def rms_errors(configs, out: Path, rate_hz: float) -> Path:
+    """RMS position and velocity error against time for each site count (Figs. 5, 6),
+    with the mean reported 1-sigma as dashed lines."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), sharex=True)
+    for c in configs:
+        line, = axes[0].semilogy(c.t_s, c.rms_position_m, label=f"{c.sites} site(s)")
+        sp = np.sqrt(np.mean(np.sum(c.sigma_position_m**2, axis=-1), axis=0))
+        axes[0].semilogy(c.t_s, sp, ls="--", color=line.get_color(), lw=0.8)
+        line, = axes[1].semilogy(c.t_s, c.rms_velocity_m_s, label=f"{c.sites} site(s)")
+        sv = np.sqrt(np.mean(np.sum(c.sigma_velocity_m_s**2, axis=-1), axis=0))
+        axes[1].semilogy(c.t_s, sv, ls="--", color=line.get_color(), lw=0.8)
+    axes[0].set_ylabel("RMS position error [m]")
+    axes[1].set_ylabel("RMS velocity error [m/s]")
+    for ax in axes:
+        ax.set_xlabel("time from first observation [s]")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=8, title="solid: RMS error, dashed: filter 1σ", title_fontsize=8)
+    runs = configs[0].runs
+    fig.suptitle(f"RMS errors over {runs} Monte Carlo runs, {rate_hz:g} Hz")
+    fig.tight_layout()
+    path = out / f"rms_{_rate_tag(rate_hz)}.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def nees_plot(configs, out: Path, rate_hz: float) -> Path:
+    """Mean NEES (6 dof) against time with the 95 % chi-square band of the mean."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    lo, hi = configs[0].nees_band
+    ax.axhspan(lo, hi, color="tab:green", alpha=0.15, label="95 % band of the mean")
+    for c in configs:
+        ax.plot(c.t_s, c.mean_nees, lw=0.9,
+                label=f"{c.sites} site(s): {100 * np.mean(c.nees_in_band):.0f} % in band")
+    ax.axhline(6.0, color="k", lw=0.5)
+    ax.set_xlabel("time from first observation [s]")
+    ax.set_ylabel(f"mean NEES over {configs[0].runs} runs")
+    ax.set_yscale("log")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    ax.set_title(f"Filter consistency, {rate_hz:g} Hz")
+    fig.tight_layout()
+    path = out / f"nees_{_rate_tag(rate_hz)}.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def density_scale(config, index: int, out: Path, run: int = 0) -> Path:
+    """Estimated ``ln(rho / rho_model)`` with +-3 sigma against the truth, one run."""
+    plt = _pyplot()
+    fr = config.filter
+    est = fr.x[run, :, index]
+    sig = np.sqrt(fr.p[run, :, index, index])
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    ax.fill_between(config.t_s, est - 3 * sig, est + 3 * sig, color="tab:blue", alpha=0.2,
+                    label="estimate ±3σ")
+    ax.plot(config.t_s, est, color="tab:blue", label="estimate")
+    if config.truth_log_density_scale is not None:
+        ax.plot(config.t_s, config.truth_log_density_scale[run], color="k", lw=0.8,
+                label="truth")
+    ax.set_xlabel("time from first observation [s]")
+    ax.set_ylabel("ln(ρ / ρ_model)")
+    ax.set_title(f"Density scale, run {run}: {config.sites} site(s), {config.rate_hz:g} Hz")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = out / "density_scale.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def estimate_plots(t_s, sigma_position_m, sigma_velocity_m_s, residual_arcsec, sigma_arcsec,
+                   sensor_ids, heights_m, out: Path) -> list[Path]:
+    """Plots for ``kiseki estimate``: reported 1-sigma and residuals per sensor."""
+    plt = _pyplot()
+    paths = []
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), sharex=True)
+    axes[0].semilogy(t_s, sigma_position_m)
+    axes[0].set_ylabel("position 1σ [m] (sqrt trace)")
+    axes[1].semilogy(t_s, sigma_velocity_m_s)
+    axes[1].set_ylabel("velocity 1σ [m/s] (sqrt trace)")
+    for ax in axes:
+        ax.set_xlabel("time from first measurement [s]")
+        ax.grid(alpha=0.3, which="both")
+    fig.suptitle("Reported uncertainty")
+    fig.tight_layout()
+    p = out / "uncertainty.png"
+    fig.savefig(p, dpi=120)
+    plt.close(fig)
+    paths.append(p)
+
+    s_count = len(sensor_ids)
+    fig, axes = plt.subplots(s_count, 2, figsize=(12, 2.6 * s_count), sharex=True,
+                             squeeze=False)
+    for j, sid in enumerate(sensor_ids):
+        for i, name in enumerate(("RA·cos(Dec)", "Dec")):
+            ax = axes[j, i]
+            r = residual_arcsec[:, j, i]
+            ok = np.isfinite(r)
+            sig = sigma_arcsec[:, j]
+            ax.fill_between(t_s, -3 * sig, 3 * sig, color="tab:green", alpha=0.15,
+                            label="±3σ noise")
+            ax.plot(t_s[ok], r[ok], ".", ms=3)
+            ax.set_ylabel(f"{sid}\n{name} [arcsec]")
+            ax.grid(alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("time from first measurement [s]")
+    fig.suptitle("Measurement residuals (prefit innovations) per sensor")
+    fig.tight_layout()
+    p = out / "residuals.png"
+    fig.savefig(p, dpi=120)
+    plt.close(fig)
+    paths.append(p)
+
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    ax.plot(t_s, heights_m / 1e3)
+    ax.set_xlabel("time from first measurement [s]")
+    ax.set_ylabel("height above WGS84 [km]")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    p = out / "height.png"
+    fig.savefig(p, dpi=120)
+    plt.close(fig)
+    paths.append(p)
+    return paths

@@ -1,0 +1,224 @@
+"""Truth trajectories and simulated measurements for a scenario (Monte Carlo batches).
+
+Random numbers are drawn per run from ``numpy.random.default_rng([seed, run, stream])``, so
+run ``i`` is the same whichever batch or machine computes it. Streams: 0 density walk,
+1 initial-estimate error, 2 + rate index measurement noise. The same run shares its truth,
+initial error and per-sensor noise across site configurations (common random numbers), so
+the configurations differ only by what they see.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from kiseki.atmosphere import exponential_density, interpolate_walk
+from kiseki.dynamics import ReentryDynamics
+from kiseki.errors import InputError
+from kiseki.frames import EarthRotation
+from kiseki.measurements import radec, radec_to_azel
+from kiseki.observations import ObservationSet
+from kiseki.propagate import descend_to_height, propagate, rk4_step
+from kiseki.scenario import Scenario
+
+#: RK4 step of truth propagation, s (step error below 1 mm over the arc; tests check it).
+TRUTH_STEP_S = 0.05
+
+STREAM_DENSITY, STREAM_INITIAL, STREAM_NOISE = 0, 1, 2
+
+
+def run_rng(seed: int, run: int, stream: int) -> np.random.Generator:
+    """The generator of one run's stream (independent of batching)."""
+    return np.random.default_rng([seed, run, stream])
+
+
+@dataclass(frozen=True)
+class Truth:
+    """True trajectories of a batch of runs.
+
+    Attributes
+    ----------
+    earth:
+        Earth rotation; ``t_s = 0`` is the entry epoch.
+    t_s:
+        Epochs ``(K,)`` (union of all observation grids).
+    x:
+        States ``(runs, K, 6)`` in GCRS.
+    log_density_scale:
+        True ``ln(rho / rho_model)`` at each epoch ``(runs, K)``.
+    runs:
+        Run indices ``(runs,)``.
+    """
+
+    earth: EarthRotation
+    t_s: np.ndarray
+    x: np.ndarray
+    log_density_scale: np.ndarray
+    runs: np.ndarray
+
+
+def nominal_dynamics(scenario: Scenario, earth: EarthRotation) -> ReentryDynamics:
+    return ReentryDynamics(earth, scenario.vehicle, j2=scenario.j2)
+
+
+def observation_window(scenario: Scenario, earth: EarthRotation) -> tuple[float, float]:
+    """Times (s after entry) at which the nominal trajectory crosses the observation start
+    and end heights."""
+    dyn = nominal_dynamics(scenario, earth)
+    x0 = scenario.entry.state_gcrs(earth)
+    a = descend_to_height(dyn, x0, scenario.start_height_m, max_duration_s=3600.0)
+    if not np.isfinite(a.t_s):
+        raise InputError("the nominal trajectory never descends to the observation start "
+                         "height within an hour", source=scenario.source,
+                         field="observation.start_height_m")
+    b = descend_to_height(dyn, a.x, scenario.end_height_m, max_duration_s=3600.0)
+    if not np.isfinite(b.t_s):
+        raise InputError("the nominal trajectory never reaches the observation end height",
+                         source=scenario.source, field="observation.end_height_m")
+    return float(a.t_s), float(a.t_s + b.t_s)
+
+
+def epoch_grid(t_start: float, t_end: float, rate_hz: float) -> np.ndarray:
+    """Observation epochs from ``t_start`` every ``1 / rate_hz`` up to ``t_end``."""
+    n = int(np.floor((t_end - t_start) * rate_hz + 1e-9)) + 1
+    return t_start + np.arange(n) / rate_hz
+
+
+def simulate_truth(scenario: Scenario, earth: EarthRotation, t_s: np.ndarray,
+                   runs: np.ndarray) -> Truth:
+    """Propagate the entry state through a fresh density perturbation per run.
+
+    ``t_s`` is the increasing grid of output epochs (after entry); ``runs`` the run indices.
+    """
+    runs = np.asarray(runs, dtype=int)
+    pert = scenario.perturbation
+    grid = pert.grid_m()
+    walk = np.stack([pert.sample(run_rng(scenario.seed, int(r), STREAM_DENSITY), 1)[0]
+                     for r in runs])
+
+    def density(h):
+        rho, drho = exponential_density(h)
+        f = np.exp(interpolate_walk(walk, grid, h))
+        return rho * f, drho * f
+
+    dyn = ReentryDynamics(earth, scenario.vehicle, j2=scenario.j2, density=density)
+    x = np.broadcast_to(scenario.entry.state_gcrs(earth), (runs.size, 6)).copy()
+    out = np.empty((runs.size, t_s.size, 6))
+    t = 0.0
+    for k, tk in enumerate(t_s):
+        x = propagate(dyn, x, float(tk - t), TRUTH_STEP_S) if tk > t else x
+        t = float(tk)
+        out[:, k] = x
+    heights = dyn.height_m(out)
+    scale = np.stack([interpolate_walk(walk, grid, heights[:, k]) for k in range(t_s.size)],
+                     axis=1)
+    return Truth(earth, np.asarray(t_s, dtype=float), out, scale, runs)
+
+
+def simulate_observations(scenario: Scenario, truth: Truth, epochs: np.ndarray,
+                          rate_index: int) -> ObservationSet:
+    """Noisy RA/Dec of every sensor at ``epochs`` (a subset of ``truth.t_s``), one batch
+    entry per run. A sensor sees the capsule only above its minimum elevation."""
+    earth = truth.earth
+    k_idx = np.searchsorted(truth.t_s, epochs)
+    if not np.allclose(truth.t_s[np.clip(k_idx, 0, truth.t_s.size - 1)], epochs, atol=1e-9):
+        raise ValueError("observation epochs must be on the truth grid")
+    x = truth.x[:, k_idx]  # (runs, K, 6)
+    sensors = scenario.sensors
+    site = np.stack([s.positions_gcrs(earth, epochs) for s in sensors], axis=1)  # (K, S, 3)
+    true_angles = radec(x[:, :, None, 0:3] - site)  # (runs, K, S, 2)
+    valid = np.empty(true_angles.shape[:-1], dtype=bool)
+    for j, s in enumerate(sensors):
+        el = radec_to_azel(true_angles[:, :, j], s.latitude_rad, s.longitude_rad, earth,
+                           epochs)[..., 1]
+        valid[:, :, j] = el >= np.radians(scenario.minimum_elevation_deg)
+        if not np.any(valid[:, :, j]):
+            raise InputError(f"sensor '{s.id}' never sees the track above "
+                             f"{scenario.minimum_elevation_deg} deg elevation",
+                             source=scenario.source, field="sensor")
+    sigma = np.array([s.sigma_rad for s in sensors])
+    noise = np.stack([run_rng(scenario.seed, int(r), STREAM_NOISE + rate_index)
+                      .standard_normal(true_angles.shape[1:]) for r in truth.runs])
+    dec = true_angles[..., 1] + sigma * noise[..., 1]
+    ra = true_angles[..., 0] + sigma * noise[..., 0] / np.cos(true_angles[..., 1])
+    measured = np.stack([np.mod(ra, 2.0 * np.pi), dec], axis=-1)
+    sig = np.broadcast_to(sigma, valid.shape).copy()
+    return ObservationSet(earth, sensors, np.asarray(epochs, dtype=float), site, measured,
+                          sig, valid)
+
+
+def initial_estimates(scenario: Scenario, truth_x0: np.ndarray, runs: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """Initial means (truth plus a draw from the prior) and the prior covariance."""
+    sig = np.array([scenario.sigma_position_m] * 3 + [scenario.sigma_velocity_m_s] * 3)
+    err = np.stack([run_rng(scenario.seed, int(r), STREAM_INITIAL).standard_normal(6)
+                    for r in runs]) * sig
+    return truth_x0 + err, np.diag(sig**2)
+
+
+def ground_impact(dyn: ReentryDynamics, x: np.ndarray, step_s: float = 0.5):
+    """Ground impact (height 0) from states ``(..., n)``: :class:`~kiseki.propagate.Crossing`."""
+    return descend_to_height(dyn, x, 0.0, step_s=step_s)
+
+
+def write_simulation(scenario: Scenario, out, run: int = 0, rate_hz: float | None = None,
+                     sites: int | None = None) -> list:
+    """Write one run of a scenario as the input files of ``kiseki estimate``.
+
+    ``truth.csv`` (true states at the observation epochs), ``measurements.tdm`` (one RADEC
+    segment per sensor, ICRF axes), ``sensors.toml``, ``initial.toml`` (the filter's
+    initial estimate: truth plus a draw from the prior, with the prior covariance) and
+    ``vehicle.toml``.
+    """
+    from pathlib import Path
+
+    from kiseki.io.inputs import InitialState, write_initial, write_sensors, write_vehicle
+    from kiseki.io.tdm import TdmSegment, write_tdm
+    from kiseki.io.trajectory_csv import write_trajectory_csv
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    rate = scenario.rates_hz[0] if rate_hz is None else rate_hz
+    sites = len(scenario.sensors) if sites is None else sites
+    earth = scenario.earth()
+    t_start, t_end = observation_window(scenario, earth)
+    epochs = epoch_grid(t_start, t_end, rate)
+    runs = np.array([run])
+    truth = simulate_truth(scenario, earth, epochs, runs)
+    rate_index = scenario.rates_hz.index(rate) if rate in scenario.rates_hz else 0
+    obs = simulate_observations(scenario, truth, epochs, rate_index).take_sensors(range(sites))
+    x0, p0 = initial_estimates(scenario, truth.x[:, 0], runs)
+    tf = earth.time_frame
+    written = [out / n for n in ("truth.csv", "measurements.tdm", "sensors.toml",
+                                 "initial.toml", "vehicle.toml")]
+    write_trajectory_csv(written[0], earth, epochs, truth.x[0],
+                         extra={"log_density_scale": truth.log_density_scale[0]})
+    segments = []
+    for j, s in enumerate(obs.sensors):
+        ok = obs.valid[0, :, j]
+        segments.append(TdmSegment.create(
+            s.id, "RADEC", tf.to_time(epochs[ok]), np.degrees(obs.radec_rad[0, ok, j, 0]),
+            np.degrees(obs.radec_rad[0, ok, j, 1]), reference_frame="ICRF",
+            metadata={"PARTICIPANT_2": scenario.vehicle.name}))
+    write_tdm(written[1], segments, comments=(
+        f"kiseki simulate {scenario.name}: run {run}, {rate:g} Hz, {sites} site(s)",
+        "topocentric RA/Dec in GCRS (ICRF) axes, geometric, degrees"))
+    write_sensors(written[2], obs.sensors)
+    write_initial(written[3], InitialState(tf.to_time(epochs[0]), x0[0], p0))
+    write_vehicle(written[4], scenario.vehicle)
+    return written
+
+
+__all__ = [
+    "Truth",
+    "epoch_grid",
+    "ground_impact",
+    "initial_estimates",
+    "observation_window",
+    "rk4_step",
+    "run_rng",
+    "simulate_observations",
+    "simulate_truth",
+    "write_simulation",
+]
