@@ -14,8 +14,15 @@ from kiseki.dynamics import ReentryDynamics
 from kiseki.epochs import TimeFrame, parse_utc
 from kiseki.errors import InputError
 from kiseki.estimation.consistency import mean_chi2_band, nees
-from kiseki.estimation.ekf import FilterConfig, FilterResult, GaussianState, Model, predict, \
-    run_ekf, update
+from kiseki.estimation.ekf import (
+    FilterConfig,
+    FilterResult,
+    GaussianState,
+    Model,
+    predict,
+    run_ekf,
+    update,
+)
 from kiseki.estimation.parameters import Parameter, ParameterRegistry
 from kiseki.frames import EarthRotation
 from kiseki.observations import ObservationSet

@@ -18,7 +18,8 @@ import numpy as np
 
 def _load_table() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     text = resources.files("kiseki").joinpath("data/exponential-atmosphere-vallado.csv")
-    rows = np.loadtxt(text.open("r"), delimiter=",", skiprows=1)
+    with text.open("r") as fh:
+        rows = np.loadtxt(fh, delimiter=",", skiprows=1)
     return rows[:, 0] * 1e3, rows[:, 1], rows[:, 2] * 1e3
 
 

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from kiseki.atmosphere import exponential_density
-from kiseki.frames import WGS84_A_M, WGS84_B_M, WGS84_E2, WGS84_F, EarthRotation
+from kiseki.frames import WGS84_A_M, WGS84_B_M, WGS84_E2, EarthRotation
 from kiseki.vehicle import Vehicle
 
 #: Earth gravitational parameter (EGM2008 / WGS84), m^3/s^2.

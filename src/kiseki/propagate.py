@@ -20,7 +20,7 @@ DEFAULT_MAX_STEP_S = 0.25
 
 
 class Dynamics(Protocol):
-    """What a propagator needs of a dynamics model (see :class:`kiseki.dynamics.ReentryDynamics`)."""
+    """What a propagator needs of a dynamics model (:class:`~kiseki.dynamics.ReentryDynamics`)."""
 
     @property
     def size(self) -> int: ...
@@ -68,7 +68,7 @@ def _substeps(duration_s: float, max_step_s: float) -> tuple[int, float]:
 
 def propagate(dyn: Dynamics, x: np.ndarray, duration_s: float,
               max_step_s: float = DEFAULT_MAX_STEP_S) -> np.ndarray:
-    """State after ``duration_s`` (may be negative), RK4 in equal steps of at most ``max_step_s``."""
+    """State after ``duration_s`` (may be negative): RK4, equal steps of at most ``max_step_s``."""
     n, h = _substeps(duration_s, max_step_s)
     for _ in range(n):
         x = rk4_step(dyn, x, h)

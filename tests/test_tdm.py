@@ -1,0 +1,418 @@
+"""CCSDS TDM (angles) reading and writing."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+from astropy.time import Time, TimeDelta
+
+from kiseki.errors import InputError
+from kiseki.io.tdm import TdmSegment, read_tdm, write_tdm
+
+one_microsecond = 1e-6  # s
+one_nanodegree = 1e-9  # deg
+one_microdegree = 1e-6  # deg
+
+# A valid file; the bad-input cases below edit it by (1-based) line number.
+BASE = """\
+CCSDS_TDM_VERS = 2.0
+COMMENT hand-written test file
+CREATION_DATE = 2010-06-14T00:00:00
+ORIGINATOR = TEST
+
+META_START
+COMMENT sensor A
+TIME_SYSTEM = UTC
+PARTICIPANT_1 = CAM-A
+PARTICIPANT_2 = HAYABUSA
+MODE = SEQUENTIAL
+PATH = 2,1
+ANGLE_TYPE = RADEC
+REFERENCE_FRAME = EME2000
+META_STOP
+DATA_START
+ANGLE_1 = 2010-06-13T13:51:00.000 120.5
+ANGLE_2 = 2010-06-13T13:51:00.000 -30.25
+ANGLE_1 = 2010-06-13T13:51:00.500 120.6
+ANGLE_2 = 2010-06-13T13:51:00.500 -30.20
+DATA_STOP
+""".splitlines()
+
+
+def _write(tmp_path: Path, lines: list[str], name: str = "obs.tdm") -> Path:
+    path = tmp_path / name
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
+
+
+def _set(number: int, text: str) -> Callable[[list[str]], list[str]]:
+    def edit(lines: list[str]) -> list[str]:
+        out = list(lines)
+        out[number - 1] = text
+        return out
+    return edit
+
+
+def _delete(*numbers: int) -> Callable[[list[str]], list[str]]:
+    def edit(lines: list[str]) -> list[str]:
+        return [t for i, t in enumerate(lines, start=1) if i not in numbers]
+    return edit
+
+
+def _insert(number: int, text: str) -> Callable[[list[str]], list[str]]:
+    """Insert ``text`` so that it becomes line ``number``."""
+    def edit(lines: list[str]) -> list[str]:
+        return lines[: number - 1] + [text] + lines[number - 1:]
+    return edit
+
+
+def _chain(*edits: Callable[[list[str]], list[str]]) -> Callable[[list[str]], list[str]]:
+    def edit(lines: list[str]) -> list[str]:
+        for e in edits:
+            lines = e(lines)
+        return lines
+    return edit
+
+
+def _azel(*edits: Callable[[list[str]], list[str]]) -> Callable[[list[str]], list[str]]:
+    """The base file as AZEL (REFERENCE_FRAME line kept as a comment: same numbering)."""
+    return _chain(_set(13, "ANGLE_TYPE = AZEL"), _set(14, "COMMENT no frame"), *edits)
+
+
+def test_base_file_is_valid(tmp_path: Path) -> None:
+    (seg,) = read_tdm(_write(tmp_path, BASE))
+    assert seg.participant == "CAM-A"
+    assert seg.lines.tolist() == [17, 19]
+
+
+# (id, edit, line, field, message fragment)
+BAD_CASES = [
+    ("version-not-first", _set(1, "ORIGINATOR = TEST"), 1, "CCSDS_TDM_VERS",
+     "first line"),
+    ("version-unsupported", _set(1, "CCSDS_TDM_VERS = 3.0"), 1, "CCSDS_TDM_VERS",
+     "unsupported TDM version"),
+    ("bad-creation-date", _set(3, "CREATION_DATE = yesterday"), 3, "CREATION_DATE",
+     "not a CCSDS epoch"),
+    ("angle-type", _set(13, "ANGLE_TYPE = RANGE"), 13, "ANGLE_TYPE", "RADEC or AZEL"),
+    ("radec-no-frame", _delete(14), 14, "REFERENCE_FRAME", "need a REFERENCE_FRAME"),
+    ("radec-bad-frame", _set(14, "REFERENCE_FRAME = ITRF"), 14, "REFERENCE_FRAME",
+     "'ITRF' is not supported"),
+    ("time-system", _set(8, "TIME_SYSTEM = UT1"), 8, "TIME_SYSTEM", "'UT1' is not supported"),
+    ("missing-participant", _delete(9), 14, "PARTICIPANT_1", "required"),
+    ("missing-time-system", _delete(8), 14, "TIME_SYSTEM", "required"),
+    ("duplicate-keyword", _set(10, "PARTICIPANT_1 = CAM-B"), 10, "PARTICIPANT_1", "twice"),
+    ("range-data", _set(19, "RANGE = 2010-06-13T13:51:00.500 1000.0"), 19, "RANGE",
+     "only angles"),
+    ("unpaired-middle", _delete(18), 17, "ANGLE_1", "no ANGLE_2 at the same epoch"),
+    ("unpaired-last", _delete(20), 19, "ANGLE_1", "no ANGLE_2 at the same epoch"),
+    ("pair-epochs-differ", _set(18, "ANGLE_2 = 2010-06-13T13:51:00.100 -30.25"), 17,
+     "ANGLE_1", "no ANGLE_2"),
+    ("angle2-unpaired", _chain(_delete(17), _set(18, "ANGLE_1 = 2010-06-13T13:51:00.600 1")),
+     17, "ANGLE_2", "no ANGLE_1"),
+    ("bad-month", _set(17, "ANGLE_1 = 2010-13-13T13:51:00.000 120.5"), 17, "ANGLE_1",
+     "month 13"),
+    ("bad-day", _set(17, "ANGLE_1 = 2010-02-30T13:51:00.000 120.5"), 17, "ANGLE_1",
+     "day 30"),
+    ("bad-hour", _set(18, "ANGLE_2 = 2010-06-13T24:51:00.000 -30.25"), 18, "ANGLE_2",
+     "hour"),
+    ("bad-doy", _set(17, "ANGLE_1 = 2010-366T13:51:00.000 120.5"), 17, "ANGLE_1",
+     "day of year 366"),
+    ("no-leap-second", _set(17, "ANGLE_1 = 2010-06-13T23:59:60.000 120.5"), 17, "ANGLE_1",
+     "leap second"),
+    ("garbage-epoch", _set(17, "ANGLE_1 = yesterday 120.5"), 17, "ANGLE_1",
+     "not a CCSDS epoch"),
+    ("three-tokens", _set(17, "ANGLE_1 = 2010-06-13 13:51:00 120.5"), 17, "ANGLE_1",
+     "expected '<epoch> <angle in deg>'"),
+    ("bad-number", _set(17, "ANGLE_1 = 2010-06-13T13:51:00.000 120.5deg"), 17, "ANGLE_1",
+     "not a number"),
+    ("nan", _set(17, "ANGLE_1 = 2010-06-13T13:51:00.000 NaN"), 17, "ANGLE_1", "not finite"),
+    ("inf", _set(18, "ANGLE_2 = 2010-06-13T13:51:00.000 -inf"), 18, "ANGLE_2", "not finite"),
+    ("overflow", _set(18, "ANGLE_2 = 2010-06-13T13:51:00.000 1e999"), 18, "ANGLE_2",
+     "not finite"),
+    ("ra-360", _set(17, "ANGLE_1 = 2010-06-13T13:51:00.000 360.0"), 17, "ANGLE_1",
+     "right ascension 360 deg is outside [0, 360)"),
+    ("ra-negative", _set(19, "ANGLE_1 = 2010-06-13T13:51:00.500 -0.5"), 19, "ANGLE_1",
+     "right ascension"),
+    ("dec-too-high", _set(18, "ANGLE_2 = 2010-06-13T13:51:00.000 90.5"), 18, "ANGLE_2",
+     "declination 90.5 deg is outside [-90, 90]"),
+    ("az-360", _azel(_set(17, "ANGLE_1 = 2010-06-13T13:51:00.000 360")), 17, "ANGLE_1",
+     "azimuth"),
+    ("el-too-low", _azel(_set(20, "ANGLE_2 = 2010-06-13T13:51:00.500 -90.01")), 20, "ANGLE_2",
+     "elevation"),
+    ("out-of-order", _chain(_set(19, "ANGLE_1 = 2010-06-13T13:50:59.000 120.6"),
+                            _set(20, "ANGLE_2 = 2010-06-13T13:50:59.000 -30.2")),
+     19, "ANGLE_1", "timestamps out of order"),
+    ("duplicated-epoch", _chain(_set(19, "ANGLE_1 = 2010-06-13T13:51:00.000 120.6"),
+                                _set(20, "ANGLE_2 = 2010-164T13:51:00Z -30.2")),
+     19, "ANGLE_1", "timestamps out of order"),
+    ("empty-data", _delete(17, 18, 19, 20), 16, "DATA_START", "no measurements"),
+    ("missing-data-stop-eof", _delete(21), 16, "DATA_STOP", "missing DATA_STOP"),
+    ("missing-data-stop-meta", _set(21, "META_START"), 21, "DATA_STOP", "missing DATA_STOP"),
+    ("missing-meta-stop", _delete(15), 15, "META_STOP", "missing META_STOP"),
+    ("missing-data-start", _delete(16), 16, "DATA_START", "expected DATA_START"),
+    ("data-before-segment", _insert(5, "ANGLE_1 = 2010-06-13T13:51:00.000 120.5"), 5,
+     "ANGLE_1", "outside a segment"),
+    ("data-after-segment", _insert(22, "ANGLE_2 = 2010-06-13T13:51:00.000 1.0"), 22,
+     "ANGLE_2", "outside a segment"),
+    ("data-start-without-meta", _delete(6, 7, 8, 9, 10, 11, 12, 13, 14, 15), 6, "DATA_START",
+     "without a metadata block"),
+    ("lowercase-keyword", _set(17, "angle_1 = 2010-06-13T13:51:00.000 120.5"), 17, "angle_1",
+     "upper-case"),
+    ("bare-line-in-data", _set(17, "2010-06-13T13:51:00.000 120.5"), 17, None,
+     "expected 'ANGLE_1 = <epoch> <value>'"),
+    ("bare-line-in-meta", _set(11, "SEQUENTIAL"), 11, "SEQUENTIAL", "expected 'KEY = value'"),
+]
+
+
+@pytest.mark.parametrize(
+    ("edit", "line", "field", "fragment"),
+    [case[1:] for case in BAD_CASES],
+    ids=[case[0] for case in BAD_CASES],
+)
+def test_bad_input_is_located(
+    tmp_path: Path,
+    edit: Callable[[list[str]], list[str]],
+    line: int,
+    field: str | None,
+    fragment: str,
+) -> None:
+    path = _write(tmp_path, edit(BASE), name="bad.tdm")
+    with pytest.raises(InputError) as info:
+        read_tdm(path)
+    err = info.value
+    assert err.source == str(path)
+    assert err.line == line
+    assert err.field == field
+    assert fragment in err.message
+    assert str(err).startswith(f"{path}:{line}")
+    assert "bad.tdm" in str(err)
+    if field is not None:
+        assert f"field '{field}'" in str(err)
+
+
+def test_file_not_found(tmp_path: Path) -> None:
+    path = tmp_path / "missing.tdm"
+    with pytest.raises(InputError, match="file not found") as info:
+        read_tdm(path)
+    assert info.value.source == str(path)
+    assert "missing.tdm" in str(info.value)
+
+
+def test_not_utf8(tmp_path: Path) -> None:
+    path = tmp_path / "latin1.tdm"
+    path.write_bytes("CCSDS_TDM_VERS = 2.0\nCOMMENT caf\xe9\n".encode("latin-1"))
+    with pytest.raises(InputError, match="not UTF-8") as info:
+        read_tdm(path)
+    assert info.value.source == str(path)
+
+
+def test_no_segments(tmp_path: Path) -> None:
+    path = _write(tmp_path, BASE[:5], name="header-only.tdm")
+    with pytest.raises(InputError, match="no segments") as info:
+        read_tdm(path)
+    assert info.value.source == str(path)
+
+
+def test_empty_file(tmp_path: Path) -> None:
+    path = _write(tmp_path, ["", "COMMENT nothing here"], name="empty.tdm")
+    with pytest.raises(InputError, match="empty") as info:
+        read_tdm(path)
+    assert info.value.field == "CCSDS_TDM_VERS"
+
+
+HAND_WRITTEN = """\
+COMMENT comments may come before the version line
+CCSDS_TDM_VERS = 1.0
+CREATION_DATE = 2010-165T00:00:00
+ORIGINATOR = WOOMERA
+
+META_START
+COMMENT first camera, TAI day-of-year epochs
+TIME_SYSTEM = TAI
+PARTICIPANT_1 = CAM-A
+PARTICIPANT_2 = HAYABUSA
+MODE = SEQUENTIAL
+PATH = 2,1
+ANGLE_TYPE = RADEC
+REFERENCE_FRAME = ICRF
+META_STOP
+
+DATA_START
+COMMENT first point
+ANGLE_1 = 2010-164T13:51:34.000 -0.0
+ANGLE_2 = 2010-164T13:51:34.000 -90.0
+  COMMENT ANGLE_2 first in this pair
+ANGLE_2 = 2010-164T13:51:34.250Z 12.75
+ANGLE_1 = 2010-164T13:51:34.250Z 359.5
+
+ANGLE_1 = 2010-06-13T13:51:35 10.125
+ANGLE_2 = 2010-06-13T13:51:35 90.0
+DATA_STOP
+
+META_START
+TIME_SYSTEM = GPS
+PARTICIPANT_1 = CAM-B
+ANGLE_TYPE = AZEL
+META_STOP
+DATA_START
+ANGLE_1 = 2010-164T13:51:15.5 0.0
+ANGLE_2 = 2010-164T13:51:15.5 -5.0
+DATA_STOP
+"""
+
+
+def test_hand_written_file(tmp_path: Path) -> None:
+    path = tmp_path / "hand.tdm"
+    path.write_text(HAND_WRITTEN, encoding="utf-8")
+    first, second = read_tdm(path)
+
+    # TAI - UTC = 34 s throughout 2010; 2010-164 is 13 June.
+    assert first.time_system == "TAI"
+    assert first.epochs.scale == "utc"
+    expected = Time(
+        ["2010-06-13T13:51:00.000", "2010-06-13T13:51:00.250", "2010-06-13T13:51:01.000"],
+        scale="utc",
+    )
+    dt = (first.epochs - expected).to_value("s")
+    np.testing.assert_allclose(dt, 0.0, atol=one_microsecond)
+    np.testing.assert_allclose(first.angle_1_deg, [0.0, 359.5, 10.125], atol=one_microdegree)
+    np.testing.assert_allclose(first.angle_2_deg, [-90.0, 12.75, 90.0], atol=one_microdegree)
+    assert not np.signbit(first.angle_1_deg[0])  # -0 read as 0
+    assert first.lines.tolist() == [19, 23, 25]
+    assert first.participant == "CAM-A"
+    assert first.angle_type == "RADEC"
+    assert first.reference_frame == "ICRF"
+    assert first.source == str(path)
+    assert first.metadata["PARTICIPANT_2"] == "HAYABUSA"
+    assert first.metadata["PATH"] == "2,1"
+    assert first.metadata["TIME_SYSTEM"] == "TAI"
+
+    # GPS = TAI - 19 s, so UTC = GPS - 15 s in 2010.
+    assert second.time_system == "GPS"
+    assert second.angle_type == "AZEL"
+    assert second.reference_frame is None
+    dt = (second.epochs - Time("2010-06-13T13:51:00.5", scale="utc")).to_value("s")
+    np.testing.assert_allclose(dt, 0.0, atol=one_microsecond)
+    assert second.lines.tolist() == [35]
+
+
+def test_utc_leap_second_epochs(tmp_path: Path) -> None:
+    lines = BASE[:16] + [
+        "ANGLE_1 = 2008-12-31T23:59:59.5 1.0",
+        "ANGLE_2 = 2008-12-31T23:59:59.5 1.0",
+        "ANGLE_1 = 2008-12-31T23:59:60.5 2.0",
+        "ANGLE_2 = 2008-12-31T23:59:60.5 2.0",
+        "ANGLE_1 = 2009-001T00:00:00.5 3.0",
+        "ANGLE_2 = 2009-001T00:00:00.5 3.0",
+        "DATA_STOP",
+    ]
+    (seg,) = read_tdm(_write(tmp_path, lines))
+    steps = np.diff(seg.epochs.tai.mjd) * 86400.0
+    np.testing.assert_allclose(steps, [1.0, 1.0], atol=one_microsecond)
+
+
+def _sample_segments() -> list[TdmSegment]:
+    rng = np.random.default_rng(7)
+    t0 = Time("2010-06-13T13:51:00", scale="utc")
+    offsets_a = np.cumsum(rng.uniform(0.05, 0.2, 40))
+    offsets_b = np.cumsum(rng.uniform(0.05, 0.2, 25))
+    radec = TdmSegment.create(
+        "CAM-A", "RADEC", t0 + TimeDelta(offsets_a, format="sec"),
+        rng.uniform(0.0, 360.0, 40), rng.uniform(-90.0, 90.0, 40),
+        reference_frame="EME2000", time_system="UTC",
+        metadata={"PARTICIPANT_2": "HAYABUSA"},
+    )
+    azel = TdmSegment.create(
+        "CAM-B", "AZEL", t0 + TimeDelta(offsets_b, format="sec"),
+        rng.uniform(0.0, 360.0, 25), rng.uniform(-90.0, 90.0, 25),
+        time_system="TAI",
+    )
+    return [radec, azel]
+
+
+def test_round_trip_two_sensors(tmp_path: Path) -> None:
+    segments = _sample_segments()
+    path = tmp_path / "round.tdm"
+    write_tdm(path, segments, originator="UNIT-TEST", comments=["two sensors", "line 2"])
+    back = read_tdm(path)
+    assert len(back) == 2
+    for wrote, got in zip(segments, back, strict=True):
+        assert got.participant == wrote.participant
+        assert got.angle_type == wrote.angle_type
+        assert got.reference_frame == wrote.reference_frame
+        assert got.time_system == wrote.time_system
+        assert len(got) == len(wrote)
+        dt = (got.epochs - wrote.epochs).to_value("s")
+        np.testing.assert_allclose(dt, 0.0, atol=one_microsecond)
+        np.testing.assert_allclose(got.angle_1_deg, wrote.angle_1_deg, atol=one_nanodegree)
+        np.testing.assert_allclose(got.angle_2_deg, wrote.angle_2_deg, atol=one_nanodegree)
+
+    radec, azel = back
+    assert radec.metadata["PARTICIPANT_2"] == "HAYABUSA"
+    assert azel.metadata["PARTICIPANT_2"] == "UNKNOWN"
+    for seg in back:
+        assert seg.metadata["MODE"] == "SEQUENTIAL"
+        assert seg.metadata["PATH"] == "2,1"
+    assert "REFERENCE_FRAME" not in azel.metadata
+    assert azel.metadata["START_TIME"].startswith("2010-06-13T13:51:34.")  # TAI
+
+    text = path.read_text(encoding="utf-8").splitlines()
+    assert text[0] == "CCSDS_TDM_VERS = 2.0"
+    assert "COMMENT two sensors" in text and "COMMENT line 2" in text
+    assert "ORIGINATOR = UNIT-TEST" in text
+    assert any(t.startswith("CREATION_DATE = ") for t in text)
+
+
+def test_rewrite_of_read_file_is_stable(tmp_path: Path) -> None:
+    path = tmp_path / "hand.tdm"
+    path.write_text(HAND_WRITTEN, encoding="utf-8")
+    first = read_tdm(path)
+    again_path = tmp_path / "again.tdm"
+    write_tdm(again_path, first)
+    again = read_tdm(again_path)
+    for a, b in zip(first, again, strict=True):
+        defaults = {"PARTICIPANT_2": "UNKNOWN", "MODE": "SEQUENTIAL", "PATH": "2,1"}
+        times = {"START_TIME": b.metadata["START_TIME"], "STOP_TIME": b.metadata["STOP_TIME"]}
+        assert b.metadata == defaults | a.metadata | times
+        np.testing.assert_allclose((b.epochs - a.epochs).to_value("s"), 0.0,
+                                   atol=one_microsecond)
+        np.testing.assert_allclose(b.angle_1_deg, a.angle_1_deg, atol=one_nanodegree)
+
+
+def test_writer_wraps_right_ascension(tmp_path: Path) -> None:
+    t = Time("2010-06-13T13:51:00", scale="utc") + TimeDelta([0.0, 1.0, 2.0], format="sec")
+    seg = TdmSegment.create("CAM-A", "RADEC", t, [-1e-13, 359.99999999999, -10.0],
+                            [0.0, 0.0, 0.0])
+    path = tmp_path / "wrap.tdm"
+    write_tdm(path, [seg])
+    (back,) = read_tdm(path)
+    np.testing.assert_allclose(back.angle_1_deg, [0.0, 0.0, 350.0], atol=one_nanodegree)
+
+
+def test_create_and_writer_refuse_invalid_segments(tmp_path: Path) -> None:
+    t = Time("2010-06-13T13:51:00", scale="utc") + TimeDelta([0.0, 1.0], format="sec")
+    with pytest.raises(ValueError, match="angle_type"):
+        TdmSegment.create("CAM-A", "XYZ", t, [1.0, 2.0], [1.0, 2.0])
+    with pytest.raises(ValueError, match="reference_frame"):
+        TdmSegment.create("CAM-A", "RADEC", t, [1.0, 2.0], [1.0, 2.0], reference_frame="ITRF")
+    with pytest.raises(ValueError, match="time_system"):
+        TdmSegment.create("CAM-A", "RADEC", t, [1.0, 2.0], [1.0, 2.0], time_system="UT1")
+    with pytest.raises(ValueError, match="shape"):
+        TdmSegment.create("CAM-A", "RADEC", t, [1.0, 2.0, 3.0], [1.0, 2.0])
+    azel = TdmSegment.create("CAM-A", "AZEL", t, [1.0, 2.0], [1.0, 2.0])
+    assert azel.reference_frame is None
+    assert azel.lines.tolist() == [0, 0]
+
+    path = tmp_path / "out.tdm"
+    with pytest.raises(ValueError, match="no segments"):
+        write_tdm(path, [])
+    same = Time(["2010-06-13T13:51:00", "2010-06-13T13:51:00.0000001"], scale="utc")
+    with pytest.raises(ValueError, match="increase strictly"):
+        write_tdm(path, [TdmSegment.create("CAM-A", "AZEL", same, [1.0, 2.0], [1.0, 2.0])])
+    with pytest.raises(ValueError, match=r"\[-90, 90\]"):
+        write_tdm(path, [TdmSegment.create("CAM-A", "AZEL", t, [1.0, 2.0], [1.0, 91.0])])
+    with pytest.raises(ValueError, match="finite"):
+        write_tdm(path, [TdmSegment.create("CAM-A", "AZEL", t, [np.nan, 2.0], [1.0, 2.0])])
