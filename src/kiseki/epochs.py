@@ -8,8 +8,10 @@ they are safe for integration; UTC only appears at the edges (files, plots), whe
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
+import erfa
 import numpy as np
 from astropy.time import Time, TimeDelta
 from astropy.utils import iers
@@ -23,17 +25,21 @@ def parse_utc(text: str, *, source: str | None = None, field: str | None = None)
     cleaned = str(text).strip()
     if cleaned.endswith("Z"):
         cleaned = cleaned[:-1]
-    try:
-        t = Time(cleaned, format="isot", scale="utc")
-    except ValueError:
+    with warnings.catch_warnings():
+        # Far-future epochs: "dubious year"; check_iers_coverage gives the real message.
+        warnings.simplefilter("ignore", erfa.ErfaWarning)
         try:
-            t = Time(cleaned, scale="utc")
-        except ValueError as exc:
-            raise InputError(
-                f"'{text}' is not an ISO 8601 UTC epoch (expected e.g. 2010-06-13T13:51:00.000)",
-                source=source,
-                field=field,
-            ) from exc
+            t = Time(cleaned, format="isot", scale="utc")
+        except ValueError:
+            try:
+                t = Time(cleaned, scale="utc")
+            except ValueError as exc:
+                raise InputError(
+                    f"'{text}' is not an ISO 8601 UTC epoch (expected e.g. "
+                    "2010-06-13T13:51:00.000)",
+                    source=source,
+                    field=field,
+                ) from exc
     return t
 
 
@@ -71,13 +77,16 @@ def check_iers_coverage(t: Time, *, source: str | None = None) -> None:
     process epochs after its release date.
     """
     table = iers.earth_orientation_table.get()
-    mjd = np.atleast_1d(t.utc.mjd)
     lo, hi = float(table["MJD"][0].value), float(table["MJD"][-1].value)
-    bad = (mjd < lo) | (mjd > hi)
-    if np.any(bad):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", erfa.ErfaWarning)
+        mjd = np.atleast_1d(t.utc.mjd)
+        bad = (mjd < lo) | (mjd > hi)
+        if not np.any(bad):
+            return
         first = Time(mjd[bad][0], format="mjd", scale="utc").isot
-        raise InputError(
-            f"epoch {first} UTC is outside the bundled Earth orientation tables "
-            f"(MJD {lo:.0f} to {hi:.0f}); update the astropy-iers-data package",
-            source=source,
-        )
+    raise InputError(
+        f"epoch {first} UTC is outside the bundled Earth orientation tables "
+        f"(MJD {lo:.0f} to {hi:.0f}); update the astropy-iers-data package",
+        source=source,
+    )

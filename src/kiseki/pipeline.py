@@ -167,7 +167,7 @@ def write_estimate(est: Estimate, out: str | Path, plots: bool = True) -> list[P
     written.append(p)
     lat, lon, h = earth.geodetic(res.x[-1, 0:3], res.t_s[-1])
     summary = {
-        "initial_epoch_utc": earth.time_frame.utc_strings(0.0)[0],
+        "initial_epoch_utc": earth.time_frame.utc_strings(0.0, precision=6)[0],
         "first_measurement_utc": strings[0],
         "last_measurement_utc": strings[-1],
         "estimated_parameters": list(reg.names),
@@ -197,13 +197,14 @@ def write_estimate(est: Estimate, out: str | Path, plots: bool = True) -> list[P
     if plots and plotting_available():
         from kiseki.plots import estimate_plots
 
-        res_arcsec = np.degrees(res.innovation) * 3600.0
-        res_arcsec[..., 0] *= np.where(obs.valid, cos_dec, np.nan)
-        res_arcsec[~obs.valid] = np.nan
+        to_arcsec = np.degrees(1.0) * 3600.0
+        on_sky = np.stack([np.where(obs.valid, cos_dec, np.nan),
+                           np.where(obs.valid, 1.0, np.nan)], axis=-1)
         sig = np.array([[s.sigma_arcsec for s in obs.sensors]] * res.t_s.size)
         heights = earth.geodetic(res.x[:, 0:3], res.t_s)[2]
         written += estimate_plots(
             res.t_s - res.t_s[0], np.sqrt(np.trace(res.p[:, 0:3, 0:3], axis1=1, axis2=2)),
-            np.sqrt(np.trace(res.p[:, 3:6, 3:6], axis1=1, axis2=2)), res_arcsec, sig,
-            [s.id for s in obs.sensors], heights, out)
+            np.sqrt(np.trace(res.p[:, 3:6, 3:6], axis1=1, axis2=2)),
+            res.innovation * on_sky * to_arcsec, res.innovation_sigma * on_sky * to_arcsec,
+            sig, res.status == GATED, [s.id for s in obs.sensors], heights, out)
     return written

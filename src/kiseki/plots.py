@@ -129,9 +129,14 @@ def density_scale(config, index: int, out: Path, run: int = 0) -> Path:
     return path
 
 
-def estimate_plots(t_s, sigma_position_m, sigma_velocity_m_s, residual_arcsec, sigma_arcsec,
-                   sensor_ids, heights_m, out: Path) -> list[Path]:
-    """Plots for ``kiseki estimate``: reported 1-sigma and residuals per sensor."""
+def estimate_plots(t_s, sigma_position_m, sigma_velocity_m_s, residual_arcsec,
+                   innovation_sigma_arcsec, noise_sigma_arcsec, rejected, sensor_ids,
+                   heights_m, out: Path) -> list[Path]:
+    """Plots for ``kiseki estimate``: reported 1-sigma, innovations per sensor, height.
+
+    ``residual_arcsec`` and ``innovation_sigma_arcsec`` are ``(K, S, 2)`` on the sky
+    (RA scaled by cos Dec), NaN where absent; ``rejected`` ``(K, S)`` marks gated points.
+    """
     plt = _pyplot()
     paths = []
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), sharex=True)
@@ -150,22 +155,30 @@ def estimate_plots(t_s, sigma_position_m, sigma_velocity_m_s, residual_arcsec, s
     paths.append(p)
 
     s_count = len(sensor_ids)
-    fig, axes = plt.subplots(s_count, 2, figsize=(12, 2.6 * s_count), sharex=True,
+    fig, axes = plt.subplots(s_count, 2, figsize=(12, 2.6 * s_count + 0.6), sharex=True,
                              squeeze=False)
     for j, sid in enumerate(sensor_ids):
         for i, name in enumerate(("RA·cos(Dec)", "Dec")):
             ax = axes[j, i]
             r = residual_arcsec[:, j, i]
             ok = np.isfinite(r)
-            sig = sigma_arcsec[:, j]
-            ax.fill_between(t_s, -3 * sig, 3 * sig, color="tab:green", alpha=0.15,
-                            label="±3σ noise")
-            ax.plot(t_s[ok], r[ok], ".", ms=3)
+            band = 3 * innovation_sigma_arcsec[:, j, i]
+            ax.fill_between(t_s[ok], -band[ok], band[ok], color="tab:blue", alpha=0.15,
+                            label="±3σ innovation")
+            noise = 3 * noise_sigma_arcsec[:, j]
+            ax.plot(t_s, noise, color="tab:green", lw=0.7, ls="--", label="±3σ noise")
+            ax.plot(t_s, -noise, color="tab:green", lw=0.7, ls="--")
+            good = ok & ~rejected[:, j]
+            ax.plot(t_s[good], r[good], ".", ms=3, color="k", label="accepted")
+            bad = ok & rejected[:, j]
+            if np.any(bad):
+                ax.plot(t_s[bad], r[bad], "x", color="tab:red", label="rejected")
             ax.set_ylabel(f"{sid}\n{name} [arcsec]")
             ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=7, loc="upper right")
     for ax in axes[-1]:
         ax.set_xlabel("time from first measurement [s]")
-    fig.suptitle("Measurement residuals (prefit innovations) per sensor")
+    fig.suptitle("Innovations (observed - predicted before update) per sensor")
     fig.tight_layout()
     p = out / "residuals.png"
     fig.savefig(p, dpi=120)

@@ -3,7 +3,7 @@
 The variational equation ``dPhi/dt = A(x) Phi`` is integrated with the same RK4 stages as the
 state, so ``Phi`` is the exact derivative of the discrete RK4 map to first order in the step.
 Step error and convergence order are checked in ``tests/test_propagate.py``; at the default
-0.25 s step it is millimetres over a Hayabusa arc, far below any filter uncertainty.
+0.25 s step it is centimetres over a Hayabusa arc, far below any filter uncertainty.
 
 Everything is vectorised over leading axes of ``x`` ``(..., n)``.
 """

@@ -22,7 +22,7 @@ from kiseki.observations import ObservationSet
 from kiseki.propagate import descend_to_height, propagate, rk4_step
 from kiseki.scenario import Scenario
 
-#: RK4 step of truth propagation, s (step error below 1 mm over the arc; tests check it).
+#: RK4 step of truth propagation, s (step error of millimetres over the arc).
 TRUTH_STEP_S = 0.05
 
 STREAM_DENSITY, STREAM_INITIAL, STREAM_NOISE = 0, 1, 2

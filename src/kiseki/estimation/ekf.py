@@ -127,13 +127,15 @@ class Prediction:
 class Update:
     """Result of one measurement update.
 
-    ``innovation`` ``(..., S, 2)`` (rad, RA wrapped), ``nis_sensor`` ``(..., S)`` (each
+    ``innovation`` ``(..., S, 2)`` (rad, RA wrapped) with its predicted 1-sigma
+    ``innovation_sigma`` (rad, from ``H P H^T + R``), ``nis_sensor`` ``(..., S)`` (each
     sensor's 2-dof NIS before gating), ``status`` ``(..., S)`` (:data:`ACCEPTED`,
     :data:`ABSENT`, :data:`GATED`), ``nis`` ``(...)`` over the accepted ones with ``dof``.
     """
 
     state: GaussianState
     innovation: np.ndarray
+    innovation_sigma: np.ndarray
     nis_sensor: np.ndarray
     status: np.ndarray
     nis: np.ndarray
@@ -212,7 +214,8 @@ def update(model: Model, prediction: Prediction, site_m: np.ndarray, observed: n
         np.swapaxes(gain, -1, -2)
     p_new = 0.5 * (p_new + np.swapaxes(p_new, -1, -2))
     dof = 2 * np.count_nonzero(use, axis=-1)
-    return Update(GaussianState(st.t_s, x_new, p_new), y, nis_s, status, nis, dof)
+    y_sigma = np.sqrt(np.stack([b00, b11], axis=-1))
+    return Update(GaussianState(st.t_s, x_new, p_new), y, y_sigma, nis_s, status, nis, dof)
 
 
 @dataclass(frozen=True)
@@ -220,8 +223,8 @@ class FilterResult:
     """Every epoch of a sequential pass; arrays are ``(..., K, ...)`` (batch first).
 
     ``x_pred``/``p_pred`` are the predicted moments at each epoch, ``phi`` the transition
-    from the previous epoch, ``x``/``p`` the filtered ones. ``status``, ``innovation`` and
-    ``nis_sensor`` are per sensor; ``nis`` and ``dof`` per epoch.
+    from the previous epoch, ``x``/``p`` the filtered ones. ``status``, ``innovation``,
+    ``innovation_sigma`` and ``nis_sensor`` are per sensor; ``nis`` and ``dof`` per epoch.
     """
 
     t_s: np.ndarray
@@ -231,6 +234,7 @@ class FilterResult:
     x: np.ndarray
     p: np.ndarray
     innovation: np.ndarray
+    innovation_sigma: np.ndarray
     nis_sensor: np.ndarray
     status: np.ndarray
     nis: np.ndarray
@@ -257,6 +261,7 @@ def run_ekf(model: Model, observations: ObservationSet, initial: GaussianState,
         "x": np.empty(batch + (k_count, n)),
         "p": np.empty(batch + (k_count, n, n)),
         "innovation": np.empty(batch + (k_count, s_count, 2)),
+        "innovation_sigma": np.empty(batch + (k_count, s_count, 2)),
         "nis_sensor": np.empty(batch + (k_count, s_count)),
         "status": np.empty(batch + (k_count, s_count), dtype=np.int8),
         "nis": np.empty(batch + (k_count,)),
@@ -277,6 +282,7 @@ def run_ekf(model: Model, observations: ObservationSet, initial: GaussianState,
         out["x"][..., k, :] = state.x
         out["p"][..., k, :, :] = state.p
         out["innovation"][..., k, :, :] = up.innovation
+        out["innovation_sigma"][..., k, :, :] = up.innovation_sigma
         out["nis_sensor"][..., k, :] = up.nis_sensor
         out["status"][..., k, :] = up.status
         out["nis"][..., k] = up.nis

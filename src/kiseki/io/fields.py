@@ -6,6 +6,7 @@ Every failure raises :class:`kiseki.errors.InputError` naming the file and the d
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -31,8 +32,12 @@ def loads_toml(text: str, source: str) -> dict[str, Any]:
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        line = getattr(exc, "lineno", None)
-        msg = getattr(exc, "msg", str(exc))
+        text = str(exc)
+        found = re.search(r"\(at line (\d+), column (\d+)\)", text)
+        line = getattr(exc, "lineno", None) or (int(found.group(1)) if found else None)
+        msg = re.sub(r"\s*\(at line \d+, column \d+\)", "", text)
+        if found:
+            msg += f" (column {found.group(2)})"
         raise InputError(f"malformed TOML: {msg}", source=source, line=line) from exc
 
 
