@@ -26,7 +26,7 @@ from kiseki.estimation.ekf import (
 from kiseki.estimation.parameters import Parameter, ParameterRegistry
 from kiseki.frames import EarthRotation
 from kiseki.observations import ObservationSet
-from kiseki.propagate import descend_to_height, propagate, propagate_stm
+from kiseki.propagate import descend_to_height
 from kiseki.scenario import Scenario, load_scenario
 from kiseki.sensors import Sensor
 from kiseki.study import run_study
@@ -57,8 +57,6 @@ __all__ = [
     "nees",
     "parse_utc",
     "predict",
-    "propagate",
-    "propagate_stm",
     "run_ekf",
     "run_study",
     "update",

@@ -10,6 +10,8 @@
 
 from __future__ import annotations
 
+import bisect
+import math
 from dataclasses import dataclass
 from importlib import resources
 
@@ -25,14 +27,22 @@ def _load_table() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 #: Band base heights (m), base densities (kg/m^3) and scale heights (m).
 BASE_HEIGHT_M, BASE_DENSITY_KG_M3, SCALE_HEIGHT_M = _load_table()
+_BANDS = [(float(a), float(b), float(c)) for a, b, c in
+          zip(BASE_HEIGHT_M, BASE_DENSITY_KG_M3, SCALE_HEIGHT_M, strict=True)]
+_BASES = [b[0] for b in _BANDS]
 
 
 def exponential_density(height_m) -> tuple[np.ndarray, np.ndarray]:
     """Density (kg/m^3) and its height derivative (kg/m^4) of the exponential model, eq. (9).
 
     ``height_m`` is the height above the WGS84 ellipsoid, any shape. Below 0 m the first band
-    is extrapolated; above 1000 km the last band is.
+    is extrapolated; above 1000 km the last band is. A Python float gives floats (the fast
+    path of single-state dynamics).
     """
+    if isinstance(height_m, float):
+        h0, rho0, scale = _BANDS[max(bisect.bisect_right(_BASES, height_m) - 1, 0)]
+        rho = rho0 * math.exp(-(height_m - h0) / scale)
+        return rho, -rho / scale
     h = np.asarray(height_m, dtype=float)
     i = np.maximum(np.searchsorted(BASE_HEIGHT_M, h, side="right") - 1, 0)
     scale = SCALE_HEIGHT_M[i]

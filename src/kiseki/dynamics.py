@@ -13,12 +13,18 @@ bias-precession-nutation matrix ``Q``): the ellipsoid is symmetric about the CIP
 Earth rotation angle drops out and the dynamics are autonomous. Neglecting polar motion
 (0.5 arcsec) moves ``h_ellp`` by under 0.1 m (checked in ``tests/test_dynamics.py``).
 
+**One formula, two number types.** The equations are written once, component by component.
+A single state ``(n,)`` is evaluated in plain Python floats (``math``), which is several
+times faster than numpy on 3-vectors; a batch ``(..., n)`` runs the same lines on numpy arrays
+of the batch shape. The tests check both against each other and against finite differences.
+
 Symbols follow the paper: ``v_er``, ``t1i`` (unit ``v_er``), ``R_it``; lift acts along
 ``-t3i``, which equals the unit component of ``r`` perpendicular to ``v_er``.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -36,33 +42,45 @@ J2_EARTH = 1.0826358e-3
 R_EARTH_M = 6378137.0
 
 _EP2 = WGS84_E2 / (1.0 - WGS84_E2)
+_A_OVER_B = WGS84_A_M / WGS84_B_M
 
 DensityModel = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 
-def _cross_matrix(w: np.ndarray) -> np.ndarray:
+def _cross_matrix(w) -> np.ndarray:
     return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+def _height_parts(sqrt, xc, yc, zc):
+    """Bowring (one iteration) on CIRS-axis components: ``h, sin(lat), cos(lat), p``.
+
+    Height good to 1e-8 m up to 2000 km (latitude to 3e-9 rad).
+    """
+    p = sqrt(xc * xc + yc * yc)
+    t = zc * _A_OVER_B / p  # tan of the parametric latitude
+    cb = 1.0 / sqrt(1.0 + t * t)
+    sb = t * cb
+    num = zc + _EP2 * WGS84_B_M * sb * sb * sb
+    den = p - WGS84_E2 * WGS84_A_M * cb * cb * cb
+    inv = 1.0 / sqrt(num * num + den * den)
+    sl, cl = num * inv, den * inv
+    h = p * cl + zc * sl - WGS84_A_M * sqrt(1.0 - WGS84_E2 * sl * sl)
+    return h, sl, cl, p
 
 
 def height_and_normal(r_cirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Ellipsoidal height (m) and unit normal ``(..., 3)`` of CIRS-axis positions.
 
-    The normal is the gradient of the height with respect to position. One Bowring
-    iteration: the height is good to 1e-8 m up to 2000 km (the latitude to 3e-9 rad).
+    The normal is the gradient of the height with respect to position.
     """
     x, y, z = r_cirs[..., 0], r_cirs[..., 1], r_cirs[..., 2]
-    p = np.sqrt(x * x + y * y)
-    beta = np.arctan2(z * WGS84_A_M, p * WGS84_B_M)
-    sb, cb = np.sin(beta), np.cos(beta)
-    lat = np.arctan2(z + _EP2 * WGS84_B_M * sb**3, p - WGS84_E2 * WGS84_A_M * cb**3)
-    sl, cl = np.sin(lat), np.cos(lat)
-    h = p * cl + z * sl - WGS84_A_M * np.sqrt(1.0 - WGS84_E2 * sl * sl)
-    normal = np.empty(r_cirs.shape)
-    cl_p = cl / p
-    normal[..., 0] = x * cl_p
-    normal[..., 1] = y * cl_p
-    normal[..., 2] = sl
-    return h, normal
+    h, sl, cl, p = _height_parts(np.sqrt, x, y, z)
+    return h, np.stack([cl * x / p, cl * y / p, sl], axis=-1)
+
+
+def _matmul3(a, b):
+    return [[a[i][0] * b[0][j] + a[i][1] * b[1][j] + a[i][2] * b[2][j] for j in range(3)]
+            for i in range(3)]
 
 
 @dataclass(frozen=True)
@@ -79,7 +97,8 @@ class ReentryDynamics:
         Include the J2 zonal term (about the CIP).
     density:
         ``h_m -> (rho, d rho / d h)``; default the exponential model of eq. (9). Truth
-        simulations pass a perturbed one.
+        simulations pass a perturbed one. It receives a float for a single state and an
+        array for a batch.
     cd_index, log_density_scale_index:
         Where ``C_D`` and ``ln(rho / rho_model)`` sit in the state, or ``None`` when they are
         not state elements (then the vehicle's ``C_D`` and a scale of 1 are used).
@@ -93,15 +112,13 @@ class ReentryDynamics:
     log_density_scale_index: int | None = None
 
     def __post_init__(self) -> None:
-        # Constants of the hot path, computed once.
-        omega = self.earth.omega_gcrs_rad_s
+        # Constants of the hot path, as Python floats, computed once.
+        q = self.earth.q
         const = {
-            "_q_t": np.ascontiguousarray(self.earth.q.T),
-            "_q": np.ascontiguousarray(self.earth.q),
-            "_pole": self.earth.q[2].copy(),
-            "_pole_outer2": 2.0 * np.outer(self.earth.q[2], self.earth.q[2]),
-            "_omega_x": _cross_matrix(omega),
-            "_omega_x_t": np.ascontiguousarray(_cross_matrix(omega).T),
+            "_q": [[float(v) for v in row] for row in q],
+            "_q_t": np.ascontiguousarray(q.T),
+            "_omega": [float(v) for v in self.earth.omega_gcrs_rad_s],
+            "_omega_x": _cross_matrix([float(v) for v in self.earth.omega_gcrs_rad_s]).tolist(),
             "_drag_k": self.vehicle.reference_area_m2 / (2.0 * self.vehicle.mass_kg),
             "_j2_k": -1.5 * J2_EARTH * MU_EARTH_M3_S2 * R_EARTH_M**2,
         }
@@ -124,101 +141,138 @@ class ReentryDynamics:
 
     def height_m(self, x: np.ndarray) -> np.ndarray:
         """``h_ellp`` of states ``(..., n)`` as the dynamics see it."""
-        return height_and_normal(x[..., 0:3] @ self._q_t)[0]
+        x = np.asarray(x)
+        if x.ndim == 1:
+            q, (rx, ry, rz) = self._q, x[0:3].tolist()
+            return np.float64(_height_parts(math.sqrt, *(row[0] * rx + row[1] * ry
+                                                         + row[2] * rz for row in q))[0])
+        rc = x[..., 0:3] @ self._q_t
+        return _height_parts(np.sqrt, rc[..., 0], rc[..., 1], rc[..., 2])[0]
 
     def _evaluate(self, x: np.ndarray, jacobian: bool):
+        x = np.asarray(x, dtype=float)
+        n = x.shape[-1]
+        if x.ndim == 1:
+            c = x.tolist()
+            sqrt, exp = math.sqrt, math.exp
+        else:
+            c = [x[..., i] for i in range(n)]
+            sqrt, exp = np.sqrt, np.exp
         veh = self.vehicle
-        r = x[..., 0:3]
-        v = x[..., 3:6]
+        rx, ry, rz, vx, vy, vz = c[0:6]
+        r = (rx, ry, rz)
+        q = self._q
+        wx, wy, wz = self._omega
 
-        # Gravity: point mass (+ J2 about the CIP, third row of Q).
-        r2 = (r * r).sum(axis=-1)
-        rn = np.sqrt(r2)
+        # Gravity: point mass (+ J2 about the CIP, the third row of Q).
+        r2 = rx * rx + ry * ry + rz * rz
+        rn = sqrt(r2)
         mu_r3 = MU_EARTH_M3_S2 / (r2 * rn)
-        acc = r * -mu_r3[..., None]
+        xc = q[0][0] * rx + q[0][1] * ry + q[0][2] * rz
+        yc = q[1][0] * rx + q[1][1] * ry + q[1][2] * rz
+        zc = q[2][0] * rx + q[2][1] * ry + q[2][2] * rz  # = pole . r
+        pole = q[2]
         if self.j2:
-            pole = self._pole
-            zc = r @ pole
             c5 = self._j2_k / (r2 * r2 * rn)
             g = 1.0 - 5.0 * zc * zc / r2
-            bracket = r * g[..., None] + zc[..., None] * (2.0 * pole)
-            acc += bracket * c5[..., None]
+            f = c5 * g - mu_r3
+            e = 2.0 * c5 * zc
+            acc = [f * rx + e * pole[0], f * ry + e * pole[1], f * rz + e * pole[2]]
+        else:
+            acc = [-mu_r3 * rx, -mu_r3 * ry, -mu_r3 * rz]
 
-        # Atmosphere at h_ellp.
-        h, normal_c = height_and_normal(r @ self._q_t)
+        # Atmosphere at h_ellp (eq. 9).
+        h, sl, cl, p = _height_parts(sqrt, xc, yc, zc)
         rho, drho_dh = self.density(h)
         dyn_rho = rho
         if self.log_density_scale_index is not None:
-            dyn_rho = rho * np.exp(x[..., self.log_density_scale_index])
-        cd = x[..., self.cd_index] if self.cd_index is not None else veh.cd
+            dyn_rho = rho * exp(c[self.log_density_scale_index])
+        cd = c[self.cd_index] if self.cd_index is not None else veh.cd
 
-        # Drag, eq. (7) rotated by R_it (eq. 8): -rho S C_D |v_er| v_er / (2 m).
-        v_er = v - r @ self._omega_x_t
-        speed = np.sqrt((v_er * v_er).sum(axis=-1))
+        # Drag, eq. (7) rotated by R_it (eq. 8): -rho S C_D |v_er| v_er / (2 m), with the
+        # Earth-relative velocity v_er = v - omega x r (eq. 5).
+        u = (vx - (wy * rz - wz * ry), vy - (wz * rx - wx * rz), vz - (wx * ry - wy * rx))
+        speed2 = u[0] * u[0] + u[1] * u[1] + u[2] * u[2]
+        speed = sqrt(speed2)
         k_drag = dyn_rho * cd * self._drag_k
-        k_speed = k_drag * speed
-        a_drag = v_er * -k_speed[..., None]
-        acc += a_drag
+        ks = k_drag * speed
+        a_drag = (-ks * u[0], -ks * u[1], -ks * u[2])
+        for i in range(3):
+            acc[i] = acc[i] + a_drag[i]
 
-        # Lift, eq. (6): magnitude rho S C_L |v_er|^2 / (2 m) along -t3i.
+        # Lift, eq. (6): rho S C_L |v_er|^2 / (2 m) along -t3i, the unit component of r
+        # perpendicular to v_er.
         has_lift = veh.cl != 0.0
         if has_lift:
-            t1 = v_er / speed[..., None]
-            t1r = (t1 * r).sum(axis=-1)
-            r_perp = r - t1r[..., None] * t1
-            rp = np.sqrt((r_perp * r_perp).sum(axis=-1))
-            e_lift = r_perp / rp[..., None]
-            q_lift = dyn_rho * veh.cl * self._drag_k * speed**2
-            a_lift = e_lift * q_lift[..., None]
-            acc += a_lift
+            t1 = (u[0] / speed, u[1] / speed, u[2] / speed)
+            t1r = t1[0] * rx + t1[1] * ry + t1[2] * rz
+            rperp = (rx - t1r * t1[0], ry - t1r * t1[1], rz - t1r * t1[2])
+            rp = sqrt(rperp[0] * rperp[0] + rperp[1] * rperp[1] + rperp[2] * rperp[2])
+            el = (rperp[0] / rp, rperp[1] / rp, rperp[2] / rp)
+            q_lift = dyn_rho * veh.cl * self._drag_k * speed2
+            a_lift = (q_lift * el[0], q_lift * el[1], q_lift * el[2])
+            for i in range(3):
+                acc[i] = acc[i] + a_lift[i]
 
-        n = x.shape[-1]
         rate = np.zeros(x.shape)
-        rate[..., 0:3] = v
-        rate[..., 3:6] = acc
+        rate[..., 0] = vx
+        rate[..., 1] = vy
+        rate[..., 2] = vz
+        rate[..., 3] = acc[0]
+        rate[..., 4] = acc[1]
+        rate[..., 5] = acc[2]
         if not jacobian:
             return rate, None
 
-        eye = _EYE3
-        # Gravity gradient: -mu/r^3 (I - 3 rhat rhat^T) (+ J2 terms).
-        rhat = r / rn[..., None]
-        dg_dr = (rhat[..., :, None] * (3.0 * rhat[..., None, :]) - eye) * mu_r3[..., None, None]
+        # Gravity gradient: mu/r^3 (3 r r^T / r^2 - I) (+ J2 terms).
+        k3 = 3.0 * mu_r3 / r2
+        grav = [[k3 * r[i] * r[j] - (mu_r3 if i == j else 0.0) for j in range(3)]
+                for i in range(3)]
         if self.j2:
-            grad_c5 = r * (-5.0 * c5 / r2)[..., None]
-            grad_g = pole * (-10.0 * zc / r2)[..., None] + r * (
-                10.0 * zc * zc / (r2 * r2))[..., None]
-            dg_dr += bracket[..., :, None] * grad_c5[..., None, :] + c5[..., None, None] * (
-                r[..., :, None] * grad_g[..., None, :] + g[..., None, None] * eye
-                + self._pole_outer2)
+            bracket = [g * r[i] + 2.0 * zc * pole[i] for i in range(3)]
+            gc5 = -5.0 * c5 / r2
+            gg_p, gg_r = -10.0 * zc / r2, 10.0 * zc * zc / (r2 * r2)
+            for i in range(3):
+                for j in range(3):
+                    grad_g = gg_p * pole[j] + gg_r * r[j]
+                    grav[i][j] = grav[i][j] + bracket[i] * gc5 * r[j] + c5 * (
+                        r[i] * grad_g + (g if i == j else 0.0) + 2.0 * pole[i] * pole[j])
 
-        # Drag: d a / d v_er, and d ln(rho) / d r = (rho'/rho) n (n in GCRS: n_c Q).
-        log_rho_grad = (normal_c @ self._q) * (drho_dh / rho)[..., None]
-        unit = v_er / speed[..., None]
-        da_dver = (unit[..., :, None] * unit[..., None, :] + eye) * -k_speed[..., None, None]
-        da_dr_direct = a_drag[..., :, None] * log_rho_grad[..., None, :]
+        # Drag: d a / d v_er, and the density gradient d ln(rho)/d r = (rho'/rho) Q^T n_c.
+        kk = -ks / speed2
+        dver = [[kk * u[i] * u[j] - (ks if i == j else 0.0) for j in range(3)]
+                for i in range(3)]
+        nc = (cl * xc / p, cl * yc / p, sl)
+        lr = drho_dh / rho
+        lgrad = [lr * (q[0][j] * nc[0] + q[1][j] * nc[1] + q[2][j] * nc[2]) for j in range(3)]
+        ddir = [[a_drag[i] * lgrad[j] for j in range(3)] for i in range(3)]
         if has_lift:
-            proj_t1 = eye - t1[..., :, None] * t1[..., None, :]
-            proj_e = (eye - e_lift[..., :, None] * e_lift[..., None, :]) / rp[..., None, None]
+            eye = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+            proj_t1 = [[eye[i][j] - t1[i] * t1[j] for j in range(3)] for i in range(3)]
+            proj_e = [[(eye[i][j] - el[i] * el[j]) / rp for j in range(3)] for i in range(3)]
             # d r_perp / d v_er = -[(t1.r) I + t1 r^T] (I - t1 t1^T) / |v_er|
-            drp_dver = -((t1r[..., None, None] * eye + t1[..., :, None] * r[..., None, :])
-                         @ proj_t1) / speed[..., None, None]
-            dql_dver = v_er * (2.0 * q_lift / speed**2)[..., None]
-            da_dver = (da_dver + e_lift[..., :, None] * dql_dver[..., None, :]
-                       + q_lift[..., None, None] * (proj_e @ drp_dver))
-            da_dr_direct = (da_dr_direct + a_lift[..., :, None] * log_rho_grad[..., None, :]
-                            + q_lift[..., None, None] * (proj_e @ proj_t1))
-        # v_er = v - omega x r: d v_er / d r = -[omega x].
-        da_dr = dg_dr + da_dr_direct - da_dver @ self._omega_x
+            m = [[-(t1r * eye[i][j] + t1[i] * r[j]) / speed for j in range(3)] for i in range(3)]
+            pe_drp = _matmul3(proj_e, _matmul3(m, proj_t1))
+            pe_pt = _matmul3(proj_e, proj_t1)
+            kq = 2.0 * q_lift / speed2
+            for i in range(3):
+                for j in range(3):
+                    dver[i][j] = dver[i][j] + el[i] * kq * u[j] + q_lift * pe_drp[i][j]
+                    ddir[i][j] = ddir[i][j] + a_lift[i] * lgrad[j] + q_lift * pe_pt[i][j]
+        # d v_er / d r = -[omega x]:  d a / d r = G + direct - (d a / d v_er) [omega x].
+        dvo = _matmul3(dver, self._omega_x)
 
         jac = np.zeros(x.shape + (n,))
         jac[..., 0, 3] = jac[..., 1, 4] = jac[..., 2, 5] = 1.0
-        jac[..., 3:6, 0:3] = da_dr
-        jac[..., 3:6, 3:6] = da_dver
+        for i in range(3):
+            for j in range(3):
+                jac[..., 3 + i, j] = grav[i][j] + ddir[i][j] - dvo[i][j]
+                jac[..., 3 + i, 3 + j] = dver[i][j]
         if self.cd_index is not None:
-            jac[..., 3:6, self.cd_index] = a_drag / cd[..., None]
+            for i in range(3):
+                jac[..., 3 + i, self.cd_index] = a_drag[i] / cd
         if self.log_density_scale_index is not None:
-            jac[..., 3:6, self.log_density_scale_index] = a_drag + (a_lift if has_lift else 0.0)
+            for i in range(3):
+                jac[..., 3 + i, self.log_density_scale_index] = a_drag[i] + (
+                    a_lift[i] if has_lift else 0.0)
         return rate, jac
-
-
-_EYE3 = np.eye(3)

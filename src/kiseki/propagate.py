@@ -41,8 +41,8 @@ def rk4_step(dyn: Dynamics, x: np.ndarray, dt: float) -> np.ndarray:
     return x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
-def rk4_step_stm(dyn: Dynamics, x: np.ndarray, phi: np.ndarray, dt: float):
-    """One RK4 step of the state ``(..., n)`` and the transition matrix ``(..., n, n)``.
+def rk4_transition(dyn: Dynamics, x: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """One RK4 step of the state ``(..., n)`` and the transition matrix of the step.
 
     The state takes the classical RK4 step. The transition matrix of the step is
     ``exp(A_mid dt)`` (4th-order series), ``A_mid`` being the Jacobian at the second RK4
@@ -57,8 +57,21 @@ def rk4_step_stm(dyn: Dynamics, x: np.ndarray, phi: np.ndarray, dt: float):
     x_new = x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
     ah = a * dt
     ah2 = ah @ ah
-    step = ah + ah2 @ (0.5 * np.eye(x.shape[-1]) + ah / 6.0 + ah2 / 24.0)
-    return x_new, phi + step @ phi
+    eye = _eye(x.shape[-1])
+    phi = (ah + eye) + ah2 @ (ah2 * (1.0 / 24.0) + ah * (1.0 / 6.0) + 0.5 * eye)
+    return x_new, phi
+
+
+_EYES: dict[int, np.ndarray] = {}
+
+
+def _eye(n: int) -> np.ndarray:
+    """A cached read-only identity matrix."""
+    if n not in _EYES:
+        e = np.eye(n)
+        e.flags.writeable = False
+        _EYES[n] = e
+    return _EYES[n]
 
 
 def _substeps(duration_s: float, max_step_s: float) -> tuple[int, float]:
@@ -78,11 +91,11 @@ def propagate(dyn: Dynamics, x: np.ndarray, duration_s: float,
 def propagate_stm(dyn: Dynamics, x: np.ndarray, duration_s: float,
                   max_step_s: float = DEFAULT_MAX_STEP_S) -> tuple[np.ndarray, np.ndarray]:
     """State and transition matrix ``dx(t+T)/dx(t)`` after ``duration_s``."""
-    x = np.asarray(x, dtype=float)
-    phi = np.broadcast_to(np.eye(x.shape[-1]), x.shape + (x.shape[-1],)).copy()
     n, h = _substeps(duration_s, max_step_s)
-    for _ in range(n):
-        x, phi = rk4_step_stm(dyn, x, phi, h)
+    x, phi = rk4_transition(dyn, np.asarray(x, dtype=float), h)
+    for _ in range(n - 1):
+        x, step = rk4_transition(dyn, x, h)
+        phi = step @ phi
     return x, phi
 
 

@@ -21,7 +21,7 @@ from scipy.stats import chi2
 from kiseki.dynamics import ReentryDynamics
 from kiseki.estimation.parameters import ParameterRegistry
 from kiseki.frames import EarthRotation
-from kiseki.measurements import radec, radec_covariance, radec_jacobian, radec_residual
+from kiseki.measurements import radec, radec_covariance, radec_jacobian, wrap_angle
 from kiseki.observations import ObservationSet
 from kiseki.propagate import DEFAULT_MAX_STEP_S, propagate_stm
 from kiseki.vehicle import Vehicle
@@ -153,10 +153,8 @@ def predict(model: Model, state: GaussianState, t_s: float) -> Prediction:
     p = phi @ state.p @ np.swapaxes(phi, -1, -2)
     reg = model.config.parameters
     if reg.parameters:
-        descent = dyn.height_m(state.x) - dyn.height_m(x)
-        q = reg.process_variance(dt, descent)
-        idx = np.arange(6, reg.size)
-        p[..., idx, idx] += q
+        idx = _DIAG[reg.size][6:]
+        p[..., idx, idx] += reg.process_variance(dt, dyn.height_m(state.x) - dyn.height_m(x))
     qa = model.config.acceleration_noise_m2_s3
     if qa > 0.0:
         a = abs(dt)
@@ -181,14 +179,14 @@ def update(model: Model, prediction: Prediction, site_m: np.ndarray, observed: n
     rho = x[..., None, 0:3] - site_m  # (..., S, 3)
     jac = radec_jacobian(rho)  # (..., S, 2, 3)
     pred = radec(rho)
-    y = radec_residual(np.where(valid[..., None], observed, pred), pred)  # (..., S, 2)
+    # Innovations, RA wrapped to (-pi, pi]; absent entries are zero (and NaN-free).
+    y = np.where(valid[..., None], observed - pred, 0.0)  # (..., S, 2)
+    y[..., 0] = wrap_angle(y[..., 0])
     rdiag = radec_covariance(pred[..., 1], sigma_rad)  # (..., S, 2)
     # Per-sensor gate on the 2x2 innovation covariance of each sensor alone.
-    jp = jac @ p[..., None, 0:3, 0:3]
-    b = jp @ np.swapaxes(jac, -1, -2)
-    b00 = b[..., 0, 0] + rdiag[..., 0]
-    b11 = b[..., 1, 1] + rdiag[..., 1]
-    b01 = b[..., 0, 1]
+    b = (jac @ p[..., None, 0:3, 0:3]) @ np.swapaxes(jac, -1, -2)
+    bd = np.diagonal(b, axis1=-2, axis2=-1) + rdiag  # (..., S, 2)
+    b00, b11, b01 = bd[..., 0], bd[..., 1], b[..., 0, 1]
     nis_s = (b11 * y[..., 0] ** 2 - 2.0 * b01 * y[..., 0] * y[..., 1]
              + b00 * y[..., 1] ** 2) / (b00 * b11 - b01 * b01)
     gated = valid & (nis_s > model.config.gate_threshold)
@@ -202,20 +200,24 @@ def update(model: Model, prediction: Prediction, site_m: np.ndarray, observed: n
     rflat = rdiag.reshape(rdiag.shape[:-2] + (2 * s_count,))
     hp = hj @ p[..., 0:3, :]  # H P, (..., 2S, n)
     s_mat = hp[..., 0:3] @ np.swapaxes(hj, -1, -2)
-    diag = np.arange(2 * s_count)
+    diag = _DIAG[2 * s_count]
     s_mat[..., diag, diag] += np.where(m2 > 0.0, rflat, 1.0)
     sol = np.linalg.solve(s_mat, np.concatenate([hp, yv[..., None]], axis=-1))
     gain = np.swapaxes(sol[..., :n], -1, -2)  # (..., n, 2S)
     nis = (yv * sol[..., n]).sum(axis=-1)
     x_new = x + (gain @ yv[..., None])[..., 0]
-    ikh = np.broadcast_to(np.eye(n), p.shape).copy()
-    ikh[..., 0:3] -= gain @ hj
+    ikh = np.zeros(p.shape)
+    ikh[..., 0:3] = -(gain @ hj)
+    ikh[..., _DIAG[n], _DIAG[n]] += 1.0
     p_new = ikh @ p @ np.swapaxes(ikh, -1, -2) + (gain * (rflat * m2)[..., None, :]) @ \
         np.swapaxes(gain, -1, -2)
     p_new = 0.5 * (p_new + np.swapaxes(p_new, -1, -2))
-    dof = 2 * np.count_nonzero(use, axis=-1)
-    y_sigma = np.sqrt(np.stack([b00, b11], axis=-1))
-    return Update(GaussianState(st.t_s, x_new, p_new), y, y_sigma, nis_s, status, nis, dof)
+    dof = 2 * use.sum(axis=-1)
+    return Update(GaussianState(st.t_s, x_new, p_new), y, np.sqrt(bd), nis_s, status, nis,
+                  dof)
+
+
+_DIAG = {n: np.arange(n) for n in range(1, 64)}
 
 
 @dataclass(frozen=True)

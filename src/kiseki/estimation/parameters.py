@@ -21,6 +21,7 @@ the product; estimating both at once leaves their split to the priors. Choose on
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 
 import numpy as np
 
@@ -129,13 +130,12 @@ class ParameterRegistry:
 
         ``descent_m`` ``(...)`` is how far the object came down over the step.
         """
-        descent_km = np.abs(np.asarray(descent_m, dtype=float)) / 1e3
-        cols = []
-        for p in self.parameters:
-            if p.name == "cd":
-                cols.append(np.full(descent_km.shape, p.walk**2 * abs(dt_s)))
-            else:
-                cols.append(p.walk**2 * descent_km)
-        if not cols:
-            return np.zeros(descent_km.shape + (0,))
-        return np.stack(cols, axis=-1)
+        per_s, per_km = self._walk_variances
+        return per_s * abs(dt_s) + per_km * (np.abs(descent_m) / 1e3)[..., None]
+
+    @cached_property
+    def _walk_variances(self) -> tuple[np.ndarray, np.ndarray]:
+        """Variance rates per second and per km of descent, ``(p,)`` each."""
+        per_s = np.array([p.walk**2 if p.name == "cd" else 0.0 for p in self.parameters])
+        per_km = np.array([p.walk**2 if p.name != "cd" else 0.0 for p in self.parameters])
+        return per_s, per_km
