@@ -31,18 +31,27 @@ def radec(rho_m: np.ndarray) -> np.ndarray:
 
 def radec_jacobian(rho_m: np.ndarray) -> np.ndarray:
     """``d[alpha, delta] / d rho``, shape ``(..., 2, 3)`` (equal to ``d/dr`` of the capsule)."""
+    return radec_and_jacobian(rho_m)[1]
+
+
+def radec_and_jacobian(rho_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`radec` and :func:`radec_jacobian` together, sharing the work."""
     x, y, z = rho_m[..., 0], rho_m[..., 1], rho_m[..., 2]
     p2 = x * x + y * y
+    p = np.sqrt(p2)
     inv_p2 = 1.0 / p2
     r2 = p2 + z * z
-    k = -z / (np.sqrt(p2) * r2)
-    out = np.zeros(rho_m.shape[:-1] + (2, 3))
-    out[..., 0, 0] = -y * inv_p2
-    out[..., 0, 1] = x * inv_p2
-    out[..., 1, 0] = x * k
-    out[..., 1, 1] = y * k
-    out[..., 1, 2] = np.sqrt(p2) / r2
-    return out
+    k = -z / (p * r2)
+    ang = np.empty(rho_m.shape[:-1] + (2,))
+    ang[..., 0] = np.mod(np.arctan2(y, x), 2.0 * np.pi)
+    ang[..., 1] = np.arctan2(z, p)
+    jac = np.zeros(rho_m.shape[:-1] + (2, 3))
+    jac[..., 0, 0] = -y * inv_p2
+    jac[..., 0, 1] = x * inv_p2
+    jac[..., 1, 0] = x * k
+    jac[..., 1, 1] = y * k
+    jac[..., 1, 2] = p / r2
+    return ang, jac
 
 
 def wrap_angle(a):

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -50,19 +51,19 @@ class ConfigurationResult:
     filter: FilterResult = field(repr=False)
     truth_log_density_scale: np.ndarray = field(repr=False, default=None)
 
-    @property
+    @cached_property
     def rms_position_m(self) -> np.ndarray:
         return np.sqrt(np.mean(np.sum(self.position_error_m**2, axis=-1), axis=0))
 
-    @property
+    @cached_property
     def rms_velocity_m_s(self) -> np.ndarray:
         return np.sqrt(np.mean(np.sum(self.velocity_error_m_s**2, axis=-1), axis=0))
 
-    @property
+    @cached_property
     def mean_nees(self) -> np.ndarray:
         return self.nees.mean(axis=0)
 
-    @property
+    @cached_property
     def nees_in_band(self) -> np.ndarray:
         lo, hi = self.nees_band
         m = self.mean_nees

@@ -21,7 +21,7 @@ from scipy.stats import chi2
 from kiseki.dynamics import ReentryDynamics
 from kiseki.estimation.parameters import ParameterRegistry
 from kiseki.frames import EarthRotation
-from kiseki.measurements import radec, radec_covariance, radec_jacobian, wrap_angle
+from kiseki.measurements import radec_and_jacobian, radec_covariance, wrap_angle
 from kiseki.observations import ObservationSet
 from kiseki.propagate import DEFAULT_MAX_STEP_S, propagate_stm
 from kiseki.vehicle import Vehicle
@@ -177,8 +177,7 @@ def update(model: Model, prediction: Prediction, site_m: np.ndarray, observed: n
     x, p = st.x, st.p
     n = x.shape[-1]
     rho = x[..., None, 0:3] - site_m  # (..., S, 3)
-    jac = radec_jacobian(rho)  # (..., S, 2, 3)
-    pred = radec(rho)
+    pred, jac = radec_and_jacobian(rho)  # (..., S, 2), (..., S, 2, 3)
     # Innovations, RA wrapped to (-pi, pi]; absent entries are zero (and NaN-free).
     y = np.where(valid[..., None], observed - pred, 0.0)  # (..., S, 2)
     y[..., 0] = wrap_angle(y[..., 0])

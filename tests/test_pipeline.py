@@ -1,0 +1,69 @@
+"""Estimate from files: RADEC and AZEL inputs give the same answer; EME2000 frame bias."""
+
+import numpy as np
+import pytest
+
+from kiseki.frames import EarthRotation
+from kiseki.io.inputs import read_initial, read_sensors, read_vehicle
+from kiseki.io.tdm import TdmSegment, read_tdm, write_tdm
+from kiseki.measurements import radec_to_azel
+from kiseki.pipeline import _eme2000_to_gcrs, estimate, load_measurements
+from kiseki.simulate import write_simulation
+
+twenty_mas_rad = np.radians(0.02 / 3600.0)
+
+
+@pytest.fixture(scope="module")
+def sim(tmp_path_factory, hayabusa):
+    out = tmp_path_factory.mktemp("sim")
+    write_simulation(hayabusa, out, run=1)
+    return out
+
+
+def test_azel_input_matches_radec(sim, tmp_path):
+    sensors = read_sensors(sim / "sensors.toml")
+    initial = read_initial(sim / "initial.toml")
+    vehicle = read_vehicle(sim / "vehicle.toml")
+    earth = EarthRotation.at(initial.epoch)
+    segments = []
+    for seg in read_tdm(sim / "measurements.tdm"):
+        s = next(x for x in sensors if x.id == seg.participant)
+        t = earth.time_frame.from_time(seg.epochs)
+        rd = np.radians(np.stack([seg.angle_1_deg, seg.angle_2_deg], axis=-1))
+        azel = np.degrees(radec_to_azel(rd, s.latitude_rad, s.longitude_rad, earth, t))
+        segments.append(TdmSegment.create(seg.participant, "AZEL", seg.epochs, azel[:, 0],
+                                          azel[:, 1], reference_frame=None))
+    write_tdm(tmp_path / "azel.tdm", segments)
+    a = estimate(sensors, initial, vehicle, [sim / "measurements.tdm"])
+    b = estimate(sensors, initial, vehicle, [tmp_path / "azel.tdm"])
+    np.testing.assert_allclose(a.observations.radec_rad, b.observations.radec_rad, atol=1e-10)
+    np.testing.assert_allclose(a.result.x[:, :6], b.result.x[:, :6], atol=1e-3)
+
+
+def test_measurements_from_several_files_merge(sim, tmp_path):
+    sensors = read_sensors(sim / "sensors.toml")
+    initial = read_initial(sim / "initial.toml")
+    earth = EarthRotation.at(initial.epoch)
+    segs = read_tdm(sim / "measurements.tdm")
+    paths = []
+    for i, seg in enumerate(segs):
+        p = tmp_path / f"cam{i}.tdm"
+        write_tdm(p, [seg])
+        paths.append(p)
+    merged = load_measurements(paths, sensors, earth)
+    single = load_measurements([sim / "measurements.tdm"], sensors, earth)
+    np.testing.assert_array_equal(merged.valid, single.valid)
+    np.testing.assert_allclose(merged.radec_rad, single.radec_rad)
+
+
+def test_eme2000_frame_bias_is_tens_of_milliarcseconds(hayabusa):
+    t = hayabusa.entry.epoch.tt
+    rd = np.array([[1.0, -0.5], [4.0, 0.3]])
+    moved = _eme2000_to_gcrs(rd, t)
+    sep = np.arccos(np.clip(np.sum(_unit(rd) * _unit(moved), axis=-1), -1, 1))
+    assert np.all(sep < 2 * twenty_mas_rad) and np.all(sep > 0.1 * twenty_mas_rad)
+
+
+def _unit(rd):
+    ra, dec = rd[..., 0], rd[..., 1]
+    return np.stack([np.cos(dec) * np.cos(ra), np.cos(dec) * np.sin(ra), np.sin(dec)], -1)
