@@ -2,14 +2,22 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
 from astropy.time import Time, TimeDelta
+from kvn_helpers import (
+    Edit,
+    append_lines,
+    assert_located,
+    delete_lines,
+    parametrize_bad_cases,
+    read_error,
+    set_line,
+    write_lines,
+)
 
-from kiseki.errors import InputError
 from kiseki.io.oem import OemSegment, read_oem, write_oem
 
 one_microsecond = 1e-6  # s
@@ -57,29 +65,7 @@ COVARIANCE_STOP
 
 
 def _write(tmp_path: Path, lines: list[str], name: str = "traj.oem") -> Path:
-    path = tmp_path / name
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    return path
-
-
-def _set(number: int, text: str) -> Callable[[list[str]], list[str]]:
-    def edit(lines: list[str]) -> list[str]:
-        out = list(lines)
-        out[number - 1] = text
-        return out
-    return edit
-
-
-def _delete(*numbers: int) -> Callable[[list[str]], list[str]]:
-    def edit(lines: list[str]) -> list[str]:
-        return [t for i, t in enumerate(lines, start=1) if i not in numbers]
-    return edit
-
-
-def _append(*texts: str) -> Callable[[list[str]], list[str]]:
-    def edit(lines: list[str]) -> list[str]:
-        return list(lines) + list(texts)
-    return edit
+    return write_lines(tmp_path / name, lines)
 
 
 def test_hand_written_file(tmp_path: Path) -> None:
@@ -113,8 +99,8 @@ def test_hand_written_file(tmp_path: Path) -> None:
 
 
 def test_frames_and_center_can_be_relaxed(tmp_path: Path) -> None:
-    lines = _set(9, "CENTER_NAME = MARS")(_set(10, "REF_FRAME = ITRF")(BASE))
-    lines = _set(27, "COV_REF_FRAME = ITRF")(lines)
+    lines = set_line(9, "CENTER_NAME = MARS")(set_line(10, "REF_FRAME = ITRF")(BASE))
+    lines = set_line(27, "COV_REF_FRAME = ITRF")(lines)
     (seg,) = read_oem(_write(tmp_path, lines), expect_center=None, expect_frames=None)
     assert (seg.center_name, seg.ref_frame) == ("MARS", "ITRF")
     (seg,) = read_oem(_write(tmp_path, lines), expect_center="Mars", expect_frames=["itrf"])
@@ -122,87 +108,67 @@ def test_frames_and_center_can_be_relaxed(tmp_path: Path) -> None:
 
 
 BAD_CASES = [
-    ("version-not-first", _set(1, "ORIGINATOR = X"), 1, "CCSDS_OEM_VERS", "first line"),
-    ("version-unsupported", _set(1, "CCSDS_OEM_VERS = 9.0"), 1, "CCSDS_OEM_VERS",
+    ("version-not-first", set_line(1, "ORIGINATOR = X"), 1, "CCSDS_OEM_VERS", "first line"),
+    ("version-unsupported", set_line(1, "CCSDS_OEM_VERS = 9.0"), 1, "CCSDS_OEM_VERS",
      "unsupported OEM version"),
-    ("wrong-body", _set(9, "CENTER_NAME = MARS"), 9, "CENTER_NAME",
+    ("wrong-body", set_line(9, "CENTER_NAME = MARS"), 9, "CENTER_NAME",
      "trajectory is for the wrong body"),
-    ("frame", _set(10, "REF_FRAME = ITRF"), 10, "REF_FRAME", "'ITRF' is not accepted"),
-    ("time-system", _set(11, "TIME_SYSTEM = MET"), 11, "TIME_SYSTEM", "'MET' is not supported"),
-    ("missing-object-id", _delete(8), 17, "OBJECT_ID", "required"),
-    ("missing-stop-time", _delete(15), 17, "STOP_TIME", "required"),
-    ("bad-start-time", _set(12, "START_TIME = soon"), 12, "START_TIME", "not a CCSDS epoch"),
-    ("duplicate-keyword", _set(16, "OBJECT_NAME = OTHER"), 16, "OBJECT_NAME", "twice"),
-    ("missing-meta-stop", _delete(18), 20, "META_STOP", "missing META_STOP"),
-    ("missing-meta-stop-eof", _delete(*range(18, 41)), 6, "META_STOP",
+    ("frame", set_line(10, "REF_FRAME = ITRF"), 10, "REF_FRAME", "'ITRF' is not accepted"),
+    ("time-system", set_line(11, "TIME_SYSTEM = MET"), 11, "TIME_SYSTEM", "'MET' is not supported"),
+    ("missing-object-id", delete_lines(8), 17, "OBJECT_ID", "required"),
+    ("missing-stop-time", delete_lines(15), 17, "STOP_TIME", "required"),
+    ("bad-start-time", set_line(12, "START_TIME = soon"), 12, "START_TIME", "not a CCSDS epoch"),
+    ("duplicate-keyword", set_line(16, "OBJECT_NAME = OTHER"), 16, "OBJECT_NAME", "twice"),
+    ("missing-meta-stop", delete_lines(18), 20, "META_STOP", "missing META_STOP"),
+    ("missing-meta-stop-eof", delete_lines(*range(18, 41)), 6, "META_STOP",
      "not closed"),
-    ("malformed-number", _set(22, "2010-164T13:51:35.000Z 6478.1 7.5 -1.25 -0.0375 7,5 -1.25"),
+    ("malformed-number", set_line(22, "2010-164T13:51:35.000Z 6478.1 7.5 -1.25 -0.0375 7,5 -1.25"),
      22, None, "vy '7,5' is not a number"),
-    ("nan-state", _set(22, "2010-164T13:51:35.000Z 6478.1 nan -1.25 -0.0375 7.5 -1.25"),
+    ("nan-state", set_line(22, "2010-164T13:51:35.000Z 6478.1 nan -1.25 -0.0375 7.5 -1.25"),
      22, None, "not finite"),
-    ("too-few-columns", _set(22, "2010-164T13:51:35.000Z 6478.1 7.5 -1.25 -0.0375 7.5"),
+    ("too-few-columns", set_line(22, "2010-164T13:51:35.000Z 6478.1 7.5 -1.25 -0.0375 7.5"),
      22, None, "found 6"),
-    ("eight-columns", _set(22, "2010-164T13:51:35.000Z 6478.1 7.5 -1.25 -0.0375 7.5 1 2"),
+    ("eight-columns", set_line(22, "2010-164T13:51:35.000Z 6478.1 7.5 -1.25 -0.0375 7.5 1 2"),
      22, None, "found 8"),
-    ("bad-epoch", _set(22, "2010-06-31T13:51:35 6478.1 7.5 -1.25 -0.0375 7.5 -1.25"),
+    ("bad-epoch", set_line(22, "2010-06-31T13:51:35 6478.1 7.5 -1.25 -0.0375 7.5 -1.25"),
      22, None, "day 31"),
-    ("epochs-not-increasing", _set(23, "2010-06-13T13:51:35 6478.0 15 -2.5 -0.075 7.5 -1.25"),
+    ("epochs-not-increasing", set_line(23, "2010-06-13T13:51:35 6478.0 15 -2.5 -0.075 7.5 -1.25"),
      23, None, "epochs must increase"),
-    ("epochs-decreasing", _set(23, "2010-06-13T13:51:30 6478.0 15 -2.5 -0.075 7.5 -1.25"),
+    ("epochs-decreasing", set_line(23, "2010-06-13T13:51:30 6478.0 15 -2.5 -0.075 7.5 -1.25"),
      23, None, "epochs must increase"),
-    ("no-ephemeris", _delete(21, 22, 23), 18, "META_STOP", "no ephemeris lines"),
-    ("keyword-in-data", _set(22, "EPOCH = 2010-06-13T13:51:35"), 22, "EPOCH",
+    ("no-ephemeris", delete_lines(21, 22, 23), 18, "META_STOP", "no ephemeris lines"),
+    ("keyword-in-data", set_line(22, "EPOCH = 2010-06-13T13:51:35"), 22, "EPOCH",
      "in ephemeris data"),
-    ("missing-covariance-stop", _delete(34), 25, "COVARIANCE_STOP", "not closed"),
-    ("missing-covariance-stop-meta", _set(34, "META_START"), 34, "COVARIANCE_STOP",
+    ("missing-covariance-stop", delete_lines(34), 25, "COVARIANCE_STOP", "not closed"),
+    ("missing-covariance-stop-meta", set_line(34, "META_START"), 34, "COVARIANCE_STOP",
      "missing COVARIANCE_STOP"),
-    ("covariance-row-length", _set(29, "0.1 4.0 5.0"), 29, None, "must have 2 values"),
-    ("covariance-short", _delete(33), 33, None, "5 of 6 rows"),
-    ("covariance-number", _set(30, "0.0 0.0 x"), 30, None, "is not a number"),
-    ("covariance-negative-variance", _set(30, "0.0 0.0 -9.0"), 30, None, "negative"),
-    ("covariance-frame", _set(27, "COV_REF_FRAME = RTN"), 27, "COV_REF_FRAME",
+    ("covariance-row-length", set_line(29, "0.1 4.0 5.0"), 29, None, "must have 2 values"),
+    ("covariance-short", delete_lines(33), 33, None, "5 of 6 rows"),
+    ("covariance-number", set_line(30, "0.0 0.0 x"), 30, None, "is not a number"),
+    ("covariance-negative-variance", set_line(30, "0.0 0.0 -9.0"), 30, None, "negative"),
+    ("covariance-frame", set_line(27, "COV_REF_FRAME = RTN"), 27, "COV_REF_FRAME",
      "differs from REF_FRAME"),
-    ("covariance-epoch", _set(26, "EPOCH = 2010-06-13X13:51:34"), 26, "EPOCH",
+    ("covariance-epoch", set_line(26, "EPOCH = 2010-06-13X13:51:34"), 26, "EPOCH",
      "not a CCSDS epoch"),
-    ("covariance-empty", _delete(*range(26, 34)), 25, "COVARIANCE_START", "no matrices"),
-    ("data-after-covariance", _append("2010-06-13T13:51:37 6478 0 0 0 7.5 0"), 35, None,
+    ("covariance-empty", delete_lines(*range(26, 34)), 25, "COVARIANCE_START", "no matrices"),
+    ("data-after-covariance", append_lines("2010-06-13T13:51:37 6478 0 0 0 7.5 0"), 35, None,
      "after COVARIANCE_STOP"),
-    ("outside-segment", _set(5, "2010-06-13T13:51:34 6478 0 0 0 7.5 0"), 5, None,
+    ("outside-segment", set_line(5, "2010-06-13T13:51:34 6478 0 0 0 7.5 0"), 5, None,
      "outside a segment"),
 ]
 
 
-@pytest.mark.parametrize(
-    ("edit", "line", "field", "fragment"),
-    [case[1:] for case in BAD_CASES],
-    ids=[case[0] for case in BAD_CASES],
-)
-def test_bad_input_is_located(
-    tmp_path: Path,
-    edit: Callable[[list[str]], list[str]],
-    line: int,
-    field: str | None,
-    fragment: str,
-) -> None:
+@parametrize_bad_cases(BAD_CASES)
+def test_bad_input_is_located(tmp_path: Path, edit: Edit, line: int, field: str | None,
+                              fragment: str) -> None:
     path = _write(tmp_path, edit(BASE), name="bad.oem")
-    with pytest.raises(InputError) as info:
-        read_oem(path)
-    err = info.value
-    assert err.source == str(path)
-    assert err.line == line
-    assert err.field == field
-    assert fragment in err.message
-    assert str(err).startswith(f"{path}:{line}")
-    assert "bad.oem" in str(err)
+    assert_located(read_oem, path, line, field, fragment)
 
 
 def test_file_not_found_and_no_segments(tmp_path: Path) -> None:
-    with pytest.raises(InputError, match="file not found"):
-        read_oem(tmp_path / "missing.oem")
+    read_error(read_oem, tmp_path / "missing.oem", "file not found")
     path = _write(tmp_path, BASE[:4], name="header.oem")
-    with pytest.raises(InputError, match="no segments") as info:
-        read_oem(path)
-    assert info.value.source == str(path)
+    assert read_error(read_oem, path, "no segments").source == str(path)
 
 
 def _sample_segments() -> list[OemSegment]:

@@ -2,14 +2,23 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
 from astropy.time import Time, TimeDelta
+from kvn_helpers import (
+    Edit,
+    assert_located,
+    chain,
+    delete_lines,
+    insert_line,
+    parametrize_bad_cases,
+    read_error,
+    set_line,
+    write_lines,
+)
 
-from kiseki.errors import InputError
 from kiseki.io.tdm import TdmSegment, read_tdm, write_tdm
 
 one_microsecond = 1e-6  # s
@@ -43,43 +52,12 @@ DATA_STOP
 
 
 def _write(tmp_path: Path, lines: list[str], name: str = "obs.tdm") -> Path:
-    path = tmp_path / name
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    return path
+    return write_lines(tmp_path / name, lines)
 
 
-def _set(number: int, text: str) -> Callable[[list[str]], list[str]]:
-    def edit(lines: list[str]) -> list[str]:
-        out = list(lines)
-        out[number - 1] = text
-        return out
-    return edit
-
-
-def _delete(*numbers: int) -> Callable[[list[str]], list[str]]:
-    def edit(lines: list[str]) -> list[str]:
-        return [t for i, t in enumerate(lines, start=1) if i not in numbers]
-    return edit
-
-
-def _insert(number: int, text: str) -> Callable[[list[str]], list[str]]:
-    """Insert ``text`` so that it becomes line ``number``."""
-    def edit(lines: list[str]) -> list[str]:
-        return lines[: number - 1] + [text] + lines[number - 1:]
-    return edit
-
-
-def _chain(*edits: Callable[[list[str]], list[str]]) -> Callable[[list[str]], list[str]]:
-    def edit(lines: list[str]) -> list[str]:
-        for e in edits:
-            lines = e(lines)
-        return lines
-    return edit
-
-
-def _azel(*edits: Callable[[list[str]], list[str]]) -> Callable[[list[str]], list[str]]:
+def _azel(*edits: Edit) -> Edit:
     """The base file as AZEL (REFERENCE_FRAME line kept as a comment: same numbering)."""
-    return _chain(_set(13, "ANGLE_TYPE = AZEL"), _set(14, "COMMENT no frame"), *edits)
+    return chain(set_line(13, "ANGLE_TYPE = AZEL"), set_line(14, "COMMENT no frame"), *edits)
 
 
 def test_base_file_is_valid(tmp_path: Path) -> None:
@@ -90,137 +68,114 @@ def test_base_file_is_valid(tmp_path: Path) -> None:
 
 # (id, edit, line, field, message fragment)
 BAD_CASES = [
-    ("version-not-first", _set(1, "ORIGINATOR = TEST"), 1, "CCSDS_TDM_VERS",
+    ("version-not-first", set_line(1, "ORIGINATOR = TEST"), 1, "CCSDS_TDM_VERS",
      "first line"),
-    ("version-unsupported", _set(1, "CCSDS_TDM_VERS = 3.0"), 1, "CCSDS_TDM_VERS",
+    ("version-unsupported", set_line(1, "CCSDS_TDM_VERS = 3.0"), 1, "CCSDS_TDM_VERS",
      "unsupported TDM version"),
-    ("bad-creation-date", _set(3, "CREATION_DATE = yesterday"), 3, "CREATION_DATE",
+    ("bad-creation-date", set_line(3, "CREATION_DATE = yesterday"), 3, "CREATION_DATE",
      "not a CCSDS epoch"),
-    ("angle-type", _set(13, "ANGLE_TYPE = RANGE"), 13, "ANGLE_TYPE", "RADEC or AZEL"),
-    ("radec-no-frame", _delete(14), 14, "REFERENCE_FRAME", "need a REFERENCE_FRAME"),
-    ("radec-bad-frame", _set(14, "REFERENCE_FRAME = ITRF"), 14, "REFERENCE_FRAME",
+    ("angle-type", set_line(13, "ANGLE_TYPE = RANGE"), 13, "ANGLE_TYPE", "RADEC or AZEL"),
+    ("radec-no-frame", delete_lines(14), 14, "REFERENCE_FRAME", "need a REFERENCE_FRAME"),
+    ("radec-bad-frame", set_line(14, "REFERENCE_FRAME = ITRF"), 14, "REFERENCE_FRAME",
      "'ITRF' is not supported"),
-    ("time-system", _set(8, "TIME_SYSTEM = UT1"), 8, "TIME_SYSTEM", "'UT1' is not supported"),
-    ("missing-participant", _delete(9), 14, "PARTICIPANT_1", "required"),
-    ("missing-time-system", _delete(8), 14, "TIME_SYSTEM", "required"),
-    ("duplicate-keyword", _set(10, "PARTICIPANT_1 = CAM-B"), 10, "PARTICIPANT_1", "twice"),
-    ("range-data", _set(19, "RANGE = 2010-06-13T13:51:00.500 1000.0"), 19, "RANGE",
+    ("time-system", set_line(8, "TIME_SYSTEM = UT1"), 8, "TIME_SYSTEM", "'UT1' is not supported"),
+    ("missing-participant", delete_lines(9), 14, "PARTICIPANT_1", "required"),
+    ("missing-time-system", delete_lines(8), 14, "TIME_SYSTEM", "required"),
+    ("duplicate-keyword", set_line(10, "PARTICIPANT_1 = CAM-B"), 10, "PARTICIPANT_1", "twice"),
+    ("range-data", set_line(19, "RANGE = 2010-06-13T13:51:00.500 1000.0"), 19, "RANGE",
      "only angles"),
-    ("unpaired-middle", _delete(18), 17, "ANGLE_1", "no ANGLE_2 at the same epoch"),
-    ("unpaired-last", _delete(20), 19, "ANGLE_1", "no ANGLE_2 at the same epoch"),
-    ("pair-epochs-differ", _set(18, "ANGLE_2 = 2010-06-13T13:51:00.100 -30.25"), 17,
+    ("unpaired-middle", delete_lines(18), 17, "ANGLE_1", "no ANGLE_2 at the same epoch"),
+    ("unpaired-last", delete_lines(20), 19, "ANGLE_1", "no ANGLE_2 at the same epoch"),
+    ("pair-epochs-differ", set_line(18, "ANGLE_2 = 2010-06-13T13:51:00.100 -30.25"), 17,
      "ANGLE_1", "no ANGLE_2"),
-    ("angle2-unpaired", _chain(_delete(17), _set(18, "ANGLE_1 = 2010-06-13T13:51:00.600 1")),
+    ("angle2-unpaired",
+     chain(delete_lines(17), set_line(18, "ANGLE_1 = 2010-06-13T13:51:00.600 1")),
      17, "ANGLE_2", "no ANGLE_1"),
-    ("bad-month", _set(17, "ANGLE_1 = 2010-13-13T13:51:00.000 120.5"), 17, "ANGLE_1",
+    ("bad-month", set_line(17, "ANGLE_1 = 2010-13-13T13:51:00.000 120.5"), 17, "ANGLE_1",
      "month 13"),
-    ("bad-day", _set(17, "ANGLE_1 = 2010-02-30T13:51:00.000 120.5"), 17, "ANGLE_1",
+    ("bad-day", set_line(17, "ANGLE_1 = 2010-02-30T13:51:00.000 120.5"), 17, "ANGLE_1",
      "day 30"),
-    ("bad-hour", _set(18, "ANGLE_2 = 2010-06-13T24:51:00.000 -30.25"), 18, "ANGLE_2",
+    ("bad-hour", set_line(18, "ANGLE_2 = 2010-06-13T24:51:00.000 -30.25"), 18, "ANGLE_2",
      "hour"),
-    ("bad-doy", _set(17, "ANGLE_1 = 2010-366T13:51:00.000 120.5"), 17, "ANGLE_1",
+    ("bad-doy", set_line(17, "ANGLE_1 = 2010-366T13:51:00.000 120.5"), 17, "ANGLE_1",
      "day of year 366"),
-    ("no-leap-second", _set(17, "ANGLE_1 = 2010-06-13T23:59:60.000 120.5"), 17, "ANGLE_1",
+    ("no-leap-second", set_line(17, "ANGLE_1 = 2010-06-13T23:59:60.000 120.5"), 17, "ANGLE_1",
      "leap second"),
-    ("garbage-epoch", _set(17, "ANGLE_1 = yesterday 120.5"), 17, "ANGLE_1",
+    ("garbage-epoch", set_line(17, "ANGLE_1 = yesterday 120.5"), 17, "ANGLE_1",
      "not a CCSDS epoch"),
-    ("three-tokens", _set(17, "ANGLE_1 = 2010-06-13 13:51:00 120.5"), 17, "ANGLE_1",
+    ("three-tokens", set_line(17, "ANGLE_1 = 2010-06-13 13:51:00 120.5"), 17, "ANGLE_1",
      "expected '<epoch> <angle in deg>'"),
-    ("bad-number", _set(17, "ANGLE_1 = 2010-06-13T13:51:00.000 120.5deg"), 17, "ANGLE_1",
+    ("bad-number", set_line(17, "ANGLE_1 = 2010-06-13T13:51:00.000 120.5deg"), 17, "ANGLE_1",
      "not a number"),
-    ("nan", _set(17, "ANGLE_1 = 2010-06-13T13:51:00.000 NaN"), 17, "ANGLE_1", "not finite"),
-    ("inf", _set(18, "ANGLE_2 = 2010-06-13T13:51:00.000 -inf"), 18, "ANGLE_2", "not finite"),
-    ("overflow", _set(18, "ANGLE_2 = 2010-06-13T13:51:00.000 1e999"), 18, "ANGLE_2",
+    ("nan", set_line(17, "ANGLE_1 = 2010-06-13T13:51:00.000 NaN"), 17, "ANGLE_1", "not finite"),
+    ("inf", set_line(18, "ANGLE_2 = 2010-06-13T13:51:00.000 -inf"), 18, "ANGLE_2", "not finite"),
+    ("overflow", set_line(18, "ANGLE_2 = 2010-06-13T13:51:00.000 1e999"), 18, "ANGLE_2",
      "not finite"),
-    ("ra-360", _set(17, "ANGLE_1 = 2010-06-13T13:51:00.000 360.0"), 17, "ANGLE_1",
+    ("ra-360", set_line(17, "ANGLE_1 = 2010-06-13T13:51:00.000 360.0"), 17, "ANGLE_1",
      "right ascension 360 deg is outside [0, 360)"),
-    ("ra-negative", _set(19, "ANGLE_1 = 2010-06-13T13:51:00.500 -0.5"), 19, "ANGLE_1",
+    ("ra-negative", set_line(19, "ANGLE_1 = 2010-06-13T13:51:00.500 -0.5"), 19, "ANGLE_1",
      "right ascension"),
-    ("dec-too-high", _set(18, "ANGLE_2 = 2010-06-13T13:51:00.000 90.5"), 18, "ANGLE_2",
+    ("dec-too-high", set_line(18, "ANGLE_2 = 2010-06-13T13:51:00.000 90.5"), 18, "ANGLE_2",
      "declination 90.5 deg is outside [-90, 90]"),
-    ("az-360", _azel(_set(17, "ANGLE_1 = 2010-06-13T13:51:00.000 360")), 17, "ANGLE_1",
+    ("az-360", _azel(set_line(17, "ANGLE_1 = 2010-06-13T13:51:00.000 360")), 17, "ANGLE_1",
      "azimuth"),
-    ("el-too-low", _azel(_set(20, "ANGLE_2 = 2010-06-13T13:51:00.500 -90.01")), 20, "ANGLE_2",
+    ("el-too-low", _azel(set_line(20, "ANGLE_2 = 2010-06-13T13:51:00.500 -90.01")), 20, "ANGLE_2",
      "elevation"),
-    ("out-of-order", _chain(_set(19, "ANGLE_1 = 2010-06-13T13:50:59.000 120.6"),
-                            _set(20, "ANGLE_2 = 2010-06-13T13:50:59.000 -30.2")),
+    ("out-of-order", chain(set_line(19, "ANGLE_1 = 2010-06-13T13:50:59.000 120.6"),
+                           set_line(20, "ANGLE_2 = 2010-06-13T13:50:59.000 -30.2")),
      19, "ANGLE_1", "timestamps out of order"),
-    ("duplicated-epoch", _chain(_set(19, "ANGLE_1 = 2010-06-13T13:51:00.000 120.6"),
-                                _set(20, "ANGLE_2 = 2010-164T13:51:00Z -30.2")),
+    ("duplicated-epoch", chain(set_line(19, "ANGLE_1 = 2010-06-13T13:51:00.000 120.6"),
+                               set_line(20, "ANGLE_2 = 2010-164T13:51:00Z -30.2")),
      19, "ANGLE_1", "timestamps out of order"),
-    ("empty-data", _delete(17, 18, 19, 20), 16, "DATA_START", "no measurements"),
-    ("missing-data-stop-eof", _delete(21), 16, "DATA_STOP", "missing DATA_STOP"),
-    ("missing-data-stop-meta", _set(21, "META_START"), 21, "DATA_STOP", "missing DATA_STOP"),
-    ("missing-meta-stop", _delete(15), 15, "META_STOP", "missing META_STOP"),
-    ("missing-data-start", _delete(16), 16, "DATA_START", "expected DATA_START"),
-    ("data-before-segment", _insert(5, "ANGLE_1 = 2010-06-13T13:51:00.000 120.5"), 5,
+    ("empty-data", delete_lines(17, 18, 19, 20), 16, "DATA_START", "no measurements"),
+    ("missing-data-stop-eof", delete_lines(21), 16, "DATA_STOP", "missing DATA_STOP"),
+    ("missing-data-stop-meta", set_line(21, "META_START"), 21, "DATA_STOP", "missing DATA_STOP"),
+    ("missing-meta-stop", delete_lines(15), 15, "META_STOP", "missing META_STOP"),
+    ("missing-data-start", delete_lines(16), 16, "DATA_START", "expected DATA_START"),
+    ("data-before-segment", insert_line(5, "ANGLE_1 = 2010-06-13T13:51:00.000 120.5"), 5,
      "ANGLE_1", "outside a segment"),
-    ("data-after-segment", _insert(22, "ANGLE_2 = 2010-06-13T13:51:00.000 1.0"), 22,
+    ("data-after-segment", insert_line(22, "ANGLE_2 = 2010-06-13T13:51:00.000 1.0"), 22,
      "ANGLE_2", "outside a segment"),
-    ("data-start-without-meta", _delete(6, 7, 8, 9, 10, 11, 12, 13, 14, 15), 6, "DATA_START",
+    ("data-start-without-meta", delete_lines(6, 7, 8, 9, 10, 11, 12, 13, 14, 15), 6, "DATA_START",
      "without a metadata block"),
-    ("lowercase-keyword", _set(17, "angle_1 = 2010-06-13T13:51:00.000 120.5"), 17, "angle_1",
+    ("lowercase-keyword", set_line(17, "angle_1 = 2010-06-13T13:51:00.000 120.5"), 17, "angle_1",
      "upper-case"),
-    ("bare-line-in-data", _set(17, "2010-06-13T13:51:00.000 120.5"), 17, None,
+    ("bare-line-in-data", set_line(17, "2010-06-13T13:51:00.000 120.5"), 17, None,
      "expected 'ANGLE_1 = <epoch> <value>'"),
-    ("bare-line-in-meta", _set(11, "SEQUENTIAL"), 11, "SEQUENTIAL", "expected 'KEY = value'"),
+    ("bare-line-in-meta", set_line(11, "SEQUENTIAL"), 11, "SEQUENTIAL", "expected 'KEY = value'"),
 ]
 
 
-@pytest.mark.parametrize(
-    ("edit", "line", "field", "fragment"),
-    [case[1:] for case in BAD_CASES],
-    ids=[case[0] for case in BAD_CASES],
-)
-def test_bad_input_is_located(
-    tmp_path: Path,
-    edit: Callable[[list[str]], list[str]],
-    line: int,
-    field: str | None,
-    fragment: str,
-) -> None:
+@parametrize_bad_cases(BAD_CASES)
+def test_bad_input_is_located(tmp_path: Path, edit: Edit, line: int, field: str | None,
+                              fragment: str) -> None:
     path = _write(tmp_path, edit(BASE), name="bad.tdm")
-    with pytest.raises(InputError) as info:
-        read_tdm(path)
-    err = info.value
-    assert err.source == str(path)
-    assert err.line == line
-    assert err.field == field
-    assert fragment in err.message
-    assert str(err).startswith(f"{path}:{line}")
-    assert "bad.tdm" in str(err)
+    err = assert_located(read_tdm, path, line, field, fragment)
     if field is not None:
         assert f"field '{field}'" in str(err)
 
 
 def test_file_not_found(tmp_path: Path) -> None:
     path = tmp_path / "missing.tdm"
-    with pytest.raises(InputError, match="file not found") as info:
-        read_tdm(path)
-    assert info.value.source == str(path)
-    assert "missing.tdm" in str(info.value)
+    err = read_error(read_tdm, path, "file not found")
+    assert err.source == str(path)
+    assert "missing.tdm" in str(err)
 
 
 def test_not_utf8(tmp_path: Path) -> None:
     path = tmp_path / "latin1.tdm"
     path.write_bytes("CCSDS_TDM_VERS = 2.0\nCOMMENT caf\xe9\n".encode("latin-1"))
-    with pytest.raises(InputError, match="not UTF-8") as info:
-        read_tdm(path)
-    assert info.value.source == str(path)
+    assert read_error(read_tdm, path, "not UTF-8").source == str(path)
 
 
 def test_no_segments(tmp_path: Path) -> None:
     path = _write(tmp_path, BASE[:5], name="header-only.tdm")
-    with pytest.raises(InputError, match="no segments") as info:
-        read_tdm(path)
-    assert info.value.source == str(path)
+    assert read_error(read_tdm, path, "no segments").source == str(path)
 
 
 def test_empty_file(tmp_path: Path) -> None:
     path = _write(tmp_path, ["", "COMMENT nothing here"], name="empty.tdm")
-    with pytest.raises(InputError, match="empty") as info:
-        read_tdm(path)
-    assert info.value.field == "CCSDS_TDM_VERS"
+    assert read_error(read_tdm, path, "empty").field == "CCSDS_TDM_VERS"
 
 
 HAND_WRITTEN = """\

@@ -12,6 +12,8 @@ and elevation convert to RA/Dec through the site's local WGS84 east-north-up fra
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from kiseki.frames import EarthRotation, enu_basis
@@ -105,3 +107,41 @@ def elevation_rad(r_gcrs_m, site_gcrs_m, lat_rad, lon_rad, earth: EarthRotation,
     """Elevation of a target above a site's horizon (geodetic), rad."""
     rho = np.asarray(r_gcrs_m) - np.asarray(site_gcrs_m)
     return radec_to_azel(radec(rho), lat_rad, lon_rad, earth, t_s)[..., 1]
+
+
+@dataclass(frozen=True)
+class RaDec:
+    """The measurement model the estimators use: a pair of angles per sensor.
+
+    Every estimator asks a measurement model for predicted values and their Jacobian with
+    respect to the position, residuals, noise variances and (for sigma points) a mean.
+    Another pair-of-values model with these methods plugs in unchanged (the tests use a
+    linear one).
+    """
+
+    dim: int = 2
+
+    def evaluate(self, r_m: np.ndarray, site_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Predicted ``[alpha, delta]`` ``(..., S, 2)`` and ``d/dr`` ``(..., S, 2, 3)`` for
+        positions ``(..., 3)`` seen from sites ``(S, 3)``."""
+        return radec_and_jacobian(r_m[..., None, :] - site_m)
+
+    def predict(self, r_m: np.ndarray, site_m: np.ndarray) -> np.ndarray:
+        return radec(r_m[..., None, :] - site_m)
+
+    def residual(self, observed: np.ndarray, predicted: np.ndarray) -> np.ndarray:
+        return radec_residual(observed, predicted)
+
+    def variance(self, predicted: np.ndarray, sigma_rad: np.ndarray) -> np.ndarray:
+        return radec_covariance(predicted[..., 1], sigma_rad)
+
+    def mean(self, values: np.ndarray, weights: np.ndarray) -> np.ndarray:
+        """Weighted mean over sigma points: ``values`` ``(..., L, S, 2)``, ``weights``
+        ``(L,)`` -> ``(..., S, 2)``; RA as a circular mean."""
+        w = weights[:, None]
+        ra = values[..., 0]
+        out = np.empty(values.shape[:-3] + values.shape[-2:])
+        out[..., 0] = np.mod(np.arctan2(np.sum(w * np.sin(ra), axis=-2),
+                                        np.sum(w * np.cos(ra), axis=-2)), 2.0 * np.pi)
+        out[..., 1] = np.sum(w * values[..., 1], axis=-2)
+        return out

@@ -99,21 +99,6 @@ def propagate_stm(dyn: Dynamics, x: np.ndarray, duration_s: float,
     return x, phi
 
 
-def propagate_grid(dyn: Dynamics, x0: np.ndarray, t_s: np.ndarray,
-                   max_step_s: float = DEFAULT_MAX_STEP_S) -> np.ndarray:
-    """States at every time of the increasing grid ``t_s`` (first entry is ``x0``'s time).
-
-    Returns shape ``(len(t_s),) + x0.shape``.
-    """
-    out = np.empty((len(t_s),) + np.shape(x0))
-    x = np.asarray(x0, dtype=float)
-    out[0] = x
-    for k in range(1, len(t_s)):
-        x = propagate(dyn, x, float(t_s[k] - t_s[k - 1]), max_step_s)
-        out[k] = x
-    return out
-
-
 @dataclass(frozen=True)
 class Crossing:
     """Where each trajectory crosses a height going down.

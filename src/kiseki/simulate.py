@@ -19,7 +19,7 @@ from kiseki.errors import InputError
 from kiseki.frames import EarthRotation
 from kiseki.measurements import radec, radec_to_azel
 from kiseki.observations import ObservationSet
-from kiseki.propagate import descend_to_height, propagate, rk4_step
+from kiseki.propagate import descend_to_height, propagate
 from kiseki.scenario import Scenario
 
 #: RK4 step of truth propagation, s (step error of millimetres over the arc).
@@ -157,11 +157,6 @@ def initial_estimates(scenario: Scenario, truth_x0: np.ndarray, runs: np.ndarray
     return truth_x0 + err, np.diag(sig**2)
 
 
-def ground_impact(dyn: ReentryDynamics, x: np.ndarray, step_s: float = 0.5):
-    """Ground impact (height 0) from states ``(..., n)``: :class:`~kiseki.propagate.Crossing`."""
-    return descend_to_height(dyn, x, 0.0, step_s=step_s)
-
-
 def write_simulation(scenario: Scenario, out, run: int = 0, rate_hz: float | None = None,
                      sites: int | None = None) -> list:
     """Write one run of a scenario as the input files of ``kiseki estimate``.
@@ -208,17 +203,3 @@ def write_simulation(scenario: Scenario, out, run: int = 0, rate_hz: float | Non
     write_initial(written[3], InitialState(tf.to_time(epochs[0]), x0[0], p0))
     write_vehicle(written[4], scenario.vehicle)
     return written
-
-
-__all__ = [
-    "Truth",
-    "epoch_grid",
-    "ground_impact",
-    "initial_estimates",
-    "observation_window",
-    "rk4_step",
-    "run_rng",
-    "simulate_observations",
-    "simulate_truth",
-    "write_simulation",
-]

@@ -138,10 +138,8 @@ def write_initial(path: str | Path, initial: InitialState) -> None:
     lines = ["# kiseki initial state: GCRS, metres and metres per second", ""]
     _table(lines, None, {"epoch_utc": t.isot, "frame": "GCRS",
                          "position_m": list(initial.x[:3]), "velocity_m_s": list(initial.x[3:6])})
-    lines.insert(-1, "covariance = [")
-    for row in initial.covariance:
-        lines.insert(-1, "  " + _fmt(list(row)) + ",")
-    lines.insert(-1, "]")
+    lines[-1:] = ["covariance = ["] + [f"  {_fmt(list(row))}," for row in initial.covariance] \
+        + ["]", ""]
     Path(path).write_text("\n".join(lines), encoding="utf-8")
 
 

@@ -15,24 +15,23 @@ from __future__ import annotations
 from collections.abc import Iterable
 from dataclasses import dataclass
 from os import PathLike
-from pathlib import Path
 
 import numpy as np
 from astropy.time import Time
 
-from kiseki.errors import InputError
-from kiseki.io.tdm import (
+from kiseki.io.kvn import (
     TIME_SYSTEM_SCALES,
     CalendarEpoch,
     KvnLine,
+    KvnReader,
     check_increasing,
     check_value,
     epochs_to_utc,
     format_epochs,
-    header_lines,
     parse_epoch,
     parse_number,
     read_kvn_lines,
+    write_kvn,
 )
 
 __all__ = ["OemSegment", "read_oem", "write_oem"]
@@ -122,46 +121,25 @@ class OemSegment:
         return int(self.epochs.size)
 
 
-class _OemReader:
+class _OemReader(KvnReader):
     """State machine over the content lines of one OEM file."""
 
     def __init__(self, source: str, expect_center: str | None,
                  expect_frames: tuple[str, ...] | None) -> None:
-        self.source = source
+        super().__init__(source)
         self.expect_center = expect_center
         self.expect_frames = expect_frames
 
-    def error(self, message: str, line: int | None = None, field: str | None = None
-              ) -> InputError:
-        return InputError(message, source=self.source, line=line, field=field)
-
     def read(self, lines: list[KvnLine]) -> list[OemSegment]:
-        if not lines:
-            raise self.error("file is empty (expected CCSDS_OEM_VERS = 2.0 first)",
-                             field="CCSDS_OEM_VERS")
-        first = lines[0]
-        if first.keyword != "CCSDS_OEM_VERS" or first.value is None:
-            raise self.error(
-                f"expected 'CCSDS_OEM_VERS = 2.0' as the first line, found '{first.text}'",
-                line=first.number, field="CCSDS_OEM_VERS",
-            )
-        if first.value not in OEM_VERSIONS:
-            raise self.error(
-                f"unsupported OEM version '{first.value}' (expected 1.0, 2.0 or 3.0)",
-                line=first.number, field="CCSDS_OEM_VERS",
-            )
+        i = self.check_header(lines, "OEM", OEM_VERSIONS)
         segments: list[OemSegment] = []
-        i = 1
         while i < len(lines):
             ln = lines[i]
             if ln.keyword == "META_START" and ln.value is None:
                 segment, i = self._segment(lines, i)
                 segments.append(segment)
                 continue
-            if not segments and ln.keyword in HEADER_KEYWORDS and ln.value is not None:
-                if ln.keyword == "CREATION_DATE":
-                    parse_epoch(ln.value, "UTC", source=self.source, line=ln.number,
-                                field=ln.keyword)
+            if not segments and self.header_line(ln, HEADER_KEYWORDS):
                 i += 1
                 continue
             raise self.error(f"'{ln.text}' is outside a segment (expected META_START)",
@@ -230,44 +208,15 @@ class _OemReader:
     def _metadata(self, lines: list[KvnLine], i: int
                   ) -> tuple[dict[str, str], int, int]:
         """Read META_START at ``i`` to META_STOP; return metadata, stop line, next index."""
-        start = lines[i]
-        meta: dict[str, str] = {}
-        where: dict[str, int] = {}
-        i += 1
-        while i < len(lines):
-            ln = lines[i]
-            if ln.keyword == "META_STOP" and ln.value is None:
-                self._check_metadata(meta, where, ln.number)
-                return meta, ln.number, i + 1
-            if ln.value is None:
-                raise self.error(
-                    f"missing META_STOP: metadata block from line {start.number} ends with "
-                    f"'{ln.text}'",
-                    line=ln.number, field="META_STOP",
-                )
-            assert ln.keyword is not None
-            if ln.keyword in meta:
-                raise self.error(f"metadata keyword given twice (first at line "
-                                 f"{where[ln.keyword]})", line=ln.number, field=ln.keyword)
-            meta[ln.keyword] = ln.value
-            where[ln.keyword] = ln.number
-            i += 1
-        raise self.error(f"missing META_STOP: metadata block from line {start.number} is not "
-                         "closed", line=start.number, field="META_STOP")
+        meta, where, i = self.metadata_block(lines, i)
+        stop_line = lines[i].number
+        self._check_metadata(meta, where, stop_line)
+        return meta, stop_line, i + 1
 
     def _check_metadata(self, meta: dict[str, str], where: dict[str, int], stop_line: int
                         ) -> None:
-        for key in REQUIRED_METADATA:
-            if key not in meta:
-                raise self.error("required metadata keyword is missing", line=stop_line,
-                                 field=key)
+        self.check_metadata(meta, where, stop_line, REQUIRED_METADATA, TIME_SYSTEM_SCALES)
         time_system = meta["TIME_SYSTEM"]
-        if time_system not in TIME_SYSTEM_SCALES:
-            raise self.error(
-                f"TIME_SYSTEM '{time_system}' is not supported (expected one of "
-                f"{', '.join(TIME_SYSTEM_SCALES)})",
-                line=where["TIME_SYSTEM"], field="TIME_SYSTEM",
-            )
         center = meta["CENTER_NAME"]
         if self.expect_center is not None and center.upper() != self.expect_center.upper():
             raise self.error(
@@ -347,17 +296,12 @@ class _OemReader:
                 self._row(ln, rows, matrices[-1])
             elif ln.value is None and ln.keyword in ("META_START", "META_STOP",
                                                      "COVARIANCE_START"):
-                raise self.error(
-                    f"missing COVARIANCE_STOP: covariance block from line {start.number} "
-                    f"ends with '{ln.text}'",
-                    line=ln.number, field="COVARIANCE_STOP",
-                )
+                raise self.unclosed("COVARIANCE_STOP", "covariance", start, ln)
             else:
                 raise self.error(f"unexpected '{ln.text}' in covariance block",
                                  line=ln.number, field=ln.keyword)
             i += 1
-        raise self.error(f"missing COVARIANCE_STOP: covariance block from line {start.number} "
-                         "is not closed", line=start.number, field="COVARIANCE_STOP")
+        raise self.unclosed("COVARIANCE_STOP", "covariance", start)
 
     def _row(self, ln: KvnLine, rows: list[list[float]], matrix: np.ndarray) -> None:
         """Add one lower-triangle row (row k has k+1 values) to ``matrix`` (in file units)."""
@@ -503,11 +447,4 @@ def write_oem(
         time system, no states, non-finite values, asymmetric covariances, or epochs that
         are not strictly increasing at 1 us resolution).
     """
-    segs = list(segments)
-    if not segs:
-        raise ValueError("write_oem: no segments to write")
-    out = header_lines("OEM", originator, comments)
-    for index, seg in enumerate(segs):
-        out.append("")
-        out += _segment_lines(seg, index)
-    Path(path).write_text("\n".join(out) + "\n", encoding="utf-8")
+    write_kvn(path, "OEM", segments, _segment_lines, originator, comments)

@@ -11,296 +11,37 @@ followed by a data block (``DATA_START`` ... ``DATA_STOP``). Epochs in a file ar
 segment's ``TIME_SYSTEM`` (UTC, TAI, TT or GPS); in memory they are astropy
 :class:`~astropy.time.Time` objects in the UTC scale.
 
-This module also holds the small KVN helpers (file reading, line splitting, epoch and number
-parsing, epoch formatting) that :mod:`kiseki.io.oem` shares.
+The KVN machinery shared with :mod:`kiseki.io.oem` (line reading, epochs, numbers, header,
+located errors) is in :mod:`kiseki.io.kvn`.
 """
 
 from __future__ import annotations
 
-import calendar
-import math
-import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from datetime import date, timedelta
-from decimal import Decimal
 from os import PathLike
-from pathlib import Path
 
 import numpy as np
-from astropy.time import Time, TimeDelta
+from astropy.time import Time
 
 from kiseki import epochs as _epochs  # noqa: F401  (configures astropy offline first)
 from kiseki.errors import InputError
+from kiseki.io.kvn import (
+    KEYWORD_RE,
+    CalendarEpoch,
+    KvnLine,
+    KvnReader,
+    check_increasing,
+    check_value,
+    epochs_to_utc,
+    format_epochs,
+    parse_epoch,
+    parse_number,
+    read_kvn_lines,
+    write_kvn,
+)
 
 __all__ = ["TdmSegment", "read_tdm", "write_tdm"]
-
-# --------------------------------------------------------------------------------------------
-# KVN helpers shared with kiseki.io.oem
-# --------------------------------------------------------------------------------------------
-
-#: GPS time runs a constant 19 s behind TAI (TAI - GPS = 19 s).
-GPS_MINUS_TAI_S = -19.0
-
-#: CCSDS time system name -> astropy scale in which calendar text in that system is parsed.
-#: GPS calendar text is parsed as TAI and shifted by :data:`GPS_MINUS_TAI_S`.
-TIME_SYSTEM_SCALES: dict[str, str] = {
-    "UTC": "utc",
-    "TAI": "tai",
-    "TT": "tt",
-    "GPS": "tai",
-    "TDB": "tdb",
-    "TCB": "tcb",
-    "TCG": "tcg",
-}
-
-_EPOCH_RE = re.compile(
-    r"^(?P<year>\d{4})-(?:(?P<month>\d{2})-(?P<day>\d{2})|(?P<doy>\d{3}))"
-    r"T(?P<hour>\d{2}):(?P<minute>\d{2}):(?P<second>\d{2}(?:\.\d+)?)Z?$"
-)
-_NUMBER_RE = re.compile(r"^[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?$")
-_NON_FINITE = {"nan", "+nan", "-nan", "inf", "+inf", "-inf", "infinity", "+infinity", "-infinity"}
-_KEYWORD_RE = re.compile(r"^[A-Z][A-Z0-9_]*$")
-
-#: Decimals of seconds written in epochs (microseconds).
-EPOCH_DECIMALS = 6
-
-
-@dataclass(frozen=True)
-class KvnLine:
-    """One content line of a KVN file (not blank, not ``COMMENT``).
-
-    Attributes
-    ----------
-    number:
-        1-based line number in the file.
-    keyword:
-        The keyword left of ``=``, or the whole line for a bare word (``META_START``) or for a
-        line of plain values (OEM ephemeris data); ``None`` for the latter.
-    value:
-        The text right of ``=`` (stripped), or ``None`` when the line has no ``=``.
-    text:
-        The stripped line.
-    """
-
-    number: int
-    keyword: str | None
-    value: str | None
-    text: str
-
-
-def read_kvn_lines(path: str | PathLike[str]) -> list[KvnLine]:
-    """Read a KVN file into its content lines, skipping blank and ``COMMENT`` lines.
-
-    Raises
-    ------
-    InputError
-        If the file is missing, unreadable or not UTF-8, or a ``KEY = value`` line has a
-        keyword that is not upper-case letters, digits and underscores.
-    """
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8-sig")
-    except FileNotFoundError as exc:
-        raise InputError("file not found", source=p) from exc
-    except UnicodeDecodeError as exc:
-        raise InputError(f"file is not UTF-8 text ({exc.reason} at byte {exc.start})",
-                         source=p) from exc
-    except OSError as exc:
-        raise InputError(f"cannot read file ({exc.strerror or exc})", source=p) from exc
-    out: list[KvnLine] = []
-    # Split on "\n" only: str.splitlines also breaks on form feeds etc., which would make
-    # line numbers disagree with what an editor shows.
-    for number, raw in enumerate(text.split("\n"), start=1):
-        stripped = raw.strip()
-        if not stripped:
-            continue
-        if stripped.startswith("COMMENT") and (len(stripped) == 7 or stripped[7].isspace()):
-            continue
-        if "=" in stripped:
-            key, _, value = stripped.partition("=")
-            key = key.strip()
-            if not _KEYWORD_RE.match(key):
-                raise InputError(
-                    f"malformed keyword '{key}' (expected KEY = value with an upper-case "
-                    "CCSDS keyword)",
-                    source=p, line=number, field=key or None,
-                )
-            out.append(KvnLine(number, key, value.strip(), stripped))
-        elif _KEYWORD_RE.match(stripped):
-            out.append(KvnLine(number, stripped, None, stripped))
-        else:
-            out.append(KvnLine(number, None, None, stripped))
-    return out
-
-
-def parse_number(
-    token: str, *, what: str, source: str, line: int, field: str | None = None
-) -> float:
-    """Parse one finite decimal number (``12``, ``-1.5``, ``3.2e-4``).
-
-    Raises :class:`InputError` (naming ``what``) for text that is not a number or not finite.
-    """
-    if token.lower() in _NON_FINITE:
-        raise InputError(f"{what} is not finite ({token})", source=source, line=line,
-                         field=field)
-    if not _NUMBER_RE.match(token):
-        raise InputError(f"{what} '{token}' is not a number", source=source, line=line,
-                         field=field)
-    value = float(token)
-    if not math.isfinite(value):
-        raise InputError(f"{what} is not finite ({token})", source=source, line=line,
-                         field=field)
-    return value
-
-
-@dataclass(frozen=True)
-class CalendarEpoch:
-    """An epoch as written in a file, in the file's time system (validated, not converted).
-
-    Attributes
-    ----------
-    key:
-        ``(year, day_of_year, hour, minute, second)`` with an exact :class:`~decimal.Decimal`
-        second; comparing keys orders epochs of one time system (leap seconds included).
-    isot:
-        The same instant as ``YYYY-MM-DDThh:mm:ss[.f]`` text for astropy.
-    text:
-        The epoch as written.
-    """
-
-    key: tuple[int, int, int, int, Decimal]
-    isot: str
-    text: str
-
-
-def _is_leap_second_day(year: int, month: int, day: int) -> bool:
-    """True when the UTC day ends with a positive leap second (from astropy's leap table)."""
-    start = date(year, month, day)
-    t0 = Time(start.isoformat(), format="iso", scale="utc")
-    t1 = Time((start + timedelta(days=1)).isoformat(), format="iso", scale="utc")
-    return round(float((t1.tai - t0.tai).to_value("s"))) == 86401
-
-
-def parse_epoch(
-    text: str, time_system: str, *, source: str, line: int, field: str | None = None
-) -> CalendarEpoch:
-    """Validate a CCSDS epoch ``YYYY-MM-DDThh:mm:ss[.f][Z]`` or ``YYYY-DDDThh:mm:ss[.f][Z]``.
-
-    A second of 60 (leap second) is accepted only in UTC at 23:59 of a day that has one.
-    """
-    m = _EPOCH_RE.match(text)
-
-    def bad(why: str) -> InputError:
-        return InputError(
-            f"epoch '{text}' {why} (expected YYYY-MM-DDThh:mm:ss[.fff] or "
-            "YYYY-DDDThh:mm:ss[.fff])",
-            source=source, line=line, field=field,
-        )
-
-    if m is None:
-        raise bad("is not a CCSDS epoch")
-    year = int(m["year"])
-    if m["doy"] is not None:
-        doy = int(m["doy"])
-        if not 1 <= doy <= (366 if calendar.isleap(year) else 365):
-            raise bad(f"has day of year {doy} outside {year}")
-        d = date(year, 1, 1) + timedelta(days=doy - 1)
-        month, day = d.month, d.day
-    else:
-        month, day = int(m["month"]), int(m["day"])
-        if not 1 <= month <= 12:
-            raise bad(f"has month {month}")
-        if not 1 <= day <= calendar.monthrange(year, month)[1]:
-            raise bad(f"has day {day}, not in {year}-{month:02d}")
-        doy = date(year, month, day).timetuple().tm_yday
-    hour, minute = int(m["hour"]), int(m["minute"])
-    second = Decimal(m["second"])
-    if hour > 23 or minute > 59:
-        raise bad("has an hour above 23 or a minute above 59")
-    if second >= 60:
-        leap_ok = (
-            second < 61
-            and time_system == "UTC"
-            and (hour, minute) == (23, 59)
-            and _is_leap_second_day(year, month, day)
-        )
-        if not leap_ok:
-            raise bad("has seconds of 60 or more where there is no UTC leap second")
-    isot = f"{year:04d}-{month:02d}-{day:02d}T{hour:02d}:{minute:02d}:{m['second']}"
-    return CalendarEpoch((year, doy, hour, minute, second), isot, text)
-
-
-def epochs_to_utc(
-    epochs: Sequence[CalendarEpoch], time_system: str, *, source: str, lines: Sequence[int],
-    field: str | None = None,
-) -> Time:
-    """Convert validated calendar epochs in ``time_system`` to one UTC :class:`Time` array."""
-    scale = TIME_SYSTEM_SCALES[time_system]
-    try:
-        t = Time([e.isot for e in epochs], format="isot", scale=scale)
-    except ValueError:  # pragma: no cover - parse_epoch validates first; locate just in case
-        for e, number in zip(epochs, lines, strict=True):
-            try:
-                Time(e.isot, format="isot", scale=scale)
-            except ValueError as exc:
-                raise InputError(f"epoch '{e.text}' cannot be read", source=source,
-                                 line=number, field=field) from exc
-        raise
-    if time_system == "GPS":
-        t = t + TimeDelta(-GPS_MINUS_TAI_S, format="sec")
-    return t.utc
-
-
-def format_epochs(t: Time, time_system: str) -> list[str]:
-    """ISO epochs ``YYYY-MM-DDThh:mm:ss.ffffff`` of ``t`` in ``time_system``."""
-    t = Time(t)
-    if time_system == "GPS":
-        shown = t.tai + TimeDelta(GPS_MINUS_TAI_S, format="sec")
-    else:
-        shown = getattr(t, TIME_SYSTEM_SCALES[time_system])
-    shown = shown.copy()
-    shown.precision = EPOCH_DECIMALS
-    return [str(s) for s in np.atleast_1d(shown.isot)]
-
-
-def check_increasing(texts: Sequence[str], what: str) -> None:
-    """Raise ValueError unless fixed-width ISO ``texts`` increase strictly (as written)."""
-    for i in range(1, len(texts)):
-        if texts[i] <= texts[i - 1]:
-            raise ValueError(
-                f"{what}: epochs must increase strictly as written (with {EPOCH_DECIMALS} "
-                f"decimals); {texts[i]} follows {texts[i - 1]}"
-            )
-
-
-def header_lines(message: str, originator: str, comments: Iterable[str]) -> list[str]:
-    """Version 2.0 KVN header lines: version, comments, CREATION_DATE (now, UTC), ORIGINATOR."""
-    check_value(originator, "ORIGINATOR")
-    created = Time.now().utc
-    created.precision = 3
-    out = [f"CCSDS_{message}_VERS = 2.0"]
-    out += comment_lines(comments)
-    out += [f"CREATION_DATE = {created.isot}", f"ORIGINATOR = {originator}"]
-    return out
-
-
-def comment_lines(comments: Iterable[str]) -> list[str]:
-    """``COMMENT`` lines, one per line of each comment."""
-    if isinstance(comments, str):
-        comments = [comments]
-    return [f"COMMENT {part}".rstrip() for c in comments for part in str(c).splitlines()]
-
-
-def check_value(value: str, keyword: str) -> None:
-    """Raise ValueError for a KVN value that cannot be written on one line."""
-    if not isinstance(value, str) or not value.strip() or "\n" in value or "\r" in value:
-        raise ValueError(f"{keyword}: expected a non-empty one-line text, got {value!r}")
-
-
-# --------------------------------------------------------------------------------------------
-# TDM
-# --------------------------------------------------------------------------------------------
 
 ANGLE_TYPES = ("RADEC", "AZEL")
 RADEC_FRAMES = ("EME2000", "ICRF", "GCRF")
@@ -457,33 +198,12 @@ class _Record:
     line: int
 
 
-class _TdmReader:
+class _TdmReader(KvnReader):
     """State machine over the content lines of one TDM file."""
 
-    def __init__(self, source: str) -> None:
-        self.source = source
-
-    def error(self, message: str, line: int | None = None, field: str | None = None
-              ) -> InputError:
-        return InputError(message, source=self.source, line=line, field=field)
-
     def read(self, lines: list[KvnLine]) -> list[TdmSegment]:
-        if not lines:
-            raise self.error("file is empty (expected CCSDS_TDM_VERS = 2.0 first)",
-                             field="CCSDS_TDM_VERS")
-        first = lines[0]
-        if first.keyword != "CCSDS_TDM_VERS" or first.value is None:
-            raise self.error(
-                f"expected 'CCSDS_TDM_VERS = 2.0' as the first line, found '{first.text}'",
-                line=first.number, field="CCSDS_TDM_VERS",
-            )
-        if first.value not in TDM_VERSIONS:
-            raise self.error(
-                f"unsupported TDM version '{first.value}' (expected 1.0 or 2.0)",
-                line=first.number, field="CCSDS_TDM_VERS",
-            )
+        i = self.check_header(lines, "TDM", TDM_VERSIONS)
         segments: list[TdmSegment] = []
-        i = 1
         in_header = True
         while i < len(lines):
             ln = lines[i]
@@ -493,10 +213,7 @@ class _TdmReader:
                 segment, i = self._data(lines, i, meta)
                 segments.append(segment)
                 continue
-            if in_header and ln.keyword in HEADER_KEYWORDS and ln.value is not None:
-                if ln.keyword == "CREATION_DATE":
-                    parse_epoch(ln.value, "UTC", source=self.source, line=ln.number,
-                                field=ln.keyword)
+            if in_header and self.header_line(ln, HEADER_KEYWORDS):
                 i += 1
                 continue
             if ln.keyword == "DATA_START":
@@ -515,46 +232,14 @@ class _TdmReader:
 
     def _metadata(self, lines: list[KvnLine], i: int) -> tuple[dict[str, str], int]:
         """Read from META_START at ``i`` to META_STOP; return metadata and the next index."""
-        start = lines[i]
-        meta: dict[str, str] = {}
-        where: dict[str, int] = {}
-        i += 1
-        while i < len(lines):
-            ln = lines[i]
-            if ln.keyword == "META_STOP" and ln.value is None:
-                self._check_metadata(meta, where, ln.number)
-                return meta, i + 1
-            if ln.keyword in ("META_START", "DATA_START", "DATA_STOP"):
-                raise self.error(
-                    f"missing META_STOP: metadata block from line {start.number} ends with "
-                    f"'{ln.text}'",
-                    line=ln.number, field="META_STOP",
-                )
-            if ln.value is None:
-                raise self.error(f"expected 'KEY = value' in metadata, found '{ln.text}'",
-                                 line=ln.number, field=ln.keyword)
-            assert ln.keyword is not None
-            if ln.keyword in meta:
-                raise self.error(f"metadata keyword given twice (first at line "
-                                 f"{where[ln.keyword]})", line=ln.number, field=ln.keyword)
-            meta[ln.keyword] = ln.value
-            where[ln.keyword] = ln.number
-            i += 1
-        raise self.error(f"missing META_STOP: metadata block from line {start.number} is not "
-                         "closed", line=start.number, field="META_STOP")
+        meta, where, i = self.metadata_block(lines, i,
+                                             ends=("META_START", "DATA_START", "DATA_STOP"))
+        self._check_metadata(meta, where, lines[i].number)
+        return meta, i + 1
 
     def _check_metadata(self, meta: dict[str, str], where: dict[str, int], stop_line: int
                         ) -> None:
-        for key in REQUIRED_METADATA:
-            if key not in meta:
-                raise self.error("required metadata keyword is missing", line=stop_line,
-                                 field=key)
-        if meta["TIME_SYSTEM"] not in TDM_TIME_SYSTEMS:
-            raise self.error(
-                f"TIME_SYSTEM '{meta['TIME_SYSTEM']}' is not supported (expected one of "
-                f"{', '.join(TDM_TIME_SYSTEMS)})",
-                line=where["TIME_SYSTEM"], field="TIME_SYSTEM",
-            )
+        self.check_metadata(meta, where, stop_line, REQUIRED_METADATA, TDM_TIME_SYSTEMS)
         angle_type = meta["ANGLE_TYPE"]
         if angle_type not in ANGLE_TYPES:
             raise self.error(
@@ -598,11 +283,7 @@ class _TdmReader:
                                      "measurements", line=start.number, field="DATA_START")
                 return self._segment(points, meta, angle_type, time_system), i + 1
             if ln.keyword in ("META_START", "META_STOP", "DATA_START"):
-                raise self.error(
-                    f"missing DATA_STOP: data block from line {start.number} ends with "
-                    f"'{ln.text}'",
-                    line=ln.number, field="DATA_STOP",
-                )
+                raise self.unclosed("DATA_STOP", "data", start, ln)
             if ln.value is None:
                 raise self.error(
                     f"expected 'ANGLE_1 = <epoch> <value>' or 'ANGLE_2 = ...', found "
@@ -632,8 +313,7 @@ class _TdmReader:
             else:
                 raise self._unpaired(pending)
             i += 1
-        raise self.error(f"missing DATA_STOP: data block from line {start.number} is not "
-                         "closed", line=start.number, field="DATA_STOP")
+        raise self.unclosed("DATA_STOP", "data", start)
 
     def _unpaired(self, rec: _Record) -> InputError:
         other = "ANGLE_2" if rec.keyword == "ANGLE_1" else "ANGLE_1"
@@ -759,7 +439,7 @@ def _segment_lines(seg: TdmSegment, index: int) -> list[str]:
     width = max(len(k) for k in ordered)
     out = ["META_START"]
     for key in ordered:
-        if not _KEYWORD_RE.match(key):
+        if not KEYWORD_RE.match(key):
             raise ValueError(f"{what}: metadata keyword {key!r} is not an upper-case CCSDS "
                              "keyword")
         check_value(meta[key], key)
@@ -804,11 +484,4 @@ def write_tdm(
         angle type, frame or time system, no points, non-finite or out-of-range angles, or
         epochs that are not strictly increasing at 1 us resolution).
     """
-    segs = list(segments)
-    if not segs:
-        raise ValueError("write_tdm: no segments to write")
-    out = header_lines("TDM", originator, comments)
-    for index, seg in enumerate(segs):
-        out.append("")
-        out += _segment_lines(seg, index)
-    Path(path).write_text("\n".join(out) + "\n", encoding="utf-8")
+    write_kvn(path, "TDM", segments, _segment_lines, originator, comments)
