@@ -20,7 +20,8 @@ import time
 
 import numpy as np
 
-from kiseki.estimation.ekf import Model, run_ekf
+from kiseki.estimation.ekf import run_ekf
+from kiseki.estimation.model import Model
 from kiseki.scenario import load_scenario
 from kiseki.simulate import (
     epoch_grid,

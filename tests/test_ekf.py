@@ -7,7 +7,8 @@ import pytest
 from scipy.stats import chi2
 
 from kiseki.estimation.consistency import mean_chi2_band, nees
-from kiseki.estimation.ekf import ABSENT, ACCEPTED, GATED, Model, predict, run_ekf, update
+from kiseki.estimation.ekf import predict, run_ekf, update
+from kiseki.estimation.model import ABSENT, ACCEPTED, GATED, Model
 from kiseki.simulate import (
     epoch_grid,
     initial_estimates,

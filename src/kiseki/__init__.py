@@ -14,16 +14,10 @@ from kiseki.dynamics import ReentryDynamics
 from kiseki.epochs import TimeFrame, parse_utc
 from kiseki.errors import InputError
 from kiseki.estimation.consistency import mean_chi2_band, nees
-from kiseki.estimation.ekf import (
-    FilterConfig,
-    FilterResult,
-    GaussianState,
-    Model,
-    predict,
-    run_ekf,
-    update,
-)
+from kiseki.estimation.ekf import predict, run_ekf, update
+from kiseki.estimation.model import FilterConfig, GaussianState, Model
 from kiseki.estimation.parameters import Parameter, ParameterRegistry
+from kiseki.estimation.sequential import FilterResult
 from kiseki.frames import EarthRotation
 from kiseki.observations import ObservationSet
 from kiseki.propagate import descend_to_height

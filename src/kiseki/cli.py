@@ -70,7 +70,7 @@ def _cmd_simulate(args) -> int:
 
 
 def _cmd_estimate(args) -> int:
-    from kiseki.estimation.ekf import FilterConfig
+    from kiseki.estimation.model import FilterConfig
     from kiseki.estimation.parameters import ParameterRegistry
     from kiseki.io.inputs import read_initial, read_sensors, read_vehicle
     from kiseki.pipeline import estimate, write_estimate

@@ -16,14 +16,9 @@ import numpy as np
 
 from kiseki.epochs import check_iers_coverage
 from kiseki.errors import InputError
-from kiseki.estimation.ekf import (
-    GATED,
-    STATUS_NAMES,
-    FilterConfig,
-    FilterResult,
-    Model,
-    run_ekf,
-)
+from kiseki.estimation.ekf import run_ekf
+from kiseki.estimation.model import GATED, STATUS_NAMES, FilterConfig, Model
+from kiseki.estimation.sequential import FilterResult
 from kiseki.frames import EarthRotation
 from kiseki.io.inputs import InitialState, require_known_sensor
 from kiseki.io.oem import OemSegment, write_oem

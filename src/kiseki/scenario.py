@@ -16,7 +16,7 @@ from astropy.time import Time
 from kiseki.atmosphere import DensityPerturbation
 from kiseki.epochs import check_iers_coverage, parse_utc
 from kiseki.errors import InputError
-from kiseki.estimation.ekf import FilterConfig
+from kiseki.estimation.model import FilterConfig
 from kiseki.estimation.parameters import KNOWN, ParameterRegistry
 from kiseki.frames import EarthRotation, enu_basis, geodetic_to_itrs
 from kiseki.io.fields import Fields, load_toml, loads_toml

@@ -15,7 +15,9 @@ from functools import cached_property
 import numpy as np
 
 from kiseki.estimation.consistency import mean_chi2_band, nees
-from kiseki.estimation.ekf import FilterResult, Model, run_ekf
+from kiseki.estimation.ekf import run_ekf
+from kiseki.estimation.model import Model
+from kiseki.estimation.sequential import FilterResult
 from kiseki.scenario import Scenario
 from kiseki.simulate import (
     Truth,

@@ -1,0 +1,211 @@
+"""What every estimator shares: settings, the model, Gaussian states, and the gated update.
+
+:class:`Model` bundles the dynamics (with the state layout of the parameter registry), the
+measurement model and the :class:`FilterConfig`. :func:`gated_update` is the one place where
+measurements are stacked, gated per sensor and turned into a gain: the EKF and the UKF
+differ only in how they obtain the predicted measurement moments.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+from scipy.stats import chi2
+
+from kiseki.dynamics import ReentryDynamics
+from kiseki.estimation.parameters import ParameterRegistry
+from kiseki.frames import EarthRotation
+from kiseki.measurements import RaDec
+from kiseki.propagate import DEFAULT_MAX_STEP_S
+from kiseki.vehicle import Vehicle
+
+#: Measurement status codes, per sensor and epoch.
+ACCEPTED, ABSENT, GATED = 0, 1, 2
+STATUS_NAMES = {ACCEPTED: "accepted", ABSENT: "absent", GATED: "rejected by innovation gate"}
+
+_DIAG = {n: np.arange(n) for n in range(1, 64)}
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """Settings of a sequential estimator (documented defaults, no per-run tuning).
+
+    Attributes
+    ----------
+    parameters:
+        Parameters estimated beside ``[r, v]``. Default: ``log_density_scale``, the
+        density-scale random walk in altitude, which absorbs density fluctuations.
+    gate_probability:
+        A sensor's measurement is rejected when its NIS exceeds the chi-square(2) quantile
+        at this probability (0.9999 -> 18.4). Set 1.0 to switch the gate off.
+    max_step_s:
+        Largest RK4 step of the propagation.
+    acceleration_noise_m2_s3:
+        Power spectral density of white acceleration noise on ``[r, v]`` (default 0: the
+        density walk carries the model uncertainty).
+    j2:
+        Include J2 in the filter's gravity.
+    """
+
+    parameters: ParameterRegistry = field(
+        default_factory=lambda: ParameterRegistry.of("log_density_scale"))
+    gate_probability: float = 0.9999
+    max_step_s: float = DEFAULT_MAX_STEP_S
+    acceleration_noise_m2_s3: float = 0.0
+    j2: bool = True
+
+    @cached_property
+    def gate_threshold(self) -> float:
+        return float("inf") if self.gate_probability >= 1.0 else float(
+            chi2.ppf(self.gate_probability, 2))
+
+
+@dataclass(frozen=True)
+class GaussianState:
+    """Mean ``(..., n)`` and covariance ``(..., n, n)`` at ``t_s``."""
+
+    t_s: float
+    x: np.ndarray
+    p: np.ndarray
+
+
+@dataclass(frozen=True)
+class Model:
+    """What the estimators share: dynamics with the registry's state layout, the measurement
+    model, and settings."""
+
+    dynamics: ReentryDynamics
+    config: FilterConfig
+    measurement: RaDec = field(default_factory=RaDec)
+
+    @classmethod
+    def build(cls, earth: EarthRotation, vehicle: Vehicle, config: FilterConfig) -> Model:
+        reg = config.parameters
+        dyn = ReentryDynamics(
+            earth,
+            vehicle,
+            j2=config.j2,
+            cd_index=reg.index("cd"),
+            log_density_scale_index=reg.index("log_density_scale"),
+        )
+        return cls(dyn, config)
+
+    @property
+    def size(self) -> int:
+        return self.config.parameters.size
+
+    def initial_state(self, t_s: float, x6: np.ndarray, p6: np.ndarray) -> GaussianState:
+        """Augment a position-velocity mean ``(..., 6)`` and covariance ``(..., 6, 6)`` with
+        the registry's parameter priors."""
+        reg = self.config.parameters
+        x6 = np.asarray(x6, dtype=float)
+        h0 = float(np.mean(self.dynamics.height_m(x6)))
+        mean, sigma = reg.prior(self.dynamics.vehicle.cd, h0)
+        n = reg.size
+        x = np.zeros(x6.shape[:-1] + (n,))
+        x[..., :6] = x6
+        x[..., 6:] = mean
+        p = np.zeros(x6.shape[:-1] + (n, n))
+        p[..., :6, :6] = p6
+        idx = np.arange(6, n)
+        p[..., idx, idx] = sigma**2
+        return GaussianState(float(t_s), x, p)
+
+    def add_process_noise(self, p: np.ndarray, x_from: np.ndarray, x_to: np.ndarray,
+                          dt: float) -> np.ndarray:
+        """``p`` plus the random-walk and acceleration noise of a step (changes ``p``)."""
+        reg = self.config.parameters
+        dyn = self.dynamics
+        if reg.parameters:
+            idx = _DIAG[reg.size][6:]
+            p[..., idx, idx] += reg.process_variance(dt, dyn.height_m(x_from)
+                                                     - dyn.height_m(x_to))
+        qa = self.config.acceleration_noise_m2_s3
+        if qa > 0.0:
+            a = abs(dt)
+            eye3 = np.eye(3)
+            p[..., 0:3, 0:3] += qa * a**3 / 3.0 * eye3
+            p[..., 0:3, 3:6] += qa * a**2 / 2.0 * eye3
+            p[..., 3:6, 0:3] += qa * a**2 / 2.0 * eye3
+            p[..., 3:6, 3:6] += qa * a * eye3
+        return p
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """A predicted state and ``cross``, the covariance of the previous posterior with it
+    ``(..., n, n)`` (for the EKF ``P_prev Phi^T``): what a smoother needs."""
+
+    state: GaussianState
+    cross: np.ndarray
+
+
+@dataclass(frozen=True)
+class Update:
+    """Result of one measurement update.
+
+    ``innovation`` ``(..., S, 2)`` (rad, RA wrapped) with its predicted 1-sigma
+    ``innovation_sigma`` (rad, from the innovation covariance), ``nis_sensor`` ``(..., S)``
+    (each sensor's 2-dof NIS before gating), ``status`` ``(..., S)`` (:data:`ACCEPTED`,
+    :data:`ABSENT`, :data:`GATED`), ``nis`` ``(...)`` over the accepted ones with ``dof``.
+    """
+
+    state: GaussianState
+    innovation: np.ndarray
+    innovation_sigma: np.ndarray
+    nis_sensor: np.ndarray
+    status: np.ndarray
+    nis: np.ndarray
+    dof: np.ndarray
+
+
+@dataclass(frozen=True)
+class Gain:
+    """What :func:`gated_update` hands back to a filter to finish its covariance update."""
+
+    gain: np.ndarray  # (..., n, 2S)
+    innovation: np.ndarray  # (..., 2S), zero where not used
+    mask: np.ndarray  # (..., 2S), 1.0 where used
+    noise: np.ndarray  # (..., 2S) measurement variances
+    s_mat: np.ndarray  # (..., 2S, 2S) innovation covariance of the used rows
+    update: Update
+
+
+def gated_update(model: Model, t_s: float, x: np.ndarray, y: np.ndarray, pzz: np.ndarray,
+                 pxz: np.ndarray, rdiag: np.ndarray, valid: np.ndarray) -> Gain:
+    """Gate each sensor on its own 2-dof NIS, stack the accepted ones, and form the gain.
+
+    ``y`` ``(..., S, 2)`` innovations (zero where ``valid`` is False), ``pzz``
+    ``(..., 2S, 2S)`` predicted measurement covariance without noise, ``pxz``
+    ``(..., n, 2S)`` state-measurement cross covariance, ``rdiag`` ``(..., S, 2)`` noise
+    variances. Rejected and absent rows are removed exactly (zero rows and columns).
+    The returned :class:`Update` carries the new mean; its covariance is the caller's.
+    """
+    s_count = y.shape[-2]
+    k = 2 * s_count
+    d = _DIAG[k]
+    pd = pzz[..., d, d].reshape(pzz.shape[:-2] + (s_count, 2)) + rdiag
+    b00, b11 = pd[..., 0], pd[..., 1]
+    b01 = pzz[..., d[0::2], d[1::2]]
+    nis_s = (b11 * y[..., 0] ** 2 - 2.0 * b01 * y[..., 0] * y[..., 1]
+             + b00 * y[..., 1] ** 2) / (b00 * b11 - b01 * b01)
+    gated = valid & (nis_s > model.config.gate_threshold)
+    use = valid & ~gated
+    status = np.where(valid, np.where(gated, GATED, ACCEPTED), ABSENT).astype(np.int8)
+    m2 = np.repeat(use, 2, axis=-1).astype(float)  # (..., 2S)
+    yv = y.reshape(y.shape[:-2] + (k,)) * m2
+    rflat = rdiag.reshape(rdiag.shape[:-2] + (k,))
+    s_mat = pzz * (m2[..., :, None] * m2[..., None, :])
+    s_mat[..., d, d] += np.where(m2 > 0.0, rflat, 1.0)
+    pxz = pxz * m2[..., None, :]
+    n = x.shape[-1]
+    sol = np.linalg.solve(s_mat, np.concatenate([np.swapaxes(pxz, -1, -2), yv[..., None]],
+                                                axis=-1))
+    gain = np.swapaxes(sol[..., :n], -1, -2)  # (..., n, 2S)
+    nis = (yv * sol[..., n]).sum(axis=-1)
+    x_new = x + (gain @ yv[..., None])[..., 0]
+    dof = 2 * use.sum(axis=-1)
+    up = Update(GaussianState(t_s, x_new, None), y, np.sqrt(pd), nis_s, status, nis, dof)
+    return Gain(gain=gain, innovation=yv, mask=m2, noise=rflat * m2, s_mat=s_mat, update=up)
