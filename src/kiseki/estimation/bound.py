@@ -1,0 +1,121 @@
+"""Posterior Cramer-Rao lower bound (PCRLB) of a scenario: what the data can tell at best.
+
+Recursive information form (Tichavsky, Muravchik & Nehorai 1998, eq. 21, additive Gaussian
+process noise):
+
+    J_k = (Q_k + F_k J_{k-1}^-1 F_k^T)^-1 + H_k^T R_k^-1 H_k,    J_0 = P_0^-1 (+ H_0^T R^-1 H_0)
+
+with ``F`` the transition matrix and ``H`` the measurement Jacobian evaluated on the *true*
+trajectory, and ``Q`` the density-scale random walk over the true descent, so the bound
+accounts for the density fluctuations the estimators must track. It is computed along every
+Monte Carlo truth trajectory and averaged over runs (the bound matrices, so that
+``sqrt(mean trace)`` compares with an RMS error). The smoothed bound applies the RTS
+recursion to the same matrices. Every valid measurement counts (the bound knows no gate).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from kiseki.estimation.model import Model
+from kiseki.estimation.smoother import rts
+from kiseki.observations import ObservationSet
+from kiseki.propagate import propagate_stm
+
+
+@dataclass(frozen=True)
+class BoundResult:
+    """Bound covariances ``(runs, K, n, n)`` for filtering and smoothing."""
+
+    t_s: np.ndarray
+    p_filter: np.ndarray
+    p_smooth: np.ndarray
+
+    @staticmethod
+    def _rms(p: np.ndarray, sl: slice) -> np.ndarray:
+        return np.sqrt(np.mean(np.trace(p[..., sl, sl], axis1=-2, axis2=-1), axis=0))
+
+    def position_m(self, smoothed: bool = False) -> np.ndarray:
+        """``sqrt(mean over runs of trace(P_rr))`` against time ``(K,)``."""
+        return self._rms(self.p_smooth if smoothed else self.p_filter, slice(0, 3))
+
+    def velocity_m_s(self, smoothed: bool = False) -> np.ndarray:
+        return self._rms(self.p_smooth if smoothed else self.p_filter, slice(3, 6))
+
+
+def _measurement_information(model: Model, x: np.ndarray, site: np.ndarray,
+                             sigma: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """``H^T R^-1 H`` ``(..., 3, 3)`` of all valid sensors at the true positions."""
+    pred, jac = model.measurement.evaluate(x[..., 0:3], site)  # (..., S, 2), (..., S, 2, 3)
+    w = np.where(valid[..., None], 1.0 / model.measurement.variance(pred, sigma), 0.0)
+    return np.einsum("...sai,...sa,...saj->...ij", jac, w, jac)
+
+
+def posterior_crlb(model: Model, truth: np.ndarray, observations: ObservationSet,
+                   p0: np.ndarray, t0_s: float | None = None) -> BoundResult:
+    """The PCRLB along true augmented states ``truth`` ``(runs, K, n)`` (registry layout:
+    ``[r, v, C_D?, ln scale?]``) at ``observations.t_s``, from the prior covariance ``p0``
+    ``(n, n)`` or ``(runs, n, n)`` at ``t0_s`` (default: the first epoch)."""
+    obs = observations
+    k_count = obs.t_s.size
+    runs = truth.shape[0]
+    n = truth.shape[-1]
+    valid = np.broadcast_to(obs.valid, (runs,) + obs.valid.shape[-2:])
+    sigma = np.broadcast_to(obs.sigma_rad, (runs,) + obs.sigma_rad.shape[-2:])
+    p_f = np.empty((runs, k_count, n, n))
+    p_pred = np.empty_like(p_f)
+    cross = np.empty_like(p_f)
+    eye = np.eye(n)
+    t_prev = float(obs.t_s[0] if t0_s is None else t0_s)
+    info = np.broadcast_to(np.linalg.inv(p0), (runs, n, n)).copy()
+    x_prev = truth[:, 0]
+    for k in range(k_count):
+        dt = float(obs.t_s[k] - t_prev)
+        if dt != 0.0:
+            _, f = propagate_stm(model.dynamics, x_prev, dt, model.config.max_step_s)
+            p_prev = np.linalg.inv(info)
+            q = np.zeros((runs, n, n))
+            model.add_process_noise(q, x_prev, truth[:, k], dt)
+            pp = f @ p_prev @ np.swapaxes(f, -1, -2) + q
+            cross[:, k] = p_prev @ np.swapaxes(f, -1, -2)
+            info = np.linalg.inv(pp)  # (Q + F J^-1 F^T)^-1
+        else:
+            pp = np.linalg.inv(info)
+            cross[:, k] = pp
+        p_pred[:, k] = pp
+        info = info.copy()
+        info[:, 0:3, 0:3] += _measurement_information(model, truth[:, k], obs.site_m[k],
+                                                      sigma[:, k], valid[:, k])
+        pk = np.linalg.solve(info, eye)
+        p_f[:, k] = 0.5 * (pk + np.swapaxes(pk, -1, -2))
+        x_prev, t_prev = truth[:, k], float(obs.t_s[k])
+    _, p_s = rts(p_f, p_pred, cross)
+    return BoundResult(np.asarray(obs.t_s, dtype=float), p_f, p_s)
+
+
+def batch_fisher_bound(model: Model, truth: np.ndarray, observations: ObservationSet,
+                       p0: np.ndarray) -> np.ndarray:
+    """Without process noise: the bound at every epoch from the batch Fisher information of
+    the first epoch's state, ``P_k = Phi_k (P0^-1 + sum Phi_j^T H_j^T R^-1 H_j Phi_j)^-1
+    Phi_k^T``. A check of :func:`posterior_crlb` (they must agree)."""
+    obs = observations
+    runs, k_count, n = truth.shape
+    valid = np.broadcast_to(obs.valid, (runs,) + obs.valid.shape[-2:])
+    sigma = np.broadcast_to(obs.sigma_rad, (runs,) + obs.sigma_rad.shape[-2:])
+    phi = np.broadcast_to(np.eye(n), (runs, n, n)).copy()
+    phis = np.empty((runs, k_count, n, n))
+    info = np.broadcast_to(np.linalg.inv(p0), (runs, n, n)).copy()
+    for k in range(k_count):
+        if k:
+            _, f = propagate_stm(model.dynamics, truth[:, k - 1],
+                                 float(obs.t_s[k] - obs.t_s[k - 1]), model.config.max_step_s)
+            phi = f @ phi
+        phis[:, k] = phi
+        m = np.zeros((runs, n, n))
+        m[:, 0:3, 0:3] = _measurement_information(model, truth[:, k], obs.site_m[k],
+                                                  sigma[:, k], valid[:, k])
+        info += np.swapaxes(phi, -1, -2) @ m @ phi
+    p0_post = np.linalg.inv(info)
+    return phis @ p0_post[:, None] @ np.swapaxes(phis, -1, -2)

@@ -1,0 +1,153 @@
+"""A linear Gaussian case where EKF, UKF, smoother, batch and bound must agree with the
+closed form (Kalman filter, batch weighted least squares, Fisher information)."""
+
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from kiseki.estimation.batch import run_batch
+from kiseki.estimation.bound import batch_fisher_bound, posterior_crlb
+from kiseki.estimation.ekf import run_ekf
+from kiseki.estimation.model import FilterConfig, GaussianState, Model
+from kiseki.estimation.parameters import ParameterRegistry
+from kiseki.estimation.smoother import rts_smooth
+from kiseki.estimation.ukf import run_ukf
+from kiseki.observations import ObservationSet
+from kiseki.sensors import Sensor
+
+OMEGA = 0.01  # rad/s
+A = np.block([[np.zeros((3, 3)), np.eye(3)], [-OMEGA**2 * np.eye(3), np.zeros((3, 3))]])
+#: Sensor s observes two position components.
+SELECT = (np.array([[1.0, 0, 0], [0, 1.0, 0]]), np.array([[0, 1.0, 0], [0, 0, 1.0]]))
+
+
+@dataclass(frozen=True)
+class LinearDynamics:
+    size: int = 6
+
+    def rates(self, x):
+        return x @ A.T
+
+    def rates_and_jacobian(self, x):
+        return x @ A.T, np.broadcast_to(A, x.shape + (6,)).copy()
+
+    def height_m(self, x):
+        return np.zeros(np.shape(x)[:-1])
+
+
+@dataclass(frozen=True)
+class LinearPair:
+    """Two position components per sensor, noise sigma in metres."""
+
+    dim: int = 2
+
+    def evaluate(self, r, site):
+        jac = np.stack(SELECT)  # (S, 2, 3)
+        pred = np.einsum("sij,...j->...si", jac, r)
+        return pred, np.broadcast_to(jac, pred.shape + (3,)).copy()
+
+    def predict(self, r, site):
+        return np.einsum("sij,...j->...si", np.stack(SELECT), r)
+
+    def residual(self, observed, predicted):
+        return observed - predicted
+
+    def variance(self, predicted, sigma):
+        return np.broadcast_to(np.asarray(sigma)[..., None] ** 2, predicted.shape).copy()
+
+    def mean(self, values, weights):
+        return np.einsum("l,...lsi->...si", weights, values)
+
+
+@pytest.fixture(scope="module")
+def case():
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 40.0, 1.0)
+    x_true0 = np.array([1000.0, -500.0, 300.0, 20.0, 5.0, -8.0])
+    states = np.stack([expm(A * tk) @ x_true0 for tk in t])
+    sigma = 1.0
+    z = np.stack([np.stack([m @ s[:3] for m in SELECT]) for s in states])  # (K, 2, 2)
+    z = z + sigma * rng.standard_normal(z.shape)
+    sensors = tuple(Sensor(f"S{i}", 0.0, 0.0, 0.0, 1.0) for i in range(2))
+    obs = ObservationSet(None, sensors, t, np.zeros((t.size, 2, 3)), z,
+                         np.full((t.size, 2), sigma), np.ones((t.size, 2), bool))
+    p0 = np.diag([100.0**2] * 3 + [10.0**2] * 3)
+    x0 = x_true0 + np.sqrt(np.diag(p0)) * rng.standard_normal(6)
+    model = Model(LinearDynamics(), FilterConfig(parameters=ParameterRegistry(),
+                                                 gate_probability=1.0), LinearPair())
+    return model, obs, GaussianState(0.0, x0, p0), states
+
+
+def _closed_form_kf(obs, x0, p0):
+    xs, ps = [], []
+    x, p = x0, p0
+    r = np.eye(4) * obs.sigma_rad[0, 0] ** 2
+    h = np.zeros((4, 6))
+    h[:, :3] = np.vstack(SELECT)
+    t_prev = 0.0
+    for k, tk in enumerate(obs.t_s):
+        f = expm(A * (tk - t_prev))
+        x, p = f @ x, f @ p @ f.T
+        s = h @ p @ h.T + r
+        kg = p @ h.T @ np.linalg.inv(s)
+        x = x + kg @ (obs.radec_rad[k].reshape(4) - h @ x)
+        p = (np.eye(6) - kg @ h) @ p
+        xs.append(x)
+        ps.append(p)
+        t_prev = tk
+    return np.array(xs), np.array(ps)
+
+
+def _closed_form_batch(obs, x0, p0):
+    """Weighted least squares for the initial state with the prior, mapped to epochs."""
+    h = np.zeros((4, 6))
+    h[:, :3] = np.vstack(SELECT)
+    info = np.linalg.inv(p0)
+    rhs = info @ x0
+    w = 1.0 / obs.sigma_rad[0, 0] ** 2
+    phis = [expm(A * tk) for tk in obs.t_s]
+    for k, f in enumerate(phis):
+        hk = h @ f
+        info = info + w * hk.T @ hk
+        rhs = rhs + w * hk.T @ obs.radec_rad[k].reshape(4)
+    p_hat = np.linalg.inv(info)
+    x_hat = p_hat @ rhs
+    return (np.array([f @ x_hat for f in phis]),
+            np.array([f @ p_hat @ f.T for f in phis]))
+
+
+def test_ekf_and_ukf_equal_the_kalman_filter(case):
+    model, obs, init, _ = case
+    x_ref, p_ref = _closed_form_kf(obs, init.x, init.p)
+    for run in (run_ekf, run_ukf):
+        res = run(model, obs, init)
+        np.testing.assert_allclose(res.x, x_ref, rtol=1e-8, atol=1e-7)
+        np.testing.assert_allclose(res.p, p_ref, rtol=1e-7, atol=1e-9)
+
+
+def test_smoother_and_batch_equal_weighted_least_squares(case):
+    model, obs, init, _ = case
+    x_ref, p_ref = _closed_form_batch(obs, init.x, init.p)
+    for run in (run_ekf, run_ukf):
+        sm = rts_smooth(run(model, obs, init))
+        np.testing.assert_allclose(sm.x, x_ref, rtol=1e-8, atol=1e-6)
+        np.testing.assert_allclose(sm.p, p_ref, rtol=1e-6, atol=1e-9)
+    b = run_batch(model, obs, init)
+    assert np.all(b.converged)
+    np.testing.assert_allclose(b.x, x_ref, rtol=1e-8, atol=1e-5)
+    np.testing.assert_allclose(b.p, p_ref, rtol=1e-5, atol=1e-8)
+
+
+def test_bound_two_ways_without_process_noise(case):
+    model, obs, init, states = case
+    truth = states[None]
+    recursive = posterior_crlb(model, truth, obs, init.p)
+    batch = batch_fisher_bound(model, truth, obs, init.p)
+    np.testing.assert_allclose(recursive.p_filter[:, -1], batch[:, -1], rtol=1e-6)
+    # The smoothed bound is the batch bound at every epoch; the filtered one at the last.
+    np.testing.assert_allclose(recursive.p_smooth, batch, rtol=1e-6, atol=1e-12)
+    # For a linear model the filter covariance is the bound.
+    res = run_ekf(model, obs, init)
+    np.testing.assert_allclose(res.p, recursive.p_filter[0], rtol=1e-6, atol=1e-12)
