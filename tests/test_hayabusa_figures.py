@@ -13,7 +13,7 @@ def study(hayabusa):
 
 
 def test_three_sites_accuracy_and_consistency(study):
-    three = next(c for c in study.configurations if c.sites == 3)
+    three = next(c for c in study.configurations if c.sites == 3).primary
     w = three.final_window()
     assert np.all(three.rms_position_m[w] < 100.0)
     assert three.rms_velocity_m_s[w].mean() < 25.0
@@ -22,7 +22,7 @@ def test_three_sites_accuracy_and_consistency(study):
 
 
 def test_fewer_sites_are_worse(study):
-    by = {c.sites: c for c in study.configurations}
+    by = {c.sites: c.primary for c in study.configurations}
     w = by[3].final_window()
     for metric in ("rms_position_m", "rms_velocity_m_s"):
         e1, e2, e3 = (getattr(by[n], metric)[w].mean() for n in (1, 2, 3))

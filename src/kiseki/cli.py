@@ -45,15 +45,19 @@ def _cmd_study(args) -> int:
     print(f"kiseki study {scenario.name}: {args.runs or scenario.runs} runs per configuration",
           file=sys.stderr)
     result = run_study(scenario, runs=args.runs, rates_hz=args.rates, site_counts=args.sites,
-                       progress_factory=_progress_factory())
+                       estimators=args.estimators, progress_factory=_progress_factory())
     written = write_study(result, out, plots=not args.no_plots)
     for c in result.configurations:
-        s = c.summary()["final_window"]
-        print(f"{c.sites} site(s) {c.rate_hz:>4g} Hz: last {s['seconds']:.0f} s RMS position "
-              f"max {s['max_rms_position_m']:8.1f} m, RMS velocity mean "
-              f"{s['mean_rms_velocity_m_s']:6.2f} max {s['max_rms_velocity_m_s']:6.2f} m/s, "
-              f"NEES in band {100 * float(c.nees_in_band.mean()):5.1f} % of epochs, "
-              f"rejected {int(c.rejected.sum())}")
+        for e in c.estimators.values():
+            s = e.summary()["final_window"]
+            r = e.bound_ratio(c.bound)
+            rej = f", rejected {int(e.rejected.sum())}" if e.status is not None else ""
+            print(f"{c.sites} site(s) {c.rate_hz:>4g} Hz {e.name:>12}: last {s['seconds']:.0f} s "
+                  f"RMS position max {s['max_rms_position_m']:8.1f} m, RMS velocity mean "
+                  f"{s['mean_rms_velocity_m_s']:6.2f} max {s['max_rms_velocity_m_s']:6.2f} m/s, "
+                  f"RMSE/bound {r['position_final_window']:.2f} (pos) "
+                  f"{r['velocity_final_window']:.2f} (vel), NEES in band "
+                  f"{100 * float(e.nees_in_band.mean()):5.1f} % of epochs{rej}")
     print(f"wall time {result.wall_time_s:.1f} s; wrote {len(written)} files to {out}/")
     return 0
 
@@ -104,6 +108,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--runs", type=int, help="Monte Carlo runs per configuration")
     s.add_argument("--rates", type=float, nargs="+", help="measurement rates, Hz")
     s.add_argument("--sites", type=int, nargs="+", help="site counts (first N sensors)")
+    s.add_argument("--estimators", nargs="+", default=["ekf"],
+                   help="estimators to compare: ekf ukf smoother ukf_smoother batch "
+                        "(default: ekf)")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     s.set_defaults(func=_cmd_study)
 

@@ -107,9 +107,8 @@ def nees_plot(configs, out: Path, rate_hz: float) -> Path:
 def density_scale(config, index: int, out: Path, run: int = 0) -> Path:
     """Estimated ``ln(rho / rho_model)`` with +-3 sigma against the truth, one run."""
     plt = _pyplot()
-    fr = config.filter
-    est = fr.x[run, :, index]
-    sig = np.sqrt(fr.p[run, :, index, index])
+    est = config.x[run, :, index]
+    sig = np.sqrt(config.p[run, :, index, index])
     fig, ax = plt.subplots(figsize=(8, 4.5))
     ax.fill_between(config.t_s, est - 3 * sig, est + 3 * sig, color="tab:blue", alpha=0.2,
                     label="estimate ±3σ")
@@ -119,11 +118,39 @@ def density_scale(config, index: int, out: Path, run: int = 0) -> Path:
                 label="truth")
     ax.set_xlabel("time from first observation [s]")
     ax.set_ylabel("ln(ρ / ρ_model)")
-    ax.set_title(f"Density scale, run {run}: {config.sites} site(s), {config.rate_hz:g} Hz")
+    ax.set_title(f"Density scale ({config.name}), run {run}: {config.sites} site(s), "
+                 f"{config.rate_hz:g} Hz")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
     path = out / "density_scale.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def comparison(config, out: Path, tag: str) -> Path:
+    """RMS errors of every estimator beside the Cramer-Rao bound (filtered and smoothed)."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), sharex=True)
+    t = config.t_s
+    b = config.bound
+    for ax, rms_name, bf, bs, unit in (
+        (axes[0], "rms_position_m", b.position_m(), b.position_m(True), "m"),
+        (axes[1], "rms_velocity_m_s", b.velocity_m_s(), b.velocity_m_s(True), "m/s"),
+    ):
+        for e in config.estimators.values():
+            ax.semilogy(t, getattr(e, rms_name), lw=1.0, label=e.name)
+        ax.semilogy(t, bf, "k--", lw=1.0, label="bound (filter)")
+        ax.semilogy(t, bs, "k:", lw=1.2, label="bound (smoothed)")
+        ax.set_ylabel(f"RMS {'position' if unit == 'm' else 'velocity'} error [{unit}]")
+        ax.set_xlabel("time from first observation [s]")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=8)
+    fig.suptitle(f"Estimators against the posterior Cramér-Rao bound: {config.sites} site(s), "
+                 f"{config.rate_hz:g} Hz, {config.runs} runs")
+    fig.tight_layout()
+    path = out / f"compare_{tag}.png"
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path

@@ -35,18 +35,29 @@ def write_study(result: StudyResult, out: str | Path, plots: bool = True) -> lis
     written.append(p)
     for c in result.configurations:
         p = out / f"errors_{_tag(c)}.csv"
-        sp = np.sqrt(np.mean(np.sum(c.sigma_position_m**2, axis=-1), axis=0))
-        sv = np.sqrt(np.mean(np.sum(c.sigma_velocity_m_s**2, axis=-1), axis=0))
-        lo, hi = c.nees_band
+        b = c.bound
+        cols = {
+            "t_s": (c.t_s, 3),
+            "bound_position_m": (b.position_m(), 4),
+            "bound_velocity_m_s": (b.velocity_m_s(), 5),
+            "smoothed_bound_position_m": (b.position_m(True), 4),
+            "smoothed_bound_velocity_m_s": (b.velocity_m_s(True), 5),
+            "nees_band_low": (np.full(c.t_s.size, c.primary.nees_band[0]), 4),
+            "nees_band_high": (np.full(c.t_s.size, c.primary.nees_band[1]), 4),
+        }
+        for e in c.estimators.values():
+            sp = np.sqrt(np.mean(np.sum(e.sigma_position_m**2, axis=-1), axis=0))
+            sv = np.sqrt(np.mean(np.sum(e.sigma_velocity_m_s**2, axis=-1), axis=0))
+            cols[f"{e.name}_rms_position_m"] = (e.rms_position_m, 4)
+            cols[f"{e.name}_rms_velocity_m_s"] = (e.rms_velocity_m_s, 5)
+            cols[f"{e.name}_rms_sigma_position_m"] = (sp, 4)
+            cols[f"{e.name}_rms_sigma_velocity_m_s"] = (sv, 5)
+            cols[f"{e.name}_mean_nees"] = (e.mean_nees, 4)
         with open(p, "w", newline="", encoding="utf-8") as fh:
             w = csv.writer(fh)
-            w.writerow(["t_s", "rms_position_m", "rms_velocity_m_s", "rms_sigma_position_m",
-                        "rms_sigma_velocity_m_s", "mean_nees", "nees_band_low",
-                        "nees_band_high"])
+            w.writerow(list(cols))
             for k in range(c.t_s.size):
-                w.writerow([f"{c.t_s[k]:.3f}", f"{c.rms_position_m[k]:.4f}",
-                            f"{c.rms_velocity_m_s[k]:.5f}", f"{sp[k]:.4f}", f"{sv[k]:.5f}",
-                            f"{c.mean_nees[k]:.4f}", f"{lo:.4f}", f"{hi:.4f}"])
+                w.writerow([f"{v[k]:.{d}f}" for v, d in cols.values()])
         written.append(p)
     if plots and not plotting_available():
         warnings.warn("matplotlib is not installed: plots skipped (pip install 'kiseki[plot]')",
@@ -58,12 +69,14 @@ def write_study(result: StudyResult, out: str | Path, plots: bool = True) -> lis
         configs = result.configurations
         rates = sorted({c.rate_hz for c in configs})
         best = max((c for c in configs if c.rate_hz == rates[0]), key=lambda c: c.sites)
-        written.append(kp.single_run(best, out))
+        written.append(kp.single_run(best.primary, out))
         for rate in rates:
-            group = [c for c in configs if c.rate_hz == rate]
+            group = [c.primary for c in configs if c.rate_hz == rate]
             written.append(kp.rms_errors(group, out, rate))
             written.append(kp.nees_plot(group, out, rate))
         idx = result.scenario.filter.parameters.index("log_density_scale")
         if idx is not None:
-            written.append(kp.density_scale(best, idx, out))
+            written.append(kp.density_scale(best.primary, idx, out))
+        for c in configs:
+            written.append(kp.comparison(c, out, _tag(c)))
     return written

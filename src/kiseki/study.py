@@ -1,9 +1,10 @@
 """Monte Carlo studies: the paper's Hayabusa experiment (Figs. 4 to 6) and any scenario.
 
-For each measurement rate the truth runs are simulated once; for each site count the
-filter runs as one batch over all Monte Carlo runs (a leading array axis). Results are
-summarised per configuration: RMS errors against time, NEES against its chi-square band,
-rejected measurements, wall time.
+For each measurement rate the truth runs are simulated once; for each site count every
+selected estimator runs as one batch over all Monte Carlo runs (a leading array axis), and
+the posterior Cramer-Rao bound is computed along the same truth. Results per configuration:
+RMS errors against time for each estimator beside the bound, NEES against its chi-square
+band, divergence, rejected measurements, wall time.
 """
 
 from __future__ import annotations
@@ -14,10 +15,14 @@ from functools import cached_property
 
 import numpy as np
 
-from kiseki.estimation.consistency import mean_chi2_band, nees
+from kiseki.errors import InputError
+from kiseki.estimation.batch import run_batch
+from kiseki.estimation.bound import BoundResult, posterior_crlb
+from kiseki.estimation.consistency import divergence_flags, mean_chi2_band, nees
 from kiseki.estimation.ekf import run_ekf
-from kiseki.estimation.model import Model
-from kiseki.estimation.sequential import FilterResult
+from kiseki.estimation.model import GATED, Model
+from kiseki.estimation.smoother import rts_smooth
+from kiseki.estimation.ukf import run_ukf
 from kiseki.scenario import Scenario
 from kiseki.simulate import (
     Truth,
@@ -30,28 +35,43 @@ from kiseki.simulate import (
 
 #: The window of the last seconds of the arc over which headline figures are taken.
 FINAL_WINDOW_S = 30.0
+#: Estimators a study can run. Smoothers run over the filter of the same name.
+ESTIMATORS = ("ekf", "ukf", "smoother", "ukf_smoother", "batch")
+#: Which bound each estimator is judged against.
+SMOOTHED = {"smoother": True, "ukf_smoother": True, "batch": True}
+#: A run has diverged when its final position error exceeds this many reported 1-sigma.
+DIVERGENCE_SIGMAS = 5.0
 
 
 @dataclass(frozen=True)
-class ConfigurationResult:
-    """One (sites, rate) configuration over all runs."""
+class EstimatorResult:
+    """One estimator on one (sites, rate) configuration, over all runs."""
 
+    name: str
     sites: int
-    sensor_ids: tuple[str, ...]
     rate_hz: float
     runs: int
     t_s: np.ndarray  # seconds from the first observation
-    position_error_m: np.ndarray  # (runs, K, 3)
-    velocity_error_m_s: np.ndarray  # (runs, K, 3)
-    sigma_position_m: np.ndarray  # (runs, K, 3) reported 1-sigma per axis
-    sigma_velocity_m_s: np.ndarray  # (runs, K, 3)
-    nees: np.ndarray  # (runs, K), position and velocity (6 dof)
+    x: np.ndarray = field(repr=False)  # (runs, K, n)
+    p: np.ndarray = field(repr=False)  # (runs, K, n, n)
+    position_error_m: np.ndarray = field(repr=False)  # (runs, K, 3)
+    velocity_error_m_s: np.ndarray = field(repr=False)
+    nees: np.ndarray = field(repr=False)  # (runs, K), 6 dof
     nees_band: tuple[float, float]
-    rejected: np.ndarray  # (S,) summed over runs
-    measurements: int  # valid measurements over all runs
-    wall_time_s: float
-    filter: FilterResult = field(repr=False)
-    truth_log_density_scale: np.ndarray = field(repr=False, default=None)
+    seconds: float
+    measurements: int
+    status: np.ndarray | None = field(repr=False, default=None)  # (runs, K, S)
+    nis_sensor: np.ndarray | None = field(repr=False, default=None)
+    divergence: np.ndarray | None = field(repr=False, default=None)  # (runs, K) flags
+    truth_log_density_scale: np.ndarray | None = field(repr=False, default=None)
+
+    @cached_property
+    def sigma_position_m(self) -> np.ndarray:
+        return np.sqrt(np.diagonal(self.p, axis1=-2, axis2=-1)[..., 0:3])
+
+    @cached_property
+    def sigma_velocity_m_s(self) -> np.ndarray:
+        return np.sqrt(np.diagonal(self.p, axis1=-2, axis2=-1)[..., 3:6])
 
     @cached_property
     def rms_position_m(self) -> np.ndarray:
@@ -68,30 +88,46 @@ class ConfigurationResult:
     @cached_property
     def nees_in_band(self) -> np.ndarray:
         lo, hi = self.nees_band
-        m = self.mean_nees
-        return (m >= lo) & (m <= hi)
+        return (self.mean_nees >= lo) & (self.mean_nees <= hi)
+
+    @property
+    def rejected(self) -> np.ndarray:
+        """Gated measurements per sensor over all runs ``(S,)`` (zeros for the batch)."""
+        if self.status is None:
+            return np.zeros(0, dtype=int)
+        return np.count_nonzero(self.status == GATED, axis=(0, 1))
 
     def final_window(self) -> np.ndarray:
         return self.t_s >= self.t_s[-1] - FINAL_WINDOW_S
 
-    def summary(self) -> dict:
+    def diverged_runs(self) -> np.ndarray:
+        """Runs whose final position error exceeds 5x their own reported 1-sigma."""
+        err = np.linalg.norm(self.position_error_m[:, -1], axis=-1)
+        sig = np.sqrt(np.trace(self.p[:, -1, 0:3, 0:3], axis1=-2, axis2=-1))
+        return np.flatnonzero(err > DIVERGENCE_SIGMAS * sig)
+
+    def bound_ratio(self, bound: BoundResult) -> dict:
+        """RMSE over the bound (the filtered or smoothed one, as fits the estimator)."""
+        smoothed = SMOOTHED.get(self.name, False)
         w = self.final_window()
-        return {
-            "sites": self.sites,
-            "sensor_ids": list(self.sensor_ids),
-            "rate_hz": self.rate_hz,
-            "runs": self.runs,
-            "t_s": self.t_s.tolist(),
+        out = {"against": "smoothed bound" if smoothed else "filter bound"}
+        for label, rms, b in (("position", self.rms_position_m, bound.position_m(smoothed)),
+                              ("velocity", self.rms_velocity_m_s, bound.velocity_m_s(smoothed))):
+            out[f"{label}_final_window"] = float(np.sqrt(np.mean(rms[w] ** 2)
+                                                         / np.mean(b[w] ** 2)))
+            out[f"{label}_max"] = float(np.max(rms[w] / b[w]))
+        return out
+
+    def summary(self, bound: BoundResult | None = None) -> dict:
+        w = self.final_window()
+        out = {
             "rms_position_m": self.rms_position_m.tolist(),
             "rms_velocity_m_s": self.rms_velocity_m_s.tolist(),
             "mean_nees": self.mean_nees.tolist(),
             "nees_dof": 6,
             "nees_band_95": list(self.nees_band),
             "nees_in_band_fraction": float(np.mean(self.nees_in_band)),
-            "rejected_measurements": {s: int(c) for s, c in zip(self.sensor_ids, self.rejected,
-                                                                  strict=True)},
-            "measurements": self.measurements,
-            "wall_time_s": self.wall_time_s,
+            "nees_per_run": self.nees.mean(axis=1).tolist(),
             "final_window": {
                 "seconds": FINAL_WINDOW_S,
                 "max_rms_position_m": float(self.rms_position_m[w].max()),
@@ -100,7 +136,58 @@ class ConfigurationResult:
                 "mean_rms_velocity_m_s": float(self.rms_velocity_m_s[w].mean()),
                 "nees_in_band_fraction": float(np.mean(self.nees_in_band[w])),
             },
+            "diverged_runs": self.diverged_runs().tolist(),
+            "seconds": self.seconds,
+            "seconds_per_measurement": self.seconds / max(self.measurements, 1),
         }
+        if bound is not None:
+            out["ratio_to_bound"] = self.bound_ratio(bound)
+        if self.divergence is not None:
+            out["divergence_flagged_runs"] = np.flatnonzero(self.divergence.any(axis=1)).tolist()
+        if self.nis_sensor is not None:
+            ok = self.status == 0
+            out["mean_nis_per_sensor"] = [
+                float(np.mean(self.nis_sensor[..., j][ok[..., j]]))
+                for j in range(self.nis_sensor.shape[-1])]
+        return out
+
+
+@dataclass(frozen=True)
+class ConfigurationResult:
+    """One (sites, rate) configuration: every estimator and the bound."""
+
+    sites: int
+    sensor_ids: tuple[str, ...]
+    rate_hz: float
+    runs: int
+    t_s: np.ndarray
+    estimators: dict[str, EstimatorResult]
+    bound: BoundResult
+    measurements: int
+    wall_time_s: float
+
+    @property
+    def primary(self) -> EstimatorResult:
+        """The first estimator asked for (the EKF by default)."""
+        return next(iter(self.estimators.values()))
+
+    def summary(self) -> dict:
+        prim = self.primary
+        s = {"sites": self.sites, "sensor_ids": list(self.sensor_ids), "rate_hz": self.rate_hz,
+             "runs": self.runs, "t_s": self.t_s.tolist(), "primary_estimator": prim.name}
+        s.update(prim.summary(self.bound))
+        s["rejected_measurements"] = {
+            sid: int(c) for sid, c in zip(self.sensor_ids, prim.rejected, strict=False)}
+        s["measurements"] = self.measurements
+        s["wall_time_s"] = self.wall_time_s
+        s["bound"] = {
+            "position_m": self.bound.position_m().tolist(),
+            "velocity_m_s": self.bound.velocity_m_s().tolist(),
+            "smoothed_position_m": self.bound.position_m(True).tolist(),
+            "smoothed_velocity_m_s": self.bound.velocity_m_s(True).tolist(),
+        }
+        s["estimators"] = {name: e.summary(self.bound) for name, e in self.estimators.items()}
+        return s
 
 
 @dataclass(frozen=True)
@@ -125,48 +212,88 @@ class StudyResult:
         }
 
 
+def check_estimators(names) -> tuple[str, ...]:
+    names = tuple(names)
+    for n in names:
+        if n not in ESTIMATORS:
+            raise InputError(f"unknown estimator '{n}' (known: {', '.join(ESTIMATORS)})",
+                             field="--estimators")
+    if not names:
+        raise InputError("name at least one estimator", field="--estimators")
+    return names
+
+
 def run_configuration(scenario: Scenario, truth: Truth, epochs: np.ndarray, rate_index: int,
-                      rate_hz: float, sites: int, progress=None) -> ConfigurationResult:
-    """Filter every run of one configuration as a batch and score it against the truth."""
+                      rate_hz: float, sites: int, estimators=("ekf",), progress=None
+                      ) -> ConfigurationResult:
+    """Run the estimators on every run of one configuration as batches; score them."""
     t0 = time.perf_counter()
     earth = truth.earth
     obs = simulate_observations(scenario, truth, epochs, rate_index).take_sensors(range(sites))
     k = np.searchsorted(truth.t_s, epochs)
     x_true = truth.x[:, k]
+    s_true = truth.log_density_scale[:, k]
     x0, p0 = initial_estimates(scenario, x_true[:, 0], truth.runs)
     model = Model.build(earth, scenario.vehicle, scenario.filter)
-    result = run_ekf(model, obs, model.initial_state(float(epochs[0]), x0, p0), progress)
-    err = result.x[..., :6] - x_true
-    sig = np.sqrt(np.diagonal(result.p, axis1=-2, axis2=-1))[..., :6]
+    start = model.initial_state(float(epochs[0]), x0, p0)
     runs = truth.runs.size
+    band = mean_chi2_band(6, runs)
+    measurements = int(np.count_nonzero(obs.valid))
+    common = {"sites": sites, "rate_hz": rate_hz, "runs": runs, "t_s": epochs - epochs[0],
+              "nees_band": band, "measurements": measurements,
+              "truth_log_density_scale": s_true}
+
+    def score(name, x, p, seconds, fr=None):
+        err = x[..., :6] - x_true
+        extra = {}
+        if fr is not None:
+            extra = {"status": fr.status, "nis_sensor": fr.nis_sensor,
+                     "divergence": divergence_flags(fr)}
+        return EstimatorResult(name=name, x=x, p=p, position_error_m=err[..., 0:3],
+                               velocity_error_m_s=err[..., 3:6],
+                               nees=nees(err, p[..., :6, :6]), seconds=seconds, **common,
+                               **extra)
+
+    results: dict[str, EstimatorResult] = {}
+    passes = {}
+    for name in estimators:
+        base = {"smoother": "ekf", "ukf_smoother": "ukf"}.get(name, name)
+        if base in ("ekf", "ukf") and base not in passes:
+            run = run_ekf if base == "ekf" else run_ukf
+            passes[base] = run(model, obs, start, progress if not passes else None)
+        if name in ("ekf", "ukf"):
+            fr = passes[name]
+            results[name] = score(name, fr.x, fr.p, fr.seconds, fr)
+        elif name in ("smoother", "ukf_smoother"):
+            fr = passes[base]
+            sm = rts_smooth(fr)
+            results[name] = score(name, sm.x, sm.p, fr.seconds + sm.seconds, fr)
+        else:
+            b = run_batch(model, obs, start)
+            results[name] = score(name, b.x, b.p, b.seconds)
+    # The bound along the truth, in the filter's state layout.
+    reg = scenario.filter.parameters
+    parts = [x_true]
+    for pname in reg.names:
+        parts.append((np.full(s_true.shape, scenario.vehicle.cd) if pname == "cd"
+                      else s_true)[..., None])
+    aug = np.concatenate(parts, axis=-1)
+    bound = posterior_crlb(model, aug, obs, start.p[0])
     return ConfigurationResult(
-        sites=sites,
-        sensor_ids=tuple(s.id for s in obs.sensors),
-        rate_hz=rate_hz,
-        runs=runs,
-        t_s=epochs - epochs[0],
-        position_error_m=err[..., 0:3],
-        velocity_error_m_s=err[..., 3:6],
-        sigma_position_m=sig[..., 0:3],
-        sigma_velocity_m_s=sig[..., 3:6],
-        nees=nees(err, result.p[..., :6, :6]),
-        nees_band=mean_chi2_band(6, runs),
-        rejected=result.rejected_counts().sum(axis=0),
-        measurements=int(np.count_nonzero(obs.valid)),
-        wall_time_s=time.perf_counter() - t0,
-        filter=result,
-        truth_log_density_scale=truth.log_density_scale[:, k],
-    )
+        sites=sites, sensor_ids=tuple(s.id for s in obs.sensors), rate_hz=rate_hz, runs=runs,
+        t_s=epochs - epochs[0], estimators=results, bound=bound, measurements=measurements,
+        wall_time_s=time.perf_counter() - t0)
 
 
 def run_study(scenario: Scenario, runs: int | None = None, rates_hz=None, site_counts=None,
-              progress_factory=None) -> StudyResult:
+              estimators=("ekf",), progress_factory=None) -> StudyResult:
     """Run every configuration of a scenario.
 
     ``progress_factory(description, total)`` may return a callable ``(k, K)`` to show
     progress (the CLI passes a tqdm bar).
     """
     t0 = time.perf_counter()
+    estimators = check_estimators(estimators)
     runs = scenario.runs if runs is None else runs
     rates = tuple(scenario.rates_hz if rates_hz is None else rates_hz)
     counts = tuple(scenario.site_counts if site_counts is None else site_counts)
@@ -181,5 +308,6 @@ def run_study(scenario: Scenario, runs: int | None = None, rates_hz=None, site_c
             bar = None
             if progress_factory is not None:
                 bar = progress_factory(f"{sites} site(s), {rate:g} Hz, {runs} runs", grid.size)
-            configs.append(run_configuration(scenario, truth, grid, i, rate, sites, bar))
+            configs.append(run_configuration(scenario, truth, grid, i, rate, sites, estimators,
+                                             bar))
     return StudyResult(scenario, t_start, t_end, configs, time.perf_counter() - t0)

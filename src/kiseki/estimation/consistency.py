@@ -17,3 +17,24 @@ def mean_chi2_band(dof: int, runs: int, probability: float = 0.95) -> tuple[floa
     a = 0.5 * (1.0 - probability)
     total = dof * runs
     return float(chi2.ppf(a, total) / runs), float(chi2.ppf(1.0 - a, total) / runs)
+
+
+def divergence_flags(result, window: int = 10, probability: float = 0.9999) -> np.ndarray:
+    """Flag epochs where innovations have stayed outside their bounds: the NIS summed over
+    the last ``window`` epochs exceeds the chi-square quantile of its summed dof.
+
+    ``result`` is a :class:`~kiseki.estimation.sequential.FilterResult`; returns booleans
+    ``(..., K)`` (False until ``window`` epochs have passed).
+    """
+    nis = np.where(result.dof > 0, result.nis, 0.0)
+    dof = result.dof
+    c_nis = np.cumsum(nis, axis=-1)
+    c_dof = np.cumsum(dof, axis=-1)
+    s_nis = c_nis[..., window - 1:] - np.concatenate(
+        [np.zeros(c_nis.shape[:-1] + (1,)), c_nis[..., :-window]], axis=-1)
+    s_dof = c_dof[..., window - 1:] - np.concatenate(
+        [np.zeros(c_dof.shape[:-1] + (1,), dtype=int), c_dof[..., :-window]], axis=-1)
+    limit = chi2.ppf(probability, np.maximum(s_dof, 1))
+    flags = np.zeros(nis.shape, dtype=bool)
+    flags[..., window - 1:] = (s_dof > 0) & (s_nis > limit)
+    return flags
