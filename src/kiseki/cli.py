@@ -45,7 +45,8 @@ def _cmd_study(args) -> int:
     print(f"kiseki study {scenario.name}: {args.runs or scenario.runs} runs per configuration",
           file=sys.stderr)
     result = run_study(scenario, runs=args.runs, rates_hz=args.rates, site_counts=args.sites,
-                       estimators=args.estimators, progress_factory=_progress_factory())
+                       estimators=args.estimators, progress_factory=_progress_factory(),
+                       chunk_runs=args.chunk_runs, scheduler=args.scheduler)
     written = write_study(result, out, plots=not args.no_plots)
     for c in result.configurations:
         for e in c.estimators.values():
@@ -111,6 +112,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--estimators", nargs="+", default=["ekf"],
                    help="estimators to compare: ekf ukf smoother ukf_smoother batch "
                         "(default: ekf)")
+    s.add_argument("--chunk-runs", type=int,
+                   help="split the Monte Carlo runs into batches of this many (less memory)")
+    s.add_argument("--scheduler", help="dask.distributed scheduler address (tcp://host:8786) "
+                   "to spread chunks of runs over a cluster (the cluster extra)")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     s.set_defaults(func=_cmd_study)
 

@@ -9,6 +9,7 @@ band, divergence, rejected measurements, wall time.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -278,36 +279,107 @@ def run_configuration(scenario: Scenario, truth: Truth, epochs: np.ndarray, rate
         parts.append((np.full(s_true.shape, scenario.vehicle.cd) if pname == "cd"
                       else s_true)[..., None])
     aug = np.concatenate(parts, axis=-1)
-    bound = posterior_crlb(model, aug, obs, start.p[0])
+    bound = posterior_crlb(model, aug, obs, start.p)
     return ConfigurationResult(
         sites=sites, sensor_ids=tuple(s.id for s in obs.sensors), rate_hz=rate_hz, runs=runs,
         t_s=epochs - epochs[0], estimators=results, bound=bound, measurements=measurements,
         wall_time_s=time.perf_counter() - t0)
 
 
+def _study_chunk(scenario: Scenario, runs: np.ndarray, rates: tuple[float, ...],
+                 counts: tuple[int, ...], estimators: tuple[str, ...],
+                 progress_factory=None) -> tuple[float, float, list[ConfigurationResult]]:
+    """Every configuration for one chunk of run indices (the unit of distributed work)."""
+    earth = scenario.earth()
+    t_start, t_end = observation_window(scenario, earth)
+    grids = [epoch_grid(t_start, t_end, r) for r in rates]
+    union = np.unique(np.concatenate(grids))
+    truth = simulate_truth(scenario, earth, union, np.asarray(runs))
+    configs = []
+    for i, (rate, grid) in enumerate(zip(rates, grids, strict=True)):
+        for sites in counts:
+            bar = None
+            if progress_factory is not None:
+                bar = progress_factory(f"{sites} site(s), {rate:g} Hz, {len(runs)} runs",
+                                       grid.size)
+            configs.append(run_configuration(scenario, truth, grid, i, rate, sites, estimators,
+                                             bar))
+    return t_start, t_end, configs
+
+
+def _merge(parts: list[ConfigurationResult]) -> ConfigurationResult:
+    """Join chunks of runs of one configuration along the run axis."""
+    if len(parts) == 1:
+        return parts[0]
+    first = parts[0]
+    runs = sum(p.runs for p in parts)
+    band = mean_chi2_band(6, runs)
+    arrays = ("x", "p", "position_error_m", "velocity_error_m_s", "nees", "status",
+              "nis_sensor", "divergence", "truth_log_density_scale")
+    estimators = {}
+    for name, e in first.estimators.items():
+        pieces = [p.estimators[name] for p in parts]
+        joined = {a: (None if getattr(e, a) is None
+                      else np.concatenate([getattr(q, a) for q in pieces], axis=0))
+                  for a in arrays}
+        estimators[name] = dataclasses.replace(
+            e, runs=runs, nees_band=band, seconds=sum(q.seconds for q in pieces),
+            measurements=sum(q.measurements for q in pieces), **joined)
+    bound = BoundResult(first.bound.t_s,
+                        np.concatenate([p.bound.p_filter for p in parts], axis=0),
+                        np.concatenate([p.bound.p_smooth for p in parts], axis=0))
+    return dataclasses.replace(first, runs=runs, estimators=estimators, bound=bound,
+                               measurements=sum(p.measurements for p in parts),
+                               wall_time_s=sum(p.wall_time_s for p in parts))
+
+
 def run_study(scenario: Scenario, runs: int | None = None, rates_hz=None, site_counts=None,
-              estimators=("ekf",), progress_factory=None) -> StudyResult:
+              estimators=("ekf",), progress_factory=None, chunk_runs: int | None = None,
+              scheduler: str | None = None) -> StudyResult:
     """Run every configuration of a scenario.
 
+    Runs are one batch by default. ``chunk_runs`` splits them into batches of that many
+    (less memory); ``scheduler`` (a ``dask.distributed`` address, the ``cluster`` extra)
+    sends the chunks to a Dask cluster. Every run draws from its own seeded streams, so the
+    results do not depend on how the runs were split or where they ran.
     ``progress_factory(description, total)`` may return a callable ``(k, K)`` to show
-    progress (the CLI passes a tqdm bar).
+    progress (the CLI passes a tqdm bar); it is used for local runs.
     """
     t0 = time.perf_counter()
     estimators = check_estimators(estimators)
     runs = scenario.runs if runs is None else runs
     rates = tuple(scenario.rates_hz if rates_hz is None else rates_hz)
     counts = tuple(scenario.site_counts if site_counts is None else site_counts)
-    earth = scenario.earth()
-    t_start, t_end = observation_window(scenario, earth)
-    grids = [epoch_grid(t_start, t_end, r) for r in rates]
-    union = np.unique(np.concatenate(grids))
-    truth = simulate_truth(scenario, earth, union, np.arange(runs))
-    configs = []
-    for i, (rate, grid) in enumerate(zip(rates, grids, strict=True)):
-        for sites in counts:
-            bar = None
-            if progress_factory is not None:
-                bar = progress_factory(f"{sites} site(s), {rate:g} Hz, {runs} runs", grid.size)
-            configs.append(run_configuration(scenario, truth, grid, i, rate, sites, estimators,
-                                             bar))
+    if chunk_runs is None:
+        chunk_runs = runs if scheduler is None else max(1, min(50, runs))
+    if chunk_runs < 1:
+        raise InputError("must be at least 1", field="--chunk-runs")
+    chunks = [np.arange(a, min(a + chunk_runs, runs)) for a in range(0, runs, chunk_runs)]
+    if scheduler is None:
+        outs = [_study_chunk(scenario, c, rates, counts, estimators, progress_factory)
+                for c in chunks]
+    else:
+        outs = _distributed(scheduler, scenario, chunks, rates, counts, estimators)
+    t_start, t_end = outs[0][0], outs[0][1]
+    configs = [_merge([o[2][i] for o in outs]) for i in range(len(outs[0][2]))]
     return StudyResult(scenario, t_start, t_end, configs, time.perf_counter() - t0)
+
+
+def _distributed(address: str, scenario, chunks, rates, counts, estimators):
+    try:
+        from distributed import Client
+    except ImportError as exc:
+        raise InputError("a Dask scheduler needs the cluster extra: "
+                         "pip install 'kiseki[cluster]'", field="--scheduler") from exc
+    try:
+        client = Client(address, timeout=30)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise InputError(f"cannot reach the Dask scheduler at {address} ({exc})",
+                         field="--scheduler") from exc
+    try:
+        futures = client.map(_study_chunk, [scenario] * len(chunks), chunks,
+                             [rates] * len(chunks), [counts] * len(chunks),
+                             [estimators] * len(chunks), pure=False)
+        return client.gather(futures)
+    finally:
+        client.close()

@@ -92,13 +92,13 @@ class _Problem:
         self.batch = x0.shape[:-1]
         dyn = model.dynamics
         if reg.parameters:
-            mean, sigma = reg.prior(dyn.vehicle.cd, float(np.mean(dyn.height_m(x0[..., :6]))))
+            mean, sigma = reg.prior(dyn.vehicle.cd, dyn.height_m(x0[..., :6]))
         parts_mean = [x0[..., :6]]
         blocks = [p0[..., :6, :6]]
         if self.has_cd:
             i = reg.names.index("cd")
             parts_mean.append(np.broadcast_to(x0[..., reg.index("cd")], self.batch)[..., None])
-            blocks.append(np.full(self.batch + (1, 1), sigma[i] ** 2))
+            blocks.append((sigma[..., i] ** 2)[..., None, None] * np.ones(self.batch + (1, 1)))
         if self.has_scale:
             par = reg.get("log_density_scale")
             nodes = self._node_heights(x0, initial.t_s)

@@ -101,16 +101,16 @@ class Model:
         the registry's parameter priors."""
         reg = self.config.parameters
         x6 = np.asarray(x6, dtype=float)
-        h0 = float(np.mean(self.dynamics.height_m(x6)))
-        mean, sigma = reg.prior(self.dynamics.vehicle.cd, h0)
         n = reg.size
         x = np.zeros(x6.shape[:-1] + (n,))
         x[..., :6] = x6
-        x[..., 6:] = mean
         p = np.zeros(x6.shape[:-1] + (n, n))
         p[..., :6, :6] = p6
-        idx = np.arange(6, n)
-        p[..., idx, idx] = sigma**2
+        if reg.parameters:
+            mean, sigma = reg.prior(self.dynamics.vehicle.cd, self.dynamics.height_m(x6))
+            x[..., 6:] = mean
+            idx = np.arange(6, n)
+            p[..., idx, idx] = sigma**2
         return GaussianState(float(t_s), x, p)
 
     def add_process_noise(self, p: np.ndarray, x_from: np.ndarray, x_to: np.ndarray,

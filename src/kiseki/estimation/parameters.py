@@ -109,21 +109,27 @@ class ParameterRegistry:
         i = self.index(name)
         return None if i is None else self.parameters[i - 6]
 
-    def prior(self, nominal_cd: float, first_height_m: float) -> tuple[np.ndarray, np.ndarray]:
-        """Prior mean ``(p,)`` and standard deviations ``(p,)`` of the parameters."""
+    def prior(self, nominal_cd: float, first_height_m) -> tuple[np.ndarray, np.ndarray]:
+        """Prior mean and standard deviations ``(..., p)`` of the parameters, for first
+        heights ``(...)`` (each run its own: results do not depend on the batch)."""
+        h = np.asarray(first_height_m, dtype=float)
         mean, sigma = [], []
         for p in self.parameters:
             if p.name == "cd":
-                mean.append(nominal_cd if p.prior_mean is None else p.prior_mean)
-                sigma.append(0.1 * nominal_cd if p.prior_sigma is None else p.prior_sigma)
+                mean.append(np.full(h.shape, nominal_cd if p.prior_mean is None
+                                    else p.prior_mean))
+                sigma.append(np.full(h.shape, 0.1 * nominal_cd if p.prior_sigma is None
+                                     else p.prior_sigma))
             else:
-                mean.append(0.0 if p.prior_mean is None else p.prior_mean)
+                mean.append(np.full(h.shape, 0.0 if p.prior_mean is None else p.prior_mean))
                 if p.prior_sigma is None:
-                    descent_km = max(p.walk_start_height_m - first_height_m, 0.0) / 1e3
+                    descent_km = np.maximum(p.walk_start_height_m - h, 0.0) / 1e3
                     sigma.append(p.walk * np.sqrt(descent_km))
                 else:
-                    sigma.append(p.prior_sigma)
-        return np.array(mean, dtype=float), np.array(sigma, dtype=float)
+                    sigma.append(np.full(h.shape, p.prior_sigma))
+        if not mean:
+            return np.zeros(h.shape + (0,)), np.zeros(h.shape + (0,))
+        return np.stack(mean, axis=-1), np.stack(sigma, axis=-1)
 
     def process_variance(self, dt_s: float, descent_m) -> np.ndarray:
         """Random-walk variance added over a step: ``(..., p)``.
