@@ -3,6 +3,8 @@
 import re
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -21,15 +23,21 @@ def test_ci_runs_the_readme_test_command():
     assert command in (ROOT / ".ci" / "run").read_text()
 
 
-def test_benchmark_smoke(capsys):
+@pytest.mark.parametrize("script, needles", [
+    ("bench_filter.py", ("updates/s", "default study")),
+    ("bench_estimators.py", ("smoother", "per measurement", "batch least squares")),
+])
+def test_benchmark_smoke(capsys, script, needles):
     import runpy
     import sys
 
-    argv = sys.argv
-    sys.argv = ["bench_filter.py", "--quick"]
+    argv, path = sys.argv, list(sys.path)
+    sys.argv = [script, "--quick"]
+    sys.path.insert(0, str(ROOT / "benchmarks"))
     try:
-        runpy.run_path(str(ROOT / "benchmarks" / "bench_filter.py"), run_name="__main__")
+        runpy.run_path(str(ROOT / "benchmarks" / script), run_name="__main__")
     finally:
-        sys.argv = argv
+        sys.argv, sys.path[:] = argv, path
     out = capsys.readouterr().out
-    assert "updates/s" in out and "default study" in out
+    for needle in needles:
+        assert needle in out
