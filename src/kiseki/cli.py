@@ -41,6 +41,13 @@ def _cmd_study(args) -> int:
     from kiseki.study import run_study
 
     scenario = load_scenario(args.scenario)
+    if args.density_perturbation is not None:
+        import dataclasses
+
+        if not args.density_perturbation >= 0:
+            raise InputError("must be >= 0", field="--density-perturbation")
+        scenario = dataclasses.replace(scenario, perturbation=dataclasses.replace(
+            scenario.perturbation, sigma_per_sqrt_km=args.density_perturbation))
     out = Path(args.out or f"{scenario.name}-study")
     print(f"kiseki study {scenario.name}: {args.runs or scenario.runs} runs per configuration",
           file=sys.stderr)
@@ -53,8 +60,10 @@ def _cmd_study(args) -> int:
             s = e.summary()["final_window"]
             r = e.bound_ratio(c.bound)
             rej = f", rejected {int(e.rejected.sum())}" if e.status is not None else ""
-            print(f"{c.sites} site(s) {c.rate_hz:>4g} Hz {e.name:>12}: last {s['seconds']:.0f} s "
-                  f"RMS position max {s['max_rms_position_m']:8.1f} m, RMS velocity mean "
+            form = "+".join(c.formulation) or "r,v"
+            print(f"{c.sites} site(s) {c.rate_hz:>4g} Hz {form:>17} {e.name:>12}: last "
+                  f"{s['seconds']:.0f} s RMS position max {s['max_rms_position_m']:8.1f} m, "
+                  f"RMS velocity mean "
                   f"{s['mean_rms_velocity_m_s']:6.2f} max {s['max_rms_velocity_m_s']:6.2f} m/s, "
                   f"RMSE/bound {r['position_final_window']:.2f} (pos) "
                   f"{r['velocity_final_window']:.2f} (vel), NEES in band "
@@ -109,9 +118,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--runs", type=int, help="Monte Carlo runs per configuration")
     s.add_argument("--rates", type=float, nargs="+", help="measurement rates, Hz")
     s.add_argument("--sites", type=int, nargs="+", help="site counts (first N sensors)")
-    s.add_argument("--estimators", nargs="+", default=["ekf"],
+    s.add_argument("--estimators", nargs="+",
                    help="estimators to compare: ekf ukf smoother ukf_smoother batch "
-                        "(default: ekf)")
+                        "(default: the scenario's [study] estimators, else ekf)")
+    s.add_argument("--density-perturbation", type=float, metavar="PER_SQRT_KM",
+                   help="override the truth's density random walk (0 switches it off)")
     s.add_argument("--chunk-runs", type=int,
                    help="split the Monte Carlo runs into batches of this many (less memory)")
     s.add_argument("--scheduler", help="dask.distributed scheduler address (tcp://host:8786) "

@@ -60,13 +60,14 @@ def load_measurements(paths, sensors: tuple[Sensor, ...], earth: EarthRotation,
             a1 = np.radians(seg.angle_1_deg)
             a2 = np.radians(seg.angle_2_deg)
             s = sensors[j]
+            lat, lon = s.geodetic_at(earth, t)
             if seg.angle_type == "AZEL":
-                rd = azel_to_radec(a1, a2, s.latitude_rad, s.longitude_rad, earth, t)
+                rd = azel_to_radec(a1, a2, lat, lon, earth, t)
             else:
                 rd = np.stack([a1, a2], axis=-1)
                 if seg.reference_frame == "EME2000":
                     rd = _eme2000_to_gcrs(rd, seg.epochs.tt)
-            el = radec_to_azel(rd, s.latitude_rad, s.longitude_rad, earth, t)[:, 1]
+            el = radec_to_azel(rd, lat, lon, earth, t)[:, 1]
             if np.all(el < np.radians(minimum_elevation_deg)):
                 raise InputError(
                     f"every measurement of sensor '{s.id}' points below "

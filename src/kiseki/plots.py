@@ -54,16 +54,17 @@ def single_run(config, out: Path, run: int = 0) -> Path:
     return path
 
 
-def rms_errors(configs, out: Path, rate_hz: float) -> Path:
-    """RMS position and velocity error against time for each site count (Figs. 5, 6),
-    with the mean reported 1-sigma as dashed lines."""
+def rms_errors(configs, out: Path, rate_hz: float, labels=None) -> Path:
+    """RMS position and velocity error against time for each configuration (Figs. 5, 6,
+    and 7, 8 for formulations), with the mean reported 1-sigma as dashed lines."""
     plt = _pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), sharex=True)
-    for c in configs:
-        line, = axes[0].semilogy(c.t_s, c.rms_position_m, label=f"{c.sites} site(s)")
+    labels = labels or [f"{c.sites} site(s)" for c in configs]
+    for c, label in zip(configs, labels, strict=True):
+        line, = axes[0].semilogy(c.t_s, c.rms_position_m, label=label)
         sp = np.sqrt(np.mean(np.sum(c.sigma_position_m**2, axis=-1), axis=0))
         axes[0].semilogy(c.t_s, sp, ls="--", color=line.get_color(), lw=0.8)
-        line, = axes[1].semilogy(c.t_s, c.rms_velocity_m_s, label=f"{c.sites} site(s)")
+        line, = axes[1].semilogy(c.t_s, c.rms_velocity_m_s, label=label)
         sv = np.sqrt(np.mean(np.sum(c.sigma_velocity_m_s**2, axis=-1), axis=0))
         axes[1].semilogy(c.t_s, sv, ls="--", color=line.get_color(), lw=0.8)
     axes[0].set_ylabel("RMS position error [m]")
@@ -81,15 +82,16 @@ def rms_errors(configs, out: Path, rate_hz: float) -> Path:
     return path
 
 
-def nees_plot(configs, out: Path, rate_hz: float) -> Path:
+def nees_plot(configs, out: Path, rate_hz: float, labels=None) -> Path:
     """Mean NEES (6 dof) against time with the 95 % chi-square band of the mean."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(8, 4.5))
     lo, hi = configs[0].nees_band
     ax.axhspan(lo, hi, color="tab:green", alpha=0.15, label="95 % band of the mean")
-    for c in configs:
+    labels = labels or [f"{c.sites} site(s)" for c in configs]
+    for c, label in zip(configs, labels, strict=True):
         ax.plot(c.t_s, c.mean_nees, lw=0.9,
-                label=f"{c.sites} site(s): {100 * np.mean(c.nees_in_band):.0f} % in band")
+                label=f"{label}: {100 * np.mean(c.nees_in_band):.0f} % in band")
     ax.axhline(6.0, color="k", lw=0.5)
     ax.set_xlabel("time from first observation [s]")
     ax.set_ylabel(f"mean NEES over {configs[0].runs} runs")
@@ -99,6 +101,76 @@ def nees_plot(configs, out: Path, rate_hz: float) -> Path:
     ax.set_title(f"Filter consistency, {rate_hz:g} Hz")
     fig.tight_layout()
     path = out / f"nees_{_rate_tag(rate_hz)}.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def cd_plot(config, out: Path, tag: str, run: int = 0, table=None) -> Path:
+    """The drag coefficient each estimator implies, one run with +-3 sigma, against the truth
+    (Fig. 9), and the RMS relative error over all runs. ``table`` is an optional
+    ``(t_s, cd)`` pair of predicted values."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), sharex=True)
+    t = config.t_s
+    for e in config.estimators.values():
+        cd, sig = config.cd_equivalent(e)
+        line, = axes[0].plot(t, cd[run], lw=1.0, label=e.name)
+        axes[0].fill_between(t, cd[run] - 3 * sig[run], cd[run] + 3 * sig[run],
+                             color=line.get_color(), alpha=0.12)
+        rel = np.sqrt(np.mean((cd / config.cd_truth - 1.0) ** 2, axis=0))
+        axes[1].plot(t, 100 * rel, color=line.get_color(), label=e.name)
+    axes[0].axhline(config.cd_truth, color="k", lw=0.8, label="truth")
+    if table is not None:
+        axes[0].plot(table[0], table[1], "k--", lw=0.8, label="predicted")
+    meaning = ("C_D" if config.scale_index is None
+               else "C_D0·exp(density scale): C_D if ρ were the model's")
+    axes[0].set_ylabel(meaning, fontsize=8 if config.scale_index is not None else 10)
+    axes[0].set_title(f"run {run}, ±3σ")
+    axes[1].set_ylabel(f"RMS relative error over {config.runs} runs [%]")
+    for ax in axes:
+        ax.set_xlabel("time from first observation [s]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(f"Drag coefficient: {config.label}")
+    fig.tight_layout()
+    path = out / f"cd_{tag}.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def study_residuals(config, out: Path, tag: str, run: int = 0) -> Path:
+    """Innovations of one run per sensor with their +-3 sigma (Fig. 10)."""
+    plt = _pyplot()
+    e = config.primary
+    fr_innov = e.innovation if hasattr(e, "innovation") else None
+    if fr_innov is None:
+        raise ValueError("no innovations kept")
+    s_count = fr_innov.shape[-2]
+    fig, axes = plt.subplots(s_count, 2, figsize=(12, 2.6 * s_count + 0.6), sharex=True,
+                             squeeze=False)
+    to_arcsec = np.degrees(1.0) * 3600.0
+    for j in range(s_count):
+        for i, name in enumerate(("RA·cos(Dec)", "Dec")):
+            ax = axes[j, i]
+            ok = e.status[run, :, j] != 1
+            scale = to_arcsec
+            y = fr_innov[run, :, j, i] * scale
+            sig = e.innovation_sigma[run, :, j, i] * scale
+            if i == 0:
+                y = y * e.cos_dec[run, :, j]
+                sig = sig * e.cos_dec[run, :, j]
+            ax.fill_between(config.t_s[ok], -3 * sig[ok], 3 * sig[ok], color="tab:blue",
+                            alpha=0.15, label="±3σ innovation")
+            ax.plot(config.t_s[ok], y[ok], ".", ms=3, color="k")
+            ax.set_ylabel(f"{config.sensor_ids[j]}\n{name} [arcsec]")
+            ax.grid(alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("time from first observation [s]")
+    fig.suptitle(f"Innovations, run {run} ({e.name}): {config.label}")
+    fig.tight_layout()
+    path = out / f"residuals_{tag}.png"
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path

@@ -20,8 +20,11 @@ def plotting_available() -> bool:
     return True
 
 
-def _tag(c) -> str:
-    return f"{c.sites}sites_{c.rate_hz:g}hz".replace(".", "p")
+def _tag(c, with_formulation: bool = False) -> str:
+    tag = f"{c.sites}sites_{c.rate_hz:g}hz".replace(".", "p")
+    if with_formulation:
+        tag += "_" + ("+".join(c.formulation) or "rv")
+    return tag
 
 
 def write_study(result: StudyResult, out: str | Path, plots: bool = True) -> list[Path]:
@@ -33,8 +36,9 @@ def write_study(result: StudyResult, out: str | Path, plots: bool = True) -> lis
     p = out / "summary.json"
     p.write_text(json.dumps(summary, indent=1) + "\n", encoding="utf-8")
     written.append(p)
+    many = len({c.formulation for c in result.configurations}) > 1
     for c in result.configurations:
-        p = out / f"errors_{_tag(c)}.csv"
+        p = out / f"errors_{_tag(c, many)}.csv"
         b = c.bound
         cols = {
             "t_s": (c.t_s, 3),
@@ -68,15 +72,23 @@ def write_study(result: StudyResult, out: str | Path, plots: bool = True) -> lis
 
         configs = result.configurations
         rates = sorted({c.rate_hz for c in configs})
-        best = max((c for c in configs if c.rate_hz == rates[0]), key=lambda c: c.sites)
+        default = tuple(result.scenario.filter.parameters.names)
+        best = max((c for c in configs if c.rate_hz == rates[0]),
+                   key=lambda c: (c.sites, c.formulation == default))
         written.append(kp.single_run(best.primary, out))
         for rate in rates:
-            group = [c.primary for c in configs if c.rate_hz == rate]
-            written.append(kp.rms_errors(group, out, rate))
-            written.append(kp.nees_plot(group, out, rate))
-        idx = result.scenario.filter.parameters.index("log_density_scale")
-        if idx is not None:
-            written.append(kp.density_scale(best.primary, idx, out))
+            group = [c for c in configs if c.rate_hz == rate]
+            labels = [c.label.replace(f", {rate:g} Hz", "") if many else f"{c.sites} site(s)"
+                      for c in group]
+            written.append(kp.rms_errors([c.primary for c in group], out, rate, labels))
+            written.append(kp.nees_plot([c.primary for c in group], out, rate, labels))
+        if best.scale_index is not None:
+            written.append(kp.density_scale(best.primary, best.scale_index, out))
+        if best.primary.innovation is not None:
+            written.append(kp.study_residuals(best, out, _tag(best, many)))
         for c in configs:
-            written.append(kp.comparison(c, out, _tag(c)))
+            tag = _tag(c, many)
+            written.append(kp.comparison(c, out, tag))
+            if c.cd_index is not None or (many and c.scale_index is not None):
+                written.append(kp.cd_plot(c, out, tag))
     return written

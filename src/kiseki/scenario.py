@@ -6,7 +6,8 @@ Embedded scenarios live in ``kiseki/scenarios/*.toml`` and are found by name
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import dataclasses
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
@@ -17,7 +18,7 @@ from kiseki.atmosphere import DensityPerturbation
 from kiseki.epochs import check_iers_coverage, parse_utc
 from kiseki.errors import InputError
 from kiseki.estimation.model import FilterConfig
-from kiseki.estimation.parameters import KNOWN, ParameterRegistry
+from kiseki.estimation.parameters import KNOWN, Parameter, ParameterRegistry, default_parameter
 from kiseki.frames import EarthRotation, enu_basis, geodetic_to_itrs
 from kiseki.io.fields import Fields, load_toml, loads_toml
 from kiseki.io.inputs import parse_sensors, parse_vehicle
@@ -49,6 +50,48 @@ class Entry:
         return np.concatenate([earth.to_gcrs(r_itrs, t0), earth.to_gcrs(v_itrs, t0)])
 
 
+#: Mean Earth radius for simulated great-circle flight paths (m).
+FLIGHT_EARTH_RADIUS_M = 6371008.8
+
+
+@dataclass(frozen=True)
+class Aircraft:
+    """A simulated observing aircraft: a great circle at constant speed and height.
+
+    It is at the start point at ``at_s`` seconds after entry. Its log (what the estimator is
+    given) samples the path every ``1 / log_rate_hz`` seconds; the truth is the path itself,
+    so the estimate sees realistic track-interpolation errors.
+    """
+
+    start_latitude_deg: float
+    start_longitude_deg: float
+    height_m: float
+    heading_deg: float
+    speed_m_s: float
+    log_rate_hz: float = 0.5
+    at_s: float = 0.0
+
+    def geodetic(self, t_s) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Latitude, longitude (deg) and height (m) at ``t_s`` (s after entry)."""
+        t = np.asarray(t_s, dtype=float)
+        d = self.speed_m_s * (t - self.at_s) / (FLIGHT_EARTH_RADIUS_M + self.height_m)
+        la0, lo0 = np.radians(self.start_latitude_deg), np.radians(self.start_longitude_deg)
+        az = np.radians(self.heading_deg)
+        lat = np.arcsin(np.sin(la0) * np.cos(d) + np.cos(la0) * np.sin(d) * np.cos(az))
+        lon = lo0 + np.arctan2(np.sin(az) * np.sin(d) * np.cos(la0),
+                               np.cos(d) - np.sin(la0) * np.sin(lat))
+        return np.degrees(lat), np.degrees(lon), np.full(t.shape, self.height_m)
+
+    def log(self, earth: EarthRotation, t_from_s: float, t_to_s: float, source: str):
+        """The logged track covering ``[t_from_s, t_to_s]`` with a sample to spare each side."""
+        from kiseki.sensors import Track
+
+        step = 1.0 / self.log_rate_hz
+        t = np.arange(np.floor(t_from_s / step) - 2, np.ceil(t_to_s / step) + 3) * step
+        lat, lon, h = self.geodetic(t)
+        return Track.from_geodetic(earth.time_frame.to_time(t), lat, lon, h, source=source)
+
+
 @dataclass(frozen=True)
 class Scenario:
     """A simulation scenario (see ``scenarios/hayabusa.toml`` for every field)."""
@@ -71,20 +114,61 @@ class Scenario:
     rates_hz: tuple[float, ...]
     site_counts: tuple[int, ...]
     source: str
+    aircraft: dict[str, Aircraft] = field(default_factory=dict)
+    blooming_seconds: float = 0.0
+    blooming_factor: float = 1.0
+    formulations: tuple[tuple[str, ...], ...] = ()
+    parameter_settings: dict[str, Parameter] = field(default_factory=dict)
+    estimators: tuple[str, ...] = ("ekf",)
 
     def earth(self) -> EarthRotation:
         """Earth rotation with the entry epoch as reference (``t_s = 0`` at entry)."""
         return EarthRotation.at(self.entry.epoch)
 
+    def observing_sensors(self, earth: EarthRotation, t_from_s: float, t_to_s: float
+                          ) -> tuple[Sensor, ...]:
+        """The sensors as an estimator knows them: aircraft get their logged tracks."""
+        out = []
+        for s in self.sensors:
+            a = self.aircraft.get(s.id)
+            out.append(s if a is None else dataclasses.replace(
+                s, track=a.log(earth, t_from_s, t_to_s, f"{self.source}: {s.id} log")))
+        return tuple(out)
 
-def parse_filter(f: Fields) -> FilterConfig:
-    """The ``[filter]`` table -> :class:`FilterConfig` (defaults where fields are absent)."""
-    names = f.strings("estimate", ["log_density_scale"])
-    for n in names:
-        if n not in KNOWN:
-            raise f.error("estimate", f"unknown parameter '{n}' (known: {', '.join(KNOWN)})")
-    overrides = {}
-    for n in names:
+    def true_site_positions(self, earth: EarthRotation, t_s: np.ndarray) -> np.ndarray:
+        """Where the sensors really are ``(K, S, 3)`` (aircraft on their exact paths)."""
+        cols = []
+        for s in self.sensors:
+            a = self.aircraft.get(s.id)
+            if a is None:
+                cols.append(s.positions_gcrs(earth, t_s))
+                continue
+            lat, lon, h = a.geodetic(t_s)
+            r = geodetic_to_itrs(np.radians(lat), np.radians(lon), h)
+            cols.append(np.einsum("...ij,...j->...i", earth.itrs_to_gcrs(t_s), r))
+        return np.stack(cols, axis=1)
+
+    def sigma_scale(self, t_s: np.ndarray, t_end_s: float) -> np.ndarray:
+        """Noise growth near the end of the arc (CCD blooming, paper Section 7.2): 1, rising
+        linearly to ``blooming_factor`` over the last ``blooming_seconds``."""
+        if self.blooming_seconds <= 0.0:
+            return np.ones(np.shape(t_s))
+        ramp = np.clip((np.asarray(t_s) - (t_end_s - self.blooming_seconds))
+                       / self.blooming_seconds, 0.0, 1.0)
+        return 1.0 + (self.blooming_factor - 1.0) * ramp
+
+    def filter_for(self, names: tuple[str, ...]) -> FilterConfig:
+        """The scenario's filter settings estimating the parameters ``names``."""
+        params = tuple(self.parameter_settings.get(n) or default_parameter(n) for n in names)
+        return dataclasses.replace(self.filter, parameters=ParameterRegistry(params))
+
+
+def parse_parameter_settings(f: Fields) -> dict[str, Parameter]:
+    """``[filter.cd]``, ``[filter.log_density_scale]``: settings of each parameter, whether
+    estimated by default or only in some study formulations."""
+    out = {}
+    for n in KNOWN:
+        p = default_parameter(n)
         if f.has(n):
             t = f.sub(n)
             o = {}
@@ -96,14 +180,33 @@ def parse_filter(f: Fields) -> FilterConfig:
                 o["prior_sigma"] = t.number("prior_sigma", positive=True)
             if t.has("prior_mean"):
                 o["prior_mean"] = t.number("prior_mean")
-            overrides[n] = o
-    return FilterConfig(
-        parameters=ParameterRegistry.of(*names, **overrides),
+            p = dataclasses.replace(p, **o)
+        out[n] = p
+    return out
+
+
+def parse_estimate(f: Fields, key: str, value) -> tuple[str, ...]:
+    if not isinstance(value, list) or any(not isinstance(v, str) for v in value):
+        raise f.error(key, f"expected a list of parameter names, got {value!r}")
+    for n in value:
+        if n not in KNOWN:
+            raise f.error(key, f"unknown parameter '{n}' (known: {', '.join(KNOWN)})")
+    return tuple(value)
+
+
+def parse_filter(f: Fields) -> tuple[FilterConfig, dict[str, Parameter]]:
+    """The ``[filter]`` table -> :class:`FilterConfig` (defaults where fields are absent)
+    and the settings of every parameter."""
+    names = parse_estimate(f, "estimate", f.table.get("estimate", ["log_density_scale"]))
+    settings = parse_parameter_settings(f)
+    config = FilterConfig(
+        parameters=ParameterRegistry(tuple(settings[n] for n in names)),
         gate_probability=f.number("gate_probability", 0.9999, minimum=0.5, maximum=1.0),
         max_step_s=f.number("max_step_s", 0.25, positive=True),
         acceleration_noise_m2_s3=f.number("acceleration_noise_m2_s3", 0.0, minimum=0.0),
         j2=f.boolean("j2", True),
     )
+    return config, settings
 
 
 def parse_scenario(doc: dict, source: str) -> Scenario:
@@ -144,6 +247,25 @@ def parse_scenario(doc: dict, source: str) -> Scenario:
     rates = tuple(st.numbers("rates_hz", default=[1.0]))
     if any(r <= 0 for r in rates):
         raise st.error("rates_hz", "rates must be > 0")
+    aircraft = {}
+    for t in f.tables("sensor"):
+        if t.has("aircraft"):
+            a = t.sub("aircraft")
+            aircraft[t.string("id")] = Aircraft(
+                a.number("start_latitude_deg", minimum=-90.0, maximum=90.0),
+                a.number("start_longitude_deg", minimum=-360.0, maximum=360.0),
+                a.number("height_m", minimum=-1000.0, maximum=50000.0),
+                a.number("heading_deg", minimum=-360.0, maximum=360.0),
+                a.number("speed_m_s", minimum=0.0, maximum=1000.0),
+                a.number("log_rate_hz", 0.5, positive=True),
+                a.number("at_s", 0.0),
+            )
+    filter_config, settings = parse_filter(f.sub("filter", required=False))
+    formulations = tuple(parse_estimate(st, "formulations", v)
+                         for v in st.table.get("formulations", [list(filter_config.parameters
+                                                                     .names)]))
+    if not isinstance(st.table.get("formulations", []), list):
+        raise st.error("formulations", "expected a list of lists of parameter names")
     return Scenario(
         name=f.string("name", Path(source).stem),
         description=f.string("description", ""),
@@ -157,12 +279,18 @@ def parse_scenario(doc: dict, source: str) -> Scenario:
         sensors=sensors,
         sigma_position_m=ie.number("sigma_position_m", positive=True),
         sigma_velocity_m_s=ie.number("sigma_velocity_m_s", positive=True),
-        filter=parse_filter(f.sub("filter", required=False)),
+        filter=filter_config,
         runs=st.integer("runs", 30, minimum=1),
         seed=st.integer("seed", 0, minimum=0),
         rates_hz=rates,
         site_counts=counts,
         source=source,
+        aircraft=aircraft,
+        blooming_seconds=o.number("blooming_seconds", 0.0, minimum=0.0),
+        blooming_factor=o.number("blooming_factor", 1.0, minimum=1.0),
+        formulations=formulations,
+        parameter_settings=settings,
+        estimators=tuple(st.strings("estimators", default=["ekf"])),
     )
 
 

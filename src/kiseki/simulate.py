@@ -16,7 +16,7 @@ import numpy as np
 from kiseki.atmosphere import exponential_density, interpolate_walk
 from kiseki.dynamics import ReentryDynamics
 from kiseki.errors import InputError
-from kiseki.frames import EarthRotation
+from kiseki.frames import EarthRotation, itrs_to_geodetic
 from kiseki.measurements import radec, radec_to_azel
 from kiseki.observations import ObservationSet
 from kiseki.propagate import descend_to_height, propagate
@@ -125,19 +125,22 @@ def simulate_observations(scenario: Scenario, truth: Truth, epochs: np.ndarray,
     if not np.allclose(truth.t_s[np.clip(k_idx, 0, truth.t_s.size - 1)], epochs, atol=1e-9):
         raise ValueError("observation epochs must be on the truth grid")
     x = truth.x[:, k_idx]  # (runs, K, 6)
-    sensors = scenario.sensors
-    site = np.stack([s.positions_gcrs(earth, epochs) for s in sensors], axis=1)  # (K, S, 3)
-    true_angles = radec(x[:, :, None, 0:3] - site)  # (runs, K, S, 2)
+    sensors = scenario.observing_sensors(earth, float(epochs[0]), float(epochs[-1]))
+    true_site = scenario.true_site_positions(earth, epochs)  # (K, S, 3)
+    site = np.stack([s.positions_gcrs(earth, epochs) for s in sensors], axis=1)  # as known
+    true_angles = radec(x[:, :, None, 0:3] - true_site)  # (runs, K, S, 2)
     valid = np.empty(true_angles.shape[:-1], dtype=bool)
     for j, s in enumerate(sensors):
-        el = radec_to_azel(true_angles[:, :, j], s.latitude_rad, s.longitude_rad, earth,
-                           epochs)[..., 1]
+        lat, lon = s.geodetic_at(earth, epochs)
+        el = radec_to_azel(true_angles[:, :, j], lat, lon, earth, epochs)[..., 1]
         valid[:, :, j] = el >= np.radians(scenario.minimum_elevation_deg)
         if not np.any(valid[:, :, j]):
             raise InputError(f"sensor '{s.id}' never sees the track above "
                              f"{scenario.minimum_elevation_deg} deg elevation",
                              source=scenario.source, field="sensor")
-    sigma = np.array([s.sigma_rad for s in sensors])
+    # Per-epoch noise: the cameras' sigma, growing near the end when the scenario says so.
+    sigma = (np.array([s.sigma_rad for s in sensors])
+             * scenario.sigma_scale(epochs, float(epochs[-1]))[:, None])  # (K, S)
     noise = np.stack([run_rng(scenario.seed, int(r), STREAM_NOISE + rate_index)
                       .standard_normal(true_angles.shape[1:]) for r in truth.runs])
     dec = true_angles[..., 1] + sigma * noise[..., 1]
@@ -199,7 +202,17 @@ def write_simulation(scenario: Scenario, out, run: int = 0, rate_hz: float | Non
     write_tdm(written[1], segments, comments=(
         f"kiseki simulate {scenario.name}: run {run}, {rate:g} Hz, {sites} site(s)",
         "topocentric RA/Dec in GCRS (ICRF) axes, geometric, degrees"))
-    write_sensors(written[2], obs.sensors)
+    tracks = {}
+    for s in obs.sensors:
+        if s.track is not None:
+            from kiseki.io.tracks import write_track_csv
+
+            name = f"{s.id.lower()}_track.csv"
+            lat, lon, h = itrs_to_geodetic(s.track.r_itrs_m)
+            write_track_csv(out / name, s.track.epochs, np.degrees(lat), np.degrees(lon), h)
+            tracks[s.id] = name
+            written.append(out / name)
+    write_sensors(written[2], obs.sensors, tracks)
     write_initial(written[3], InitialState(tf.to_time(epochs[0]), x0[0], p0))
     write_vehicle(written[4], scenario.vehicle)
     return written

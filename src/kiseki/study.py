@@ -63,6 +63,9 @@ class EstimatorResult:
     measurements: int
     status: np.ndarray | None = field(repr=False, default=None)  # (runs, K, S)
     nis_sensor: np.ndarray | None = field(repr=False, default=None)
+    innovation: np.ndarray | None = field(repr=False, default=None)  # (runs, K, S, 2)
+    innovation_sigma: np.ndarray | None = field(repr=False, default=None)
+    cos_dec: np.ndarray | None = field(repr=False, default=None)  # (runs, K, S)
     divergence: np.ndarray | None = field(repr=False, default=None)  # (runs, K) flags
     truth_log_density_scale: np.ndarray | None = field(repr=False, default=None)
 
@@ -103,9 +106,15 @@ class EstimatorResult:
 
     def diverged_runs(self) -> np.ndarray:
         """Runs whose final position error exceeds 5x their own reported 1-sigma."""
-        err = np.linalg.norm(self.position_error_m[:, -1], axis=-1)
-        sig = np.sqrt(np.trace(self.p[:, -1, 0:3, 0:3], axis1=-2, axis2=-1))
-        return np.flatnonzero(err > DIVERGENCE_SIGMAS * sig)
+        return self.runs_beyond(DIVERGENCE_SIGMAS)
+
+    def runs_beyond(self, sigmas: float, velocity: bool = False) -> np.ndarray:
+        """Runs whose final position (or velocity) error exceeds ``sigmas`` reported 1-sigma
+        (3-D: error norm against sqrt of the covariance trace)."""
+        err = self.velocity_error_m_s if velocity else self.position_error_m
+        sl = slice(3, 6) if velocity else slice(0, 3)
+        sig = np.sqrt(np.trace(self.p[:, -1, sl, sl], axis1=-2, axis2=-1))
+        return np.flatnonzero(np.linalg.norm(err[:, -1], axis=-1) > sigmas * sig)
 
     def bound_ratio(self, bound: BoundResult) -> dict:
         """RMSE over the bound (the filtered or smoothed one, as fits the estimator)."""
@@ -138,6 +147,11 @@ class EstimatorResult:
                 "nees_in_band_fraction": float(np.mean(self.nees_in_band[w])),
             },
             "diverged_runs": self.diverged_runs().tolist(),
+            "final_velocity_beyond_3sigma_runs": self.runs_beyond(3.0, velocity=True).tolist(),
+            "final_position_m": float(np.sqrt(np.mean(np.sum(
+                self.position_error_m[:, -1] ** 2, axis=-1)))),
+            "final_velocity_m_s": float(np.sqrt(np.mean(np.sum(
+                self.velocity_error_m_s[:, -1] ** 2, axis=-1)))),
             "seconds": self.seconds,
             "seconds_per_measurement": self.seconds / max(self.measurements, 1),
         }
@@ -166,6 +180,58 @@ class ConfigurationResult:
     bound: BoundResult
     measurements: int
     wall_time_s: float
+    formulation: tuple[str, ...] = ()
+    cd_truth: float = float("nan")
+    cd_index: int | None = None
+    scale_index: int | None = None
+
+    @property
+    def label(self) -> str:
+        """``"1 site(s), 1 Hz"`` plus the estimated parameters."""
+        est = "+".join(self.formulation) if self.formulation else "r,v only"
+        return f"{self.sites} site(s), {self.rate_hz:g} Hz, estimating {est}"
+
+    def cd_equivalent(self, e: EstimatorResult) -> tuple[np.ndarray, np.ndarray] | None:
+        """The drag coefficient the estimate implies ``(runs, K)`` and its 1-sigma, or None.
+
+        With ``C_D`` in the state it is that state; with the density scale ``s`` (``C_D``
+        fixed) it is ``C_D0 exp(s)``, i.e. ``C_D`` under the assumption that the density
+        is the model's: angles see only the product ``C_D rho``.
+        """
+        if self.cd_index is None and self.scale_index is None:
+            return None
+        cd = np.full(e.x.shape[:-1], self.cd_truth)
+        var_rel = np.zeros(e.x.shape[:-1])
+        if self.cd_index is not None:
+            cd = e.x[..., self.cd_index]
+            var_rel = e.p[..., self.cd_index, self.cd_index] / cd**2
+        if self.scale_index is not None:
+            cd = cd * np.exp(e.x[..., self.scale_index])
+            var_rel = var_rel + e.p[..., self.scale_index, self.scale_index]
+        return cd, cd * np.sqrt(var_rel)
+
+    def cd_summary(self, e: EstimatorResult) -> dict | None:
+        got = self.cd_equivalent(e)
+        if got is None:
+            return None
+        cd, sig = got
+        rel = cd / self.cd_truth - 1.0
+        # What angles can see: C_D times the true density over the model's.
+        effective = self.cd_truth * np.exp(e.truth_log_density_scale)
+        rel_eff = cd / effective - 1.0
+        return {
+            "truth": self.cd_truth,
+            "meaning": ("C_D state" if self.cd_index is not None and self.scale_index is None
+                        else "C_D0 * exp(density scale): C_D if the density were the model's"),
+            "final_mean": float(cd[:, -1].mean()),
+            "final_sigma_mean": float(sig[:, -1].mean()),
+            "rms_error_fraction": float(np.sqrt(np.mean(rel**2))),
+            "rms_error_fraction_final_window": float(np.sqrt(np.mean(
+                rel[:, e.final_window()] ** 2))),
+            "max_abs_error_fraction": float(np.max(np.abs(rel))),
+            "rms_error_fraction_vs_cd_times_true_density_ratio": float(
+                np.sqrt(np.mean(rel_eff**2))),
+        }
 
     @property
     def primary(self) -> EstimatorResult:
@@ -187,7 +253,14 @@ class ConfigurationResult:
             "smoothed_position_m": self.bound.position_m(True).tolist(),
             "smoothed_velocity_m_s": self.bound.velocity_m_s(True).tolist(),
         }
-        s["estimators"] = {name: e.summary(self.bound) for name, e in self.estimators.items()}
+        s["formulation"] = list(self.formulation)
+        s["estimators"] = {}
+        for name, e in self.estimators.items():
+            es = e.summary(self.bound)
+            cd = self.cd_summary(e)
+            if cd is not None:
+                es["cd"] = cd
+            s["estimators"][name] = es
         return s
 
 
@@ -225,9 +298,12 @@ def check_estimators(names) -> tuple[str, ...]:
 
 
 def run_configuration(scenario: Scenario, truth: Truth, epochs: np.ndarray, rate_index: int,
-                      rate_hz: float, sites: int, estimators=("ekf",), progress=None
-                      ) -> ConfigurationResult:
-    """Run the estimators on every run of one configuration as batches; score them."""
+                      rate_hz: float, sites: int, estimators=("ekf",), progress=None,
+                      formulation: tuple[str, ...] | None = None) -> ConfigurationResult:
+    """Run the estimators on every run of one configuration as batches; score them.
+
+    ``formulation`` names the parameters estimated beside ``[r, v]`` (default: the
+    scenario's ``[filter] estimate``)."""
     t0 = time.perf_counter()
     earth = truth.earth
     obs = simulate_observations(scenario, truth, epochs, rate_index).take_sensors(range(sites))
@@ -235,7 +311,10 @@ def run_configuration(scenario: Scenario, truth: Truth, epochs: np.ndarray, rate
     x_true = truth.x[:, k]
     s_true = truth.log_density_scale[:, k]
     x0, p0 = initial_estimates(scenario, x_true[:, 0], truth.runs)
-    model = Model.build(earth, scenario.vehicle, scenario.filter)
+    formulation = (tuple(scenario.filter.parameters.names) if formulation is None
+                   else tuple(formulation))
+    filter_config = scenario.filter_for(formulation)
+    model = Model.build(earth, scenario.vehicle, filter_config)
     start = model.initial_state(float(epochs[0]), x0, p0)
     runs = truth.runs.size
     band = mean_chi2_band(6, runs)
@@ -249,6 +328,8 @@ def run_configuration(scenario: Scenario, truth: Truth, epochs: np.ndarray, rate
         extra = {}
         if fr is not None:
             extra = {"status": fr.status, "nis_sensor": fr.nis_sensor,
+                     "innovation": fr.innovation, "innovation_sigma": fr.innovation_sigma,
+                     "cos_dec": np.cos(obs.radec_rad[..., 1]),
                      "divergence": divergence_flags(fr)}
         return EstimatorResult(name=name, x=x, p=p, position_error_m=err[..., 0:3],
                                velocity_error_m_s=err[..., 3:6],
@@ -273,7 +354,7 @@ def run_configuration(scenario: Scenario, truth: Truth, epochs: np.ndarray, rate
             b = run_batch(model, obs, start)
             results[name] = score(name, b.x, b.p, b.seconds)
     # The bound along the truth, in the filter's state layout.
-    reg = scenario.filter.parameters
+    reg = filter_config.parameters
     parts = [x_true]
     for pname in reg.names:
         parts.append((np.full(s_true.shape, scenario.vehicle.cd) if pname == "cd"
@@ -283,7 +364,9 @@ def run_configuration(scenario: Scenario, truth: Truth, epochs: np.ndarray, rate
     return ConfigurationResult(
         sites=sites, sensor_ids=tuple(s.id for s in obs.sensors), rate_hz=rate_hz, runs=runs,
         t_s=epochs - epochs[0], estimators=results, bound=bound, measurements=measurements,
-        wall_time_s=time.perf_counter() - t0)
+        wall_time_s=time.perf_counter() - t0, formulation=formulation,
+        cd_truth=scenario.vehicle.cd, cd_index=reg.index("cd"),
+        scale_index=reg.index("log_density_scale"))
 
 
 def _study_chunk(scenario: Scenario, runs: np.ndarray, rates: tuple[float, ...],
@@ -298,12 +381,14 @@ def _study_chunk(scenario: Scenario, runs: np.ndarray, rates: tuple[float, ...],
     configs = []
     for i, (rate, grid) in enumerate(zip(rates, grids, strict=True)):
         for sites in counts:
-            bar = None
-            if progress_factory is not None:
-                bar = progress_factory(f"{sites} site(s), {rate:g} Hz, {len(runs)} runs",
-                                       grid.size)
-            configs.append(run_configuration(scenario, truth, grid, i, rate, sites, estimators,
-                                             bar))
+            for form in scenario.formulations or (tuple(scenario.filter.parameters.names),):
+                bar = None
+                if progress_factory is not None:
+                    bar = progress_factory(f"{sites} site(s), {rate:g} Hz, "
+                                           f"{'+'.join(form) or 'r,v'}, {len(runs)} runs",
+                                           grid.size)
+                configs.append(run_configuration(scenario, truth, grid, i, rate, sites,
+                                                 estimators, bar, form))
     return t_start, t_end, configs
 
 
@@ -315,7 +400,8 @@ def _merge(parts: list[ConfigurationResult]) -> ConfigurationResult:
     runs = sum(p.runs for p in parts)
     band = mean_chi2_band(6, runs)
     arrays = ("x", "p", "position_error_m", "velocity_error_m_s", "nees", "status",
-              "nis_sensor", "divergence", "truth_log_density_scale")
+              "nis_sensor", "innovation", "innovation_sigma", "cos_dec", "divergence",
+              "truth_log_density_scale")
     estimators = {}
     for name, e in first.estimators.items():
         pieces = [p.estimators[name] for p in parts]
@@ -334,7 +420,7 @@ def _merge(parts: list[ConfigurationResult]) -> ConfigurationResult:
 
 
 def run_study(scenario: Scenario, runs: int | None = None, rates_hz=None, site_counts=None,
-              estimators=("ekf",), progress_factory=None, chunk_runs: int | None = None,
+              estimators=None, progress_factory=None, chunk_runs: int | None = None,
               scheduler: str | None = None) -> StudyResult:
     """Run every configuration of a scenario.
 
@@ -346,7 +432,7 @@ def run_study(scenario: Scenario, runs: int | None = None, rates_hz=None, site_c
     progress (the CLI passes a tqdm bar); it is used for local runs.
     """
     t0 = time.perf_counter()
-    estimators = check_estimators(estimators)
+    estimators = check_estimators(scenario.estimators if estimators is None else estimators)
     runs = scenario.runs if runs is None else runs
     rates = tuple(scenario.rates_hz if rates_hz is None else rates_hz)
     counts = tuple(scenario.site_counts if site_counts is None else site_counts)

@@ -19,17 +19,41 @@ from kiseki.sensors import Sensor
 from kiseki.vehicle import Vehicle
 
 
-def parse_sensors(fields: Fields) -> tuple[Sensor, ...]:
-    """``[[sensor]]`` tables -> sensors (ids unique)."""
+def parse_sensors(fields: Fields, folder: Path | None = None) -> tuple[Sensor, ...]:
+    """``[[sensor]]`` tables -> sensors (ids unique).
+
+    A still site gives ``latitude_deg``, ``longitude_deg``, ``height_m``; a moving platform
+    gives ``track`` (a CSV or OEM file, relative to ``folder``) instead. A scenario's
+    simulated aircraft (``[sensor.aircraft]``) gets its track when it is simulated.
+    """
+    from kiseki.io.tracks import read_track
+    from kiseki.sensors import geodetic_of_track
+
     sensors = []
     for t in fields.tables("sensor"):
-        s = Sensor(
-            id=t.string("id"),
-            latitude_deg=t.number("latitude_deg", minimum=-90.0, maximum=90.0),
-            longitude_deg=t.number("longitude_deg", minimum=-360.0, maximum=360.0),
-            height_m=t.number("height_m", minimum=-1000.0, maximum=50000.0),
-            sigma_arcsec=t.number("sigma_arcsec", positive=True),
-        )
+        sid = t.string("id")
+        sigma = t.number("sigma_arcsec", positive=True)
+        if t.has("track"):
+            name = t.string("track")
+            path = Path(name) if folder is None or Path(name).is_absolute() else folder / name
+            if not path.exists():
+                raise t.error("track", f"track file '{path}' not found")
+            track = read_track(path)
+            lat, lon, h = geodetic_of_track(track)
+            s = Sensor(sid, lat, lon, h, sigma, track)
+        elif t.has("aircraft"):
+            a = t.sub("aircraft")
+            s = Sensor(sid, a.number("start_latitude_deg", minimum=-90.0, maximum=90.0),
+                       a.number("start_longitude_deg", minimum=-360.0, maximum=360.0),
+                       a.number("height_m", minimum=-1000.0, maximum=50000.0), sigma)
+        else:
+            s = Sensor(
+                id=sid,
+                latitude_deg=t.number("latitude_deg", minimum=-90.0, maximum=90.0),
+                longitude_deg=t.number("longitude_deg", minimum=-360.0, maximum=360.0),
+                height_m=t.number("height_m", minimum=-1000.0, maximum=50000.0),
+                sigma_arcsec=sigma,
+            )
         if any(o.id == s.id for o in sensors):
             raise t.error("id", f"duplicate sensor id '{s.id}'")
         sensors.append(s)
@@ -37,7 +61,7 @@ def parse_sensors(fields: Fields) -> tuple[Sensor, ...]:
 
 
 def read_sensors(path: str | Path) -> tuple[Sensor, ...]:
-    return parse_sensors(Fields(load_toml(path), str(path)))
+    return parse_sensors(Fields(load_toml(path), str(path)), Path(path).parent)
 
 
 def parse_vehicle(t: Fields) -> Vehicle:
@@ -115,9 +139,16 @@ def _table(lines: list[str], header: str | None, items: dict) -> None:
     lines.append("")
 
 
-def write_sensors(path: str | Path, sensors) -> None:
-    lines = ["# kiseki sensors: WGS84 geodetic sites, isotropic 1-sigma angle noise", ""]
+def write_sensors(path: str | Path, sensors, tracks: dict[str, str] | None = None) -> None:
+    """Write sensors; a moving one refers to its track file (``tracks[id]``, a file name
+    beside ``path``)."""
+    lines = ["# kiseki sensors: WGS84 geodetic sites or platform tracks, isotropic 1-sigma "
+             "angle noise", ""]
     for s in sensors:
+        if tracks and s.id in tracks:
+            _table(lines, "[[sensor]]", {"id": s.id, "track": tracks[s.id],
+                                         "sigma_arcsec": s.sigma_arcsec})
+            continue
         _table(lines, "[[sensor]]", {"id": s.id, "latitude_deg": s.latitude_deg,
                                      "longitude_deg": s.longitude_deg, "height_m": s.height_m,
                                      "sigma_arcsec": s.sigma_arcsec})
