@@ -10,6 +10,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 from kiseki.errors import InputError
 
 EXIT_INPUT = 2
@@ -106,6 +108,53 @@ def _cmd_estimate(args) -> int:
     return 0
 
 
+def _cmd_compare(args) -> int:
+    import csv
+    import json
+
+    from kiseki.compare import compare
+    from kiseki.io.reference import read_reference
+
+    reference = read_reference(args.reference, args.body)
+    est_path = Path(args.estimate)
+    cov = None
+    if "CCSDS_OEM_VERS" in est_path.read_text(encoding="utf-8", errors="replace")[:200]:
+        from kiseki.io.oem import read_oem
+
+        seg = read_oem(est_path)[0]
+        epochs, states = seg.epochs, seg.states
+        if seg.covariances is not None and len(seg.covariances) == len(epochs):
+            cov = seg.covariances
+    else:
+        from kiseki.io.trajectory_csv import read_trajectory_csv
+
+        epochs, states, _ = read_trajectory_csv(est_path)
+    cmp = compare(epochs, states, reference, cov)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    utc = epochs.utc
+    utc.precision = 6
+    with open(out / "comparison.csv", "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(["epoch_utc", "dx_m", "dy_m", "dz_m", "dvx_m_s", "dvy_m_s", "dvz_m_s",
+                    "radial_m", "along_m", "cross_m", "radial_m_s", "along_m_s", "cross_m_s"])
+        for k in range(len(epochs)):
+            w.writerow([utc.isot[k]] + [f"{v:.4f}" for v in np.concatenate([
+                cmp.dr_gcrs_m[k], cmp.dv_gcrs_m_s[k], cmp.dr_rsw_m[k], cmp.dv_rsw_m_s[k]])])
+    summary = cmp.summary()
+    (out / "comparison.json").write_text(json.dumps(summary, indent=1) + "\n")
+    from kiseki.report import plotting_available
+
+    if plotting_available() and not args.no_plots:
+        from kiseki.plots import reference_comparison
+
+        reference_comparison(cmp, out)
+    print(f"{summary['epochs']} epochs: RMS position difference "
+          f"{summary['rms_position_m']:.1f} m, RMS velocity difference "
+          f"{summary['rms_velocity_m_s']:.2f} m/s; wrote {out}/")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="kiseki", description=(
         "Trajectory estimation of entry capsules and fireballs from optical angles."))
@@ -152,6 +201,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="per-sensor innovation gate probability (1 switches it off)")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     s.set_defaults(func=_cmd_estimate)
+
+    s = sub.add_parser("compare", help="compare an estimate with a reference trajectory")
+    s.add_argument("estimate", help="trajectory.csv or trajectory.oem from kiseki estimate")
+    s.add_argument("--reference", required=True,
+                   help="reference trajectory: CCSDS OEM, trajectory CSV, or NAIF SPK (.bsp)")
+    s.add_argument("--body", type=int, help="NAIF id of the object in an SPK")
+    s.add_argument("--out", required=True, help="output folder")
+    s.add_argument("--no-plots", action="store_true", help="skip the PNG plot")
+    s.set_defaults(func=_cmd_compare)
     return p
 
 

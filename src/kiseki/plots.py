@@ -295,3 +295,34 @@ def estimate_plots(t_s, sigma_position_m, sigma_velocity_m_s, residual_arcsec,
     plt.close(fig)
     paths.append(p)
     return paths
+
+
+def reference_comparison(cmp, out: Path) -> Path:
+    """Estimate minus reference in radial / along-track / cross-track, with the estimate's
+    +-3 sigma where known (Figs. 7 and 8 against JPL's trajectory)."""
+    plt = _pyplot()
+    t = (cmp.epochs - cmp.epochs[0]).to_value("s")
+    fig, axes = plt.subplots(2, 3, figsize=(12, 6), sharex=True)
+    names = ("radial", "along-track", "cross-track")
+    for i in range(3):
+        ax = axes[0, i]
+        if cmp.sigma_rsw_m is not None:
+            s = 3 * cmp.sigma_rsw_m[:, i]
+            ax.fill_between(t, -s, s, color="tab:blue", alpha=0.2, label="±3σ (estimate)")
+        ax.plot(t, cmp.dr_rsw_m[:, i], color="k", lw=0.9, label="estimate - reference")
+        ax.set_title(f"position, {names[i]}")
+        ax.set_ylabel("m")
+        ax.grid(alpha=0.3)
+        ax = axes[1, i]
+        ax.plot(t, cmp.dv_rsw_m_s[:, i], color="k", lw=0.9)
+        ax.set_title(f"velocity, {names[i]}")
+        ax.set_ylabel("m/s")
+        ax.set_xlabel("time from first epoch [s]")
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle("Estimate against the reference trajectory")
+    fig.tight_layout()
+    path = out / "comparison.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

@@ -1,0 +1,125 @@
+"""Reference trajectories to compare an estimate with: CCSDS OEM, trajectory CSV, NAIF SPK.
+
+Every reader returns a :class:`ReferenceTrajectory`: epochs and GCRS states (m, m/s),
+Hermite-interpolated to any epoch inside its span. EME2000 / SPICE ``J2000`` states get
+the frame bias to GCRS (23 mas: 0.7 m at the Earth's radius). SPK needs the ``spice``
+extra (spiceypy); the paper compared with JPL's Stardust trajectory from NAIF.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import erfa
+import numpy as np
+from astropy.time import Time, TimeDelta
+from scipy.interpolate import CubicHermiteSpline
+
+from kiseki.errors import InputError
+from kiseki.io.oem import read_oem
+from kiseki.io.trajectory_csv import read_trajectory_csv
+
+#: J2000.0 (TDB) as an astropy Time: the origin of SPICE ephemeris time.
+J2000_TDB = Time("2000-01-01T12:00:00", scale="tdb")
+
+
+@dataclass(frozen=True)
+class ReferenceTrajectory:
+    """GCRS states ``(N, 6)`` at epochs ``(N,)``."""
+
+    epochs: Time
+    states: np.ndarray
+    source: str
+
+    def at(self, epochs: Time) -> np.ndarray:
+        """States at ``epochs`` ``(K,)`` by cubic Hermite interpolation: ``(K, 6)``."""
+        t = (self.epochs - self.epochs[0]).to_value("s")
+        tk = np.atleast_1d((epochs - self.epochs[0]).to_value("s"))
+        if tk.min() < t[0] - 1e-6 or tk.max() > t[-1] + 1e-6:
+            raise InputError(
+                f"the reference ({self.epochs[0].utc.isot} to {self.epochs[-1].utc.isot} UTC) "
+                "does not cover the estimate's epochs", source=self.source)
+        pos = CubicHermiteSpline(t, self.states[:, 0:3], self.states[:, 3:6], axis=0)
+        # Velocities: Hermite on velocity with the position spline's second derivative.
+        acc = pos.derivative(2)(t)
+        vel = CubicHermiteSpline(t, self.states[:, 3:6], acc, axis=0)
+        return np.hstack([pos(tk), vel(tk)])
+
+
+def _frame_bias(states: np.ndarray, epochs: Time) -> np.ndarray:
+    """EME2000 (J2000 mean) to GCRS: ``x_gcrs = rb^T x_j2000`` (ERFA ``bp06``)."""
+    tt = epochs[0].tt
+    rb, _, _ = erfa.bp06(tt.jd1, tt.jd2)
+    return np.hstack([states[:, 0:3] @ rb, states[:, 3:6] @ rb])
+
+
+def read_reference(path: str | Path, body: int | None = None) -> ReferenceTrajectory:
+    """Read a reference trajectory; the kind is chosen by content and extension.
+
+    ``body`` is the NAIF id of the object in an SPK (e.g. -29 for Stardust's SRC).
+    """
+    path = Path(path)
+    if path.suffix.lower() in (".bsp", ".spk"):
+        if body is None:
+            raise InputError("an SPK reference needs the NAIF body id (--body)", source=path)
+        return read_spk(path, body)
+    try:
+        head = path.read_text(encoding="utf-8", errors="replace")[:200]
+    except OSError as exc:
+        raise InputError(f"cannot read reference ({exc})", source=path) from exc
+    if "CCSDS_OEM_VERS" in head:
+        segs = read_oem(path, expect_center="EARTH", expect_frames=("GCRF", "EME2000", "ICRF"))
+        epochs = Time(np.concatenate([s.epochs.utc.jd for s in segs]), format="jd",
+                      scale="utc")
+        states = np.concatenate([
+            _frame_bias(s.states, s.epochs) if s.ref_frame.upper() == "EME2000" else s.states
+            for s in segs])
+        return ReferenceTrajectory(epochs, states, str(path))
+    epochs, states, _ = read_trajectory_csv(path)
+    return ReferenceTrajectory(epochs, states, str(path))
+
+
+def read_spk(path: str | Path, body: int, epochs: Time | None = None, step_s: float = 1.0
+             ) -> ReferenceTrajectory:
+    """States of NAIF ``body`` relative to the Earth (399) from an SPK, sampled every
+    ``step_s`` over the body's coverage (or at ``epochs``), in GCRS."""
+    try:
+        import spiceypy as sp
+        from spiceypy.utils.exceptions import SpiceyError
+    except ImportError as exc:
+        raise InputError("reading SPK needs the spice extra: pip install 'kiseki[spice]'",
+                         source=path) from exc
+    path = Path(path)
+    if not path.exists():
+        raise InputError("file not found", source=path)
+    try:
+        sp.furnsh(str(path))
+        try:
+            ids = set(sp.spkobj(str(path)))
+            if body not in ids:
+                raise InputError(f"the SPK has no data for body {body} (it has "
+                                 f"{', '.join(str(i) for i in sorted(ids))})", source=path,
+                                 field="body")
+            cover = sp.spkcov(str(path), body)
+            start, stop = sp.wnfetd(cover, 0)
+            if epochs is None:
+                et = np.arange(start, stop, step_s)
+                et = np.append(et[et < stop - 1e-3], stop)  # always end at the coverage end
+            else:
+                et = (epochs.tdb - J2000_TDB).to_value("s")
+            states = []
+            for e in et:
+                try:
+                    state, _ = sp.spkgeo(body, float(e), "J2000", 399)
+                except SpiceyError as exc:
+                    raise InputError(
+                        f"the SPK cannot give body {body} relative to the Earth (399) in "
+                        f"J2000: {exc.short or exc}", source=path, field="body") from exc
+                states.append(state)
+        finally:
+            sp.unload(str(path))
+    except SpiceyError as exc:
+        raise InputError(f"not a readable SPK ({exc.short or exc})", source=path) from exc
+    t = (J2000_TDB + TimeDelta(np.asarray(et, dtype=float), format="sec")).utc
+    return ReferenceTrajectory(t, _frame_bias(np.array(states) * 1e3, t), str(path))
