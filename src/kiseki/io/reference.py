@@ -36,7 +36,7 @@ class ReferenceTrajectory:
         """States at ``epochs`` ``(K,)`` by cubic Hermite interpolation: ``(K, 6)``."""
         t = (self.epochs - self.epochs[0]).to_value("s")
         tk = np.atleast_1d((epochs - self.epochs[0]).to_value("s"))
-        if tk.min() < t[0] - 1e-6 or tk.max() > t[-1] + 1e-6:
+        if tk.min() < t[0] - 1e-3 or tk.max() > t[-1] + 1e-3:  # 1 ms: file rounding
             raise InputError(
                 f"the reference ({self.epochs[0].utc.isot} to {self.epochs[-1].utc.isot} UTC) "
                 "does not cover the estimate's epochs", source=self.source)
