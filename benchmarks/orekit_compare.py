@@ -99,7 +99,6 @@ LAST_WINDOW_S = 30.0
 UT_ALPHA, UT_BETA, UT_KAPPA = 1.0, 0.0, 0.0
 
 
-
 # ---------------------------------------------------------------------------------------
 # The case, as files, and what both tools are scored on
 # ---------------------------------------------------------------------------------------
@@ -177,8 +176,8 @@ def make_case(scenario, out_dir: Path, run: int) -> Case:
 
 def score(case: Case, track: Track) -> Score:
     # Truth epochs and filter epochs are the same grid (to microseconds in the files).
-    idx = np.searchsorted(case.truth_t_s, track.t_s - 1e-3)
-    if not np.allclose(case.truth_t_s[idx], track.t_s, atol=1e-3):
+    idx = np.minimum(np.searchsorted(case.truth_t_s, track.t_s - 1e-5), case.truth_t_s.size - 1)
+    if not np.allclose(case.truth_t_s[idx], track.t_s, rtol=0.0, atol=1e-5):
         raise RuntimeError("filter epochs are not on the truth grid")
     err = track.x - case.truth_x[idx]
     dp = np.linalg.norm(err[:, 0:3], axis=1)

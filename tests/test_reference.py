@@ -105,3 +105,15 @@ def test_compare_command(truth, tmp_path, capsys):
 
     s = json.loads((tmp_path / "cmp" / "comparison.json").read_text())
     assert 0 < s["rms_position_m"] < 3000
+
+
+def test_csv_epochs_keep_microseconds(tmp_path):
+    from kiseki.io.trajectory_csv import read_trajectory_csv
+
+    p = tmp_path / "t.csv"
+    p.write_text("epoch_utc,x_m,y_m,z_m,vx_m_s,vy_m_s,vz_m_s\n"
+                 "2006-01-15T09:56:57.190539,7e6,0,0,0,7e3,0\n"
+                 "2006-01-15T09:56:58.190539,7e6,7e3,0,0,7e3,0\n")
+    t, _, _ = read_trajectory_csv(p)
+    t.precision = 6
+    assert list(t.isot) == ["2006-01-15T09:56:57.190539", "2006-01-15T09:56:58.190539"]

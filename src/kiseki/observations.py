@@ -36,6 +36,9 @@ class ObservationSet:
         Isotropic 1-sigma noise ``(..., K, S)``.
     valid:
         Which entries hold a measurement ``(..., K, S)``.
+    site_velocity_m_s:
+        GCRS sensor velocities ``(K, S, 3)`` where known (for light-time and aberration
+        corrections).
     """
 
     earth: EarthRotation
@@ -45,6 +48,7 @@ class ObservationSet:
     radec_rad: np.ndarray
     sigma_rad: np.ndarray
     valid: np.ndarray
+    site_velocity_m_s: np.ndarray | None = None
 
     @property
     def batch_shape(self) -> tuple[int, ...]:
@@ -66,6 +70,7 @@ class ObservationSet:
             self.radec_rad[..., idx, :],
             self.sigma_rad[..., idx],
             self.valid[..., idx],
+            None if self.site_velocity_m_s is None else self.site_velocity_m_s[:, idx],
         )
 
     def take_epochs(self, mask_or_index) -> ObservationSet:
@@ -79,4 +84,5 @@ class ObservationSet:
             self.radec_rad[..., sel, :, :],
             self.sigma_rad[..., sel, :],
             self.valid[..., sel, :],
+            None if self.site_velocity_m_s is None else self.site_velocity_m_s[sel],
         )

@@ -93,9 +93,11 @@ def load_measurements(paths, sensors: tuple[Sensor, ...], earth: EarthRotation,
                              source=source, line=line, field="ANGLE_1")
         angles[k, j] = (ra, dec)
         valid[k, j] = True
-    site = np.stack([s.positions_gcrs(earth, t_s) for s in sensors], axis=1)
+    states = [s.states_gcrs(earth, t_s) for s in sensors]
+    site = np.stack([st[0] for st in states], axis=1)
+    site_v = np.stack([st[1] for st in states], axis=1)
     sigma = np.broadcast_to(np.array([s.sigma_rad for s in sensors]), valid.shape).copy()
-    return ObservationSet(earth, sensors, t_s, site, angles, sigma, valid)
+    return ObservationSet(earth, sensors, t_s, site, angles, sigma, valid, site_v)
 
 
 @dataclass(frozen=True)

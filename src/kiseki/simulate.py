@@ -127,7 +127,9 @@ def simulate_observations(scenario: Scenario, truth: Truth, epochs: np.ndarray,
     x = truth.x[:, k_idx]  # (runs, K, 6)
     sensors = scenario.observing_sensors(earth, float(epochs[0]), float(epochs[-1]))
     true_site = scenario.true_site_positions(earth, epochs)  # (K, S, 3)
-    site = np.stack([s.positions_gcrs(earth, epochs) for s in sensors], axis=1)  # as known
+    known = [s.states_gcrs(earth, epochs) for s in sensors]  # as the estimator knows them
+    site = np.stack([k[0] for k in known], axis=1)
+    site_v = np.stack([k[1] for k in known], axis=1)
     true_angles = radec(x[:, :, None, 0:3] - true_site)  # (runs, K, S, 2)
     valid = np.empty(true_angles.shape[:-1], dtype=bool)
     for j, s in enumerate(sensors):
@@ -148,7 +150,7 @@ def simulate_observations(scenario: Scenario, truth: Truth, epochs: np.ndarray,
     measured = np.stack([np.mod(ra, 2.0 * np.pi), dec], axis=-1)
     sig = np.broadcast_to(sigma, valid.shape).copy()
     return ObservationSet(earth, sensors, np.asarray(epochs, dtype=float), site, measured,
-                          sig, valid)
+                          sig, valid, site_v)
 
 
 def initial_estimates(scenario: Scenario, truth_x0: np.ndarray, runs: np.ndarray

@@ -49,7 +49,7 @@ def _track_from_csv(path: Path) -> Track:
             continue
         if len(row) < 4:
             raise InputError(f"expected 4 columns, got {len(row)}", source=path, line=i)
-        epochs.append(parse_utc(row[0], source=f"{path}:{i}", field="epoch_utc").isot)
+        epochs.append(parse_utc(row[0], source=f"{path}:{i}", field="epoch_utc"))
         try:
             lat, lon, h = (float(v) for v in row[1:4])
         except ValueError as exc:

@@ -62,7 +62,7 @@ def read_trajectory_csv(path: str | Path, time_frame: TimeFrame | None = None):
         if len(row) != len(header):
             raise InputError(f"expected {len(header)} columns, got {len(row)}", source=path,
                              line=i)
-        epochs.append(parse_utc(row[0], source=str(path), field="epoch_utc").isot)
+        epochs.append(parse_utc(row[0], source=f"{path}:{i}", field="epoch_utc"))
         try:
             values = [float(v) for v in row[1:]]
         except ValueError as exc:
