@@ -90,5 +90,5 @@ def write_study(result: StudyResult, out: str | Path, plots: bool = True) -> lis
             tag = _tag(c, many)
             written.append(kp.comparison(c, out, tag))
             if c.cd_index is not None or (many and c.scale_index is not None):
-                written.append(kp.cd_plot(c, out, tag))
+                written.append(kp.cd_plot(c, out, tag, table=result.scenario.predicted_cd))
     return written

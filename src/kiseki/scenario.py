@@ -120,6 +120,7 @@ class Scenario:
     formulations: tuple[tuple[str, ...], ...] = ()
     parameter_settings: dict[str, Parameter] = field(default_factory=dict)
     estimators: tuple[str, ...] = ("ekf",)
+    predicted_cd: tuple[np.ndarray, np.ndarray] | None = None
 
     def earth(self) -> EarthRotation:
         """Earth rotation with the entry epoch as reference (``t_s = 0`` at entry)."""
@@ -291,7 +292,20 @@ def parse_scenario(doc: dict, source: str) -> Scenario:
         formulations=formulations,
         parameter_settings=settings,
         estimators=tuple(st.strings("estimators", default=["ekf"])),
+        predicted_cd=_predicted_cd(f.sub("vehicle")),
     )
+
+
+def _predicted_cd(v: Fields) -> tuple[np.ndarray, np.ndarray] | None:
+    """``[vehicle.predicted_cd]``: ``time_s`` (from the first observation) and ``cd`` lists,
+    a prediction to plot beside the estimates (not used by the estimators)."""
+    if not v.has("predicted_cd"):
+        return None
+    t = v.sub("predicted_cd")
+    time_s, cd = np.array(t.numbers("time_s")), np.array(t.numbers("cd"))
+    if time_s.size != cd.size or time_s.size < 2 or np.any(np.diff(time_s) <= 0):
+        raise t.error("time_s", "expected increasing times, as many as cd values (2 or more)")
+    return time_s, cd
 
 
 def embedded_scenarios() -> list[str]:
