@@ -33,9 +33,10 @@ def _fd_jacobian(dyn, x):
 @pytest.mark.parametrize("seconds", [45.0, 80.0])
 def test_jacobian_matches_finite_differences(earth, hayabusa, lift, j2, seconds):
     vehicle = dataclasses.replace(hayabusa.vehicle, cl=lift)
-    dyn = ReentryDynamics(earth, vehicle, j2=j2, cd_index=6, log_density_scale_index=7)
+    dyn = ReentryDynamics(earth, vehicle, j2=j2, cd_index=6, log_density_scale_index=7,
+                          log_beta_index=8)
     x6 = _state_at(earth, hayabusa, seconds)
-    x = np.concatenate([x6, [1.2, 0.15]])
+    x = np.concatenate([x6, [1.2, 0.15, np.log(vehicle.ballistic_coefficient_kg_m2) + 0.3]])
     _, jac = dyn.rates_and_jacobian(x)
     fd = _fd_jacobian(dyn, x)
     scale = np.abs(fd).max(axis=1, keepdims=True) + 1e-30

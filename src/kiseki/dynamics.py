@@ -99,9 +99,10 @@ class ReentryDynamics:
         ``h_m -> (rho, d rho / d h)``; default the exponential model of eq. (9). Truth
         simulations pass a perturbed one. It receives a float for a single state and an
         array for a batch.
-    cd_index, log_density_scale_index:
-        Where ``C_D`` and ``ln(rho / rho_model)`` sit in the state, or ``None`` when they are
-        not state elements (then the vehicle's ``C_D`` and a scale of 1 are used).
+    cd_index, log_density_scale_index, log_beta_index:
+        Where ``C_D``, ``ln(rho / rho_model)`` and ``ln(beta)`` (``beta = m / (C_D S)``,
+        kg/m^2) sit in the state, or ``None`` when they are not state elements (then the
+        vehicle's values are used). Drag and lift scale with ``exp(s) beta_0 / beta``.
     """
 
     earth: EarthRotation
@@ -110,6 +111,7 @@ class ReentryDynamics:
     density: DensityModel = exponential_density
     cd_index: int | None = None
     log_density_scale_index: int | None = None
+    log_beta_index: int | None = None
 
     def __post_init__(self) -> None:
         # Constants of the hot path, as Python floats, computed once.
@@ -121,6 +123,8 @@ class ReentryDynamics:
             "_omega_x": _cross_matrix([float(v) for v in self.earth.omega_gcrs_rad_s]).tolist(),
             "_drag_k": self.vehicle.reference_area_m2 / (2.0 * self.vehicle.mass_kg),
             "_j2_k": -1.5 * J2_EARTH * MU_EARTH_M3_S2 * R_EARTH_M**2,
+            "_log_beta0": (float(np.log(self.vehicle.ballistic_coefficient_kg_m2))
+                           if self.vehicle.cd > 0 else 0.0),
         }
         for key, value in const.items():
             object.__setattr__(self, key, value)
@@ -128,7 +132,8 @@ class ReentryDynamics:
     @property
     def size(self) -> int:
         """State dimension ``n``."""
-        extra = [i for i in (self.cd_index, self.log_density_scale_index) if i is not None]
+        extra = [i for i in (self.cd_index, self.log_density_scale_index, self.log_beta_index)
+                 if i is not None]
         return 6 + len(extra)
 
     def rates(self, x: np.ndarray) -> np.ndarray:
@@ -187,6 +192,8 @@ class ReentryDynamics:
         dyn_rho = rho
         if self.log_density_scale_index is not None:
             dyn_rho = rho * exp(c[self.log_density_scale_index])
+        if self.log_beta_index is not None:
+            dyn_rho = dyn_rho * exp(self._log_beta0 - c[self.log_beta_index])
         cd = c[self.cd_index] if self.cd_index is not None else veh.cd
 
         # Drag, eq. (7) rotated by R_it (eq. 8): -rho S C_D |v_er| v_er / (2 m), with the
@@ -271,8 +278,9 @@ class ReentryDynamics:
         if self.cd_index is not None:
             for i in range(3):
                 jac[..., 3 + i, self.cd_index] = a_drag[i] / cd
-        if self.log_density_scale_index is not None:
-            for i in range(3):
-                jac[..., 3 + i, self.log_density_scale_index] = a_drag[i] + (
-                    a_lift[i] if has_lift else 0.0)
+        for index, sign in ((self.log_density_scale_index, 1.0), (self.log_beta_index, -1.0)):
+            if index is not None:
+                for i in range(3):
+                    jac[..., 3 + i, index] = sign * (a_drag[i] + (a_lift[i] if has_lift
+                                                                  else 0.0))
         return rate, jac

@@ -89,6 +89,7 @@ class Model:
             j2=config.j2,
             cd_index=reg.index("cd"),
             log_density_scale_index=reg.index("log_density_scale"),
+            log_beta_index=reg.index("log_beta"),
         )
         return cls(dyn, config)
 
@@ -107,7 +108,9 @@ class Model:
         p = np.zeros(x6.shape[:-1] + (n, n))
         p[..., :6, :6] = p6
         if reg.parameters:
-            mean, sigma = reg.prior(self.dynamics.vehicle.cd, self.dynamics.height_m(x6))
+            veh = self.dynamics.vehicle
+            mean, sigma = reg.prior(veh.cd, self.dynamics.height_m(x6),
+                                    veh.ballistic_coefficient_kg_m2)
             x[..., 6:] = mean
             idx = np.arange(6, n)
             p[..., idx, idx] = sigma**2

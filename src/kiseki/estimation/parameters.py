@@ -12,6 +12,10 @@ Two parameters exist:
     ``ln(rho / rho_model)``, a random walk in *altitude*: its variance grows by
     ``walk**2`` per km of descent, the same model as the truth perturbation
     (:class:`kiseki.atmosphere.DensityPerturbation`). This is the paper's "future work".
+``log_beta``
+    ``ln(beta)``, the ballistic parameter ``beta = m / (C_D S)`` in kg/m^2, a random walk in
+    time: for an object of unknown make (a meteoroid losing mass), it replaces mass, area
+    and ``C_D``. Prior mean: the vehicle's ``m / (C_D S)``.
 
 **Observability.** Angles see drag only through the product ``C_D * rho * S / m``. Estimating
 ``log_density_scale`` with ``C_D`` fixed is exactly estimating ``ln(C_D rho / (C_D0 rho_model))``,
@@ -27,7 +31,7 @@ import numpy as np
 
 from kiseki.errors import InputError
 
-KNOWN = ("cd", "log_density_scale")
+KNOWN = ("cd", "log_density_scale", "log_beta")
 
 
 @dataclass(frozen=True)
@@ -72,6 +76,9 @@ def default_parameter(name: str) -> Parameter:
     value; density-scale walk 0.02 per sqrt(km) from 200 km."""
     if name == "cd":
         return Parameter("cd", prior_mean=None, prior_sigma=None, walk=1e-3)
+    if name == "log_beta":
+        # Meteoroids lose mass and fragment: ln(beta) wanders in time (0.1 per sqrt(s)).
+        return Parameter("log_beta", prior_mean=None, prior_sigma=1.0, walk=0.1)
     return Parameter("log_density_scale", walk=0.02, walk_start_height_m=200e3)
 
 
@@ -109,7 +116,8 @@ class ParameterRegistry:
         i = self.index(name)
         return None if i is None else self.parameters[i - 6]
 
-    def prior(self, nominal_cd: float, first_height_m) -> tuple[np.ndarray, np.ndarray]:
+    def prior(self, nominal_cd: float, first_height_m, nominal_beta: float = 100.0
+              ) -> tuple[np.ndarray, np.ndarray]:
         """Prior mean and standard deviations ``(..., p)`` of the parameters, for first
         heights ``(...)`` (each run its own: results do not depend on the batch)."""
         h = np.asarray(first_height_m, dtype=float)
@@ -120,6 +128,10 @@ class ParameterRegistry:
                                     else p.prior_mean))
                 sigma.append(np.full(h.shape, 0.1 * nominal_cd if p.prior_sigma is None
                                      else p.prior_sigma))
+            elif p.name == "log_beta":
+                mean.append(np.full(h.shape, np.log(nominal_beta) if p.prior_mean is None
+                                    else p.prior_mean))
+                sigma.append(np.full(h.shape, 1.0 if p.prior_sigma is None else p.prior_sigma))
             else:
                 mean.append(np.full(h.shape, 0.0 if p.prior_mean is None else p.prior_mean))
                 if p.prior_sigma is None:
@@ -142,6 +154,8 @@ class ParameterRegistry:
     @cached_property
     def _walk_variances(self) -> tuple[np.ndarray, np.ndarray]:
         """Variance rates per second and per km of descent, ``(p,)`` each."""
-        per_s = np.array([p.walk**2 if p.name == "cd" else 0.0 for p in self.parameters])
-        per_km = np.array([p.walk**2 if p.name != "cd" else 0.0 for p in self.parameters])
+        in_time = ("cd", "log_beta")
+        per_s = np.array([p.walk**2 if p.name in in_time else 0.0 for p in self.parameters])
+        per_km = np.array([p.walk**2 if p.name not in in_time else 0.0
+                           for p in self.parameters])
         return per_s, per_km
