@@ -43,13 +43,14 @@ class LinearPair:
 
     dim: int = 2
 
-    def evaluate(self, r, site):
-        jac = np.stack(SELECT)  # (S, 2, 3)
-        pred = np.einsum("sij,...j->...si", jac, r)
-        return pred, np.broadcast_to(jac, pred.shape + (3,)).copy()
+    def evaluate(self, x, site):
+        jac = np.zeros((2, 2, x.shape[-1]))
+        jac[..., 0:3] = np.stack(SELECT)  # (S, 2, n)
+        pred = np.einsum("sij,...j->...si", jac, x)
+        return pred, np.broadcast_to(jac, pred.shape + (x.shape[-1],)).copy()
 
-    def predict(self, r, site):
-        return np.einsum("sij,...j->...si", np.stack(SELECT), r)
+    def predict(self, x, site):
+        return np.einsum("sij,...j->...si", np.stack(SELECT), x[..., 0:3])
 
     def residual(self, observed, predicted):
         return observed - predicted

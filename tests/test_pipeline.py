@@ -7,7 +7,12 @@ from kiseki.frames import EarthRotation
 from kiseki.io.inputs import read_initial, read_sensors, read_vehicle
 from kiseki.io.tdm import TdmSegment, read_tdm, write_tdm
 from kiseki.measurements import radec_to_azel
-from kiseki.pipeline import _eme2000_to_gcrs, estimate, load_measurements
+from kiseki.pipeline import (
+    _eme2000_to_gcrs,
+    estimate,
+    load_measurements,
+    read_measurement_files,
+)
 from kiseki.simulate import write_simulation
 
 twenty_mas_rad = np.radians(0.02 / 3600.0)
@@ -50,8 +55,9 @@ def test_measurements_from_several_files_merge(sim, tmp_path):
         p = tmp_path / f"cam{i}.tdm"
         write_tdm(p, [seg])
         paths.append(p)
-    merged = load_measurements(paths, sensors, earth)
-    single = load_measurements([sim / "measurements.tdm"], sensors, earth)
+    merged = load_measurements(read_measurement_files(paths), sensors, earth)
+    single = load_measurements(read_measurement_files([sim / "measurements.tdm"]), sensors,
+                               earth)
     np.testing.assert_array_equal(merged.valid, single.valid)
     np.testing.assert_allclose(merged.radec_rad, single.radec_rad)
 

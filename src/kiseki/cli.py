@@ -91,20 +91,39 @@ def _cmd_estimate(args) -> int:
     from kiseki.io.inputs import read_initial, read_sensors, read_vehicle
     from kiseki.pipeline import estimate, write_estimate
 
-    sensors = read_sensors(args.sensors)
-    initial = read_initial(args.initial)
-    vehicle = read_vehicle(args.vehicle)
-    names = [] if args.estimate == "none" else [args.estimate]
+    t0 = time.perf_counter()
+    sensors = read_sensors(args.sensors) if args.sensors else ()
+    initial = read_initial(args.initial) if args.initial else None
+    vehicle = read_vehicle(args.vehicle) if args.vehicle else None
+    choice = args.estimate or ("log_density_scale" if vehicle is not None else "log_beta")
+    names = [] if choice == "none" else [choice]
     config = FilterConfig(parameters=ParameterRegistry.of(*names),
                           gate_probability=args.gate_probability)
-    t0 = time.perf_counter()
-    est = estimate(sensors, initial, vehicle, args.measurements, config)
+    est = estimate(sensors, initial, vehicle, args.measurements, config,
+                   smooth=not args.no_smoother, refracted=args.refracted)
     written = write_estimate(est, args.out, plots=not args.no_plots)
+    if args.solution:
+        import json
+
+        from kiseki.compare import compare_with_solution, read_dfn_solution
+
+        path = Path(args.out) / "summary.json"
+        summary = json.loads(path.read_text())
+        summary["solutions"] = {Path(s).name: compare_with_solution(est, read_dfn_solution(s))
+                                for s in args.solution}
+        path.write_text(json.dumps(summary, indent=1) + "\n")
+        for name, c in summary["solutions"].items():
+            line = f"against {name}: RMS position difference " \
+                   f"{c.get('rms_position_difference_m', float('nan')):.0f} m"
+            if "speed_difference_first_m_s" in c:
+                line += (f", speed at first common epoch {c['speed_difference_first_m_s']:+.0f}"
+                         f" m/s, radiant {c['radiant_difference_deg']:.3f} deg")
+            print(line)
     res = est.result
     rejected = int((res.status == 2).sum())
-    print(f"{est.observations.count} measurements at {res.t_s.size} epochs, {rejected} "
-          f"rejected; {time.perf_counter() - t0:.2f} s; wrote {len(written)} files to "
-          f"{args.out}/")
+    print(f"{est.observations.count} measurements from {len(est.observations.sensors)} "
+          f"sensor(s) at {res.t_s.size} epochs, {rejected} rejected; "
+          f"{time.perf_counter() - t0:.2f} s; wrote {len(written)} files to {args.out}/")
     return 0
 
 
@@ -188,15 +207,25 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=_cmd_simulate)
 
     s = sub.add_parser("estimate", help="estimate a trajectory from measurement files")
-    s.add_argument("measurements", nargs="+", help="CCSDS TDM (KVN) files")
-    s.add_argument("--sensors", required=True, help="sensors TOML")
-    s.add_argument("--initial", required=True, help="initial state TOML")
-    s.add_argument("--vehicle", required=True, help="vehicle TOML")
+    s.add_argument("measurements", nargs="+",
+                   help="CCSDS TDM (KVN), fireball-network ECSV or JSON-lines files, any mix")
+    s.add_argument("--sensors", help="sensors TOML (not needed for ECSV files, which carry "
+                                     "their station)")
+    s.add_argument("--initial", help="initial state TOML (default: from the data, two or "
+                                     "more stations)")
+    s.add_argument("--vehicle", help="vehicle TOML (default: a fireball of unknown make, "
+                                     "its ballistic parameter estimated)")
     s.add_argument("--out", required=True, help="output folder")
-    s.add_argument("--estimate", choices=["log_density_scale", "cd", "none"],
-                   default="log_density_scale",
+    s.add_argument("--estimate", choices=["log_density_scale", "cd", "log_beta", "none"],
                    help="parameter estimated beside position and velocity (default: "
-                        "log_density_scale, the density random walk in altitude)")
+                        "log_density_scale with a vehicle, log_beta without)")
+    s.add_argument("--refracted", action="store_true",
+                   help="Az/El elevations are apparent (refraction included): remove it "
+                        "(Bennett 1982). Default: refraction-free")
+    s.add_argument("--no-smoother", action="store_true",
+                   help="write the filtered (real-time) trajectory instead of the smoothed")
+    s.add_argument("--solution", nargs="+",
+                   help="published solution tables (DFN *_all_timesteps.ecsv) to compare with")
     s.add_argument("--gate-probability", type=float, default=0.9999,
                    help="per-sensor innovation gate probability (1 switches it off)")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG plots")

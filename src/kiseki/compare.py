@@ -59,3 +59,73 @@ def compare(epochs: Time, states: np.ndarray, reference: ReferenceTrajectory,
         c = axes @ covariances[:, 0:3, 0:3] @ np.swapaxes(axes, -1, -2)
         sig = np.sqrt(np.diagonal(c, axis1=-2, axis2=-1))
     return Comparison(epochs, d[:, 0:3], d[:, 3:6], dr, dv, sig)
+
+
+def read_dfn_solution(path) -> dict:
+    """A DFN solution table (``*_all_timesteps.ecsv``): epochs, ITRS positions and
+    Earth-relative velocities, speed, and ``beta`` where present."""
+    import warnings
+
+    from astropy.table import Table
+
+    from kiseki.errors import InputError
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            t = Table.read(path, format="ascii.ecsv")
+    except Exception as exc:
+        raise InputError(f"not a readable ECSV table ({exc})", source=path) from exc
+    need = ["datetime", "X_geo", "Y_geo", "Z_geo"]
+    missing = [c for c in need if c not in t.colnames]
+    if missing:
+        raise InputError("not a DFN solution table", source=path, field=missing[0])
+    out = {
+        "epochs": Time([str(v) for v in t["datetime"]], format="isot", scale="utc"),
+        "r_itrs": np.stack([np.asarray(t[c], dtype=float) for c in need[1:]], axis=1),
+    }
+    if "DX_DT_geo" in t.colnames:
+        out["v_itrs"] = np.stack([np.asarray(t[c], dtype=float)
+                                  for c in ("DX_DT_geo", "DY_DT_geo", "DZ_DT_geo")], axis=1)
+    if "beta" in t.colnames:
+        out["beta"] = np.asarray(t["beta"], dtype=float)
+    return out
+
+
+def compare_with_solution(est, solution: dict) -> dict:
+    """An :class:`~kiseki.pipeline.Estimate` against a published solution, over their common
+    time span: position differences (ITRS), speed at the first and last common epochs, and
+    the radiant (the direction the object comes from, Earth-relative) at the first."""
+    from scipy.interpolate import CubicHermiteSpline
+
+    earth = est.observations.earth
+    t_est = est.result.t_s
+    t_sol = earth.time_frame.from_time(solution["epochs"])
+    common = (t_sol >= t_est[0] - 1e-6) & (t_sol <= t_est[-1] + 1e-6)
+    if not np.any(common):
+        return {"common_epochs": 0}
+    ts = t_sol[common]
+    x = est.x
+    pos = CubicHermiteSpline(t_est, x[:, 0:3], x[:, 3:6], axis=0)
+    r_g = pos(ts)
+    v_g = pos.derivative()(ts)
+    m = earth.gcrs_to_itrs(ts)
+    r = np.einsum("kij,kj->ki", m, r_g)
+    v = np.einsum("kij,kj->ki", m, v_g - np.cross(earth.omega_gcrs_rad_s, r_g))
+    dr = r - solution["r_itrs"][common]
+    out = {"common_epochs": int(ts.size),
+           "common_span_s": float(ts[-1] - ts[0]),
+           "rms_position_difference_m": float(np.sqrt(np.mean(np.sum(dr**2, axis=1)))),
+           "max_position_difference_m": float(np.max(np.linalg.norm(dr, axis=1)))}
+    if "v_itrs" in solution:
+        vs = solution["v_itrs"][common]
+        sp, sps = np.linalg.norm(v, axis=1), np.linalg.norm(vs, axis=1)
+        cosang = np.sum(v[0] * vs[0]) / (sp[0] * sps[0])
+        out.update({
+            "speed_first_m_s": float(sp[0]), "reference_speed_first_m_s": float(sps[0]),
+            "speed_last_m_s": float(sp[-1]), "reference_speed_last_m_s": float(sps[-1]),
+            "speed_difference_first_m_s": float(sp[0] - sps[0]),
+            "speed_difference_last_m_s": float(sp[-1] - sps[-1]),
+            "radiant_difference_deg": float(np.degrees(np.arccos(np.clip(cosang, -1, 1)))),
+        })
+    return out

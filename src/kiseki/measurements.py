@@ -114,20 +114,44 @@ class RaDec:
     """The measurement model the estimators use: a pair of angles per sensor.
 
     Every estimator asks a measurement model for predicted values and their Jacobian with
-    respect to the position, residuals, noise variances and (for sigma points) a mean.
+    respect to the whole state, residuals, noise variances and (for sigma points) a mean.
     Another pair-of-values model with these methods plugs in unchanged (the tests use a
     linear one).
+
+    ``clock_index`` gives, per sensor, the state index of its clock offset ``dt`` (s) or
+    ``None``: a camera whose clock runs ``dt`` behind saw, at its time stamp ``t``, the
+    object where it was at ``t + dt``; to first order ``r(t + dt) = r + v dt``.
     """
 
     dim: int = 2
+    clock_index: tuple[int | None, ...] = ()
 
-    def evaluate(self, r_m: np.ndarray, site_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Predicted ``[alpha, delta]`` ``(..., S, 2)`` and ``d/dr`` ``(..., S, 2, 3)`` for
-        positions ``(..., 3)`` seen from sites ``(S, 3)``."""
-        return radec_and_jacobian(r_m[..., None, :] - site_m)
+    def _position(self, x: np.ndarray) -> np.ndarray:
+        """Positions seen by each sensor ``(..., S or 1, 3)``."""
+        r = x[..., None, 0:3]
+        if not any(i is not None for i in self.clock_index):
+            return r
+        dt = np.stack([x[..., i] if i is not None else np.zeros(x.shape[:-1])
+                       for i in self.clock_index], axis=-1)  # (..., S)
+        return r + x[..., None, 3:6] * dt[..., None]
 
-    def predict(self, r_m: np.ndarray, site_m: np.ndarray) -> np.ndarray:
-        return radec(r_m[..., None, :] - site_m)
+    def evaluate(self, x: np.ndarray, site_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Predicted ``[alpha, delta]`` ``(..., S, 2)`` and their Jacobian with respect to the
+        state ``(..., S, 2, n)`` for states ``(..., n)`` seen from sites ``(S, 3)``."""
+        pred, jr = radec_and_jacobian(self._position(x) - site_m)
+        n = x.shape[-1]
+        jac = np.zeros(jr.shape[:-1] + (n,))
+        jac[..., 0:3] = jr
+        for s, i in enumerate(self.clock_index):
+            if i is not None:
+                dt = x[..., i][..., None, None]
+                jac[..., s, :, 3:6] = jr[..., s, :, :] * dt
+                jac[..., s, :, i] = np.einsum("...ij,...j->...i", jr[..., s, :, :],
+                                              x[..., 3:6])
+        return pred, jac
+
+    def predict(self, x: np.ndarray, site_m: np.ndarray) -> np.ndarray:
+        return radec(self._position(x) - site_m)
 
     def residual(self, observed: np.ndarray, predicted: np.ndarray) -> np.ndarray:
         return radec_residual(observed, predicted)

@@ -86,3 +86,46 @@ class ObservationSet:
             self.valid[..., sel, :],
             None if self.site_velocity_m_s is None else self.site_velocity_m_s[sel],
         )
+
+
+@dataclass(frozen=True)
+class AngleSeries:
+    """One sensor's angle measurements from one file: the type every reader produces.
+
+    Attributes
+    ----------
+    sensor_id:
+        The camera (TDM ``PARTICIPANT_1``, ECSV ``telescope`` / ``camera_id``, JSON
+        ``sensor``).
+    kind:
+        ``"RADEC"`` (topocentric, GCRS/ICRF axes unless ``frame`` says EME2000) or
+        ``"AZEL"`` (azimuth east of north, elevation).
+    epochs:
+        Measurement epochs (astropy Time, any scale).
+    angle_1_deg, angle_2_deg:
+        RA and Dec, or azimuth and elevation, degrees ``(N,)``.
+    sigma_arcsec:
+        Per-point isotropic 1-sigma ``(N,)``, or ``None`` to use the sensor's.
+    rows:
+        Line or row numbers in the file ``(N,)``, for messages.
+    source:
+        The file.
+    frame:
+        For RADEC: ``"GCRS"`` (ICRF/GCRF axes) or ``"EME2000"``.
+    sensor:
+        The sensor itself when the file carries its station (ECSV), else ``None``.
+    refracted:
+        For AZEL: elevations are apparent (include refraction) and are corrected.
+    """
+
+    sensor_id: str
+    kind: str
+    epochs: object
+    angle_1_deg: np.ndarray
+    angle_2_deg: np.ndarray
+    sigma_arcsec: np.ndarray | None
+    rows: np.ndarray
+    source: str
+    frame: str = "GCRS"
+    sensor: Sensor | None = None
+    refracted: bool = False

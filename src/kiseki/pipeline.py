@@ -7,7 +7,9 @@ epoch (``t_s = 0``) is the initial state's epoch; every measurement must be at o
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -18,14 +20,16 @@ from kiseki.epochs import check_iers_coverage
 from kiseki.errors import InputError
 from kiseki.estimation.ekf import run_ekf
 from kiseki.estimation.model import GATED, STATUS_NAMES, FilterConfig, Model
+from kiseki.estimation.parameters import ParameterRegistry
 from kiseki.estimation.sequential import FilterResult
+from kiseki.estimation.smoother import SmootherResult, rts_smooth
 from kiseki.frames import EarthRotation
 from kiseki.io.inputs import InitialState, require_known_sensor
 from kiseki.io.oem import OemSegment, write_oem
 from kiseki.io.tdm import read_tdm
 from kiseki.io.trajectory_csv import write_trajectory_csv
 from kiseki.measurements import azel_to_radec, radec, radec_to_azel
-from kiseki.observations import ObservationSet
+from kiseki.observations import AngleSeries, ObservationSet
 from kiseki.sensors import Sensor
 from kiseki.vehicle import Vehicle
 
@@ -41,116 +45,270 @@ def _eme2000_to_gcrs(radec_rad: np.ndarray, epoch_tt) -> np.ndarray:
     return radec(u @ rb)  # u_gcrs = rb^T u_j2000 (rows as vectors)
 
 
-def load_measurements(paths, sensors: tuple[Sensor, ...], earth: EarthRotation,
-                      minimum_elevation_deg: float = 0.0) -> ObservationSet:
-    """Read TDM files into one :class:`ObservationSet` on the union of their epochs."""
-    records = []  # (t_s, sensor index, ra, dec, source, line)
-    tf = earth.time_frame
+def bennett_refraction_deg(apparent_elevation_deg) -> np.ndarray:
+    """Atmospheric refraction (deg) at an apparent elevation, Bennett (1982), standard
+    atmosphere (1010 hPa, 10 C): ``R = cot(h + 7.31 / (h + 4.4))`` arcmin."""
+    h = np.asarray(apparent_elevation_deg, dtype=float)
+    return 1.0 / np.tan(np.radians(h + 7.31 / (h + 4.4))) / 60.0
+
+
+def tdm_series(path) -> list[AngleSeries]:
+    """A TDM file's segments as :class:`AngleSeries` (one per segment)."""
+    return [AngleSeries(seg.participant, seg.angle_type, seg.epochs, seg.angle_1_deg,
+                        seg.angle_2_deg, None, np.asarray(seg.lines), seg.source,
+                        frame="EME2000" if seg.reference_frame == "EME2000" else "GCRS")
+            for seg in read_tdm(path)]
+
+
+def read_measurement_files(paths, refracted: bool = False) -> list[AngleSeries]:
+    """Any mix of CCSDS TDM, fireball-network ECSV and JSON-lines files, by content."""
+    from kiseki.io.ecsv import read_fireball_ecsv
+    from kiseki.io.jsonl import read_jsonl
+
+    series = []
     for path in paths:
-        for seg in read_tdm(path):
-            j = require_known_sensor(seg.participant, sensors, seg.source,
-                                     int(seg.lines[0]) if len(seg.lines) else None)
-            check_iers_coverage(seg.epochs, source=seg.source)
-            t = tf.from_time(seg.epochs)
-            if t[0] < -EPOCH_TOLERANCE_S:
-                raise InputError(
-                    f"measurement at {seg.epochs[0].isot} UTC precedes the initial state "
-                    "epoch; give an initial state at or before the first measurement",
-                    source=seg.source, line=int(seg.lines[0]), field="ANGLE_1")
-            a1 = np.radians(seg.angle_1_deg)
-            a2 = np.radians(seg.angle_2_deg)
-            s = sensors[j]
-            lat, lon = s.geodetic_at(earth, t)
-            if seg.angle_type == "AZEL":
-                rd = azel_to_radec(a1, a2, lat, lon, earth, t)
-            else:
-                rd = np.stack([a1, a2], axis=-1)
-                if seg.reference_frame == "EME2000":
-                    rd = _eme2000_to_gcrs(rd, seg.epochs.tt)
-            el = radec_to_azel(rd, lat, lon, earth, t)[:, 1]
-            if np.all(el < np.radians(minimum_elevation_deg)):
-                raise InputError(
-                    f"every measurement of sensor '{s.id}' points below "
-                    f"{minimum_elevation_deg} deg elevation: the site never sees the track "
-                    "(wrong site coordinates or wrong sensor id?)",
-                    source=seg.source, line=int(seg.lines[0]), field="PARTICIPANT_1")
-            for k in range(t.size):
-                records.append((t[k], j, rd[k, 0], rd[k, 1], seg.source, int(seg.lines[k])))
-    if not records:
+        p = Path(path)
+        try:
+            head = p.read_text(encoding="utf-8", errors="replace")[:400]
+        except OSError as exc:
+            raise InputError(f"cannot read file ({exc})", source=p) from exc
+        if head.lstrip().startswith("# %ECSV"):
+            series.append(read_fireball_ecsv(p, refracted=refracted))
+        elif "CCSDS_TDM_VERS" in head:
+            series.extend(tdm_series(p))
+        elif head.lstrip().startswith("{"):
+            series.extend(read_jsonl(p))
+        else:
+            raise InputError("not a recognised measurement file (expected CCSDS TDM in KVN, "
+                             "astropy ECSV, or one JSON object per line)", source=p)
+    if not series:
         raise InputError("no measurements in the given files")
+    if refracted:
+        series = [dataclasses.replace(s, refracted=True) if s.kind == "AZEL" else s
+                  for s in series]
+    return series
+
+
+def merge_sensors(sensors, series: list[AngleSeries]) -> tuple[Sensor, ...]:
+    """The sensors of a sensors file plus the stations that files carry (ECSV meta)."""
+    out = list(sensors or ())
+    for s in series:
+        if s.sensor is not None and all(o.id != s.sensor.id for o in out):
+            out.append(s.sensor)
+    return tuple(out)
+
+
+def load_measurements(series: list[AngleSeries], sensors: tuple[Sensor, ...],
+                      earth: EarthRotation, minimum_elevation_deg: float = 0.0
+                      ) -> ObservationSet:
+    """Put angle series on the union of their epochs as one :class:`ObservationSet`."""
+    records = []  # (t_s, sensor index, ra, dec, sigma_rad, source, line)
+    tf = earth.time_frame
+    for ser in series:
+        j = require_known_sensor(ser.sensor_id, sensors, ser.source,
+                                 int(ser.rows[0]) if len(ser.rows) else None)
+        check_iers_coverage(ser.epochs, source=ser.source)
+        t = tf.from_time(ser.epochs)
+        if t[0] < -EPOCH_TOLERANCE_S:
+            raise InputError(
+                f"measurement at {ser.epochs[0].utc.isot} UTC precedes the initial state "
+                "epoch; give an initial state at or before the first measurement",
+                source=ser.source, line=int(ser.rows[0]))
+        a1 = np.radians(ser.angle_1_deg)
+        a2 = np.radians(ser.angle_2_deg)
+        s = sensors[j]
+        lat, lon = s.geodetic_at(earth, t)
+        if ser.kind == "AZEL":
+            if ser.refracted:
+                a2 = a2 - np.radians(bennett_refraction_deg(np.degrees(a2)))
+            rd = azel_to_radec(a1, a2, lat, lon, earth, t)
+        else:
+            rd = np.stack([a1, a2], axis=-1)
+            if ser.frame == "EME2000":
+                rd = _eme2000_to_gcrs(rd, ser.epochs.tt)
+        el = radec_to_azel(rd, lat, lon, earth, t)[:, 1]
+        below = el < np.radians(minimum_elevation_deg)
+        if np.all(below):
+            raise InputError(
+                f"every measurement of sensor '{s.id}' points below "
+                f"{minimum_elevation_deg} deg elevation: the site never sees the track "
+                "(wrong site coordinates or wrong sensor id?)",
+                source=ser.source, line=int(ser.rows[0]), field="PARTICIPANT_1")
+        if np.any(below):
+            warnings.warn(f"{ser.source}: {np.count_nonzero(below)} point(s) of sensor "
+                          f"'{s.id}' below the horizon (rows "
+                          f"{', '.join(str(r) for r in ser.rows[below][:5])}); kept",
+                          stacklevel=2)
+        sig = (np.full(t.size, s.sigma_rad) if ser.sigma_arcsec is None
+               else np.radians(np.asarray(ser.sigma_arcsec) / 3600.0))
+        for k in range(t.size):
+            records.append((t[k], j, rd[k, 0], rd[k, 1], sig[k], ser.source,
+                            int(ser.rows[k])))
     records.sort(key=lambda r: (r[0], r[1]))
     times = np.array([r[0] for r in records])
-    # Merge epochs within the tolerance.
     new_epoch = np.concatenate([[True], np.diff(times) > EPOCH_TOLERANCE_S])
     epoch_index = np.cumsum(new_epoch) - 1
     t_s = times[new_epoch]
     s_count = len(sensors)
     angles = np.full((t_s.size, s_count, 2), np.nan)
+    sigma = np.broadcast_to(np.array([s.sigma_rad for s in sensors]),
+                            (t_s.size, s_count)).copy()
     valid = np.zeros((t_s.size, s_count), dtype=bool)
-    for (_, j, ra, dec, source, line), k in zip(records, epoch_index, strict=True):
+    for (_, j, ra, dec, sg, source, line), k in zip(records, epoch_index, strict=True):
         if valid[k, j]:
             raise InputError(f"sensor '{sensors[j].id}' has two measurements at one epoch",
-                             source=source, line=line, field="ANGLE_1")
+                             source=source, line=line)
         angles[k, j] = (ra, dec)
+        sigma[k, j] = sg
         valid[k, j] = True
+    used = valid.any(axis=0)
     states = [s.states_gcrs(earth, t_s) for s in sensors]
     site = np.stack([st[0] for st in states], axis=1)
     site_v = np.stack([st[1] for st in states], axis=1)
-    sigma = np.broadcast_to(np.array([s.sigma_rad for s in sensors]), valid.shape).copy()
-    return ObservationSet(earth, sensors, t_s, site, angles, sigma, valid, site_v)
+    obs = ObservationSet(earth, sensors, t_s, site, angles, sigma, valid, site_v)
+    return obs.take_sensors(np.flatnonzero(used)) if not used.all() else obs
 
 
 @dataclass(frozen=True)
 class Estimate:
-    """The products of one estimation pass."""
+    """The products of one estimation pass (filter, and smoother unless switched off)."""
 
     model: Model
     observations: ObservationSet
     result: FilterResult
     vehicle: Vehicle
+    smoothed: SmootherResult | None = None
+    initial_from_data: bool = False
+
+    @property
+    def x(self) -> np.ndarray:
+        """The product trajectory ``(K, n)``: smoothed when there is a smoother pass."""
+        return self.result.x if self.smoothed is None else self.smoothed.x
+
+    @property
+    def p(self) -> np.ndarray:
+        return self.result.p if self.smoothed is None else self.smoothed.p
 
 
-def estimate(sensors, initial: InitialState, vehicle: Vehicle, tdm_paths,
-             config: FilterConfig | None = None, progress=None) -> Estimate:
-    """Run the EKF on TDM files (the study's best configuration unless ``config`` says)."""
-    check_iers_coverage(initial.epoch)
-    earth = EarthRotation.at(initial.epoch)
-    obs = load_measurements(tdm_paths, tuple(sensors), earth)
+#: The default object for files without a vehicle: a meteoroid of beta = 100 kg/m^2.
+FIREBALL = Vehicle(100.0, 1.0, 1.0, 0.0, "FIREBALL")
+
+
+def estimate(sensors, initial: InitialState | None, vehicle: Vehicle | None, paths,
+             config: FilterConfig | None = None, progress=None, smooth: bool = True,
+             refracted: bool = False) -> Estimate:
+    """Run the EKF (then the RTS smoother) on measurement files.
+
+    Without ``initial``, the initial state comes from the data alone (straight-line fit of
+    the lines of sight, two stations or more). Without ``vehicle``, the object is a
+    fireball of unknown make: ``ln(beta)`` is estimated (unless ``config`` says otherwise).
+    """
+    series = read_measurement_files(paths, refracted=refracted)
+    sensors = merge_sensors(sensors, series)
+    firsts = [s.epochs.utc[0] for s in series]
+    first = firsts[int(np.argmin([(f - firsts[0]).to_value("s") for f in firsts]))]
+    reference = initial.epoch if initial is not None else first
+    check_iers_coverage(reference)
+    earth = EarthRotation.at(reference)
+    obs = load_measurements(series, tuple(sensors), earth)
+    from_data = initial is None
+    if from_data:
+        from kiseki.estimation.initial import initial_state_from_lines
+
+        x0, p0 = initial_state_from_lines(obs)
+        initial = InitialState(earth.time_frame.to_time(obs.t_s[0]), x0, p0)
+    if vehicle is None:
+        vehicle = FIREBALL
+        if config is None:
+            config = FilterConfig(parameters=ParameterRegistry.of("log_beta"))
     config = FilterConfig() if config is None else config
     model = Model.build(earth, vehicle, config)
-    start = model.initial_state(0.0, initial.x, initial.covariance)
-    return Estimate(model, obs, run_ekf(model, obs, start, progress), vehicle)
+    t0 = float(earth.time_frame.from_time(initial.epoch))
+    start = model.initial_state(t0, initial.x, initial.covariance)
+    result = run_ekf(model, obs, start, progress)
+    smoothed = rts_smooth(result) if smooth else None
+    return Estimate(model, obs, result, vehicle, smoothed, from_data)
+
+
+def write_kml(path: str | Path, name: str, latitude_deg, longitude_deg, height_m,
+              stations=()) -> None:
+    """The track as a KML LineString (absolute altitude) with the stations as placemarks."""
+    from xml.sax.saxutils import escape
+
+    coords = " ".join(f"{lo:.7f},{la:.7f},{h:.1f}" for la, lo, h in
+                      zip(latitude_deg, longitude_deg, height_m, strict=True))
+    marks = "".join(
+        f"<Placemark><name>{escape(s.id)}</name><Point><coordinates>{s.longitude_deg:.7f},"
+        f"{s.latitude_deg:.7f},{s.height_m:.1f}</coordinates></Point></Placemark>"
+        for s in stations)
+    Path(path).write_text(
+        '<?xml version="1.0" encoding="UTF-8"?>\n'
+        '<kml xmlns="http://www.opengis.net/kml/2.2"><Document>'
+        f"<name>{escape(name)}</name>"
+        '<Style id="track"><LineStyle><color>ff00a5ff</color><width>3</width></LineStyle>'
+        "</Style>"
+        f"<Placemark><name>{escape(name)} trajectory (kiseki)</name>"
+        "<styleUrl>#track</styleUrl><LineString><extrude>1</extrude>"
+        "<altitudeMode>absolute</altitudeMode>"
+        f"<coordinates>{coords}</coordinates></LineString></Placemark>{marks}"
+        "</Document></kml>\n", encoding="utf-8")
 
 
 def write_estimate(est: Estimate, out: str | Path, plots: bool = True) -> list[Path]:
-    """Write trajectory.csv, trajectory.oem, residuals.csv, summary.json and plots."""
+    """Write the products: trajectory.csv, .oem and .ecsv (fireball-network columns),
+    trajectory.kml, residuals.csv, summary.json and plots. The trajectory is the smoothed
+    one when the smoother ran, the filtered one otherwise (``summary.json`` says which)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     obs, res, model = est.observations, est.result, est.model
     earth = obs.earth
+    x, p = est.x, est.p
     written = []
     extra = {}
     reg = model.config.parameters
     for name in reg.names:
         i = reg.index(name)
-        extra[name] = res.x[:, i]
-        extra[f"sigma_{name}"] = np.sqrt(res.p[:, i, i])
-    p = out / "trajectory.csv"
-    write_trajectory_csv(p, earth, res.t_s, res.x[:, :6], res.p, extra)
-    written.append(p)
-    p = out / "trajectory.oem"
+        extra[name] = x[:, i]
+        extra[f"sigma_{name}"] = np.sqrt(p[:, i, i])
+    path = out / "trajectory.csv"
+    write_trajectory_csv(path, earth, res.t_s, x[:, :6], p, extra)
+    written.append(path)
+    path = out / "trajectory.oem"
     epochs = earth.time_frame.to_time(res.t_s)
-    write_oem(p, [OemSegment(
+    kind = "smoothed" if est.smoothed is not None else "filtered"
+    write_oem(path, [OemSegment(
         object_name=est.vehicle.name, object_id=est.vehicle.name, center_name="EARTH",
-        ref_frame="GCRF", time_system="UTC", epochs=epochs, states=res.x[:, :6],
-        covariances=res.p[:, :6, :6], covariance_epochs=epochs, source=str(p))],
-        comments=("kiseki EKF estimate (filtered), GCRS position and velocity",))
-    written.append(p)
-    # Residuals per measurement (prefit innovations), arcsec on the sky.
+        ref_frame="GCRF", time_system="UTC", epochs=epochs, states=x[:, :6],
+        covariances=p[:, :6, :6], covariance_epochs=epochs, source=str(path))],
+        comments=(f"kiseki EKF estimate ({kind}), GCRS position and velocity",))
+    written.append(path)
+    # Earth-fixed products.
+    m = earth.gcrs_to_itrs(res.t_s)
+    r_itrs = np.einsum("kij,kj->ki", m, x[:, 0:3])
+    v_er = x[:, 3:6] - np.cross(earth.omega_gcrs_rad_s, x[:, 0:3])
+    v_itrs = np.einsum("kij,kj->ki", m, v_er)
+    lat, lon, h = earth.geodetic(x[:, 0:3], res.t_s)
+    lat_d, lon_d = np.degrees(lat), np.degrees(lon)
+    speed_err = np.sqrt(np.einsum("ki,kij,kj->k", v_er / np.linalg.norm(v_er, axis=1)[:, None],
+                                  p[:, 3:6, 3:6], v_er / np.linalg.norm(v_er, axis=1)[:, None]))
+    ib = reg.index("log_beta")
+    beta = None if ib is None else np.exp(x[:, ib])
+    from kiseki.io.ecsv import write_fireball_ecsv
+
+    path = out / "trajectory.ecsv"
+    write_fireball_ecsv(path, epochs, r_itrs, v_itrs, x[:, 0:3], x[:, 3:6], lat_d, lon_d, h,
+                        np.sqrt(np.trace(p[:, 0:3, 0:3], axis1=1, axis2=2)), speed_err, beta,
+                        meta={"creator": "kiseki", "estimate": kind,
+                              "frames": "geo: ITRS (WGS84); eci: GCRS"})
+    written.append(path)
+    path = out / "trajectory.kml"
+    write_kml(path, est.vehicle.name, lat_d, lon_d, h, obs.sensors)
+    written.append(path)
+    # Residuals per measurement (prefit innovations of the filter), arcsec on the sky.
     strings = earth.time_frame.utc_strings(res.t_s, precision=6)
     cos_dec = np.cos(obs.radec_rad[..., 1])
-    p = out / "residuals.csv"
-    with open(p, "w", newline="", encoding="utf-8") as fh:
+    path = out / "residuals.csv"
+    with open(path, "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
         w.writerow(["epoch_utc", "sensor", "ra_cos_dec_residual_arcsec", "dec_residual_arcsec",
                     "sigma_arcsec", "nis", "status"])
@@ -160,49 +318,79 @@ def write_estimate(est: Estimate, out: str | Path, plots: bool = True) -> list[P
                     continue
                 dy = np.degrees(res.innovation[k, j]) * 3600.0
                 w.writerow([strings[k], s.id, f"{dy[0] * cos_dec[k, j]:.3f}", f"{dy[1]:.3f}",
-                            f"{s.sigma_arcsec:.3f}", f"{res.nis_sensor[k, j]:.3f}",
+                            f"{np.degrees(obs.sigma_rad[k, j]) * 3600.0:.3f}",
+                            f"{res.nis_sensor[k, j]:.3f}",
                             STATUS_NAMES[int(res.status[k, j])]])
-    written.append(p)
-    lat, lon, h = earth.geodetic(res.x[-1, 0:3], res.t_s[-1])
+    written.append(path)
+    stats = residual_statistics(est)
+    flat, fln, fh = earth.geodetic(x[-1, 0:3], res.t_s[-1])
     summary = {
         "initial_epoch_utc": earth.time_frame.utc_strings(0.0, precision=6)[0],
+        "initial_state_from": "the data (straight-line fit)" if est.initial_from_data
+        else "the initial-state file",
         "first_measurement_utc": strings[0],
         "last_measurement_utc": strings[-1],
+        "trajectory": kind,
         "estimated_parameters": list(reg.names),
-        "sensors": {
-            s.id: {
-                "measurements": int(np.count_nonzero(obs.valid[:, j])),
-                "rejected": int(np.count_nonzero(res.status[:, j] == GATED)),
-                "rejected_reason": STATUS_NAMES[GATED],
-            } for j, s in enumerate(obs.sensors)
-        },
+        "sensors": stats,
         "final_state": {
             "epoch_utc": strings[-1],
-            "position_m": res.x[-1, 0:3].tolist(),
-            "velocity_m_s": res.x[-1, 3:6].tolist(),
-            "sigma_position_m": float(np.sqrt(np.trace(res.p[-1, 0:3, 0:3]))),
-            "sigma_velocity_m_s": float(np.sqrt(np.trace(res.p[-1, 3:6, 3:6]))),
-            "latitude_deg": float(np.degrees(lat)),
-            "longitude_deg": float(np.degrees(lon)),
-            "height_m": float(h),
+            "position_m": x[-1, 0:3].tolist(),
+            "velocity_m_s": x[-1, 3:6].tolist(),
+            "sigma_position_m": float(np.sqrt(np.trace(p[-1, 0:3, 0:3]))),
+            "sigma_velocity_m_s": float(np.sqrt(np.trace(p[-1, 3:6, 3:6]))),
+            "latitude_deg": float(np.degrees(flat)),
+            "longitude_deg": float(np.degrees(fln)),
+            "height_m": float(fh),
+            "speed_earth_relative_m_s": float(np.linalg.norm(v_er[-1])),
         },
     }
-    p = out / "summary.json"
-    p.write_text(json.dumps(summary, indent=1) + "\n", encoding="utf-8")
-    written.append(p)
+    path = out / "summary.json"
+    path.write_text(json.dumps(summary, indent=1) + "\n", encoding="utf-8")
+    written.append(path)
     from kiseki.report import plotting_available
 
     if plots and plotting_available():
-        from kiseki.plots import estimate_plots
+        from kiseki.plots import estimate_plots, fireball_plots
 
         to_arcsec = np.degrees(1.0) * 3600.0
         on_sky = np.stack([np.where(obs.valid, cos_dec, np.nan),
                            np.where(obs.valid, 1.0, np.nan)], axis=-1)
-        sig = np.array([[s.sigma_arcsec for s in obs.sensors]] * res.t_s.size)
-        heights = earth.geodetic(res.x[:, 0:3], res.t_s)[2]
+        sig = np.degrees(obs.sigma_rad) * 3600.0
         written += estimate_plots(
-            res.t_s - res.t_s[0], np.sqrt(np.trace(res.p[:, 0:3, 0:3], axis1=1, axis2=2)),
-            np.sqrt(np.trace(res.p[:, 3:6, 3:6], axis1=1, axis2=2)),
+            res.t_s - res.t_s[0], np.sqrt(np.trace(p[:, 0:3, 0:3], axis1=1, axis2=2)),
+            np.sqrt(np.trace(p[:, 3:6, 3:6], axis1=1, axis2=2)),
             res.innovation * on_sky * to_arcsec, res.innovation_sigma * on_sky * to_arcsec,
-            sig, res.status == GATED, [s.id for s in obs.sensors], heights, out)
+            sig, res.status == GATED, [s.id for s in obs.sensors], h, out)
+        beta_sig = None if ib is None else beta * np.sqrt(p[:, ib, ib])
+        written += fireball_plots(res.t_s - res.t_s[0], lat_d, lon_d, h,
+                                  np.linalg.norm(v_er, axis=1), speed_err, beta, beta_sig,
+                                  obs.sensors, out)
     return written
+
+
+def residual_statistics(est: Estimate) -> dict:
+    """Per sensor: measurements, rejected (and why), and the RMS of the accepted prefit
+    innovations and of the post-fit residuals against the (smoothed) trajectory, in arcsec,
+    beside the mean quoted per-point sigma."""
+    obs, res = est.observations, est.result
+    meas = est.model.measurement
+    pred = meas.predict(est.x, obs.site_m)  # (K, S, 2)
+    post = meas.residual(np.where(obs.valid[..., None], obs.radec_rad, pred), pred)
+    post[..., 0] *= np.cos(obs.radec_rad[..., 1])
+    out = {}
+    for j, s in enumerate(obs.sensors):
+        ok = obs.valid[:, j] & (res.status[:, j] != GATED)
+        on_sky = np.degrees(post[ok, j]) * 3600.0
+        out[s.id] = {
+            "measurements": int(np.count_nonzero(obs.valid[:, j])),
+            "rejected": int(np.count_nonzero(res.status[:, j] == GATED)),
+            "rejected_reason": STATUS_NAMES[GATED],
+            "postfit_rms_arcsec": float(np.sqrt(np.mean(on_sky**2))) if ok.any() else None,
+            "mean_sigma_arcsec": float(np.mean(np.degrees(obs.sigma_rad[obs.valid[:, j], j])
+                                               * 3600.0)),
+        }
+        rms = out[s.id]["postfit_rms_arcsec"]
+        out[s.id]["postfit_rms_over_sigma"] = (None if rms is None else
+                                               rms / out[s.id]["mean_sigma_arcsec"])
+    return out

@@ -231,6 +231,7 @@ def comparison(config, out: Path, tag: str) -> Path:
 def estimate_plots(t_s, sigma_position_m, sigma_velocity_m_s, residual_arcsec,
                    innovation_sigma_arcsec, noise_sigma_arcsec, rejected, sensor_ids,
                    heights_m, out: Path) -> list[Path]:
+    noise_sigma_arcsec = np.broadcast_to(noise_sigma_arcsec, residual_arcsec.shape[:-1])
     """Plots for ``kiseki estimate``: reported 1-sigma, innovations per sensor, height.
 
     ``residual_arcsec`` and ``innovation_sigma_arcsec`` are ``(K, S, 2)`` on the sky
@@ -326,3 +327,57 @@ def reference_comparison(cmp, out: Path) -> Path:
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def fireball_plots(t_s, latitude_deg, longitude_deg, height_m, speed_m_s, speed_sigma_m_s,
+                   beta, beta_sigma, stations, out: Path) -> list[Path]:
+    """Speed against height, beta against time, and the ground track with the stations."""
+    plt = _pyplot()
+    paths = []
+    fig, ax = plt.subplots(figsize=(6, 5))
+    ax.fill_betweenx(height_m / 1e3, (speed_m_s - 3 * speed_sigma_m_s) / 1e3,
+                     (speed_m_s + 3 * speed_sigma_m_s) / 1e3, color="tab:blue", alpha=0.2,
+                     label="±3σ")
+    ax.plot(speed_m_s / 1e3, height_m / 1e3, color="tab:blue", label="Earth-relative speed")
+    ax.set_xlabel("speed [km/s]")
+    ax.set_ylabel("height above WGS84 [km]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    p = out / "speed_height.png"
+    fig.savefig(p, dpi=120)
+    plt.close(fig)
+    paths.append(p)
+    if beta is not None:
+        fig, ax = plt.subplots(figsize=(7, 4.5))
+        ax.fill_between(t_s, beta - 3 * beta_sigma, beta + 3 * beta_sigma, color="tab:orange",
+                        alpha=0.2, label="±3σ")
+        ax.plot(t_s, beta, color="tab:orange", label="β = m / (C_D S)")
+        ax.set_xlabel("time from first measurement [s]")
+        ax.set_ylabel("ballistic parameter β [kg/m²]")
+        ax.set_yscale("log")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        p = out / "beta.png"
+        fig.savefig(p, dpi=120)
+        plt.close(fig)
+        paths.append(p)
+    fig, ax = plt.subplots(figsize=(7, 6))
+    sc = ax.scatter(longitude_deg, latitude_deg, c=height_m / 1e3, s=6, cmap="viridis")
+    fig.colorbar(sc, ax=ax, label="height [km]")
+    for s in stations:
+        ax.plot(s.longitude_deg, s.latitude_deg, "k^")
+        ax.annotate(s.id, (s.longitude_deg, s.latitude_deg), fontsize=8,
+                    xytext=(3, 3), textcoords="offset points")
+    ax.set_xlabel("longitude [deg]")
+    ax.set_ylabel("latitude [deg]")
+    ax.set_aspect(1.0 / max(np.cos(np.radians(np.mean(latitude_deg))), 0.1))
+    ax.grid(alpha=0.3)
+    ax.set_title("Ground track")
+    fig.tight_layout()
+    p = out / "ground_track.png"
+    fig.savefig(p, dpi=120)
+    plt.close(fig)
+    paths.append(p)
+    return paths

@@ -195,7 +195,7 @@ class _Problem:
         return aug, self.residuals(aug, theta)
 
     def residuals(self, aug: np.ndarray, theta: np.ndarray) -> np.ndarray:
-        pred = self.model.measurement.predict(aug[..., 0:3], self.obs.site_m)  # (..., K, S, 2)
+        pred = self.model.measurement.predict(aug, self.obs.site_m)  # (..., K, S, 2)
         return self._whiten(pred, aug.shape[:-2], theta)
 
     def _whiten(self, pred, lead, theta):

@@ -47,8 +47,8 @@ class BoundResult:
 
 def _measurement_information(model: Model, x: np.ndarray, site: np.ndarray,
                              sigma: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    """``H^T R^-1 H`` ``(..., 3, 3)`` of all valid sensors at the true positions."""
-    pred, jac = model.measurement.evaluate(x[..., 0:3], site)  # (..., S, 2), (..., S, 2, 3)
+    """``H^T R^-1 H`` ``(..., n, n)`` of all valid sensors at the true states."""
+    pred, jac = model.measurement.evaluate(x, site)  # (..., S, 2), (..., S, 2, n)
     w = np.where(valid[..., None], 1.0 / model.measurement.variance(pred, sigma), 0.0)
     return np.einsum("...sai,...sa,...saj->...ij", jac, w, jac)
 
@@ -86,8 +86,8 @@ def posterior_crlb(model: Model, truth: np.ndarray, observations: ObservationSet
             cross[:, k] = pp
         p_pred[:, k] = pp
         info = info.copy()
-        info[:, 0:3, 0:3] += _measurement_information(model, truth[:, k], obs.site_m[k],
-                                                      sigma[:, k], valid[:, k])
+        info += _measurement_information(model, truth[:, k], obs.site_m[k], sigma[:, k],
+                                         valid[:, k])
         pk = np.linalg.solve(info, eye)
         p_f[:, k] = 0.5 * (pk + np.swapaxes(pk, -1, -2))
         x_prev, t_prev = truth[:, k], float(obs.t_s[k])
@@ -113,9 +113,8 @@ def batch_fisher_bound(model: Model, truth: np.ndarray, observations: Observatio
                                  float(obs.t_s[k] - obs.t_s[k - 1]), model.config.max_step_s)
             phi = f @ phi
         phis[:, k] = phi
-        m = np.zeros((runs, n, n))
-        m[:, 0:3, 0:3] = _measurement_information(model, truth[:, k], obs.site_m[k],
-                                                  sigma[:, k], valid[:, k])
+        m = _measurement_information(model, truth[:, k], obs.site_m[k], sigma[:, k],
+                                     valid[:, k])
         info += np.swapaxes(phi, -1, -2) @ m @ phi
     p0_post = np.linalg.inv(info)
     return phis @ p0_post[:, None] @ np.swapaxes(phis, -1, -2)

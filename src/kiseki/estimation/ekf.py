@@ -39,19 +39,21 @@ def update(model: Model, prediction: Prediction, site_m: np.ndarray, observed: n
     st = prediction.state
     x, p = st.x, st.p
     meas = model.measurement
-    pred, jac = meas.evaluate(x[..., 0:3], site_m)  # (..., S, 2), (..., S, 2, 3)
+    pred, jac = meas.evaluate(x, site_m)  # (..., S, 2), (..., S, 2, n)
     y = np.where(valid[..., None], meas.residual(np.where(valid[..., None], observed, pred),
                                                  pred), 0.0)
     rdiag = meas.variance(pred, sigma_rad)
     s_count = pred.shape[-2]
-    h = jac.reshape(jac.shape[:-3] + (2 * s_count, 3))
-    hp = h @ p[..., 0:3, :]  # H P, (..., 2S, n)
-    g = gated_update(model, st.t_s, x, y, hp[..., 0:3] @ np.swapaxes(h, -1, -2),
-                     np.swapaxes(hp, -1, -2), rdiag, valid)
     n = x.shape[-1]
-    ikh = np.zeros(p.shape)
-    ikh[..., 0:3] = -(g.gain @ (h * g.mask[..., None]))
-    ikh = ikh + _eye(n)
+    h = jac.reshape(jac.shape[:-3] + (2 * s_count, n))
+    if np.any(h[..., 3:]):
+        hp = h @ p  # H P, (..., 2S, n)
+        pzz = hp @ np.swapaxes(h, -1, -2)
+    else:  # angles depend on position only: a third of the work
+        hp = h[..., 0:3] @ p[..., 0:3, :]
+        pzz = hp[..., 0:3] @ np.swapaxes(h[..., 0:3], -1, -2)
+    g = gated_update(model, st.t_s, x, y, pzz, np.swapaxes(hp, -1, -2), rdiag, valid)
+    ikh = _eye(n) - g.gain @ (h * g.mask[..., None])
     p_new = ikh @ p @ np.swapaxes(ikh, -1, -2) + (g.gain * g.noise[..., None, :]) @ \
         np.swapaxes(g.gain, -1, -2)
     p_new = 0.5 * (p_new + np.swapaxes(p_new, -1, -2))

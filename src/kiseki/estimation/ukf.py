@@ -99,7 +99,7 @@ def update(model: Model, prediction: Prediction, site_m: np.ndarray, observed: n
     wm, wc = sp.weights()
     pts = sp.points(x, p)  # (..., L, n)
     meas = model.measurement
-    z = meas.predict(pts[..., 0:3], site_m)  # (..., L, S, 2)
+    z = meas.predict(pts, site_m)  # (..., L, S, 2)
     z_mean = meas.mean(z, wm)  # (..., S, 2)
     dz = meas.residual(z, z_mean[..., None, :, :])  # (..., L, S, 2)
     s_count = z.shape[-2]

@@ -1,0 +1,110 @@
+"""A start from the data alone: the straight-line least-squares fit of the lines of sight.
+
+Borovicka (1990), "The comparison of two methods of determining meteor trajectories from
+photographs": find the straight line that minimises the sum of squared distances between it
+and every observed line of sight (all stations together). Here in GCRS, where a meteor's
+path over seconds is straight to within gravity's sag.
+
+1. Start: each station's lines of sight lie near one plane through the station (Ceplecha's
+   method of planes); the two most nearly perpendicular planes cross along the first guess.
+2. Refine the line (a point and two direction angles) by least squares of the distances.
+3. Along-track position of each measurement: the point of the line closest to its line of
+   sight; a quadratic in time through the first seconds gives the initial speed.
+
+The initial covariance is deliberately wide: the straight line neglects deceleration and
+gravity, so each position sigma is three times the RMS miss distance (at least 200 m) and
+the speed sigma a tenth of the speed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from kiseki.errors import InputError
+from kiseki.observations import ObservationSet
+
+#: Seconds of data used for the initial speed.
+SPEED_WINDOW_S = 1.5
+
+
+def _directions(obs: ObservationSet) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    k, j = np.nonzero(obs.valid)
+    ra, dec = obs.radec_rad[k, j, 0], obs.radec_rad[k, j, 1]
+    d = np.stack([np.cos(dec) * np.cos(ra), np.cos(dec) * np.sin(ra), np.sin(dec)], axis=-1)
+    return obs.t_s[k], j, obs.site_m[k, j], d
+
+
+def _miss(point, u, sites, d):
+    """Distances between the line (point, u) and the rays (site, d)."""
+    n = np.cross(u, d)
+    nn = np.linalg.norm(n, axis=-1)
+    return np.einsum("ki,ki->k", point - sites, n) / np.maximum(nn, 1e-12)
+
+
+def straight_line_fit(obs: ObservationSet) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Point ``(3,)``, unit direction ``(3,)`` (along the motion) and miss distances ``(N,)``."""
+    stations = [j for j in range(len(obs.sensors)) if obs.valid[:, j].any()]
+    if len(stations) < 2:
+        raise InputError("a start from the data alone needs two or more stations; with one "
+                         "station, give a prior initial state (--initial FILE)")
+    t, j, sites, d = _directions(obs)
+    normals = []
+    for s in stations:
+        m = j == s
+        _, _, vt = np.linalg.svd(d[m])
+        normals.append((vt[-1], sites[m].mean(axis=0)))
+    best = None
+    for a in range(len(normals)):
+        for b in range(a + 1, len(normals)):
+            c = np.linalg.norm(np.cross(normals[a][0], normals[b][0]))
+            if best is None or c > best[0]:
+                best = (c, a, b)
+    if best[0] < 1e-3:
+        raise InputError("the stations' planes are parallel: the geometry cannot fix the "
+                         "trajectory (stations in line with the track?)")
+    (n1, s1), (n2, s2) = normals[best[1]], normals[best[2]]
+    u0 = np.cross(n1, n2)
+    u0 /= np.linalg.norm(u0)
+    a_mat = np.stack([n1, n2, u0])
+    centre = sites.mean(axis=0) + d.mean(axis=0) * 1e5
+    p0 = np.linalg.solve(a_mat, np.array([n1 @ s1, n2 @ s2, u0 @ centre]))
+
+    def unpack(q):
+        th, ph = q[3], q[4]
+        return q[:3], np.array([np.cos(ph) * np.cos(th), np.cos(ph) * np.sin(th), np.sin(ph)])
+
+    q0 = np.concatenate([p0, [np.arctan2(u0[1], u0[0]), np.arcsin(np.clip(u0[2], -1, 1))]])
+    fit = least_squares(lambda q: _miss(*unpack(q), sites, d), q0, x_scale="jac")
+    point, u = unpack(fit.x)
+    ell = along_track(point, u, sites, d)
+    if np.polyfit(t, ell, 1)[0] < 0:
+        u = -u
+    return point, u, _miss(point, u, sites, d)
+
+
+def along_track(point, u, sites, d) -> np.ndarray:
+    """Along-track coordinate (m) of the point of the line closest to each line of sight."""
+    w = point - sites
+    b = d @ u
+    return (b * np.einsum("ki,ki->k", d, w) - w @ u) / np.maximum(1.0 - b * b, 1e-12)
+
+
+def initial_state_from_lines(obs: ObservationSet) -> tuple[np.ndarray, np.ndarray]:
+    """Initial GCRS state ``(6,)`` at the first epoch and its covariance ``(6, 6)``."""
+    point, u, miss = straight_line_fit(obs)
+    t, _, sites, d = _directions(obs)
+    ell = along_track(point, u, sites, d)
+    t0 = obs.t_s[0]
+    early = t <= t0 + SPEED_WINDOW_S
+    if np.count_nonzero(early) < 6:
+        early = np.argsort(t)[: min(12, t.size)]
+    deg = 2 if np.ptp(t[early]) > 0.5 else 1
+    c = np.polyfit(t[early] - t0, ell[early], deg)
+    ell0, speed = np.polyval(c, 0.0), np.polyval(np.polyder(c), 0.0)
+    if not speed > 0:
+        raise InputError("could not get a speed from the lines of sight (check the times)")
+    x0 = np.concatenate([point + ell0 * u, speed * u])
+    sig_r = max(3.0 * float(np.sqrt(np.mean(miss**2))), 200.0)
+    sig_v = 0.1 * speed
+    return x0, np.diag([sig_r**2] * 3 + [sig_v**2] * 3)

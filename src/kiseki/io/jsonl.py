@@ -1,0 +1,81 @@
+"""One JSON object per line: the form a live station streams.
+
+Each line: ``{"epoch": "2014-11-25T15:21:15.386Z", "sensor": "DFNSMALL36",
+"ra_deg": 123.4, "dec_deg": -12.3, "sigma_arcsec": 90}`` or with ``az_deg`` / ``el_deg``
+instead (azimuth east of north); ``sigma_arcsec`` is optional (the sensor's then). Blank
+lines are skipped; every fault names the line.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+from astropy.time import Time
+
+from kiseki.epochs import parse_utc
+from kiseki.errors import InputError
+from kiseki.observations import AngleSeries
+
+
+def read_jsonl(path: str | Path) -> list[AngleSeries]:
+    """Read angle lines, grouped into one series per (sensor, convention)."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"cannot read file ({exc})", source=path) from exc
+    groups: dict[tuple[str, str], list] = {}
+    for i, line in enumerate(text.splitlines(), start=1):
+        if not line.strip():
+            continue
+        try:
+            rec = json.loads(line)
+        except json.JSONDecodeError as exc:
+            raise InputError(f"not JSON ({exc.msg})", source=path, line=i) from exc
+        if not isinstance(rec, dict):
+            raise InputError("expected a JSON object", source=path, line=i)
+        for key in ("epoch", "sensor"):
+            if key not in rec:
+                raise InputError("missing", source=path, line=i, field=key)
+        if {"ra_deg", "dec_deg"} <= rec.keys():
+            kind, k1, k2 = "RADEC", "ra_deg", "dec_deg"
+        elif {"az_deg", "el_deg"} <= rec.keys():
+            kind, k1, k2 = "AZEL", "az_deg", "el_deg"
+        else:
+            raise InputError("expected ra_deg/dec_deg or az_deg/el_deg", source=path, line=i)
+        if kind == "RADEC" and {"az_deg", "el_deg"} & rec.keys():
+            raise InputError("mixed angle conventions in one line", source=path, line=i)
+        try:
+            a1, a2 = float(rec[k1]), float(rec[k2])
+            sig = float(rec["sigma_arcsec"]) if "sigma_arcsec" in rec else math.nan
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"not a number ({exc})", source=path, line=i) from exc
+        if not (math.isfinite(a1) and math.isfinite(a2) and abs(a2) <= 90.0):
+            raise InputError(f"angles out of range: {a1}, {a2}", source=path, line=i,
+                             field=k2)
+        if "sigma_arcsec" in rec and not (sig > 0):
+            raise InputError(f"must be > 0, got {sig}", source=path, line=i,
+                             field="sigma_arcsec")
+        epoch = parse_utc(str(rec["epoch"]), source=f"{path}:{i}", field="epoch")
+        groups.setdefault((str(rec["sensor"]), kind), []).append((epoch, a1, a2, sig, i))
+    if not groups:
+        raise InputError("no measurements in the file", source=path)
+    out = []
+    for (sensor, kind), recs in groups.items():
+        recs.sort(key=lambda r: r[0].jd)
+        epochs = Time([r[0] for r in recs])
+        dt = np.diff((epochs - epochs[0]).to_value("s"))
+        dup = np.flatnonzero(dt < 1e-6)
+        if dup.size:
+            raise InputError(f"sensor '{sensor}' has two measurements at "
+                             f"{epochs[dup[0] + 1].isot}", source=path,
+                             line=recs[dup[0] + 1][4])
+        sig = np.array([r[3] for r in recs])
+        out.append(AngleSeries(sensor, kind, epochs, np.mod([r[1] for r in recs], 360.0),
+                               np.array([r[2] for r in recs]),
+                               None if np.all(np.isnan(sig)) else sig,
+                               np.array([r[4] for r in recs]), str(path)))
+    return out
