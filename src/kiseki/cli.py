@@ -100,7 +100,8 @@ def _cmd_estimate(args) -> int:
     config = FilterConfig(parameters=ParameterRegistry.of(*names),
                           gate_probability=args.gate_probability)
     est = estimate(sensors, initial, vehicle, args.measurements, config,
-                   smooth=not args.no_smoother, refracted=args.refracted)
+                   smooth=not args.no_smoother, refracted=args.refracted,
+                   clock_offsets=args.clock_offsets)
     written = write_estimate(est, args.out, plots=not args.no_plots)
     if args.solution:
         import json
@@ -222,6 +223,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--refracted", action="store_true",
                    help="Az/El elevations are apparent (refraction included): remove it "
                         "(Bennett 1982). Default: refraction-free")
+    s.add_argument("--clock-offsets", action="store_true",
+                   help="estimate a constant clock offset for every sensor but the first")
     s.add_argument("--no-smoother", action="store_true",
                    help="write the filtered (real-time) trajectory instead of the smoothed")
     s.add_argument("--solution", nargs="+",

@@ -20,7 +20,7 @@ from kiseki.epochs import check_iers_coverage
 from kiseki.errors import InputError
 from kiseki.estimation.ekf import run_ekf
 from kiseki.estimation.model import GATED, STATUS_NAMES, FilterConfig, Model
-from kiseki.estimation.parameters import ParameterRegistry
+from kiseki.estimation.parameters import CLOCK, ParameterRegistry
 from kiseki.estimation.sequential import FilterResult
 from kiseki.estimation.smoother import SmootherResult, rts_smooth
 from kiseki.frames import EarthRotation
@@ -196,12 +196,14 @@ FIREBALL = Vehicle(100.0, 1.0, 1.0, 0.0, "FIREBALL")
 
 def estimate(sensors, initial: InitialState | None, vehicle: Vehicle | None, paths,
              config: FilterConfig | None = None, progress=None, smooth: bool = True,
-             refracted: bool = False) -> Estimate:
+             refracted: bool = False, clock_offsets: bool = False) -> Estimate:
     """Run the EKF (then the RTS smoother) on measurement files.
 
     Without ``initial``, the initial state comes from the data alone (straight-line fit of
     the lines of sight, two stations or more). Without ``vehicle``, the object is a
     fireball of unknown make: ``ln(beta)`` is estimated (unless ``config`` says otherwise).
+    ``clock_offsets`` estimates a constant clock offset for every sensor but the first (the
+    time reference).
     """
     series = read_measurement_files(paths, refracted=refracted)
     sensors = merge_sensors(sensors, series)
@@ -222,7 +224,11 @@ def estimate(sensors, initial: InitialState | None, vehicle: Vehicle | None, pat
         if config is None:
             config = FilterConfig(parameters=ParameterRegistry.of("log_beta"))
     config = FilterConfig() if config is None else config
-    model = Model.build(earth, vehicle, config)
+    if clock_offsets:
+        extra = ParameterRegistry.of(*(CLOCK + s.id for s in obs.sensors[1:]))
+        config = dataclasses.replace(config, parameters=ParameterRegistry(
+            config.parameters.parameters + extra.parameters))
+    model = Model.build(earth, vehicle, config).for_sensors([s.id for s in obs.sensors])
     t0 = float(earth.time_frame.from_time(initial.epoch))
     start = model.initial_state(t0, initial.x, initial.covariance)
     result = run_ekf(model, obs, start, progress)

@@ -8,6 +8,7 @@ differ only in how they obtain the predicted measurement moments.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -96,6 +97,18 @@ class Model:
     @property
     def size(self) -> int:
         return self.config.parameters.size
+
+    def for_sensors(self, sensor_ids) -> Model:
+        """This model with the measurement model told where each sensor's clock offset sits
+        in the state (``clock_offset:<id>`` parameters), for sensors in this order."""
+        from kiseki.estimation.parameters import CLOCK
+
+        reg = self.config.parameters
+        index = tuple(reg.index(CLOCK + sid) for sid in sensor_ids)
+        if not any(i is not None for i in index):
+            return self
+        return dataclasses.replace(self, measurement=dataclasses.replace(
+            self.measurement, clock_index=index))
 
     def initial_state(self, t_s: float, x6: np.ndarray, p6: np.ndarray) -> GaussianState:
         """Augment a position-velocity mean ``(..., 6)`` and covariance ``(..., 6, 6)`` with

@@ -32,6 +32,12 @@ import numpy as np
 from kiseki.errors import InputError
 
 KNOWN = ("cd", "log_density_scale", "log_beta")
+#: Per-sensor clock offsets are named ``clock_offset:<sensor id>`` (seconds, constant).
+CLOCK = "clock_offset:"
+
+
+def is_known(name: str) -> bool:
+    return name in KNOWN or (name.startswith(CLOCK) and len(name) > len(CLOCK))
 
 
 @dataclass(frozen=True)
@@ -62,9 +68,9 @@ class Parameter:
     walk_start_height_m: float = 200e3
 
     def __post_init__(self) -> None:
-        if self.name not in KNOWN:
-            raise InputError(f"unknown parameter '{self.name}' (known: {', '.join(KNOWN)})",
-                             field="estimate")
+        if not is_known(self.name):
+            raise InputError(f"unknown parameter '{self.name}' (known: {', '.join(KNOWN)}, "
+                             f"{CLOCK}<sensor id>)", field="estimate")
         for label, value in (("prior_sigma", self.prior_sigma), ("walk", self.walk)):
             if value is not None and not (np.isfinite(value) and value >= 0):
                 raise InputError(f"must be a finite number >= 0, got {value}",
@@ -76,6 +82,9 @@ def default_parameter(name: str) -> Parameter:
     value; density-scale walk 0.02 per sqrt(km) from 200 km."""
     if name == "cd":
         return Parameter("cd", prior_mean=None, prior_sigma=None, walk=1e-3)
+    if name.startswith(CLOCK):
+        # A camera clock offset: constant, 10 ms prior (GPS-timed cameras do far better).
+        return Parameter(name, prior_mean=0.0, prior_sigma=0.01, walk=0.0)
     if name == "log_beta":
         # Meteoroids lose mass and fragment: ln(beta) wanders in time (0.1 per sqrt(s)).
         return Parameter("log_beta", prior_mean=None, prior_sigma=1.0, walk=0.1)
@@ -93,7 +102,7 @@ class ParameterRegistry:
         """Registry with the named parameters at their defaults (``overrides`` by name)."""
         params = []
         for name in names:
-            p = default_parameter(name) if name in KNOWN else Parameter(name)
+            p = default_parameter(name) if is_known(name) else Parameter(name)
             if name in overrides:
                 p = replace(p, **overrides[name])
             params.append(p)
@@ -132,6 +141,9 @@ class ParameterRegistry:
                 mean.append(np.full(h.shape, np.log(nominal_beta) if p.prior_mean is None
                                     else p.prior_mean))
                 sigma.append(np.full(h.shape, 1.0 if p.prior_sigma is None else p.prior_sigma))
+            elif p.name.startswith(CLOCK):
+                mean.append(np.full(h.shape, p.prior_mean or 0.0))
+                sigma.append(np.full(h.shape, p.prior_sigma))
             else:
                 mean.append(np.full(h.shape, 0.0 if p.prior_mean is None else p.prior_mean))
                 if p.prior_sigma is None:
@@ -154,8 +166,9 @@ class ParameterRegistry:
     @cached_property
     def _walk_variances(self) -> tuple[np.ndarray, np.ndarray]:
         """Variance rates per second and per km of descent, ``(p,)`` each."""
-        in_time = ("cd", "log_beta")
-        per_s = np.array([p.walk**2 if p.name in in_time else 0.0 for p in self.parameters])
-        per_km = np.array([p.walk**2 if p.name not in in_time else 0.0
+        in_altitude = ("log_density_scale",)
+        per_s = np.array([p.walk**2 if p.name not in in_altitude else 0.0
+                          for p in self.parameters])
+        per_km = np.array([p.walk**2 if p.name in in_altitude else 0.0
                            for p in self.parameters])
         return per_s, per_km
