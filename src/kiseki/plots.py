@@ -265,7 +265,7 @@ def estimate_plots(t_s, sigma_position_m, sigma_velocity_m_s, residual_arcsec,
             band = 3 * innovation_sigma_arcsec[:, j, i]
             ax.fill_between(t_s[ok], -band[ok], band[ok], color="tab:blue", alpha=0.15,
                             label="±3σ innovation")
-            noise = 3 * noise_sigma_arcsec[:, j]
+            noise = np.where(ok, 3 * noise_sigma_arcsec[:, j], np.nan)
             ax.plot(t_s, noise, color="tab:green", lw=0.7, ls="--", label="±3σ noise")
             ax.plot(t_s, -noise, color="tab:green", lw=0.7, ls="--")
             good = ok & ~rejected[:, j]

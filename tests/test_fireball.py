@@ -1,0 +1,166 @@
+"""Real observations: the DN141125_01 fireball (three DFN cameras, tests/data, MIT licence)
+through the whole pipeline, compared with the five published solutions; readers and bad
+input."""
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from kiseki.cli import main
+from kiseki.compare import compare_with_solution, read_dfn_solution
+from kiseki.errors import InputError
+from kiseki.io.ecsv import read_fireball_ecsv
+from kiseki.io.jsonl import read_jsonl
+from kiseki.pipeline import estimate, residual_statistics
+
+DATA = Path(__file__).parent / "data" / "dfn-DN141125_01"
+FILES = sorted((DATA / "observations").glob("*.ecsv"))
+SOLUTIONS = sorted((DATA / "solutions").glob("*.ecsv"))
+
+
+@pytest.fixture(scope="module")
+def fireball():
+    t0 = time.perf_counter()
+    est = estimate(None, None, None, FILES)
+    return est, time.perf_counter() - t0
+
+
+def test_readers_see_three_cameras():
+    series = [read_fireball_ecsv(f) for f in FILES]
+    assert [s.sensor_id for s in series] == ["DFNSMALL36", "DFNSMALL38", "DFNSMALL40"]
+    assert [len(s.epochs) for s in series] == [186, 123, 150]
+    assert abs(series[0].sensor.latitude_deg + 30.6607733) < 1e-6
+    assert series[0].kind == "AZEL" and np.all(series[0].sigma_arcsec > 50)
+
+
+def test_against_dtf(fireball):
+    """Measured figures (see the closing note): speed and residuals meet the issue's
+    targets; position (221 m RMS vs 150 m asked) and radiant (0.23 vs 0.2 deg) do not yet,
+    and are pinned here so a change that moves them is seen."""
+    est, _ = fireball
+    c = compare_with_solution(est, read_dfn_solution(DATA / "solutions" /
+                                                     "DTF_all_timesteps.ecsv"))
+    assert c["common_epochs"] == 186
+    assert abs(c["speed_difference_first_m_s"]) < 200.0
+    assert c["rms_position_difference_m"] < 260.0
+    assert c["radiant_difference_deg"] < 0.26
+
+
+def test_every_solution_compares(fireball):
+    est, _ = fireball
+    for path in SOLUTIONS:
+        c = compare_with_solution(est, read_dfn_solution(path))
+        assert c["common_epochs"] > 100 and c["rms_position_difference_m"] < 400.0, path.name
+
+
+def test_residuals_within_quoted_errors(fireball):
+    est, _ = fireball
+    for sid, s in residual_statistics(est).items():
+        assert s["postfit_rms_over_sigma"] <= 1.5, (sid, s)
+        assert s["rejected"] == 0
+
+
+def test_ballistic_parameter_is_sane(fireball):
+    est, seconds = fireball
+    i = est.model.config.parameters.index("log_beta")
+    beta = np.exp(est.x[:, i])
+    assert np.all((beta > 30) & (beta < 1000))
+    assert seconds < 10.0
+
+
+def test_whole_pipeline_from_the_command_line(tmp_path, capsys):
+    t0 = time.perf_counter()
+    assert main(["estimate", "--out", str(tmp_path), *map(str, FILES),
+                 "--solution", *map(str, SOLUTIONS)]) == 0
+    elapsed = time.perf_counter() - t0
+    assert elapsed < 10.0
+    for name in ("trajectory.csv", "trajectory.oem", "trajectory.ecsv", "trajectory.kml",
+                 "residuals.csv", "residuals.png", "speed_height.png", "beta.png",
+                 "ground_track.png", "summary.json"):
+        assert (tmp_path / name).stat().st_size > 0, name
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert set(summary["solutions"]) == {p.name for p in SOLUTIONS}
+    assert summary["initial_state_from"].startswith("the data")
+    from astropy.table import Table
+
+    t = Table.read(tmp_path / "trajectory.ecsv", format="ascii.ecsv")
+    for col in ("datetime", "latitude", "longitude", "height", "X_geo", "X_eci", "D_DT_geo",
+                "beta"):
+        assert col in t.colnames
+    assert "against DTF_all_timesteps.ecsv" in capsys.readouterr().out
+
+
+def test_jsonl_round_trip(tmp_path):
+    s = read_fireball_ecsv(FILES[0])
+    lines = [json.dumps({"epoch": e.isot + "Z", "sensor": s.sensor_id, "az_deg": a,
+                         "el_deg": b, "sigma_arcsec": g})
+             for e, a, b, g in zip(s.epochs, s.angle_1_deg, s.angle_2_deg, s.sigma_arcsec,
+                                   strict=True)]
+    p = tmp_path / "live.jsonl"
+    p.write_text("\n".join(lines) + "\n")
+    (got,) = read_jsonl(p)
+    assert got.kind == "AZEL" and len(got.epochs) == len(s.epochs)
+    np.testing.assert_allclose(got.angle_2_deg, s.angle_2_deg)
+    p.write_text(lines[0] + "\n" + lines[0] + "\n")
+    with pytest.raises(InputError, match="two measurements"):
+        read_jsonl(p)
+    p.write_text('{"epoch": "2014-11-25T15:21:15Z", "sensor": "A", "ra_deg": 1}\n')
+    with pytest.raises(InputError, match="live.jsonl:1"):
+        read_jsonl(p)
+
+
+def _edit(src: Path, dst: Path, fn) -> Path:
+    dst.write_text(fn(src.read_text()))
+    return dst
+
+
+def test_bad_ecsv_inputs(tmp_path):
+    src = FILES[0]
+    missing = _edit(src, tmp_path / "a.ecsv",
+                    lambda t: t.replace("# - {obs_latitude: -30.6607733333}\n", ""))
+    with pytest.raises(InputError, match="obs_latitude"):
+        read_fireball_ecsv(missing)
+    text = src.read_text().splitlines()
+    data = [i for i, line in enumerate(text) if line.startswith("3162.")][0]
+    dup = text[:data + 1] + [text[data]] + text[data + 1:]
+    (tmp_path / "b.ecsv").write_text("\n".join(dup) + "\n")
+    with pytest.raises(InputError, match="duplicated epochs in rows 2"):
+        read_fireball_ecsv(tmp_path / "b.ecsv")
+    mixed = _edit(src, tmp_path / "c.ecsv", lambda t: t.replace(
+        "# - {name: m_V, unit: adu / s, datatype: float64}",
+        "# - {name: m_V, unit: adu / s, datatype: float64}\n"
+        "# - {name: ra, datatype: float64}\n# - {name: dec, datatype: float64}").replace(
+        " JD m_V\n", " JD m_V ra dec\n"))
+    lines = mixed.read_text().splitlines()
+    lines = [ln + " 1.0 2.0" if ln[:1].isdigit() else ln for ln in lines]
+    mixed.write_text("\n".join(lines) + "\n")
+    with pytest.raises(InputError, match="mixed angle conventions"):
+        read_fireball_ecsv(mixed)
+
+
+def test_bad_pipeline_inputs(tmp_path, capsys):
+    # Every point below the horizon.
+    import warnings
+
+    from astropy.table import Table
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        t = Table.read(FILES[1], format="ascii.ecsv")
+    t["altitude"] = -np.abs(t["altitude"])
+    t.write(tmp_path / "below.ecsv", format="ascii.ecsv")
+    assert main(["estimate", "--out", str(tmp_path / "o"), str(FILES[0]),
+                 str(tmp_path / "below.ecsv")]) == 2
+    err = capsys.readouterr().err
+    assert "below.ecsv" in err and "never sees the track" in err
+    # One station and no prior: the message says what to give.
+    assert main(["estimate", "--out", str(tmp_path / "o"), str(FILES[0])]) == 2
+    err = capsys.readouterr().err
+    assert "two or more stations" in err and "--initial" in err
+    # Not a measurement file at all.
+    (tmp_path / "x.txt").write_text("hello\n")
+    assert main(["estimate", "--out", str(tmp_path / "o"), str(tmp_path / "x.txt")]) == 2
+    assert "x.txt" in capsys.readouterr().err
