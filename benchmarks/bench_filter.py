@@ -34,17 +34,24 @@ from kiseki.study import run_study
 
 
 def machine() -> str:
+    """CPU, cores (and how many this process may use), OS, Python, numpy, load."""
     cpu = platform.processor() or platform.machine()
     try:
-        with open("/proc/cpuinfo") as fh:
+        with open("/proc/cpuinfo", encoding="utf-8") as fh:
             for line in fh:
                 if line.startswith("model name"):
                     cpu = line.split(":", 1)[1].strip()
                     break
     except OSError:
         pass
-    return (f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, "
-            f"numpy {np.__version__}")
+    try:
+        usable = len(os.sched_getaffinity(0))
+    except AttributeError:
+        usable = os.cpu_count()
+    load = ", load average {:.1f} {:.1f} {:.1f}".format(*os.getloadavg())
+    return (f"{cpu}, {os.cpu_count()} logical cores ({usable} usable), "
+            f"{platform.system()} {platform.release()}, Python {platform.python_version()}, "
+            f"numpy {np.__version__}{load}")
 
 
 def single_filter(repeats: int) -> tuple[float, int, float]:

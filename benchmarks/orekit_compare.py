@@ -60,8 +60,6 @@ import argparse
 import csv
 import dataclasses
 import math
-import os
-import platform
 import statistics
 import tempfile
 import time
@@ -70,6 +68,7 @@ from pathlib import Path
 
 import numpy as np
 from astropy.time import Time
+from bench_filter import machine
 
 from kiseki.atmosphere import (
     BASE_DENSITY_KG_M3,
@@ -560,26 +559,6 @@ class Orekit:
 # ---------------------------------------------------------------------------------------
 # Report
 # ---------------------------------------------------------------------------------------
-
-def machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    try:
-        usable = len(os.sched_getaffinity(0))
-    except AttributeError:
-        usable = os.cpu_count()
-    load = ", load average {:.1f} {:.1f} {:.1f}".format(*os.getloadavg())
-    return (f"{cpu}, {os.cpu_count()} logical cores ({usable} usable), "
-            f"{platform.system()} {platform.release()}, Python {platform.python_version()}, "
-            f"numpy {np.__version__}{load}")
-
 
 def java_versions() -> str:
     from importlib.metadata import version

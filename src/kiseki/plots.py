@@ -140,40 +140,55 @@ def cd_plot(config, out: Path, tag: str, run: int = 0, table=None) -> Path:
     return path
 
 
-def study_residuals(config, out: Path, tag: str, run: int = 0) -> Path:
-    """Innovations of one run per sensor with their +-3 sigma (Fig. 10)."""
+def innovation_figure(t_s, residual_arcsec, innovation_sigma_arcsec, noise_sigma_arcsec,
+                      rejected, sensor_ids, title: str, path: Path, xlabel: str) -> Path:
+    """Per sensor and angle: innovations ``(K, S, 2)`` (arcsec on the sky, NaN where
+    absent) with their +-3 sigma and the +-3 sigma noise ``(K, S)``; rejected points red."""
     plt = _pyplot()
-    e = config.primary
-    fr_innov = e.innovation if hasattr(e, "innovation") else None
-    if fr_innov is None:
-        raise ValueError("no innovations kept")
-    s_count = fr_innov.shape[-2]
+    s_count = len(sensor_ids)
     fig, axes = plt.subplots(s_count, 2, figsize=(12, 2.6 * s_count + 0.6), sharex=True,
                              squeeze=False)
-    to_arcsec = np.degrees(1.0) * 3600.0
-    for j in range(s_count):
+    for j, sid in enumerate(sensor_ids):
         for i, name in enumerate(("RA·cos(Dec)", "Dec")):
             ax = axes[j, i]
-            ok = e.status[run, :, j] != 1
-            scale = to_arcsec
-            y = fr_innov[run, :, j, i] * scale
-            sig = e.innovation_sigma[run, :, j, i] * scale
-            if i == 0:
-                y = y * e.cos_dec[run, :, j]
-                sig = sig * e.cos_dec[run, :, j]
-            ax.fill_between(config.t_s[ok], -3 * sig[ok], 3 * sig[ok], color="tab:blue",
-                            alpha=0.15, label="±3σ innovation")
-            ax.plot(config.t_s[ok], y[ok], ".", ms=3, color="k")
-            ax.set_ylabel(f"{config.sensor_ids[j]}\n{name} [arcsec]")
+            r = residual_arcsec[:, j, i]
+            ok = np.isfinite(r)
+            band = 3 * innovation_sigma_arcsec[:, j, i]
+            ax.fill_between(t_s[ok], -band[ok], band[ok], color="tab:blue", alpha=0.15,
+                            label="±3σ innovation")
+            noise = np.where(ok, 3 * noise_sigma_arcsec[:, j], np.nan)
+            ax.plot(t_s, noise, color="tab:green", lw=0.7, ls="--", label="±3σ noise")
+            ax.plot(t_s, -noise, color="tab:green", lw=0.7, ls="--")
+            good = ok & ~rejected[:, j]
+            ax.plot(t_s[good], r[good], ".", ms=3, color="k", label="accepted")
+            bad = ok & rejected[:, j]
+            if np.any(bad):
+                ax.plot(t_s[bad], r[bad], "x", color="tab:red", label="rejected")
+            ax.set_ylabel(f"{sid}\n{name} [arcsec]")
             ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=7, loc="upper right")
     for ax in axes[-1]:
-        ax.set_xlabel("time from first observation [s]")
-    fig.suptitle(f"Innovations, run {run} ({e.name}): {config.label}")
+        ax.set_xlabel(xlabel)
+    fig.suptitle(title)
     fig.tight_layout()
-    path = out / f"residuals_{tag}.png"
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def study_residuals(config, out: Path, tag: str, run: int = 0) -> Path:
+    """Innovations of one run per sensor with their +-3 sigma (Fig. 10)."""
+    e = config.primary
+    to_arcsec = np.degrees(1.0) * 3600.0
+    present = e.status[run] != 1  # (K, S)
+    on_sky = np.stack([np.where(present, e.cos_dec[run], np.nan),
+                       np.where(present, 1.0, np.nan)], axis=-1)
+    noise = np.full(present.shape, np.nan)  # the study's sigma is in the innovation band
+    return innovation_figure(
+        config.t_s, e.innovation[run] * on_sky * to_arcsec,
+        e.innovation_sigma[run] * on_sky * to_arcsec, noise, e.status[run] == 2,
+        config.sensor_ids, f"Innovations, run {run} ({e.name}): {config.label}",
+        out / f"residuals_{tag}.png", "time from first observation [s]")
 
 
 def density_scale(config, index: int, out: Path, run: int = 0) -> Path:
@@ -254,36 +269,10 @@ def estimate_plots(t_s, sigma_position_m, sigma_velocity_m_s, residual_arcsec,
     plt.close(fig)
     paths.append(p)
 
-    s_count = len(sensor_ids)
-    fig, axes = plt.subplots(s_count, 2, figsize=(12, 2.6 * s_count + 0.6), sharex=True,
-                             squeeze=False)
-    for j, sid in enumerate(sensor_ids):
-        for i, name in enumerate(("RA·cos(Dec)", "Dec")):
-            ax = axes[j, i]
-            r = residual_arcsec[:, j, i]
-            ok = np.isfinite(r)
-            band = 3 * innovation_sigma_arcsec[:, j, i]
-            ax.fill_between(t_s[ok], -band[ok], band[ok], color="tab:blue", alpha=0.15,
-                            label="±3σ innovation")
-            noise = np.where(ok, 3 * noise_sigma_arcsec[:, j], np.nan)
-            ax.plot(t_s, noise, color="tab:green", lw=0.7, ls="--", label="±3σ noise")
-            ax.plot(t_s, -noise, color="tab:green", lw=0.7, ls="--")
-            good = ok & ~rejected[:, j]
-            ax.plot(t_s[good], r[good], ".", ms=3, color="k", label="accepted")
-            bad = ok & rejected[:, j]
-            if np.any(bad):
-                ax.plot(t_s[bad], r[bad], "x", color="tab:red", label="rejected")
-            ax.set_ylabel(f"{sid}\n{name} [arcsec]")
-            ax.grid(alpha=0.3)
-    axes[0, 0].legend(fontsize=7, loc="upper right")
-    for ax in axes[-1]:
-        ax.set_xlabel("time from first measurement [s]")
-    fig.suptitle("Innovations (observed - predicted before update) per sensor")
-    fig.tight_layout()
-    p = out / "residuals.png"
-    fig.savefig(p, dpi=120)
-    plt.close(fig)
-    paths.append(p)
+    paths.append(innovation_figure(
+        t_s, residual_arcsec, innovation_sigma_arcsec, noise_sigma_arcsec, rejected,
+        sensor_ids, "Innovations (observed - predicted before update) per sensor",
+        out / "residuals.png", "time from first measurement [s]"))
 
     fig, ax = plt.subplots(figsize=(6, 4.5))
     ax.plot(t_s, heights_m / 1e3)
