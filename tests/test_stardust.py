@@ -40,6 +40,10 @@ def test_known_cd_in_a_perturbed_atmosphere_fails_as_in_the_paper(study):
     grows far past its own uncertainty (the paper's motivation for estimating C_D)."""
     known = _config(study, ())
     assert np.mean(known.estimators["ekf"].nees_in_band) < 0.5
+    # The divergence detector sees it from the innovations alone (no truth needed) ...
+    assert known.estimators["ekf"].divergence.any(axis=1).sum() >= 10
+    # ... and stays quiet where the filter is healthy.
+    assert not _config(study, ("cd",)).estimators["ekf"].divergence.any()
 
 
 def test_cd_wander_with_density_perturbation(study):
