@@ -424,9 +424,10 @@ def run_study(scenario: Scenario, runs: int | None = None, rates_hz=None, site_c
               scheduler: str | None = None) -> StudyResult:
     """Run every configuration of a scenario.
 
-    Runs are one batch by default. ``chunk_runs`` splits them into batches of that many
-    (less memory); ``scheduler`` (a ``dask.distributed`` address, the ``cluster`` extra)
-    sends the chunks to a Dask cluster. Every run draws from its own seeded streams, so the
+    Runs are one batch by default. ``chunk_runs`` splits them into batches of that many;
+    ``scheduler`` (a ``dask.distributed`` address, the ``cluster`` extra) sends the chunks
+    to a Dask cluster. (Results keep every run's covariances, so chunks do not lower the
+    peak memory of a local study.) Every run draws from its own seeded streams, so the
     results do not depend on how the runs were split or where they ran.
     ``progress_factory(description, total)`` may return a callable ``(k, K)`` to show
     progress (the CLI passes a tqdm bar); it is used for local runs.
