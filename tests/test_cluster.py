@@ -17,7 +17,7 @@ def _same(a, b):
             np.testing.assert_allclose(ea.x, eb.x, rtol=1e-12, atol=1e-9)
             np.testing.assert_allclose(ea.nees, eb.nees, rtol=1e-9)
             np.testing.assert_allclose(ea.rms_position_m, eb.rms_position_m, rtol=1e-10)
-        np.testing.assert_allclose(ca.bound.p_filter, cb.bound.p_filter, rtol=1e-10)
+        np.testing.assert_allclose(ca.bound.trace_filter, cb.bound.trace_filter, rtol=1e-10)
 
 
 @pytest.fixture(scope="module")

@@ -43,5 +43,5 @@ def test_smoother_never_worse_than_filter(study):
         # Mean squared error over the arc (pointwise it is sampling noise of 30 runs).
         for attr in ("rms_position_m", "rms_velocity_m_s"):
             assert np.mean(getattr(sm, attr) ** 2) <= np.mean(getattr(ekf, attr) ** 2)
-        assert np.all(np.trace(sm.p[..., :6, :6], axis1=-2, axis2=-1)
-                      <= np.trace(ekf.p[..., :6, :6], axis1=-2, axis2=-1) * (1 + 1e-9))
+        assert np.all(sm.variance[..., :6].sum(axis=-1)
+                      <= ekf.variance[..., :6].sum(axis=-1) * (1 + 1e-9))

@@ -193,8 +193,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--density-perturbation", type=float, metavar="PER_SQRT_KM",
                    help="override the truth's density random walk (0 switches it off)")
     s.add_argument("--chunk-runs", type=int,
-                   help="split the Monte Carlo runs into batches of this many (the unit of "
-                        "work sent to a Dask cluster)")
+                   help="split the Monte Carlo runs into batches of this many (less peak "
+                        "memory; the unit of work sent to a Dask cluster)")
     s.add_argument("--scheduler", help="dask.distributed scheduler address (tcp://host:8786) "
                    "to spread chunks of runs over a cluster (the cluster extra)")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG plots")

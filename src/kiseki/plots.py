@@ -195,7 +195,7 @@ def density_scale(config, index: int, out: Path, run: int = 0) -> Path:
     """Estimated ``ln(rho / rho_model)`` with +-3 sigma against the truth, one run."""
     plt = _pyplot()
     est = config.x[run, :, index]
-    sig = np.sqrt(config.p[run, :, index, index])
+    sig = np.sqrt(config.variance[run, :, index])
     fig, ax = plt.subplots(figsize=(8, 4.5))
     ax.fill_between(config.t_s, est - 3 * sig, est + 3 * sig, color="tab:blue", alpha=0.2,
                     label="estimate ±3σ")

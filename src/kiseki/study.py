@@ -18,7 +18,7 @@ import numpy as np
 
 from kiseki.errors import InputError
 from kiseki.estimation.batch import run_batch
-from kiseki.estimation.bound import BoundResult, posterior_crlb
+from kiseki.estimation.bound import BoundSummary, posterior_crlb
 from kiseki.estimation.consistency import divergence_flags, mean_chi2_band, nees
 from kiseki.estimation.ekf import run_ekf
 from kiseki.estimation.model import GATED, Model
@@ -54,7 +54,8 @@ class EstimatorResult:
     runs: int
     t_s: np.ndarray  # seconds from the first observation
     x: np.ndarray = field(repr=False)  # (runs, K, n)
-    p: np.ndarray = field(repr=False)  # (runs, K, n, n)
+    variance: np.ndarray = field(repr=False)  # (runs, K, n): the covariance diagonal
+    p_final: np.ndarray = field(repr=False)  # (runs, n, n): the covariance at the end
     position_error_m: np.ndarray = field(repr=False)  # (runs, K, 3)
     velocity_error_m_s: np.ndarray = field(repr=False)
     nees: np.ndarray = field(repr=False)  # (runs, K), 6 dof
@@ -71,11 +72,11 @@ class EstimatorResult:
 
     @cached_property
     def sigma_position_m(self) -> np.ndarray:
-        return np.sqrt(np.diagonal(self.p, axis1=-2, axis2=-1)[..., 0:3])
+        return np.sqrt(self.variance[..., 0:3])
 
     @cached_property
     def sigma_velocity_m_s(self) -> np.ndarray:
-        return np.sqrt(np.diagonal(self.p, axis1=-2, axis2=-1)[..., 3:6])
+        return np.sqrt(self.variance[..., 3:6])
 
     @cached_property
     def rms_position_m(self) -> np.ndarray:
@@ -113,10 +114,10 @@ class EstimatorResult:
         (3-D: error norm against sqrt of the covariance trace)."""
         err = self.velocity_error_m_s if velocity else self.position_error_m
         sl = slice(3, 6) if velocity else slice(0, 3)
-        sig = np.sqrt(np.trace(self.p[:, -1, sl, sl], axis1=-2, axis2=-1))
+        sig = np.sqrt(np.trace(self.p_final[:, sl, sl], axis1=-2, axis2=-1))
         return np.flatnonzero(np.linalg.norm(err[:, -1], axis=-1) > sigmas * sig)
 
-    def bound_ratio(self, bound: BoundResult) -> dict:
+    def bound_ratio(self, bound: BoundSummary) -> dict:
         """RMSE over the bound (the filtered or smoothed one, as fits the estimator)."""
         smoothed = SMOOTHED.get(self.name, False)
         w = self.final_window()
@@ -128,7 +129,7 @@ class EstimatorResult:
             out[f"{label}_max"] = float(np.max(rms[w] / b[w]))
         return out
 
-    def summary(self, bound: BoundResult | None = None) -> dict:
+    def summary(self, bound: BoundSummary | None = None) -> dict:
         w = self.final_window()
         out = {
             "rms_position_m": self.rms_position_m.tolist(),
@@ -177,7 +178,7 @@ class ConfigurationResult:
     runs: int
     t_s: np.ndarray
     estimators: dict[str, EstimatorResult]
-    bound: BoundResult
+    bound: BoundSummary
     measurements: int
     wall_time_s: float
     formulation: tuple[str, ...] = ()
@@ -204,10 +205,10 @@ class ConfigurationResult:
         var_rel = np.zeros(e.x.shape[:-1])
         if self.cd_index is not None:
             cd = e.x[..., self.cd_index]
-            var_rel = e.p[..., self.cd_index, self.cd_index] / cd**2
+            var_rel = e.variance[..., self.cd_index] / cd**2
         if self.scale_index is not None:
             cd = cd * np.exp(e.x[..., self.scale_index])
-            var_rel = var_rel + e.p[..., self.scale_index, self.scale_index]
+            var_rel = var_rel + e.variance[..., self.scale_index]
         return cd, cd * np.sqrt(var_rel)
 
     def cd_summary(self, e: EstimatorResult) -> dict | None:
@@ -331,7 +332,8 @@ def run_configuration(scenario: Scenario, truth: Truth, epochs: np.ndarray, rate
                      "innovation": fr.innovation, "innovation_sigma": fr.innovation_sigma,
                      "cos_dec": np.cos(obs.radec_rad[..., 1]),
                      "divergence": divergence_flags(fr)}
-        return EstimatorResult(name=name, x=x, p=p, position_error_m=err[..., 0:3],
+        return EstimatorResult(name=name, x=x, variance=np.diagonal(p, axis1=-2, axis2=-1).copy(),
+                               p_final=p[:, -1].copy(), position_error_m=err[..., 0:3],
                                velocity_error_m_s=err[..., 3:6],
                                nees=nees(err, p[..., :6, :6]), seconds=seconds, **common,
                                **extra)
@@ -360,7 +362,7 @@ def run_configuration(scenario: Scenario, truth: Truth, epochs: np.ndarray, rate
         parts.append((np.full(s_true.shape, scenario.vehicle.cd) if pname == "cd"
                       else s_true)[..., None])
     aug = np.concatenate(parts, axis=-1)
-    bound = posterior_crlb(model, aug, obs, start.p)
+    bound = posterior_crlb(model, aug, obs, start.p).summary()
     return ConfigurationResult(
         sites=sites, sensor_ids=tuple(s.id for s in obs.sensors), rate_hz=rate_hz, runs=runs,
         t_s=epochs - epochs[0], estimators=results, bound=bound, measurements=measurements,
@@ -399,7 +401,8 @@ def _merge(parts: list[ConfigurationResult]) -> ConfigurationResult:
     first = parts[0]
     runs = sum(p.runs for p in parts)
     band = mean_chi2_band(6, runs)
-    arrays = ("x", "p", "position_error_m", "velocity_error_m_s", "nees", "status",
+    arrays = ("x", "variance", "p_final", "position_error_m", "velocity_error_m_s", "nees",
+              "status",
               "nis_sensor", "innovation", "innovation_sigma", "cos_dec", "divergence",
               "truth_log_density_scale")
     estimators = {}
@@ -411,9 +414,9 @@ def _merge(parts: list[ConfigurationResult]) -> ConfigurationResult:
         estimators[name] = dataclasses.replace(
             e, runs=runs, nees_band=band, seconds=sum(q.seconds for q in pieces),
             measurements=sum(q.measurements for q in pieces), **joined)
-    bound = BoundResult(first.bound.t_s,
-                        np.concatenate([p.bound.p_filter for p in parts], axis=0),
-                        np.concatenate([p.bound.p_smooth for p in parts], axis=0))
+    bound = BoundSummary(first.bound.t_s,
+                         np.concatenate([p.bound.trace_filter for p in parts], axis=0),
+                         np.concatenate([p.bound.trace_smooth for p in parts], axis=0))
     return dataclasses.replace(first, runs=runs, estimators=estimators, bound=bound,
                                measurements=sum(p.measurements for p in parts),
                                wall_time_s=sum(p.wall_time_s for p in parts))
@@ -424,10 +427,11 @@ def run_study(scenario: Scenario, runs: int | None = None, rates_hz=None, site_c
               scheduler: str | None = None) -> StudyResult:
     """Run every configuration of a scenario.
 
-    Runs are one batch by default. ``chunk_runs`` splits them into batches of that many;
-    ``scheduler`` (a ``dask.distributed`` address, the ``cluster`` extra) sends the chunks
-    to a Dask cluster. (Results keep every run's covariances, so chunks do not lower the
-    peak memory of a local study.) Every run draws from its own seeded streams, so the
+    Runs are one batch by default. ``chunk_runs`` splits them into batches of that many
+    (results keep only covariance diagonals and final covariances, so chunks lower the peak
+    memory: 1000 runs of the Hayabusa study take 4.5 GB in one batch, 2.3 GB in chunks of
+    100); ``scheduler`` (a ``dask.distributed`` address, the ``cluster`` extra) sends the
+    chunks to a Dask cluster. Every run draws from its own seeded streams, so the
     results do not depend on how the runs were split or where they ran.
     ``progress_factory(description, total)`` may return a callable ``(k, K)`` to show
     progress (the CLI passes a tqdm bar); it is used for local runs.

@@ -44,6 +44,32 @@ class BoundResult:
     def velocity_m_s(self, smoothed: bool = False) -> np.ndarray:
         return self._rms(self.p_smooth if smoothed else self.p_filter, slice(3, 6))
 
+    def summary(self) -> BoundSummary:
+        """Per-run position and velocity traces only: what a study keeps (small)."""
+        def traces(p):
+            return np.stack([np.trace(p[..., 0:3, 0:3], axis1=-2, axis2=-1),
+                             np.trace(p[..., 3:6, 3:6], axis1=-2, axis2=-1)], axis=-1)
+
+        return BoundSummary(self.t_s, traces(self.p_filter), traces(self.p_smooth))
+
+
+@dataclass(frozen=True)
+class BoundSummary:
+    """Traces of the bound's position and velocity blocks ``(runs, K, 2)``."""
+
+    t_s: np.ndarray
+    trace_filter: np.ndarray
+    trace_smooth: np.ndarray
+
+    def position_m(self, smoothed: bool = False) -> np.ndarray:
+        """``sqrt(mean over runs of trace(P_rr))`` against time ``(K,)``."""
+        t = self.trace_smooth if smoothed else self.trace_filter
+        return np.sqrt(np.mean(t[..., 0], axis=0))
+
+    def velocity_m_s(self, smoothed: bool = False) -> np.ndarray:
+        t = self.trace_smooth if smoothed else self.trace_filter
+        return np.sqrt(np.mean(t[..., 1], axis=0))
+
 
 def _measurement_information(model: Model, x: np.ndarray, site: np.ndarray,
                              sigma: np.ndarray, valid: np.ndarray) -> np.ndarray:
