@@ -11,7 +11,6 @@ the EKF; and Monte Carlo throughput (30 runs as one batch).
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import statistics
 import time
 
@@ -20,34 +19,15 @@ from bench_filter import machine
 
 from kiseki.estimation.batch import run_batch
 from kiseki.estimation.ekf import run_ekf
-from kiseki.estimation.model import Model
 from kiseki.estimation.smoother import rts_smooth
 from kiseki.estimation.ukf import run_ukf
 from kiseki.scenario import load_scenario
-from kiseki.simulate import (
-    epoch_grid,
-    initial_estimates,
-    observation_window,
-    simulate_observations,
-    simulate_truth,
-)
+from kiseki.simulate import simulate_case
 
 
 def case(rate_hz: float, runs: int):
-    sc = load_scenario("hayabusa")
-    earth = sc.earth()
-    t0, t1 = observation_window(sc, earth)
-    epochs = epoch_grid(t0, t1, rate_hz)
-    idx = np.arange(runs)
-    truth = simulate_truth(sc, earth, epochs, idx)
-    obs = simulate_observations(sc, truth, epochs, 0)
-    x0, p0 = initial_estimates(sc, truth.x[:, 0], idx)
-    model = Model.build(earth, sc.vehicle, sc.filter)
-    if runs == 1:
-        obs = dataclasses.replace(obs, radec_rad=obs.radec_rad[0], sigma_rad=obs.sigma_rad[0],
-                                  valid=obs.valid[0])
-        x0 = x0[0]
-    return model, obs, model.initial_state(epochs[0], x0, p0)
+    c = simulate_case(load_scenario("hayabusa"), rate_hz, np.arange(runs), single=runs == 1)
+    return c.model, c.observations, c.initial
 
 
 def timed(fn, repeats: int) -> float:

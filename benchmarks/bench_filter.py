@@ -12,7 +12,6 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import os
 import platform
 import statistics
@@ -21,15 +20,8 @@ import time
 import numpy as np
 
 from kiseki.estimation.ekf import run_ekf
-from kiseki.estimation.model import Model
 from kiseki.scenario import load_scenario
-from kiseki.simulate import (
-    epoch_grid,
-    initial_estimates,
-    observation_window,
-    simulate_observations,
-    simulate_truth,
-)
+from kiseki.simulate import simulate_case
 from kiseki.study import run_study
 
 
@@ -55,18 +47,8 @@ def machine() -> str:
 
 
 def single_filter(repeats: int) -> tuple[float, int, float]:
-    sc = load_scenario("hayabusa")
-    earth = sc.earth()
-    t0, t1 = observation_window(sc, earth)
-    epochs = epoch_grid(t0, t1, 20.0)
-    runs = np.arange(1)
-    truth = simulate_truth(sc, earth, epochs, runs)
-    obs = simulate_observations(sc, truth, epochs, 1)
-    one = dataclasses.replace(obs, radec_rad=obs.radec_rad[0], sigma_rad=obs.sigma_rad[0],
-                              valid=obs.valid[0])
-    x0, p0 = initial_estimates(sc, truth.x[:, 0], runs)
-    model = Model.build(earth, sc.vehicle, sc.filter)
-    start = model.initial_state(epochs[0], x0[0], p0)
+    c = simulate_case(load_scenario("hayabusa"), 20.0, np.arange(1), rate_index=1, single=True)
+    model, one, start = c.model, c.observations, c.initial
     times = []
     for _ in range(repeats):
         t = time.perf_counter()

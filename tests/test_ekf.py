@@ -8,28 +8,15 @@ from scipy.stats import chi2
 
 from kiseki.estimation.consistency import mean_chi2_band, nees
 from kiseki.estimation.ekf import predict, run_ekf, update
-from kiseki.estimation.model import ABSENT, ACCEPTED, GATED, Model
-from kiseki.simulate import (
-    epoch_grid,
-    initial_estimates,
-    observation_window,
-    simulate_observations,
-    simulate_truth,
-)
+from kiseki.estimation.model import ABSENT, ACCEPTED, GATED
+from kiseki.simulate import simulate_case
 
 
 @pytest.fixture(scope="module")
 def twin(hayabusa):
     """30 runs, 3 sites, 1 Hz."""
-    earth = hayabusa.earth()
-    t0, t1 = observation_window(hayabusa, earth)
-    epochs = epoch_grid(t0, t1, 1.0)
-    runs = np.arange(30)
-    truth = simulate_truth(hayabusa, earth, epochs, runs)
-    obs = simulate_observations(hayabusa, truth, epochs, 0)
-    x0, p0 = initial_estimates(hayabusa, truth.x[:, 0], runs)
-    model = Model.build(earth, hayabusa.vehicle, hayabusa.filter)
-    init = model.initial_state(epochs[0], x0, p0)
+    c = simulate_case(hayabusa, 1.0, np.arange(30))
+    model, obs, init, truth = c.model, c.observations, c.initial, c.truth
     return model, obs, init, truth, run_ekf(model, obs, init)
 
 

@@ -42,6 +42,7 @@ class LinearPair:
     """Two position components per sensor, noise sigma in metres."""
 
     dim: int = 2
+    position_only: bool = True
 
     def evaluate(self, x, site):
         jac = np.zeros((2, 2, x.shape[-1]))

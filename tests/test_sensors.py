@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-from astropy.time import TimeDelta
 
 from kiseki.errors import InputError
 from kiseki.frames import geodetic_to_itrs
@@ -132,4 +131,3 @@ def test_bad_tracks(earth, tmp_path):
                                                           ref_frame="TEME")])
     with pytest.raises(InputError, match="TEME"):
         read_track(tmp_path / "teme.oem")
-    assert TimeDelta(1.0, format="sec")  # keep astropy import honest

@@ -126,6 +126,11 @@ class RaDec:
     dim: int = 2
     clock_index: tuple[int | None, ...] = ()
 
+    @property
+    def position_only(self) -> bool:
+        """True when the angles depend on position alone (no clock offsets)."""
+        return not any(i is not None for i in self.clock_index)
+
     def _position(self, x: np.ndarray) -> np.ndarray:
         """Positions seen by each sensor ``(..., S or 1, 3)``."""
         r = x[..., None, 0:3]

@@ -21,6 +21,15 @@ def _pyplot():
     return plt
 
 
+def _save(fig, path: Path) -> Path:
+    """Lay out, write (PNG, 120 dpi) and close a figure."""
+    plt = _pyplot()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def _rate_tag(rate_hz: float) -> str:
     return f"{rate_hz:g}hz".replace(".", "p")
 
@@ -47,11 +56,7 @@ def single_run(config, out: Path, run: int = 0) -> Path:
         ax.set_xlabel("time from first observation [s]")
     axes[0, 0].legend(loc="upper right", fontsize=8)
     fig.suptitle(f"Single run {run}: {config.sites} site(s), {config.rate_hz:g} Hz")
-    fig.tight_layout()
-    path = out / "single_run.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, out / "single_run.png")
 
 
 def rms_errors(configs, out: Path, rate_hz: float, labels=None) -> Path:
@@ -75,11 +80,7 @@ def rms_errors(configs, out: Path, rate_hz: float, labels=None) -> Path:
         ax.legend(fontsize=8, title="solid: RMS error, dashed: filter 1σ", title_fontsize=8)
     runs = configs[0].runs
     fig.suptitle(f"RMS errors over {runs} Monte Carlo runs, {rate_hz:g} Hz")
-    fig.tight_layout()
-    path = out / f"rms_{_rate_tag(rate_hz)}.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, out / f"rms_{_rate_tag(rate_hz)}.png")
 
 
 def nees_plot(configs, out: Path, rate_hz: float, labels=None) -> Path:
@@ -99,11 +100,7 @@ def nees_plot(configs, out: Path, rate_hz: float, labels=None) -> Path:
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
     ax.set_title(f"Filter consistency, {rate_hz:g} Hz")
-    fig.tight_layout()
-    path = out / f"nees_{_rate_tag(rate_hz)}.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, out / f"nees_{_rate_tag(rate_hz)}.png")
 
 
 def cd_plot(config, out: Path, tag: str, run: int = 0, table=None) -> Path:
@@ -133,11 +130,7 @@ def cd_plot(config, out: Path, tag: str, run: int = 0, table=None) -> Path:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.suptitle(f"Drag coefficient: {config.label}")
-    fig.tight_layout()
-    path = out / f"cd_{tag}.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, out / f"cd_{tag}.png")
 
 
 def innovation_figure(t_s, residual_arcsec, innovation_sigma_arcsec, noise_sigma_arcsec,
@@ -170,10 +163,7 @@ def innovation_figure(t_s, residual_arcsec, innovation_sigma_arcsec, noise_sigma
     for ax in axes[-1]:
         ax.set_xlabel(xlabel)
     fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def study_residuals(config, out: Path, tag: str, run: int = 0) -> Path:
@@ -209,11 +199,7 @@ def density_scale(config, index: int, out: Path, run: int = 0) -> Path:
                  f"{config.rate_hz:g} Hz")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = out / "density_scale.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, out / "density_scale.png")
 
 
 def comparison(config, out: Path, tag: str) -> Path:
@@ -236,11 +222,7 @@ def comparison(config, out: Path, tag: str) -> Path:
         ax.legend(fontsize=8)
     fig.suptitle(f"Estimators against the posterior Cramér-Rao bound: {config.sites} site(s), "
                  f"{config.rate_hz:g} Hz, {config.runs} runs")
-    fig.tight_layout()
-    path = out / f"compare_{tag}.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, out / f"compare_{tag}.png")
 
 
 def estimate_plots(t_s, sigma_position_m, sigma_velocity_m_s, residual_arcsec,
@@ -263,11 +245,7 @@ def estimate_plots(t_s, sigma_position_m, sigma_velocity_m_s, residual_arcsec,
         ax.set_xlabel("time from first measurement [s]")
         ax.grid(alpha=0.3, which="both")
     fig.suptitle("Reported uncertainty")
-    fig.tight_layout()
-    p = out / "uncertainty.png"
-    fig.savefig(p, dpi=120)
-    plt.close(fig)
-    paths.append(p)
+    paths.append(_save(fig, out / "uncertainty.png"))
 
     paths.append(innovation_figure(
         t_s, residual_arcsec, innovation_sigma_arcsec, noise_sigma_arcsec, rejected,
@@ -279,11 +257,7 @@ def estimate_plots(t_s, sigma_position_m, sigma_velocity_m_s, residual_arcsec,
     ax.set_xlabel("time from first measurement [s]")
     ax.set_ylabel("height above WGS84 [km]")
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    p = out / "height.png"
-    fig.savefig(p, dpi=120)
-    plt.close(fig)
-    paths.append(p)
+    paths.append(_save(fig, out / "height.png"))
     return paths
 
 
@@ -311,11 +285,7 @@ def reference_comparison(cmp, out: Path) -> Path:
         ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=8)
     fig.suptitle("Estimate against the reference trajectory")
-    fig.tight_layout()
-    path = out / "comparison.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, out / "comparison.png")
 
 
 def fireball_plots(t_s, latitude_deg, longitude_deg, height_m, speed_m_s, speed_sigma_m_s,
@@ -332,11 +302,7 @@ def fireball_plots(t_s, latitude_deg, longitude_deg, height_m, speed_m_s, speed_
     ax.set_ylabel("height above WGS84 [km]")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    p = out / "speed_height.png"
-    fig.savefig(p, dpi=120)
-    plt.close(fig)
-    paths.append(p)
+    paths.append(_save(fig, out / "speed_height.png"))
     if beta is not None:
         fig, ax = plt.subplots(figsize=(7, 4.5))
         ax.fill_between(t_s, beta - 3 * beta_sigma, beta + 3 * beta_sigma, color="tab:orange",
@@ -347,11 +313,7 @@ def fireball_plots(t_s, latitude_deg, longitude_deg, height_m, speed_m_s, speed_
         ax.set_yscale("log")
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=8)
-        fig.tight_layout()
-        p = out / "beta.png"
-        fig.savefig(p, dpi=120)
-        plt.close(fig)
-        paths.append(p)
+        paths.append(_save(fig, out / "beta.png"))
     fig, ax = plt.subplots(figsize=(7, 6))
     sc = ax.scatter(longitude_deg, latitude_deg, c=height_m / 1e3, s=6, cmap="viridis")
     fig.colorbar(sc, ax=ax, label="height [km]")
@@ -364,9 +326,5 @@ def fireball_plots(t_s, latitude_deg, longitude_deg, height_m, speed_m_s, speed_
     ax.set_aspect(1.0 / max(np.cos(np.radians(np.mean(latitude_deg))), 0.1))
     ax.grid(alpha=0.3)
     ax.set_title("Ground track")
-    fig.tight_layout()
-    p = out / "ground_track.png"
-    fig.savefig(p, dpi=120)
-    plt.close(fig)
-    paths.append(p)
+    paths.append(_save(fig, out / "ground_track.png"))
     return paths

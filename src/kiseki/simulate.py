@@ -162,6 +162,42 @@ def initial_estimates(scenario: Scenario, truth_x0: np.ndarray, runs: np.ndarray
     return truth_x0 + err, np.diag(sig**2)
 
 
+@dataclass(frozen=True)
+class Case:
+    """A scenario's runs at one rate, ready for an estimator: the model, the observations,
+    the filters' initial state and the truth."""
+
+    model: object
+    observations: ObservationSet
+    initial: object
+    truth: Truth
+
+
+def simulate_case(scenario: Scenario, rate_hz: float, runs, rate_index: int = 0,
+                  single: bool = False) -> Case:
+    """Truth, measurements and initial estimates of ``runs`` (indices) at ``rate_hz``.
+
+    ``single`` drops the run axis (one run, as one filter sees it).
+    """
+    from kiseki.estimation.model import Model
+
+    earth = scenario.earth()
+    t0, t1 = observation_window(scenario, earth)
+    epochs = epoch_grid(t0, t1, rate_hz)
+    runs = np.asarray(runs)
+    truth = simulate_truth(scenario, earth, epochs, runs)
+    obs = simulate_observations(scenario, truth, epochs, rate_index)
+    x0, p0 = initial_estimates(scenario, truth.x[:, 0], runs)
+    model = Model.build(earth, scenario.vehicle, scenario.filter)
+    if single:
+        import dataclasses
+
+        obs = dataclasses.replace(obs, radec_rad=obs.radec_rad[0], sigma_rad=obs.sigma_rad[0],
+                                  valid=obs.valid[0])
+        x0 = x0[0]
+    return Case(model, obs, model.initial_state(float(epochs[0]), x0, p0), truth)
+
+
 def write_simulation(scenario: Scenario, out, run: int = 0, rate_hz: float | None = None,
                      sites: int | None = None) -> list:
     """Write one run of a scenario as the input files of ``kiseki estimate``.

@@ -46,12 +46,12 @@ def update(model: Model, prediction: Prediction, site_m: np.ndarray, observed: n
     s_count = pred.shape[-2]
     n = x.shape[-1]
     h = jac.reshape(jac.shape[:-3] + (2 * s_count, n))
-    if np.any(h[..., 3:]):
-        hp = h @ p  # H P, (..., 2S, n)
-        pzz = hp @ np.swapaxes(h, -1, -2)
-    else:  # angles depend on position only: a third of the work
+    if meas.position_only:  # H is zero past the position: a third of the work
         hp = h[..., 0:3] @ p[..., 0:3, :]
         pzz = hp[..., 0:3] @ np.swapaxes(h[..., 0:3], -1, -2)
+    else:
+        hp = h @ p  # H P, (..., 2S, n)
+        pzz = hp @ np.swapaxes(h, -1, -2)
     g = gated_update(model, st.t_s, x, y, pzz, np.swapaxes(hp, -1, -2), rdiag, valid)
     ikh = _eye(n) - g.gain @ (h * g.mask[..., None])
     p_new = ikh @ p @ np.swapaxes(ikh, -1, -2) + (g.gain * g.noise[..., None, :]) @ \
