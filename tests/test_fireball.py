@@ -37,9 +37,9 @@ def test_readers_see_three_cameras():
 
 
 def test_against_dtf(fireball):
-    """Measured figures (see the closing note): speed and residuals meet the issue's
-    targets; position (221 m RMS vs 150 m asked) and radiant (0.23 vs 0.2 deg) do not yet,
-    and are pinned here so a change that moves them is seen."""
+    """Measured figures (see docs/fireballs.md): speed and residuals meet the issue's
+    targets; position (221 m RMS) and radiant (0.23 deg) do not, because DTF's azimuths are
+    in a frame rotated by about 330 arcsec (next test). Pinned so a change is seen."""
     est, _ = fireball
     c = compare_with_solution(est, read_dfn_solution(DATA / "solutions" /
                                                      "DTF_all_timesteps.ecsv"))
@@ -47,6 +47,63 @@ def test_against_dtf(fireball):
     assert abs(c["speed_difference_first_m_s"]) < 200.0
     assert c["rms_position_difference_m"] < 260.0
     assert c["radiant_difference_deg"] < 0.26
+
+
+def _dtf_east_rotation_arcsec(meta, isot) -> float:
+    """The angle (about the local vertical, positive from east toward north) between the
+    true east of a station and the east DTF uses: DTF builds its local frame in GCRS and
+    takes east perpendicular to the GCRS z axis, not to the Earth's rotation axis.
+    Computed with astropy alone, independent of kiseki."""
+    import astropy.units as u
+    from astropy.coordinates import GCRS, ITRS, CartesianRepresentation, EarthLocation
+    from astropy.time import Time
+
+    lat, lon = np.radians(meta["obs_latitude"]), np.radians(meta["obs_longitude"])
+    h = meta["obs_elevation"]
+    east = np.array([-np.sin(lon), np.cos(lon), 0.0])
+    pts = [EarthLocation.from_geodetic(lon * u.rad, lat * u.rad, (h + dh) * u.m)
+           for dh in (0.0, 100.0)]
+    xyz = [np.array([p.x.value, p.y.value, p.z.value]) for p in pts]
+    xyz.append(xyz[0] + 1000.0 * east)
+    t = Time(isot, scale="utc")
+    g = ITRS(CartesianRepresentation(np.array(xyz).T * u.m), obstime=t).transform_to(
+        GCRS(obstime=t)).cartesian.xyz.to_value(u.m).T
+    up = (g[1] - g[0]) / np.linalg.norm(g[1] - g[0])
+    e_true = (g[2] - g[0]) / np.linalg.norm(g[2] - g[0])
+    e_dtf = np.array([-g[0][1], g[0][0], 0.0]) / np.hypot(g[0][0], g[0][1])
+    ang = np.arctan2(np.dot(np.cross(e_true, e_dtf), up), np.dot(e_true, e_dtf))
+    return float(np.degrees(ang) * 3600.0)
+
+
+def test_against_dtf_in_its_own_azimuth_frame(tmp_path, fireball):
+    """Read the azimuths as DTF does (east perpendicular to the GCRS pole, about 330 arcsec
+    from true east in 2014) and kiseki lands on DTF: the issue's figures are met like for
+    like. The same files fit worse in DTF's frame than in the true one, so the true frame
+    (kiseki's) is the one the data were calibrated in."""
+    import warnings
+
+    from astropy.table import Table
+
+    rotated = []
+    for f in FILES:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            t = Table.read(f, format="ascii.ecsv")
+        ang = _dtf_east_rotation_arcsec(t.meta, t["datetime"][0])
+        assert 320.0 < -ang < 345.0
+        t["azimuth"] = t["azimuth"] - ang / 3600.0
+        t.write(tmp_path / f.name, format="ascii.ecsv")
+        rotated.append(tmp_path / f.name)
+    est = estimate(None, None, None, rotated)
+    c = compare_with_solution(est, read_dfn_solution(DATA / "solutions" /
+                                                     "DTF_all_timesteps.ecsv"))
+    assert c["rms_position_difference_m"] < 150.0
+    assert c["radiant_difference_deg"] < 0.2
+    assert abs(c["speed_difference_first_m_s"]) < 200.0
+    ours = residual_statistics(fireball[0])
+    theirs = residual_statistics(est)
+    for sid in ours:
+        assert theirs[sid]["postfit_rms_arcsec"] > 1.3 * ours[sid]["postfit_rms_arcsec"]
 
 
 def test_every_solution_compares(fireball):
@@ -164,3 +221,31 @@ def test_bad_pipeline_inputs(tmp_path, capsys):
     (tmp_path / "x.txt").write_text("hello\n")
     assert main(["estimate", "--out", str(tmp_path / "o"), str(tmp_path / "x.txt")]) == 2
     assert "x.txt" in capsys.readouterr().err
+
+
+def test_refraction_is_a_per_file_setting(tmp_path, capsys):
+    """Only the file marked refracted has its elevations lowered, by Bennett's refraction;
+    a marked file that is not an input, or holds RA/Dec, is an error naming it."""
+    from kiseki.pipeline import bennett_refraction_deg, read_measurement_files
+
+    plain = read_measurement_files(FILES)
+    marked = read_measurement_files(FILES, refracted=[FILES[1]])
+    assert [s.refracted for s in marked] == [False, True, False]
+    assert not any(s.refracted for s in plain)
+    assert all(s.refracted for s in read_measurement_files(FILES, refracted=True))
+    # Bennett at 45 deg apparent elevation: 0.99 arcmin (standard atmosphere).
+    assert abs(bennett_refraction_deg(45.0) * 60.0 - 0.99) < 0.01
+    est = estimate(None, None, None, FILES, refracted=[FILES[2]])
+    assert est.observations.count == 459
+    args = ["estimate", "--no-plots", "--out", str(tmp_path / "o"), *map(str, FILES[:2])]
+    assert main([*args, "--refracted", str(FILES[2])]) == 2
+    assert "not among the measurement files" in capsys.readouterr().err
+    radec = tmp_path / "radec.tdm"
+    radec.write_text(
+        "CCSDS_TDM_VERS = 2.0\nCREATION_DATE = 2014-11-25T16:00:00\nORIGINATOR = TEST\n"
+        "META_START\nTIME_SYSTEM = UTC\nPARTICIPANT_1 = DFNSMALL36\nMODE = SEQUENTIAL\n"
+        "PATH = 1\nANGLE_TYPE = RADEC\nREFERENCE_FRAME = GCRF\nMETA_STOP\nDATA_START\n"
+        "ANGLE_1 = 2014-11-25T15:21:15.386 10.0\nANGLE_2 = 2014-11-25T15:21:15.386 -40.0\n"
+        "DATA_STOP\n")
+    with pytest.raises(InputError, match="radec.tdm.*not Az/El"):
+        read_measurement_files([FILES[0], radec], refracted=[radec])

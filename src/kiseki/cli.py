@@ -221,9 +221,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--estimate", choices=["log_density_scale", "cd", "log_beta", "none"],
                    help="parameter estimated beside position and velocity (default: "
                         "log_density_scale with a vehicle, log_beta without)")
-    s.add_argument("--refracted", action="store_true",
-                   help="Az/El elevations are apparent (refraction included): remove it "
-                        "(Bennett 1982). Default: refraction-free")
+    s.add_argument("--refracted", action="append", default=[], metavar="FILE",
+                   help="this measurement file's Az/El elevations are apparent (refraction "
+                        "included): remove it (Bennett 1982). Repeat per file. Default: "
+                        "refraction-free, as star-calibrated all-sky positions are")
     s.add_argument("--clock-offsets", action="store_true",
                    help="estimate a constant clock offset for every sensor but the first")
     s.add_argument("--no-smoother", action="store_true",

@@ -60,32 +60,51 @@ def tdm_series(path) -> list[AngleSeries]:
             for seg in read_tdm(path)]
 
 
-def read_measurement_files(paths, refracted: bool = False) -> list[AngleSeries]:
-    """Any mix of CCSDS TDM, fireball-network ECSV and JSON-lines files, by content."""
+def read_measurement_files(paths, refracted=()) -> list[AngleSeries]:
+    """Any mix of CCSDS TDM, fireball-network ECSV and JSON-lines files, by content.
+
+    ``refracted`` is a per-file setting: the files named in it hold Az/El whose elevations
+    are apparent (refraction included), which is removed (Bennett 1982) before use;
+    ``True`` marks every file. Default: every Az/El is refraction-free, as the positions of
+    an all-sky camera calibrated against catalogue stars are (DFN's files are).
+    """
     from kiseki.io.ecsv import read_fireball_ecsv
     from kiseki.io.jsonl import read_jsonl
 
+    paths = [Path(p) for p in paths]
+    if refracted is True or refracted is False:
+        marked = {p.resolve() for p in paths} if refracted else set()
+    else:
+        marked = {Path(p).resolve() for p in refracted}
+        unknown = [str(p) for p in refracted
+                   if Path(p).resolve() not in {q.resolve() for q in paths}]
+        if unknown:
+            raise InputError(f"--refracted names {', '.join(sorted(unknown))}, which is not "
+                             "among the measurement files")
     series = []
-    for path in paths:
-        p = Path(path)
+    for p in paths:
         try:
             head = p.read_text(encoding="utf-8", errors="replace")[:400]
         except OSError as exc:
             raise InputError(f"cannot read file ({exc})", source=p) from exc
         if head.lstrip().startswith("# %ECSV"):
-            series.append(read_fireball_ecsv(p, refracted=refracted))
+            got = [read_fireball_ecsv(p)]
         elif "CCSDS_TDM_VERS" in head:
-            series.extend(tdm_series(p))
+            got = tdm_series(p)
         elif head.lstrip().startswith("{"):
-            series.extend(read_jsonl(p))
+            got = read_jsonl(p)
         else:
             raise InputError("not a recognised measurement file (expected CCSDS TDM in KVN, "
                              "astropy ECSV, or one JSON object per line)", source=p)
+        if p.resolve() in marked:
+            if refracted is not True and not any(s.kind == "AZEL" for s in got):
+                raise InputError("marked refracted, but its angles are not Az/El (refraction "
+                                 "applies to elevations)", source=p)
+            got = [dataclasses.replace(s, refracted=True) if s.kind == "AZEL" else s
+                   for s in got]
+        series.extend(got)
     if not series:
         raise InputError("no measurements in the given files")
-    if refracted:
-        series = [dataclasses.replace(s, refracted=True) if s.kind == "AZEL" else s
-                  for s in series]
     return series
 
 
@@ -196,14 +215,15 @@ FIREBALL = Vehicle(100.0, 1.0, 1.0, 0.0, "FIREBALL")
 
 def estimate(sensors, initial: InitialState | None, vehicle: Vehicle | None, paths,
              config: FilterConfig | None = None, progress=None, smooth: bool = True,
-             refracted: bool = False, clock_offsets: bool = False) -> Estimate:
+             refracted=(), clock_offsets: bool = False) -> Estimate:
     """Run the EKF (then the RTS smoother) on measurement files.
 
     Without ``initial``, the initial state comes from the data alone (straight-line fit of
     the lines of sight, two stations or more). Without ``vehicle``, the object is a
     fireball of unknown make: ``ln(beta)`` is estimated (unless ``config`` says otherwise).
     ``clock_offsets`` estimates a constant clock offset for every sensor but the first (the
-    time reference).
+    time reference). ``refracted`` names the files whose Az/El elevations are apparent
+    (see :func:`read_measurement_files`).
     """
     series = read_measurement_files(paths, refracted=refracted)
     sensors = merge_sensors(sensors, series)
