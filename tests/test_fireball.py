@@ -249,3 +249,44 @@ def test_refraction_is_a_per_file_setting(tmp_path, capsys):
         "DATA_STOP\n")
     with pytest.raises(InputError, match="radec.tdm.*not Az/El"):
         read_measurement_files([FILES[0], radec], refracted=[radec])
+
+
+def test_points_flagged_exclude_are_left_out_and_counted(tmp_path):
+    """A per-point flag travels with the observation; ``exclude`` leaves the point out with
+    a warning naming the rows, and the summary counts it per sensor."""
+    s = read_fireball_ecsv(FILES[0])
+    lines = [json.dumps({"epoch": e.isot + "Z", "sensor": s.sensor_id, "az_deg": a,
+                         "el_deg": b, "sigma_arcsec": g,
+                         **({"flag": "EXCLUDE"} if k in (3, 7) else {"flag": "M"})})
+             for k, (e, a, b, g) in enumerate(zip(s.epochs, s.angle_1_deg, s.angle_2_deg,
+                                                  s.sigma_arcsec, strict=True))]
+    p = tmp_path / "cam36.jsonl"
+    p.write_text("\n".join(lines) + "\n")
+    (got,) = read_jsonl(p)
+    assert list(np.flatnonzero(got.excluded())) == [3, 7] and got.flags[0] == "M"
+    from kiseki.io.ecsv import read_fireball_ecsv as _read  # the station comes from ECSV
+
+    sensor = _read(FILES[0]).sensor
+    with pytest.warns(UserWarning, match=r"cam36.jsonl: 2 point\(s\).*rows 4, 8"):
+        est = estimate([sensor], None, None, [p, *FILES[1:]])
+    stats = residual_statistics(est)
+    assert stats["DFNSMALL36"]["excluded_by_flag"] == 2
+    assert stats["DFNSMALL36"]["measurements"] == 184
+    bad = tmp_path / "bad.jsonl"
+    bad.write_text(lines[0].replace('"flag": "M"', '"flag": 3') + "\n")
+    with pytest.raises(InputError, match="bad.jsonl:1.*flag"):
+        read_jsonl(bad)
+
+
+def test_ecsv_flag_column(tmp_path):
+    import warnings
+
+    from astropy.table import Table
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        t = Table.read(FILES[2], format="ascii.ecsv")
+    t["flag"] = ["exclude" if k == 0 else "" for k in range(len(t))]
+    t.write(tmp_path / "cam40.ecsv", format="ascii.ecsv")
+    got = read_fireball_ecsv(tmp_path / "cam40.ecsv")
+    assert got.excluded().sum() == 1 and got.excluded()[0]

@@ -73,3 +73,22 @@ def test_eme2000_frame_bias_is_tens_of_milliarcseconds(hayabusa):
 def _unit(rd):
     ra, dec = rd[..., 0], rd[..., 1]
     return np.stack([np.cos(dec) * np.cos(ra), np.cos(dec) * np.sin(ra), np.sin(dec)], -1)
+
+
+def test_simulated_jsonl_carries_per_point_sigma(tmp_path):
+    """Stardust's blooming triples the noise at the end: the JSON lines carry it, the TDM
+    (no per-point sigma in CCSDS TDM) cannot; the same points either way."""
+    from kiseki.scenario import load_scenario
+
+    sim = tmp_path / "sd"
+    write_simulation(load_scenario("stardust"), sim, run=0)
+    sensors = read_sensors(sim / "sensors.toml")
+    initial = read_initial(sim / "initial.toml")
+    earth = EarthRotation.at(initial.epoch)
+    tdm = load_measurements(read_measurement_files([sim / "measurements.tdm"]), sensors,
+                            earth)
+    js = load_measurements(read_measurement_files([sim / "measurements.jsonl"]), sensors,
+                           earth)
+    np.testing.assert_allclose(js.radec_rad, tdm.radec_rad, atol=1e-10, equal_nan=True)
+    ratio = js.sigma_rad[js.valid] / tdm.sigma_rad[tdm.valid]
+    assert ratio.min() == pytest.approx(1.0) and ratio.max() == pytest.approx(3.0, rel=1e-3)

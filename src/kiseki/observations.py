@@ -15,6 +15,8 @@ import numpy as np
 from kiseki.frames import EarthRotation
 from kiseki.sensors import Sensor
 
+#: The per-point flag that leaves a measurement out of the estimate.
+EXCLUDE_FLAG = "exclude"
 
 @dataclass(frozen=True)
 class ObservationSet:
@@ -116,6 +118,10 @@ class AngleSeries:
         The sensor itself when the file carries its station (ECSV), else ``None``.
     refracted:
         For AZEL: elevations are apparent (include refraction) and are corrected.
+    flags:
+        Per-point text flags ``(N,)`` from the file (ECSV ``flag`` column, JSON ``flag``),
+        or ``None``. A point flagged ``exclude`` (any case) is left out of the estimate
+        and counted per sensor; other flags are carried along.
     """
 
     sensor_id: str
@@ -129,3 +135,20 @@ class AngleSeries:
     frame: str = "GCRS"
     sensor: Sensor | None = None
     refracted: bool = False
+    flags: np.ndarray | None = None
+
+    def take(self, keep: np.ndarray) -> AngleSeries:
+        """The points where ``keep`` is true."""
+        from dataclasses import replace
+
+        return replace(self, epochs=self.epochs[keep], angle_1_deg=self.angle_1_deg[keep],
+                       angle_2_deg=self.angle_2_deg[keep],
+                       sigma_arcsec=None if self.sigma_arcsec is None
+                       else self.sigma_arcsec[keep], rows=self.rows[keep],
+                       flags=None if self.flags is None else self.flags[keep])
+
+    def excluded(self) -> np.ndarray:
+        """Boolean ``(N,)``: the points the file flags ``exclude``."""
+        if self.flags is None:
+            return np.zeros(len(self.rows), dtype=bool)
+        return np.char.lower(np.char.strip(self.flags.astype(str))) == EXCLUDE_FLAG

@@ -10,7 +10,7 @@ import csv
 import dataclasses
 import json
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import erfa
@@ -108,6 +108,25 @@ def read_measurement_files(paths, refracted=()) -> list[AngleSeries]:
     return series
 
 
+def drop_excluded(series: list[AngleSeries]) -> tuple[list[AngleSeries], dict[str, int]]:
+    """Leave out the points their files flag ``exclude``, with a warning naming the rows;
+    returns the kept series and the count left out per sensor."""
+    kept, counts = [], {}
+    for s in series:
+        ex = s.excluded()
+        if ex.any():
+            rows = ", ".join(str(r) for r in s.rows[ex][:5]) + (" ..." if ex.sum() > 5 else "")
+            warnings.warn(f"{s.source}: {int(ex.sum())} point(s) of sensor '{s.sensor_id}' "
+                          f"flagged exclude (rows {rows}); left out", stacklevel=2)
+            counts[s.sensor_id] = counts.get(s.sensor_id, 0) + int(ex.sum())
+            s = s.take(~ex)
+        if len(s.rows):
+            kept.append(s)
+    if not kept:
+        raise InputError("every measurement is flagged exclude: nothing to estimate")
+    return kept, counts
+
+
 def merge_sensors(sensors, series: list[AngleSeries]) -> tuple[Sensor, ...]:
     """The sensors of a sensors file plus the stations that files carry (ECSV meta)."""
     out = list(sensors or ())
@@ -198,6 +217,7 @@ class Estimate:
     vehicle: Vehicle
     smoothed: SmootherResult | None = None
     initial_from_data: bool = False
+    excluded: dict = field(default_factory=dict)  # sensor id -> points flagged exclude
 
     @property
     def x(self) -> np.ndarray:
@@ -227,6 +247,7 @@ def estimate(sensors, initial: InitialState | None, vehicle: Vehicle | None, pat
     """
     series = read_measurement_files(paths, refracted=refracted)
     sensors = merge_sensors(sensors, series)
+    series, excluded = drop_excluded(series)
     firsts = [s.epochs.utc[0] for s in series]
     first = firsts[int(np.argmin([(f - firsts[0]).to_value("s") for f in firsts]))]
     reference = initial.epoch if initial is not None else first
@@ -253,7 +274,7 @@ def estimate(sensors, initial: InitialState | None, vehicle: Vehicle | None, pat
     start = model.initial_state(t0, initial.x, initial.covariance)
     result = run_ekf(model, obs, start, progress)
     smoothed = rts_smooth(result) if smooth else None
-    return Estimate(model, obs, result, vehicle, smoothed, from_data)
+    return Estimate(model, obs, result, vehicle, smoothed, from_data, excluded)
 
 
 def write_kml(path: str | Path, name: str, latitude_deg, longitude_deg, height_m,
@@ -412,6 +433,7 @@ def residual_statistics(est: Estimate) -> dict:
             "measurements": int(np.count_nonzero(obs.valid[:, j])),
             "rejected": int(np.count_nonzero(res.status[:, j] == GATED)),
             "rejected_reason": STATUS_NAMES[GATED],
+            "excluded_by_flag": int(est.excluded.get(s.id, 0)),
             "postfit_rms_arcsec": float(np.sqrt(np.mean(on_sky**2))) if ok.any() else None,
             "mean_sigma_arcsec": float(np.mean(np.degrees(obs.sigma_rad[obs.valid[:, j], j])
                                                * 3600.0)),

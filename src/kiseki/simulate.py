@@ -203,13 +203,15 @@ def write_simulation(scenario: Scenario, out, run: int = 0, rate_hz: float | Non
     """Write one run of a scenario as the input files of ``kiseki estimate``.
 
     ``truth.csv`` (true states at the observation epochs), ``measurements.tdm`` (one RADEC
-    segment per sensor, ICRF axes), ``sensors.toml``, ``initial.toml`` (the filter's
-    initial estimate: truth plus a draw from the prior, with the prior covariance) and
-    ``vehicle.toml``.
+    segment per sensor, ICRF axes), ``measurements.jsonl`` (the same points as JSON lines,
+    with the per-point sigma a TDM cannot carry, e.g. blooming), ``sensors.toml``,
+    ``initial.toml`` (the filter's initial estimate: truth plus a draw from the prior, with
+    the prior covariance) and ``vehicle.toml``.
     """
     from pathlib import Path
 
     from kiseki.io.inputs import InitialState, write_initial, write_sensors, write_vehicle
+    from kiseki.io.jsonl import write_jsonl
     from kiseki.io.tdm import TdmSegment, write_tdm
     from kiseki.io.trajectory_csv import write_trajectory_csv
 
@@ -227,7 +229,7 @@ def write_simulation(scenario: Scenario, out, run: int = 0, rate_hz: float | Non
     x0, p0 = initial_estimates(scenario, truth.x[:, 0], runs)
     tf = earth.time_frame
     written = [out / n for n in ("truth.csv", "measurements.tdm", "sensors.toml",
-                                 "initial.toml", "vehicle.toml")]
+                                 "initial.toml", "vehicle.toml", "measurements.jsonl")]
     write_trajectory_csv(written[0], earth, epochs, truth.x[0],
                          extra={"log_density_scale": truth.log_density_scale[0]})
     segments = []
@@ -237,6 +239,11 @@ def write_simulation(scenario: Scenario, out, run: int = 0, rate_hz: float | Non
             s.id, "RADEC", tf.to_time(epochs[ok]), np.degrees(obs.radec_rad[0, ok, j, 0]),
             np.degrees(obs.radec_rad[0, ok, j, 1]), reference_frame="ICRF",
             metadata={"PARTICIPANT_2": scenario.vehicle.name}))
+    write_jsonl(written[5], [
+        (tf.to_time(epochs[obs.valid[0, :, j]]), s.id,
+         np.degrees(obs.radec_rad[0, obs.valid[0, :, j], j]),
+         np.degrees(obs.sigma_rad[0, obs.valid[0, :, j], j]) * 3600.0)
+        for j, s in enumerate(obs.sensors)])
     write_tdm(written[1], segments, comments=(
         f"kiseki simulate {scenario.name}: run {run}, {rate:g} Hz, {sites} site(s)",
         "topocentric RA/Dec in GCRS (ICRF) axes, geometric, degrees"))

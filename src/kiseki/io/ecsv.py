@@ -118,11 +118,13 @@ def read_fireball_ecsv(path: str | Path, default_sigma_arcsec: float = 120.0,
         sigma = np.where(np.isfinite(sigma) & (sigma > 0), sigma, default_sigma_arcsec)
     else:
         sigma = None
+    flags = (np.array([str(v) for v in t["flag"]], dtype=object)[order]
+             if "flag" in t.colnames else None)
     sensor = Sensor(camera, lat, lon, h, default_sigma_arcsec)
     return AngleSeries(camera, kind, epochs[order], np.mod(a1[order], 360.0), a2[order],
                        None if sigma is None else sigma[order], rows[order], str(path),
                        frame="EME2000" if kind == "RADEC" else "GCRS", sensor=sensor,
-                       refracted=refracted and kind == "AZEL")
+                       refracted=refracted and kind == "AZEL", flags=flags)
 
 
 def _rows(rows: np.ndarray) -> str:

@@ -2,8 +2,9 @@
 
 Each line: ``{"epoch": "2014-11-25T15:21:15.386Z", "sensor": "DFNSMALL36",
 "ra_deg": 123.4, "dec_deg": -12.3, "sigma_arcsec": 90}`` or with ``az_deg`` / ``el_deg``
-instead (azimuth east of north); ``sigma_arcsec`` is optional (the sensor's then). Blank
-lines are skipped; every fault names the line.
+instead (azimuth east of north); ``sigma_arcsec`` is optional (the sensor's then), and so is
+``flag`` (``"exclude"`` leaves the point out). Blank lines are skipped; every fault names
+the line.
 """
 
 from __future__ import annotations
@@ -60,7 +61,12 @@ def read_jsonl(path: str | Path) -> list[AngleSeries]:
             raise InputError(f"must be > 0, got {sig}", source=path, line=i,
                              field="sigma_arcsec")
         epoch = parse_utc(str(rec["epoch"]), source=f"{path}:{i}", field="epoch")
-        groups.setdefault((str(rec["sensor"]), kind), []).append((epoch, a1, a2, sig, i))
+        flag = rec.get("flag")
+        if flag is not None and not isinstance(flag, str):
+            raise InputError(f"expected a string, got {flag!r}", source=path, line=i,
+                             field="flag")
+        groups.setdefault((str(rec["sensor"]), kind), []).append(
+            (epoch, a1, a2, sig, i, flag or ""))
     if not groups:
         raise InputError("no measurements in the file", source=path)
     out = []
@@ -74,8 +80,26 @@ def read_jsonl(path: str | Path) -> list[AngleSeries]:
                              f"{epochs[dup[0] + 1].isot}", source=path,
                              line=recs[dup[0] + 1][4])
         sig = np.array([r[3] for r in recs])
+        flags = np.array([r[5] for r in recs], dtype=object)
         out.append(AngleSeries(sensor, kind, epochs, np.mod([r[1] for r in recs], 360.0),
                                np.array([r[2] for r in recs]),
                                None if np.all(np.isnan(sig)) else sig,
-                               np.array([r[4] for r in recs]), str(path)))
+                               np.array([r[4] for r in recs]), str(path),
+                               flags=flags if any(flags) else None))
     return out
+
+
+def write_jsonl(path: str | Path, series) -> None:
+    """Write RA/Dec points as JSON lines, in time order across sensors.
+
+    ``series``: iterable of ``(epochs, sensor_id, radec_deg (N, 2), sigma_arcsec (N,))``.
+    """
+    recs = []
+    for epochs, sensor, radec_deg, sigma in series:
+        for e, (ra, dec), sg in zip(epochs.utc.isot, radec_deg, sigma, strict=True):
+            recs.append((e, json.dumps({"epoch": e + "Z", "sensor": sensor,
+                                        "ra_deg": round(float(ra), 9),
+                                        "dec_deg": round(float(dec), 9),
+                                        "sigma_arcsec": round(float(sg), 4)})))
+    recs.sort(key=lambda r: r[0])
+    Path(path).write_text("".join(r[1] + "\n" for r in recs), encoding="utf-8")
