@@ -290,3 +290,21 @@ def test_ecsv_flag_column(tmp_path):
     t.write(tmp_path / "cam40.ecsv", format="ascii.ecsv")
     got = read_fireball_ecsv(tmp_path / "cam40.ecsv")
     assert got.excluded().sum() == 1 and got.excluded()[0]
+
+
+def test_estimate_writes_its_inputs_as_tdm(tmp_path):
+    """ECSV in, CCSDS TDM out: the written TDM and stations give back the same angles."""
+    from kiseki.frames import EarthRotation
+    from kiseki.io.inputs import read_sensors
+    from kiseki.pipeline import load_measurements, read_measurement_files, write_estimate
+
+    est = estimate(None, None, None, FILES, refracted=[FILES[0]])
+    write_estimate(est, tmp_path, plots=False)
+    sensors = read_sensors(tmp_path / "sensors_used.toml")
+    assert [s.id for s in sensors] == ["DFNSMALL36", "DFNSMALL38", "DFNSMALL40"]
+    again = load_measurements(read_measurement_files([tmp_path / "measurements_used.tdm"]),
+                              sensors, EarthRotation.at(est.observations.earth.time_frame
+                                                        .to_time(0.0)))
+    np.testing.assert_allclose(again.radec_rad, est.observations.radec_rad, atol=5e-9,
+                               equal_nan=True)
+    assert "AZEL" in (tmp_path / "measurements_used.tdm").read_text()

@@ -52,6 +52,29 @@ def bennett_refraction_deg(apparent_elevation_deg) -> np.ndarray:
     return 1.0 / np.tan(np.radians(h + 7.31 / (h + 4.4))) / 60.0
 
 
+def geometric_angle_2_deg(ser: AngleSeries) -> np.ndarray:
+    """Dec, or the elevation with refraction removed when the file's are apparent."""
+    if ser.kind == "AZEL" and ser.refracted:
+        return ser.angle_2_deg - bennett_refraction_deg(ser.angle_2_deg)
+    return np.asarray(ser.angle_2_deg, dtype=float)
+
+
+def write_measurements_tdm(path: str | Path, series: list[AngleSeries]) -> None:
+    """The measurements an estimate used as one CCSDS TDM, a segment per file and camera,
+    in their own convention (Az/El refraction-free, RA/Dec in their frame)."""
+    from kiseki.io.tdm import TdmSegment, write_tdm
+
+    segs = [TdmSegment.create(
+        s.sensor_id, s.kind, s.epochs, s.angle_1_deg, geometric_angle_2_deg(s),
+        reference_frame=None if s.kind == "AZEL" else
+        ("EME2000" if s.frame == "EME2000" else "GCRF"),
+        metadata={"PARTICIPANT_2": "UNKNOWN"}) for s in series]
+    write_tdm(path, segs, comments=(
+        "kiseki estimate: the measurements used (points flagged exclude left out)",
+        "AZEL: topocentric, azimuth east of north, refraction-free; RADEC: topocentric",
+        "per-point sigmas are not carried by TDM: see sensors.toml or the source files"))
+
+
 def tdm_series(path) -> list[AngleSeries]:
     """A TDM file's segments as :class:`AngleSeries` (one per segment)."""
     return [AngleSeries(seg.participant, seg.angle_type, seg.epochs, seg.angle_1_deg,
@@ -153,12 +176,10 @@ def load_measurements(series: list[AngleSeries], sensors: tuple[Sensor, ...],
                 "epoch; give an initial state at or before the first measurement",
                 source=ser.source, line=int(ser.rows[0]))
         a1 = np.radians(ser.angle_1_deg)
-        a2 = np.radians(ser.angle_2_deg)
+        a2 = np.radians(geometric_angle_2_deg(ser))
         s = sensors[j]
         lat, lon = s.geodetic_at(earth, t)
         if ser.kind == "AZEL":
-            if ser.refracted:
-                a2 = a2 - np.radians(bennett_refraction_deg(np.degrees(a2)))
             rd = azel_to_radec(a1, a2, lat, lon, earth, t)
         else:
             rd = np.stack([a1, a2], axis=-1)
@@ -218,6 +239,7 @@ class Estimate:
     smoothed: SmootherResult | None = None
     initial_from_data: bool = False
     excluded: dict = field(default_factory=dict)  # sensor id -> points flagged exclude
+    series: tuple = ()  # the AngleSeries used, as read
 
     @property
     def x(self) -> np.ndarray:
@@ -274,7 +296,8 @@ def estimate(sensors, initial: InitialState | None, vehicle: Vehicle | None, pat
     start = model.initial_state(t0, initial.x, initial.covariance)
     result = run_ekf(model, obs, start, progress)
     smoothed = rts_smooth(result) if smooth else None
-    return Estimate(model, obs, result, vehicle, smoothed, from_data, excluded)
+    return Estimate(model, obs, result, vehicle, smoothed, from_data, excluded,
+                    tuple(series))
 
 
 def write_kml(path: str | Path, name: str, latitude_deg, longitude_deg, height_m,
@@ -303,8 +326,10 @@ def write_kml(path: str | Path, name: str, latitude_deg, longitude_deg, height_m
 
 def write_estimate(est: Estimate, out: str | Path, plots: bool = True) -> list[Path]:
     """Write the products: trajectory.csv, .oem and .ecsv (fireball-network columns),
-    trajectory.kml, residuals.csv, summary.json and plots. The trajectory is the smoothed
-    one when the smoother ran, the filtered one otherwise (``summary.json`` says which)."""
+    trajectory.kml, residuals.csv, summary.json, the measurements used as CCSDS TDM
+    (``measurements_used.tdm``, with ``sensors_used.toml`` when every sensor is fixed) and
+    plots. The trajectory is the smoothed one when the smoother ran, the filtered one
+    otherwise (``summary.json`` says which)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     obs, res, model = est.observations, est.result, est.model
@@ -369,6 +394,17 @@ def write_estimate(est: Estimate, out: str | Path, plots: bool = True) -> list[P
                             f"{res.nis_sensor[k, j]:.3f}",
                             STATUS_NAMES[int(res.status[k, j])]])
     written.append(path)
+    if est.series:
+        # The inputs as CCSDS TDM (+ the stations, when all are fixed): re-runnable anywhere.
+        path = out / "measurements_used.tdm"
+        write_measurements_tdm(path, list(est.series))
+        written.append(path)
+        if all(s.track is None for s in obs.sensors):
+            from kiseki.io.inputs import write_sensors
+
+            path = out / "sensors_used.toml"
+            write_sensors(path, obs.sensors)
+            written.append(path)
     stats = residual_statistics(est)
     flat, fln, fh = earth.geodetic(x[-1, 0:3], res.t_s[-1])
     summary = {
