@@ -99,19 +99,24 @@ def _cmd_estimate(args) -> int:
     names = [] if choice == "none" else [choice]
     config = FilterConfig(parameters=ParameterRegistry.of(*names),
                           gate_probability=args.gate_probability)
+    solutions = {}
+    if args.solution:  # read first: a bad solution file must not cost a whole run
+        from kiseki.compare import read_dfn_solution
+
+        solutions = {Path(s).name: read_dfn_solution(s) for s in args.solution}
     est = estimate(sensors, initial, vehicle, args.measurements, config,
                    smooth=not args.no_smoother, refracted=args.refracted,
                    clock_offsets=args.clock_offsets)
     written = write_estimate(est, args.out, plots=not args.no_plots)
-    if args.solution:
+    if solutions:
         import json
 
-        from kiseki.compare import compare_with_solution, read_dfn_solution
+        from kiseki.compare import compare_with_solution
 
         path = Path(args.out) / "summary.json"
         summary = json.loads(path.read_text())
-        summary["solutions"] = {Path(s).name: compare_with_solution(est, read_dfn_solution(s))
-                                for s in args.solution}
+        summary["solutions"] = {name: compare_with_solution(est, sol)
+                                for name, sol in solutions.items()}
         path.write_text(json.dumps(summary, indent=1) + "\n")
         for name, c in summary["solutions"].items():
             line = f"against {name}: RMS position difference " \
@@ -258,17 +263,36 @@ def _check_args(args) -> None:
         raise InputError("must be between 0.5 and 1", field="--gate-probability")
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    """Warnings as one line each, like errors (no source path or code line)."""
+    print(f"kiseki: warning: {message}", file=sys.stderr if file is None else file)
+
+
 def main(argv: list[str] | None = None) -> int:
+    import warnings
+
     args = build_parser().parse_args(argv)
+    shown = warnings.showwarning
+    warnings.showwarning = _show_warning
     try:
-        _check_args(args)
-        return args.func(args)
+        with warnings.catch_warnings():
+            # Library chatter a user cannot act on (far-future ERFA years, poor polyfit
+            # conditioning): kiseki checks these itself and says what matters.
+            import erfa
+
+            warnings.simplefilter("default")  # shown, once per place, never raised
+            warnings.simplefilter("ignore", erfa.ErfaWarning)
+            warnings.simplefilter("ignore", np.exceptions.RankWarning)
+            _check_args(args)
+            return args.func(args)
     except InputError as exc:
         print(f"kiseki: error: {exc}", file=sys.stderr)
         return EXIT_INPUT
     except KeyboardInterrupt:
         print("kiseki: interrupted", file=sys.stderr)
         return 130
+    finally:
+        warnings.showwarning = shown
 
 
 if __name__ == "__main__":

@@ -74,8 +74,14 @@ def read_dfn_solution(path) -> dict:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             t = Table.read(path, format="ascii.ecsv")
+    except FileNotFoundError as exc:
+        raise InputError("file not found", source=path) from exc
     except Exception as exc:
-        raise InputError(f"not a readable ECSV table ({exc})", source=path) from exc
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise InputError(f"not a readable ECSV table ({first}); --solution takes DFN "
+                         "solution tables (*_all_timesteps.ecsv, or kiseki's trajectory.ecsv);"
+                         " compare OEM or CSV trajectories with 'kiseki compare'",
+                         source=path) from exc
     need = ["datetime", "X_geo", "Y_geo", "Z_geo"]
     missing = [c for c in need if c not in t.colnames]
     if missing:

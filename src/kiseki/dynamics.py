@@ -250,7 +250,7 @@ class ReentryDynamics:
         dver = [[kk * u[i] * u[j] - (ks if i == j else 0.0) for j in range(3)]
                 for i in range(3)]
         nc = (cl * xc / p, cl * yc / p, sl)
-        lr = drho_dh / rho
+        lr = drho_dh / (rho + 1e-300)  # rho underflows to 0 far above the atmosphere
         lgrad = [lr * (q[0][j] * nc[0] + q[1][j] * nc[1] + q[2][j] * nc[2]) for j in range(3)]
         ddir = [[a_drag[i] * lgrad[j] for j in range(3)] for i in range(3)]
         if has_lift:

@@ -122,6 +122,9 @@ class AngleSeries:
         Per-point text flags ``(N,)`` from the file (ECSV ``flag`` column, JSON ``flag``),
         or ``None``. A point flagged ``exclude`` (any case) is left out of the estimate
         and counted per sensor; other flags are carried along.
+    id_field:
+        The field that names the sensor in the file (``PARTICIPANT_1``, ``telescope``,
+        ``sensor``), for messages.
     """
 
     sensor_id: str
@@ -136,6 +139,7 @@ class AngleSeries:
     sensor: Sensor | None = None
     refracted: bool = False
     flags: np.ndarray | None = None
+    id_field: str = "PARTICIPANT_1"  # where the file names the sensor, for messages
 
     def take(self, keep: np.ndarray) -> AngleSeries:
         """The points where ``keep`` is true."""

@@ -39,7 +39,8 @@ EPOCH_TOLERANCE_S = 1e-6
 
 def _eme2000_to_gcrs(radec_rad: np.ndarray, epoch_tt) -> np.ndarray:
     """Apply the 23 mas frame bias: EME2000 (J2000 mean) directions to GCRS axes."""
-    rb, _, _ = erfa.bp06(epoch_tt.jd1, epoch_tt.jd2)
+    # The bias matrix is constant; bp06 returns one per epoch, take the first.
+    rb = np.reshape(erfa.bp06(np.ravel(epoch_tt.jd1)[0], np.ravel(epoch_tt.jd2)[0])[0], (3, 3))
     ra, dec = radec_rad[..., 0], radec_rad[..., 1]
     u = np.stack([np.cos(dec) * np.cos(ra), np.cos(dec) * np.sin(ra), np.sin(dec)], axis=-1)
     return radec(u @ rb)  # u_gcrs = rb^T u_j2000 (rows as vectors)
@@ -107,7 +108,7 @@ def read_measurement_files(paths, refracted=()) -> list[AngleSeries]:
     series = []
     for p in paths:
         try:
-            head = p.read_text(encoding="utf-8", errors="replace")[:400]
+            head = p.read_text(encoding="utf-8-sig", errors="replace")[:400]
         except OSError as exc:
             raise InputError(f"cannot read file ({exc})", source=p) from exc
         if head.lstrip().startswith("# %ECSV"):
@@ -150,13 +151,45 @@ def drop_excluded(series: list[AngleSeries]) -> tuple[list[AngleSeries], dict[st
     return kept, counts
 
 
+#: Two positions given for one station further apart than this are a conflict (m).
+STATION_TOLERANCE_M = 10.0
+
+
+def _station_gap_m(a: Sensor, b: Sensor) -> float:
+    if a.moving or b.moving:
+        return 0.0
+    from kiseki.frames import geodetic_to_itrs
+
+    ra, rb = (geodetic_to_itrs(s.latitude_rad, s.longitude_rad, s.height_m) for s in (a, b))
+    return float(np.linalg.norm(ra - rb))
+
+
 def merge_sensors(sensors, series: list[AngleSeries]) -> tuple[Sensor, ...]:
-    """The sensors of a sensors file plus the stations that files carry (ECSV meta)."""
-    out = list(sensors or ())
+    """The sensors of a sensors file plus the stations that files carry (ECSV meta).
+
+    A sensors-file entry wins over a file's own station (with a warning when they differ by
+    more than 10 m); two files that place one camera at different stations are an error."""
+    given = {s.id: s for s in sensors or ()}
+    carried: dict[str, tuple[Sensor, str]] = {}
     for s in series:
-        if s.sensor is not None and all(o.id != s.sensor.id for o in out):
-            out.append(s.sensor)
-    return tuple(out)
+        if s.sensor is None:
+            continue
+        sid = s.sensor.id
+        if sid in given:
+            gap = _station_gap_m(given[sid], s.sensor)
+            if gap > STATION_TOLERANCE_M:
+                warnings.warn(f"{s.source}: its station for '{sid}' is {gap:.0f} m from the "
+                              "sensors file's; using the sensors file", stacklevel=2)
+        elif sid in carried:
+            gap = _station_gap_m(carried[sid][0], s.sensor)
+            if gap > STATION_TOLERANCE_M:
+                raise InputError(f"camera '{sid}' is at a station {gap:.0f} m from the one "
+                                 f"{carried[sid][1]} gives it; one camera id, one station "
+                                 "(rename one, or fix its obs_latitude / obs_longitude / "
+                                 "obs_elevation)", source=s.source, field=s.id_field)
+        else:
+            carried[sid] = (s.sensor, s.source)
+    return tuple(given.values()) + tuple(c[0] for c in carried.values())
 
 
 def load_measurements(series: list[AngleSeries], sensors: tuple[Sensor, ...],
@@ -167,7 +200,7 @@ def load_measurements(series: list[AngleSeries], sensors: tuple[Sensor, ...],
     tf = earth.time_frame
     for ser in series:
         j = require_known_sensor(ser.sensor_id, sensors, ser.source,
-                                 int(ser.rows[0]) if len(ser.rows) else None)
+                                 int(ser.rows[0]) if len(ser.rows) else None, ser.id_field)
         check_iers_coverage(ser.epochs, source=ser.source)
         t = tf.from_time(ser.epochs)
         if t[0] < -EPOCH_TOLERANCE_S:
@@ -192,7 +225,7 @@ def load_measurements(series: list[AngleSeries], sensors: tuple[Sensor, ...],
                 f"every measurement of sensor '{s.id}' points below "
                 f"{minimum_elevation_deg} deg elevation: the site never sees the track "
                 "(wrong site coordinates or wrong sensor id?)",
-                source=ser.source, line=int(ser.rows[0]), field="PARTICIPANT_1")
+                source=ser.source, line=int(ser.rows[0]), field=ser.id_field)
         if np.any(below):
             warnings.warn(f"{ser.source}: {np.count_nonzero(below)} point(s) of sensor "
                           f"'{s.id}' below the horizon (rows "
@@ -295,9 +328,25 @@ def estimate(sensors, initial: InitialState | None, vehicle: Vehicle | None, pat
     t0 = float(earth.time_frame.from_time(initial.epoch))
     start = model.initial_state(t0, initial.x, initial.covariance)
     result = run_ekf(model, obs, start, progress)
+    _warn_rejected_cameras(obs, result, series)
     smoothed = rts_smooth(result) if smooth else None
     return Estimate(model, obs, result, vehicle, smoothed, from_data, excluded,
                     tuple(series))
+
+
+#: A camera with more than this share of its points rejected gets a warning.
+REJECTED_SHARE_WARNING = 0.5
+
+
+def _warn_rejected_cameras(obs: ObservationSet, result, series) -> None:
+    for j, s in enumerate(obs.sensors):
+        n = int(np.count_nonzero(obs.valid[:, j]))
+        r = int(np.count_nonzero(result.status[:, j] == GATED))
+        if n and r > REJECTED_SHARE_WARNING * n:
+            files = ", ".join(sorted({str(a.source) for a in series if a.sensor_id == s.id}))
+            warnings.warn(f"sensor '{s.id}' ({files}): {r} of {n} points rejected by the "
+                          "innovation gate; check its station position, its clock and the "
+                          "angle convention", stacklevel=2)
 
 
 def write_kml(path: str | Path, name: str, latitude_deg, longitude_deg, height_m,

@@ -26,6 +26,11 @@ from kiseki.observations import ObservationSet
 
 #: Seconds of data used for the initial speed.
 SPEED_WINDOW_S = 1.5
+#: Plausibility of a start from the data: speeds of objects entering the atmosphere (m/s),
+#: heights (m), and the RMS miss distance between the line and the lines of sight (m).
+SPEED_RANGE_M_S = (1.0e3, 80.0e3)
+HEIGHT_RANGE_M = (0.0, 500.0e3)
+MAX_RMS_MISS_M = 3.0e3
 
 
 def _directions(obs: ObservationSet) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -44,11 +49,19 @@ def _miss(point, u, sites, d):
 
 def straight_line_fit(obs: ObservationSet) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Point ``(3,)``, unit direction ``(3,)`` (along the motion) and miss distances ``(N,)``."""
-    stations = [j for j in range(len(obs.sensors)) if obs.valid[:, j].any()]
-    if len(stations) < 2:
+    counts = obs.valid.sum(axis=0)
+    stations = [j for j in range(len(obs.sensors)) if counts[j] >= 2]
+    if np.count_nonzero(counts) < 2:
         raise InputError("a start from the data alone needs two or more stations; with one "
                          "station, give a prior initial state (--initial FILE)")
+    if len(stations) < 2:
+        have = ", ".join(f"{s.id}: {int(c)}" for s, c in zip(obs.sensors, counts, strict=True))
+        raise InputError("a start from the data alone needs two stations with two or more "
+                         f"points each (points per station: {have}); or give a prior "
+                         "initial state (--initial FILE)")
     t, j, sites, d = _directions(obs)
+    use = np.isin(j, stations)
+    t, j, sites, d = t[use], j[use], sites[use], d[use]
     normals = []
     for s in stations:
         m = j == s
@@ -75,7 +88,9 @@ def straight_line_fit(obs: ObservationSet) -> tuple[np.ndarray, np.ndarray, np.n
         return q[:3], np.array([np.cos(ph) * np.cos(th), np.cos(ph) * np.sin(th), np.sin(ph)])
 
     q0 = np.concatenate([p0, [np.arctan2(u0[1], u0[0]), np.arcsin(np.clip(u0[2], -1, 1))]])
-    fit = least_squares(lambda q: _miss(*unpack(q), sites, d), q0, x_scale="jac")
+    # Robust (soft L1 beyond 300 m): a few wild points must not drag the line away.
+    fit = least_squares(lambda q: _miss(*unpack(q), sites, d), q0, x_scale="jac",
+                        loss="soft_l1", f_scale=300.0)
     point, u = unpack(fit.x)
     ell = along_track(point, u, sites, d)
     if np.polyfit(t, ell, 1)[0] < 0:
@@ -90,10 +105,34 @@ def along_track(point, u, sites, d) -> np.ndarray:
     return (b * np.einsum("ki,ki->k", d, w) - w @ u) / np.maximum(1.0 - b * b, 1e-12)
 
 
+def _check(obs, what: str, detail: str) -> None:
+    names = ", ".join(s.id for s in obs.sensors)
+    raise InputError(f"no start from the data: {what} ({detail}); check the stations' "
+                     "positions, the clocks and the angle conventions (degrees, azimuth east "
+                     f"of north) of {names}, or give a prior initial state (--initial FILE)")
+
+
 def initial_state_from_lines(obs: ObservationSet) -> tuple[np.ndarray, np.ndarray]:
-    """Initial GCRS state ``(6,)`` at the first epoch and its covariance ``(6, 6)``."""
+    """Initial GCRS state ``(6,)`` at the first epoch and its covariance ``(6, 6)``.
+
+    The result must be plausible (speed 1 to 80 km/s, height 0 to 500 km, lines of sight
+    within 3 km RMS of the line); otherwise an :class:`InputError` says what failed."""
     point, u, miss = straight_line_fit(obs)
-    t, _, sites, d = _directions(obs)
+    t, j, sites, d = _directions(obs)
+    counts = obs.valid.sum(axis=0)
+    use = np.isin(j, np.flatnonzero(counts >= 2))
+    t, j, sites, d = t[use], j[use], sites[use], d[use]
+    # Points far off the line (outliers) take no part in the speed; the filter's gate
+    # judges them later.
+    scale = 1.4826 * float(np.median(np.abs(miss)))
+    inlier = np.abs(miss) <= max(5.0 * scale, 500.0)
+    rms = float(np.sqrt(np.mean(miss[inlier] ** 2))) if inlier.mean() >= 0.5 else np.inf
+    if not rms <= MAX_RMS_MISS_M:
+        per = ", ".join(f"{obs.sensors[s].id} {np.sqrt(np.mean(miss[j == s] ** 2)) / 1e3:.1f} km"
+                        for s in np.unique(j))
+        _check(obs, "the lines of sight do not meet along one straight line",
+               f"RMS miss {np.sqrt(np.mean(miss**2)) / 1e3:.1f} km; per station {per}")
+    t, sites, d, miss = t[inlier], sites[inlier], d[inlier], miss[inlier]
     ell = along_track(point, u, sites, d)
     t0 = obs.t_s[0]
     early = t <= t0 + SPEED_WINDOW_S
@@ -102,9 +141,16 @@ def initial_state_from_lines(obs: ObservationSet) -> tuple[np.ndarray, np.ndarra
     deg = 2 if np.ptp(t[early]) > 0.5 else 1
     c = np.polyfit(t[early] - t0, ell[early], deg)
     ell0, speed = np.polyval(c, 0.0), np.polyval(np.polyder(c), 0.0)
-    if not speed > 0:
-        raise InputError("could not get a speed from the lines of sight (check the times)")
+    if not SPEED_RANGE_M_S[0] <= speed <= SPEED_RANGE_M_S[1]:
+        _check(obs, "the speed along the line is implausible",
+               f"{speed / 1e3:.2f} km/s; expected {SPEED_RANGE_M_S[0] / 1e3:g} to "
+               f"{SPEED_RANGE_M_S[1] / 1e3:g} km/s")
     x0 = np.concatenate([point + ell0 * u, speed * u])
+    height = float(obs.earth.height_m(x0[:3], t0))
+    if not HEIGHT_RANGE_M[0] <= height <= HEIGHT_RANGE_M[1]:
+        _check(obs, "the first point is at an implausible height",
+               f"{height / 1e3:.1f} km; expected {HEIGHT_RANGE_M[0] / 1e3:g} to "
+               f"{HEIGHT_RANGE_M[1] / 1e3:g} km")
     sig_r = max(3.0 * float(np.sqrt(np.mean(miss**2))), 200.0)
     sig_v = 0.1 * speed
     return x0, np.diag([sig_r**2] * 3 + [sig_v**2] * 3)

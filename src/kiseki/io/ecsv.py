@@ -32,11 +32,29 @@ from kiseki.sensors import Sensor
 STATION_KEYS = ("obs_latitude", "obs_longitude", "obs_elevation")
 
 
-def _error(t: Table, name: str, n: int) -> np.ndarray | None:
+def _numbers(t: Table, name: str, source: Path) -> np.ndarray:
+    """A column as floats, blank (masked) cells as NaN; text that is not a number is an
+    error naming the rows."""
+    col = t[name]
+    try:
+        values = np.ma.filled(np.ma.asarray(col, dtype=float), np.nan)
+    except (TypeError, ValueError):
+        bad = []
+        for i, v in enumerate(col):
+            try:
+                float(v)
+            except (TypeError, ValueError):
+                bad.append(i + 1)
+        raise InputError(f"not a number in rows {_rows(np.array(bad))}", source=source,
+                         field=name) from None
+    return np.asarray(values, dtype=float)
+
+
+def _error(t: Table, name: str, n: int, source: Path) -> np.ndarray | None:
     lo, hi = t.colnames.count(f"err_minus_{name}"), t.colnames.count(f"err_plus_{name}")
     if not (lo or hi):
         return None
-    parts = [np.abs(np.asarray(t[c], dtype=float)) for c in (f"err_minus_{name}",
+    parts = [np.abs(_numbers(t, c, source)) for c in (f"err_minus_{name}",
                                                             f"err_plus_{name}")
              if c in t.colnames]
     return np.mean(parts, axis=0) if parts else np.full(n, np.nan)
@@ -71,6 +89,7 @@ def read_fireball_ecsv(path: str | Path, default_sigma_arcsec: float = 120.0,
     if not (-90 <= lat <= 90 and -360 <= lon <= 360 and np.isfinite(h)):
         raise InputError(f"station position out of range: {lat}, {lon}, {h}", source=path,
                          field="obs_latitude")
+    id_field = "telescope" if meta.get("telescope") else "camera_id"
     camera = str(meta.get("telescope") or meta.get("camera_id") or path.stem)
     if "datetime" not in t.colnames:
         raise InputError("no 'datetime' column", source=path, field="datetime")
@@ -92,18 +111,27 @@ def read_fireball_ecsv(path: str | Path, default_sigma_arcsec: float = 120.0,
     if n == 0:
         raise InputError("the table has no rows", source=path)
     rows = np.arange(1, n + 1)
+    text = [str(v).strip().rstrip("Z").replace(" ", "T", 1) for v in
+            np.ma.filled(np.ma.asarray(t["datetime"], dtype=object), "")]
     try:
-        epochs = Time([str(v).strip().rstrip("Z") for v in t["datetime"]], format="isot",
-                      scale="utc")
-    except ValueError as exc:
-        raise InputError(f"unparsable datetime ({exc})", source=path, field="datetime") from exc
+        epochs = Time(text, format="isot", scale="utc")
+    except ValueError:
+        bad = []
+        for i, v in enumerate(text):
+            try:
+                Time(v, format="isot", scale="utc")
+            except ValueError:
+                bad.append(i + 1)
+        raise InputError(f"not an ISO 8601 UTC epoch in rows {_rows(np.array(bad))} "
+                         f"('{text[bad[0] - 1]}'; expected e.g. 2014-11-25T15:21:15.386)",
+                         source=path, field="datetime") from None
     kind = "AZEL" if has_azel else "RADEC"
     c1, c2 = ("azimuth", "altitude") if has_azel else ("ra", "dec")
-    a1 = np.asarray(t[c1], dtype=float)
-    a2 = np.asarray(t[c2], dtype=float)
+    a1 = _numbers(t, c1, path)
+    a2 = _numbers(t, c2, path)
     bad = ~(np.isfinite(a1) & np.isfinite(a2)) | (np.abs(a2) > 90.0)
     if np.any(bad):
-        raise InputError(f"non-finite or out-of-range angles in rows "
+        raise InputError(f"blank, non-finite or out-of-range angles in rows "
                          f"{_rows(rows[bad])}", source=path, field=c2)
     dt = np.diff((epochs - epochs[0]).to_value("s"))
     dup = np.flatnonzero(np.abs(dt) < 1e-6)
@@ -111,11 +139,16 @@ def read_fireball_ecsv(path: str | Path, default_sigma_arcsec: float = 120.0,
         raise InputError(f"duplicated epochs in rows {_rows(rows[dup + 1])}", source=path,
                          field="datetime")
     order = np.argsort((epochs - epochs[0]).to_value("s"), kind="stable")
-    e1, e2 = _error(t, c1, n), _error(t, c2, n)
+    e1, e2 = _error(t, c1, n, path), _error(t, c2, n, path)
     if e1 is not None and e2 is not None:
         sigma_deg = np.sqrt((e2**2 + (e1 * np.cos(np.radians(a2))) ** 2) / 2.0)
         sigma = sigma_deg * 3600.0
-        sigma = np.where(np.isfinite(sigma) & (sigma > 0), sigma, default_sigma_arcsec)
+        unusable = ~(np.isfinite(sigma) & (sigma > 0))
+        if unusable.any():
+            warnings.warn(f"{path}: blank, zero or non-finite errors in rows "
+                          f"{_rows(rows[unusable])}; those points get "
+                          f"{default_sigma_arcsec:g} arcsec", stacklevel=2)
+        sigma = np.where(unusable, default_sigma_arcsec, sigma)
     else:
         sigma = None
     flags = (np.array([str(v) for v in t["flag"]], dtype=object)[order]
@@ -124,7 +157,8 @@ def read_fireball_ecsv(path: str | Path, default_sigma_arcsec: float = 120.0,
     return AngleSeries(camera, kind, epochs[order], np.mod(a1[order], 360.0), a2[order],
                        None if sigma is None else sigma[order], rows[order], str(path),
                        frame="EME2000" if kind == "RADEC" else "GCRS", sensor=sensor,
-                       refracted=refracted and kind == "AZEL", flags=flags)
+                       refracted=refracted and kind == "AZEL", flags=flags,
+                       id_field=id_field)
 
 
 def _rows(rows: np.ndarray) -> str:

@@ -174,11 +174,13 @@ def write_initial(path: str | Path, initial: InitialState) -> None:
     Path(path).write_text("\n".join(lines), encoding="utf-8")
 
 
-def require_known_sensor(sensor_id: str, sensors, source: str, line: int | None = None) -> int:
+def require_known_sensor(sensor_id: str, sensors, source: str, line: int | None = None,
+                         field: str = "PARTICIPANT_1") -> int:
     """Column index of ``sensor_id``; an unknown id is an :class:`InputError`."""
     for i, s in enumerate(sensors):
         if s.id == sensor_id:
             return i
-    known = ", ".join(s.id for s in sensors)
-    raise InputError(f"unknown sensor id '{sensor_id}' (the sensor file has: {known})",
-                     source=source, line=line, field="PARTICIPANT_1")
+    known = ", ".join(s.id for s in sensors) or "none"
+    raise InputError(f"unknown sensor id '{sensor_id}' (known sensors: {known}; give its "
+                     "station in a sensors file, --sensors FILE)",
+                     source=source, line=line, field=field)

@@ -25,10 +25,11 @@ def read_jsonl(path: str | Path) -> list[AngleSeries]:
     """Read angle lines, grouped into one series per (sensor, convention)."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"cannot read file ({exc})", source=path) from exc
     groups: dict[tuple[str, str], list] = {}
+    conventions: dict[str, tuple[str, int]] = {}
     for i, line in enumerate(text.splitlines(), start=1):
         if not line.strip():
             continue
@@ -49,11 +50,22 @@ def read_jsonl(path: str | Path) -> list[AngleSeries]:
             raise InputError("expected ra_deg/dec_deg or az_deg/el_deg", source=path, line=i)
         if kind == "RADEC" and {"az_deg", "el_deg"} & rec.keys():
             raise InputError("mixed angle conventions in one line", source=path, line=i)
-        try:
-            a1, a2 = float(rec[k1]), float(rec[k2])
-            sig = float(rec["sigma_arcsec"]) if "sigma_arcsec" in rec else math.nan
-        except (TypeError, ValueError) as exc:
-            raise InputError(f"not a number ({exc})", source=path, line=i) from exc
+        sensor = rec["sensor"]
+        if not isinstance(sensor, (str, int)) or isinstance(sensor, bool) or sensor == "":
+            raise InputError(f"expected a sensor id (text), got {sensor!r}", source=path,
+                             line=i, field="sensor")
+        sensor = str(sensor)
+        if conventions.setdefault(sensor, (kind, i))[0] != kind:
+            raise InputError(f"mixed angle conventions: sensor '{sensor}' gives {kind} here "
+                             f"and {conventions[sensor][0]} on line {conventions[sensor][1]}; "
+                             "keep one per sensor", source=path, line=i, field=k1)
+        for key in (k1, k2, "sigma_arcsec"):
+            v = rec.get(key, 0.0)
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise InputError(f"expected a number, got {v!r}", source=path, line=i,
+                                 field=key)
+        a1, a2 = float(rec[k1]), float(rec[k2])
+        sig = float(rec["sigma_arcsec"]) if "sigma_arcsec" in rec else math.nan
         if not (math.isfinite(a1) and math.isfinite(a2) and abs(a2) <= 90.0):
             raise InputError(f"angles out of range: {a1}, {a2}", source=path, line=i,
                              field=k2)
@@ -65,7 +77,7 @@ def read_jsonl(path: str | Path) -> list[AngleSeries]:
         if flag is not None and not isinstance(flag, str):
             raise InputError(f"expected a string, got {flag!r}", source=path, line=i,
                              field="flag")
-        groups.setdefault((str(rec["sensor"]), kind), []).append(
+        groups.setdefault((sensor, kind), []).append(
             (epoch, a1, a2, sig, i, flag or ""))
     if not groups:
         raise InputError("no measurements in the file", source=path)
@@ -85,7 +97,7 @@ def read_jsonl(path: str | Path) -> list[AngleSeries]:
                                np.array([r[2] for r in recs]),
                                None if np.all(np.isnan(sig)) else sig,
                                np.array([r[4] for r in recs]), str(path),
-                               flags=flags if any(flags) else None))
+                               flags=flags if any(flags) else None, id_field="sensor"))
     return out
 
 
