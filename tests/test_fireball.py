@@ -308,3 +308,52 @@ def test_estimate_writes_its_inputs_as_tdm(tmp_path):
     np.testing.assert_allclose(again.radec_rad, est.observations.radec_rad, atol=5e-9,
                                equal_nan=True)
     assert "AZEL" in (tmp_path / "measurements_used.tdm").read_text()
+
+
+def test_summary_gives_the_radiant_in_dfn_conventions(tmp_path, fireball):
+    """summary.json's first point: radiant in DFN's inertial, Earth-fixed and local forms,
+    within the 0.23 deg of DTF's own (its meta); residuals.csv has innovation and post-fit
+    columns; sensors_used.toml carries each camera's mean quoted sigma."""
+    import csv
+
+    from astropy.table import Table
+
+    from kiseki.pipeline import write_estimate
+
+    est, _ = fireball
+    write_estimate(est, tmp_path, plots=False)
+    first = json.loads((tmp_path / "summary.json").read_text())["first_point"]
+    meta = Table.read(DATA / "solutions" / "DTF_all_timesteps.ecsv", format="ascii.ecsv").meta
+
+    def gap(ra1, dec1, ra2, dec2):
+        a = np.radians([ra1, dec1, ra2, dec2])
+        c = (np.sin(a[1]) * np.sin(a[3]) + np.cos(a[1]) * np.cos(a[3]) * np.cos(a[0] - a[2]))
+        return np.degrees(np.arccos(min(c, 1.0)))
+
+    assert gap(first["radiant_ra_eci_deg"], first["radiant_dec_eci_deg"],
+               meta["triangulation_ra_eci_inf"], meta["triangulation_dec_eci_inf"]) < 0.3
+    assert gap(first["radiant_ra_ecef_deg"], first["radiant_dec_ecef_deg"],
+               meta["triangulation_ra_ecef_inf"], meta["triangulation_dec_ecef_inf"]) < 0.3
+    assert abs(first["radiant_slope_deg"] - meta["triangulation_slope_inf"]) < 1.0
+    d_az = (first["radiant_azimuth_deg"] - meta["triangulation_azimuth_inf"] + 180) % 360
+    assert abs(d_az - 180) < 2.0
+    with open(tmp_path / "residuals.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 459 and "ra_cos_dec_postfit_arcsec" in rows[0]
+    post = np.array([float(r["dec_postfit_arcsec"]) for r in rows])
+    assert 30 < np.sqrt(np.mean(post**2)) < 150
+    from kiseki.io.inputs import read_sensors
+
+    sig = {s.id: s.sigma_arcsec for s in read_sensors(tmp_path / "sensors_used.toml")}
+    assert 90 < sig["DFNSMALL36"] < 105
+
+
+def test_clock_offsets_are_reported_with_their_convention(tmp_path):
+    from kiseki.pipeline import write_estimate
+
+    est = estimate(None, None, None, FILES, clock_offsets=True)
+    write_estimate(est, tmp_path, plots=False)
+    clocks = json.loads((tmp_path / "summary.json").read_text())["clock_offsets"]
+    assert "true time = time tag + offset_s" in clocks["convention"]
+    assert set(clocks) == {"convention", "DFNSMALL38", "DFNSMALL40"}
+    assert abs(clocks["DFNSMALL38"]["offset_s"]) < 0.1 and clocks["DFNSMALL38"]["sigma_s"] > 0

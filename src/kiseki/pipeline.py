@@ -367,6 +367,9 @@ def write_kml(path: str | Path, name: str, latitude_deg, longitude_deg, height_m
         '<Style id="track"><LineStyle><color>ff00a5ff</color><width>3</width></LineStyle>'
         "</Style>"
         f"<Placemark><name>{escape(name)} trajectory (kiseki)</name>"
+        "<description>Heights above the WGS84 ellipsoid; Google Earth reads absolute "
+        "altitudes as above sea level, which differs by the geoid height (up to about "
+        "100 m).</description>"
         "<styleUrl>#track</styleUrl><LineString><extrude>1</extrude>"
         "<altitudeMode>absolute</altitudeMode>"
         f"<coordinates>{coords}</coordinates></LineString></Placemark>{marks}"
@@ -425,13 +428,16 @@ def write_estimate(est: Estimate, out: str | Path, plots: bool = True) -> list[P
     path = out / "trajectory.kml"
     write_kml(path, est.vehicle.name, lat_d, lon_d, h, obs.sensors)
     written.append(path)
-    # Residuals per measurement (prefit innovations of the filter), arcsec on the sky.
+    # Per measurement, arcsec on the sky: the filter's innovation (before its update) and
+    # the post-fit residual against the written trajectory.
     strings = earth.time_frame.utc_strings(res.t_s, precision=6)
     cos_dec = np.cos(obs.radec_rad[..., 1])
+    post = np.degrees(postfit_residuals(est)) * 3600.0
     path = out / "residuals.csv"
     with open(path, "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
-        w.writerow(["epoch_utc", "sensor", "ra_cos_dec_residual_arcsec", "dec_residual_arcsec",
+        w.writerow(["epoch_utc", "sensor", "ra_cos_dec_innovation_arcsec",
+                    "dec_innovation_arcsec", "ra_cos_dec_postfit_arcsec", "dec_postfit_arcsec",
                     "sigma_arcsec", "nis", "status"])
         for k in range(res.t_s.size):
             for j, s in enumerate(obs.sensors):
@@ -439,6 +445,7 @@ def write_estimate(est: Estimate, out: str | Path, plots: bool = True) -> list[P
                     continue
                 dy = np.degrees(res.innovation[k, j]) * 3600.0
                 w.writerow([strings[k], s.id, f"{dy[0] * cos_dec[k, j]:.3f}", f"{dy[1]:.3f}",
+                            f"{post[k, j, 0]:.3f}", f"{post[k, j, 1]:.3f}",
                             f"{np.degrees(obs.sigma_rad[k, j]) * 3600.0:.3f}",
                             f"{res.nis_sensor[k, j]:.3f}",
                             STATUS_NAMES[int(res.status[k, j])]])
@@ -451,11 +458,19 @@ def write_estimate(est: Estimate, out: str | Path, plots: bool = True) -> list[P
         if all(s.track is None for s in obs.sensors):
             from kiseki.io.inputs import write_sensors
 
+            # TDM carries no per-point sigma: each camera gets its mean quoted one.
+            mean_sigma = [float(np.degrees(np.mean(obs.sigma_rad[obs.valid[:, j], j])) * 3600.0)
+                          for j in range(len(obs.sensors))]
             path = out / "sensors_used.toml"
-            write_sensors(path, obs.sensors)
+            write_sensors(path, [dataclasses.replace(s, sigma_arcsec=g) for s, g in
+                                 zip(obs.sensors, mean_sigma, strict=True)])
             written.append(path)
     stats = residual_statistics(est)
     flat, fln, fh = earth.geodetic(x[-1, 0:3], res.t_s[-1])
+    clocks = {name[len(CLOCK):]: {"offset_s": float(x[-1, reg.index(name)]),
+                                  "sigma_s": float(np.sqrt(p[-1, reg.index(name),
+                                                             reg.index(name)]))}
+              for name in reg.names if name.startswith(CLOCK)}
     summary = {
         "initial_epoch_utc": earth.time_frame.utc_strings(0.0, precision=6)[0],
         "initial_state_from": "the data (straight-line fit)" if est.initial_from_data
@@ -465,6 +480,11 @@ def write_estimate(est: Estimate, out: str | Path, plots: bool = True) -> list[P
         "trajectory": kind,
         "estimated_parameters": list(reg.names),
         "sensors": stats,
+        "first_point": _first_point(earth, res.t_s[0], x[0], p[0], v_itrs[0], strings[0]),
+        **({"clock_offsets": {
+            "convention": "a camera whose clock runs offset_s behind: true time = time tag "
+                          "+ offset_s (the first camera is the reference)",
+            **clocks}} if clocks else {}),
         "final_state": {
             "epoch_utc": strings[-1],
             "position_m": x[-1, 0:3].tolist(),
@@ -493,7 +513,8 @@ def write_estimate(est: Estimate, out: str | Path, plots: bool = True) -> list[P
             res.t_s - res.t_s[0], np.sqrt(np.trace(p[:, 0:3, 0:3], axis1=1, axis2=2)),
             np.sqrt(np.trace(p[:, 3:6, 3:6], axis1=1, axis2=2)),
             res.innovation * on_sky * to_arcsec, res.innovation_sigma * on_sky * to_arcsec,
-            sig, res.status == GATED, [s.id for s in obs.sensors], h, out)
+            sig, res.status == GATED, [s.id for s in obs.sensors], h, out,
+            postfit_arcsec=np.degrees(postfit_residuals(est)) * 3600.0)
         beta_sig = None if ib is None else beta * np.sqrt(p[:, ib, ib])
         written += fireball_plots(res.t_s - res.t_s[0], lat_d, lon_d, h,
                                   np.linalg.norm(v_er, axis=1), speed_err, beta, beta_sig,
@@ -501,15 +522,55 @@ def write_estimate(est: Estimate, out: str | Path, plots: bool = True) -> list[P
     return written
 
 
+def _radec_deg(u) -> tuple[float, float]:
+    u = np.asarray(u, dtype=float) / np.linalg.norm(u)
+    return float(np.degrees(np.arctan2(u[1], u[0])) % 360.0), float(
+        np.degrees(np.arcsin(np.clip(u[2], -1.0, 1.0))))
+
+
+def _first_point(earth, t_s, x, p, v_itrs, epoch_utc) -> dict:
+    """Where the estimate starts: position, speeds and the radiant (the direction the object
+    comes from) in DFN's three conventions: inertial (GCRS, ``ra_eci``), Earth-fixed (ITRS
+    axes, Earth-relative velocity, ``ra_ecef``), and local (azimuth east of north and slope
+    above the horizon at the point, Earth-relative)."""
+    from kiseki.frames import enu_basis
+
+    lat, lon, h = earth.geodetic(x[0:3], t_s)
+    ra_i, dec_i = _radec_deg(-x[3:6])
+    ra_e, dec_e = _radec_deg(-v_itrs)
+    e, n, u = enu_basis(lat, lon) @ (-v_itrs / np.linalg.norm(v_itrs))
+    return {
+        "epoch_utc": epoch_utc,
+        "latitude_deg": float(np.degrees(lat)), "longitude_deg": float(np.degrees(lon)),
+        "height_m": float(h),
+        "sigma_position_m": float(np.sqrt(np.trace(p[0:3, 0:3]))),
+        "speed_inertial_m_s": float(np.linalg.norm(x[3:6])),
+        "speed_earth_relative_m_s": float(np.linalg.norm(v_itrs)),
+        "sigma_velocity_m_s": float(np.sqrt(np.trace(p[3:6, 3:6]))),
+        "radiant_ra_eci_deg": ra_i, "radiant_dec_eci_deg": dec_i,
+        "radiant_ra_ecef_deg": ra_e, "radiant_dec_ecef_deg": dec_e,
+        "radiant_azimuth_deg": float(np.degrees(np.arctan2(e, n)) % 360.0),
+        "radiant_slope_deg": float(np.degrees(np.arcsin(np.clip(u, -1.0, 1.0)))),
+    }
+
+
+def postfit_residuals(est: Estimate) -> np.ndarray:
+    """Observed minus predicted from the written (smoothed) trajectory, ``(K, S, 2)`` rad on
+    the sky (RA scaled by cos Dec), NaN where a sensor has no measurement."""
+    obs = est.observations
+    meas = est.model.measurement
+    pred = meas.predict(est.x, obs.site_m)  # (K, S, 2)
+    post = meas.residual(np.where(obs.valid[..., None], obs.radec_rad, pred), pred)
+    post[..., 0] *= np.cos(obs.radec_rad[..., 1])
+    return np.where(obs.valid[..., None], post, np.nan)
+
+
 def residual_statistics(est: Estimate) -> dict:
     """Per sensor: measurements, rejected (and why), and the RMS of the accepted prefit
     innovations and of the post-fit residuals against the (smoothed) trajectory, in arcsec,
     beside the mean quoted per-point sigma."""
     obs, res = est.observations, est.result
-    meas = est.model.measurement
-    pred = meas.predict(est.x, obs.site_m)  # (K, S, 2)
-    post = meas.residual(np.where(obs.valid[..., None], obs.radec_rad, pred), pred)
-    post[..., 0] *= np.cos(obs.radec_rad[..., 1])
+    post = postfit_residuals(est)
     out = {}
     for j, s in enumerate(obs.sensors):
         ok = obs.valid[:, j] & (res.status[:, j] != GATED)

@@ -135,8 +135,11 @@ def cd_plot(config, out: Path, tag: str, run: int = 0, table=None) -> Path:
 
 def innovation_figure(t_s, residual_arcsec, innovation_sigma_arcsec, noise_sigma_arcsec,
                       rejected, sensor_ids, title: str, path: Path, xlabel: str) -> Path:
-    """Per sensor and angle: innovations ``(K, S, 2)`` (arcsec on the sky, NaN where
-    absent) with their +-3 sigma and the +-3 sigma noise ``(K, S)``; rejected points red."""
+    """Per sensor and angle: innovations or residuals ``(K, S, 2)`` (arcsec on the sky, NaN
+    where absent) with their +-3 sigma (``innovation_sigma_arcsec``, or ``None`` for post-fit
+    residuals) and the +-3 sigma noise ``(K, S)``; rejected points red. The vertical scale
+    follows the accepted points and the noise band (a rejected outlier or the first
+    innovation's wide band would flatten everything else)."""
     plt = _pyplot()
     s_count = len(sensor_ids)
     fig, axes = plt.subplots(s_count, 2, figsize=(12, 2.6 * s_count + 0.6), sharex=True,
@@ -146,9 +149,10 @@ def innovation_figure(t_s, residual_arcsec, innovation_sigma_arcsec, noise_sigma
             ax = axes[j, i]
             r = residual_arcsec[:, j, i]
             ok = np.isfinite(r)
-            band = 3 * innovation_sigma_arcsec[:, j, i]
-            ax.fill_between(t_s[ok], -band[ok], band[ok], color="tab:blue", alpha=0.15,
-                            label="±3σ innovation")
+            if innovation_sigma_arcsec is not None:
+                band = 3 * innovation_sigma_arcsec[:, j, i]
+                ax.fill_between(t_s[ok], -band[ok], band[ok], color="tab:blue", alpha=0.15,
+                                label="±3σ innovation")
             noise = np.where(ok, 3 * noise_sigma_arcsec[:, j], np.nan)
             ax.plot(t_s, noise, color="tab:green", lw=0.7, ls="--", label="±3σ noise")
             ax.plot(t_s, -noise, color="tab:green", lw=0.7, ls="--")
@@ -157,6 +161,11 @@ def innovation_figure(t_s, residual_arcsec, innovation_sigma_arcsec, noise_sigma
             bad = ok & rejected[:, j]
             if np.any(bad):
                 ax.plot(t_s[bad], r[bad], "x", color="tab:red", label="rejected")
+            scale = [np.nanmax(np.abs(r[good])) * 1.3] if good.any() else []
+            if np.any(np.isfinite(noise)):
+                scale.append(1.3 * np.nanmedian(noise))
+            if scale and np.isfinite(max(scale)) and max(scale) > 0:
+                ax.set_ylim(-max(scale), max(scale))
             ax.set_ylabel(f"{sid}\n{name} [arcsec]")
             ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=7, loc="upper right")
@@ -227,13 +236,15 @@ def comparison(config, out: Path, tag: str) -> Path:
 
 def estimate_plots(t_s, sigma_position_m, sigma_velocity_m_s, residual_arcsec,
                    innovation_sigma_arcsec, noise_sigma_arcsec, rejected, sensor_ids,
-                   heights_m, out: Path) -> list[Path]:
-    noise_sigma_arcsec = np.broadcast_to(noise_sigma_arcsec, residual_arcsec.shape[:-1])
-    """Plots for ``kiseki estimate``: reported 1-sigma, innovations per sensor, height.
+                   heights_m, out: Path, postfit_arcsec=None) -> list[Path]:
+    """Plots for ``kiseki estimate``: reported 1-sigma, innovations per sensor
+    (``innovations.png``), post-fit residuals per sensor (``residuals.png``), height.
 
-    ``residual_arcsec`` and ``innovation_sigma_arcsec`` are ``(K, S, 2)`` on the sky
-    (RA scaled by cos Dec), NaN where absent; ``rejected`` ``(K, S)`` marks gated points.
+    ``residual_arcsec`` (the filter's innovations), ``innovation_sigma_arcsec`` and
+    ``postfit_arcsec`` are ``(K, S, 2)`` on the sky (RA scaled by cos Dec), NaN where
+    absent; ``rejected`` ``(K, S)`` marks gated points.
     """
+    noise_sigma_arcsec = np.broadcast_to(noise_sigma_arcsec, residual_arcsec.shape[:-1])
     plt = _pyplot()
     paths = []
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), sharex=True)
@@ -250,7 +261,12 @@ def estimate_plots(t_s, sigma_position_m, sigma_velocity_m_s, residual_arcsec,
     paths.append(innovation_figure(
         t_s, residual_arcsec, innovation_sigma_arcsec, noise_sigma_arcsec, rejected,
         sensor_ids, "Innovations (observed - predicted before update) per sensor",
-        out / "residuals.png", "time from first measurement [s]"))
+        out / "innovations.png", "time from first measurement [s]"))
+    if postfit_arcsec is not None:
+        paths.append(innovation_figure(
+            t_s, postfit_arcsec, None, noise_sigma_arcsec, rejected, sensor_ids,
+            "Residuals (observed - written trajectory) per sensor", out / "residuals.png",
+            "time from first measurement [s]"))
 
     fig, ax = plt.subplots(figsize=(6, 4.5))
     ax.plot(t_s, heights_m / 1e3)
@@ -324,6 +340,7 @@ def fireball_plots(t_s, latitude_deg, longitude_deg, height_m, speed_m_s, speed_
     ax.set_xlabel("longitude [deg]")
     ax.set_ylabel("latitude [deg]")
     ax.set_aspect(1.0 / max(np.cos(np.radians(np.mean(latitude_deg))), 0.1))
+    ax.margins(x=0.2, y=0.12)  # room for the station labels
     ax.grid(alpha=0.3)
     ax.set_title("Ground track")
     paths.append(_save(fig, out / "ground_track.png"))
