@@ -144,8 +144,8 @@ def test_whole_pipeline_from_the_command_line(tmp_path, capsys):
     from astropy.table import Table
 
     t = Table.read(tmp_path / "trajectory.ecsv", format="ascii.ecsv")
-    for col in ("datetime", "latitude", "longitude", "height", "X_geo", "X_eci", "D_DT_geo",
-                "beta"):
+    for col in ("datetime", "t_rel", "no_cams", "latitude", "longitude", "height", "X_geo",
+                "X_eci", "D_DT_geo", "beta", "beta_err"):
         assert col in t.colnames
     assert "against DTF_all_timesteps.ecsv" in capsys.readouterr().out
 

@@ -422,6 +422,8 @@ def write_estimate(est: Estimate, out: str | Path, plots: bool = True) -> list[P
     path = out / "trajectory.ecsv"
     write_fireball_ecsv(path, epochs, r_itrs, v_itrs, x[:, 0:3], x[:, 3:6], lat_d, lon_d, h,
                         np.sqrt(np.trace(p[:, 0:3, 0:3], axis1=1, axis2=2)), speed_err, beta,
+                        beta_err=None if ib is None else beta * np.sqrt(p[:, ib, ib]),
+                        no_cams=obs.valid.sum(axis=1),
                         meta={"creator": "kiseki", "estimate": kind,
                               "frames": "geo: ITRS (WGS84); eci: GCRS"})
     written.append(path)

@@ -169,12 +169,15 @@ def _rows(rows: np.ndarray) -> str:
 def write_fireball_ecsv(path: str | Path, epochs: Time, r_itrs: np.ndarray,
                         v_itrs: np.ndarray, r_gcrs: np.ndarray, v_gcrs: np.ndarray,
                         latitude_deg, longitude_deg, height_m, pos_err_m=None,
-                        speed_err_m_s=None, beta=None, meta: dict | None = None) -> None:
+                        speed_err_m_s=None, beta=None, meta: dict | None = None,
+                        beta_err=None, no_cams=None) -> None:
     """Write a trajectory with DFN's solution column names (SI units)."""
     t = epochs.utc
     t.precision = 6
-    cols = {"datetime": list(t.isot), "latitude": latitude_deg, "longitude": longitude_deg,
-            "height": height_m}
+    cols = {"datetime": list(t.isot), "t_rel": (t - t[0]).to_value("s")}
+    if no_cams is not None:
+        cols["no_cams"] = np.asarray(no_cams, dtype=int)
+    cols.update({"latitude": latitude_deg, "longitude": longitude_deg, "height": height_m})
     for i, a in enumerate("XYZ"):
         cols[f"{a}_geo"] = r_itrs[:, i]
     for i, a in enumerate("XYZ"):
@@ -191,9 +194,12 @@ def write_fireball_ecsv(path: str | Path, epochs: Time, r_itrs: np.ndarray,
         cols["pos_err"] = pos_err_m
     if speed_err_m_s is not None:
         cols["D_DT_err"] = speed_err_m_s
+    if beta_err is not None:
+        cols["beta_err"] = beta_err
     table = Table(cols, meta=dict(meta or {}))
     units = {"latitude": "deg", "longitude": "deg", "height": "m", "pos_err": "m",
-             "D_DT_err": "m / s", "beta": "kg / m2", "D_DT_geo": "m / s", "D_DT_eci": "m / s"}
+             "D_DT_err": "m / s", "beta": "kg / m2", "beta_err": "kg / m2", "t_rel": "s",
+             "D_DT_geo": "m / s", "D_DT_eci": "m / s"}
     for c in table.colnames:
         if c.endswith(("_geo", "_eci")) and c.startswith(("X", "Y", "Z")):
             table[c].unit = "m"
