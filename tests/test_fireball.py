@@ -80,20 +80,12 @@ def test_against_dtf_in_its_own_azimuth_frame(tmp_path, fireball):
     from true east in 2014) and kiseki lands on DTF: the issue's figures are met like for
     like. The same files fit worse in DTF's frame than in the true one, so the true frame
     (kiseki's) is the one the data were calibrated in."""
-    import warnings
-
-    from astropy.table import Table
-
-    rotated = []
     for f in FILES:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            t = Table.read(f, format="ascii.ecsv")
-        ang = _dtf_east_rotation_arcsec(t.meta, t["datetime"][0])
-        assert 320.0 < -ang < 345.0
-        t["azimuth"] = t["azimuth"] - ang / 3600.0
-        t.write(tmp_path / f.name, format="ascii.ecsv")
-        rotated.append(tmp_path / f.name)
+        from astropy.table import Table
+
+        meta = Table.read(f, format="ascii.ecsv").meta
+        assert 320.0 < -_dtf_east_rotation_arcsec(meta, "2014-11-25T15:21:15") < 345.0
+    rotated = _dtf_frame_files(tmp_path)
     est = estimate(None, None, None, rotated)
     c = compare_with_solution(est, read_dfn_solution(DATA / "solutions" /
                                                      "DTF_all_timesteps.ecsv"))
@@ -104,6 +96,84 @@ def test_against_dtf_in_its_own_azimuth_frame(tmp_path, fireball):
     theirs = residual_statistics(est)
     for sid in ours:
         assert theirs[sid]["postfit_rms_arcsec"] > 1.3 * ours[sid]["postfit_rms_arcsec"]
+
+
+def _dtf_frame_files(tmp_path) -> list[Path]:
+    """The observation files with azimuths turned as DTF reads them (next test)."""
+    import warnings
+
+    from astropy.table import Table
+
+    rotated = []
+    for f in FILES:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            t = Table.read(f, format="ascii.ecsv")
+        t["azimuth"] = t["azimuth"] - _dtf_east_rotation_arcsec(t.meta, t["datetime"][0]) / 3600
+        t.write(tmp_path / f.name, format="ascii.ecsv")
+        rotated.append(tmp_path / f.name)
+    return rotated
+
+
+def _dtf_gravity_error():
+    """DTF's gravity: the Earth-fixed components of the gravity vector used as if they
+    were GCRS components. Its published accelerations show it (across the velocity they
+    match that gravity to 0.02 m/s^2 and miss true gravity by 7 m/s^2); returns that
+    check and the (nearly constant) acceleration error at mid flight, GCRS."""
+    import astropy.units as u
+    from astropy.coordinates import GCRS, ITRS, CartesianRepresentation
+    from astropy.table import Table
+    from astropy.time import Time
+
+    t = Table.read(DATA / "solutions" / "DTF_all_timesteps.ecsv", format="ascii.ecsv")
+    col = lambda *n: np.stack([np.asarray(t[c], dtype=float) for c in n], axis=1)  # noqa: E731
+    r, rg = col("X_eci", "Y_eci", "Z_eci"), col("X_geo", "Y_geo", "Z_geo")
+    v = col("DX_DT_eci", "DY_DT_eci", "DZ_DT_eci")
+    acc = np.gradient(v, np.asarray(t["t_rel"], dtype=float), axis=0)
+    v_air = v - np.cross([0.0, 0.0, 7.2921158553e-5], r)
+    u_air = v_air / np.linalg.norm(v_air, axis=1)[:, None]
+
+    def across(a):  # drag is along the air-relative velocity; gravity shows across it
+        return a - np.sum(a * u_air, axis=1)[:, None] * u_air
+
+    mu = 3.986004418e14
+    g_true = -mu * r / np.linalg.norm(r, axis=1)[:, None] ** 3
+    g_dtf = -mu * rg / np.linalg.norm(rg, axis=1)[:, None] ** 3
+    miss = [float(np.median(np.linalg.norm(across(acc) - across(g), axis=1)))
+            for g in (g_true, g_dtf)]
+    k = len(t) // 2
+    tm = Time(t["datetime"][k], scale="utc")
+    as_gcrs = ITRS(CartesianRepresentation(g_dtf[k] * 1e6 * u.m), obstime=tm)
+    zero = ITRS(CartesianRepresentation(np.zeros(3) * u.m), obstime=tm)
+    g_rot = (as_gcrs.transform_to(GCRS(obstime=tm)).cartesian.xyz
+             - zero.transform_to(GCRS(obstime=tm)).cartesian.xyz).to_value(u.m) / 1e6
+    return miss, g_dtf[k] - g_rot
+
+
+def test_dtf_also_turns_gravity_and_emulated_we_land_on_dtfrag(tmp_path, monkeypatch):
+    """The rest of the gap: DTF applies Earth-fixed gravity components in GCRS (55 deg off
+    in direction here). With its azimuth frame and that gravity emulated, kiseki is within
+    30 m RMS and 0.05 deg of DTFrag; against DTF (one body, no fragmentation) what remains
+    is along-track, from the deceleration models."""
+    from kiseki.dynamics import ReentryDynamics
+
+    (miss_true, miss_dtf), error = _dtf_gravity_error()
+    assert miss_dtf < 0.1 < 5.0 < miss_true
+    assert 8.0 < np.linalg.norm(error) < 10.0
+    plain = ReentryDynamics._evaluate
+
+    def with_dtf_gravity(self, x, jacobian):
+        rate, jac = plain(self, x, jacobian)
+        rate = np.array(rate)
+        rate[..., 3:6] += error
+        return rate, jac
+
+    monkeypatch.setattr(ReentryDynamics, "_evaluate", with_dtf_gravity)
+    est = estimate(None, None, None, _dtf_frame_files(tmp_path))
+    frag = compare_with_solution(est, read_dfn_solution(DATA / "solutions" /
+                                                        "DTFrag_all_timesteps.ecsv"))
+    assert frag["rms_position_difference_m"] < 30.0
+    assert frag["radiant_difference_deg"] < 0.05
 
 
 def test_every_solution_compares(fireball):
