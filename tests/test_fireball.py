@@ -38,7 +38,7 @@ def test_readers_see_three_cameras():
 
 def test_against_dtf(fireball):
     """Measured figures (see docs/fireballs.md): speed and residuals meet the issue's
-    targets; position (221 m RMS) and radiant (0.23 deg) do not, because DTF's azimuths are
+    targets; position (223 m RMS) and radiant (0.23 deg) do not, because DTF's azimuths are
     in a frame rotated by about 330 arcsec (next test). Pinned so a change is seen."""
     est, _ = fireball
     c = compare_with_solution(est, read_dfn_solution(DATA / "solutions" /
@@ -427,3 +427,27 @@ def test_clock_offsets_are_reported_with_their_convention(tmp_path):
     assert "true time = time tag + offset_s" in clocks["convention"]
     assert set(clocks) == {"convention", "DFNSMALL38", "DFNSMALL40"}
     assert abs(clocks["DFNSMALL38"]["offset_s"]) < 0.1 and clocks["DFNSMALL38"]["sigma_s"] > 0
+
+
+def test_iterated_smoother_obeys_the_dynamics(fireball):
+    """One RTS pass linearised about an unconverged filter breaks the dynamics by metres per
+    second per step (the smoothed speed even rose); the iterated smoother's trajectory is a
+    solution of the equations of motion (no process noise on position and velocity) and
+    the Earth-relative speed only falls."""
+    from kiseki.estimation.smoother import rts_smooth
+    from kiseki.propagate import propagate_stm
+
+    est, _ = fireball
+    assert 2 <= est.smoother_iterations <= 10
+    t, dyn = est.result.t_s, est.model.dynamics
+
+    def worst_miss(x):
+        return max(np.linalg.norm(propagate_stm(dyn, x[k], t[k + 1] - t[k], 0.25)[0][3:6]
+                                  - x[k + 1, 3:6]) / (t[k + 1] - t[k])
+                   for k in range(len(t) - 1))
+
+    assert worst_miss(est.x) < 0.5  # m/s^2
+    one_pass = rts_smooth(estimate(None, None, None, FILES, smooth=False).result).x
+    assert worst_miss(one_pass) > 20.0
+    v_er = est.x[:, 3:6] - np.cross(est.observations.earth.omega_gcrs_rad_s, est.x[:, 0:3])
+    assert np.all(np.diff(np.linalg.norm(v_er, axis=1)) < 0.5)

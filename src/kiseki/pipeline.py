@@ -22,7 +22,7 @@ from kiseki.estimation.ekf import run_ekf
 from kiseki.estimation.model import GATED, STATUS_NAMES, FilterConfig, Model
 from kiseki.estimation.parameters import CLOCK, ParameterRegistry
 from kiseki.estimation.sequential import FilterResult
-from kiseki.estimation.smoother import SmootherResult, rts_smooth
+from kiseki.estimation.smoother import SmootherResult, iterated_smooth
 from kiseki.frames import EarthRotation
 from kiseki.io.inputs import InitialState, require_known_sensor
 from kiseki.io.oem import OemSegment, write_oem
@@ -273,6 +273,7 @@ class Estimate:
     initial_from_data: bool = False
     excluded: dict = field(default_factory=dict)  # sensor id -> points flagged exclude
     series: tuple = ()  # the AngleSeries used, as read
+    smoother_iterations: int = 0  # passes of the iterated smoother (0: filtered only)
 
     @property
     def x(self) -> np.ndarray:
@@ -328,10 +329,13 @@ def estimate(sensors, initial: InitialState | None, vehicle: Vehicle | None, pat
     t0 = float(earth.time_frame.from_time(initial.epoch))
     start = model.initial_state(t0, initial.x, initial.covariance)
     result = run_ekf(model, obs, start, progress)
+    smoothed, iterations = None, 0
+    if smooth:
+        it = iterated_smooth(model, obs, start, first=result)
+        result, smoothed, iterations = it.result, it.smoothed, it.iterations
     _warn_rejected_cameras(obs, result, series)
-    smoothed = rts_smooth(result) if smooth else None
     return Estimate(model, obs, result, vehicle, smoothed, from_data, excluded,
-                    tuple(series))
+                    tuple(series), iterations)
 
 
 #: A camera with more than this share of its points rejected gets a warning.
@@ -480,6 +484,7 @@ def write_estimate(est: Estimate, out: str | Path, plots: bool = True) -> list[P
         "first_measurement_utc": strings[0],
         "last_measurement_utc": strings[-1],
         "trajectory": kind,
+        "smoother_iterations": est.smoother_iterations,
         "estimated_parameters": list(reg.names),
         "sensors": stats,
         "first_point": _first_point(earth, res.t_s[0], x[0], p[0], v_itrs[0], strings[0]),

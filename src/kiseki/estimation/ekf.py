@@ -18,34 +18,45 @@ from kiseki.observations import ObservationSet
 from kiseki.propagate import propagate_stm
 
 
-def predict(model: Model, state: GaussianState, t_s: float) -> Prediction:
-    """Propagate mean and covariance to ``t_s``; add the random-walk process noise."""
+def predict(model: Model, state: GaussianState, t_s: float,
+            about: np.ndarray | None = None) -> Prediction:
+    """Propagate mean and covariance to ``t_s``; add the random-walk process noise.
+
+    ``about`` is the point the dynamics are linearised at (default: the mean itself); the
+    iterated smoother passes its previous trajectory: ``x = f(about) + Phi (x - about)``.
+    """
     dt = float(t_s - state.t_s)
     if dt == 0.0:
         return Prediction(GaussianState(float(t_s), state.x, state.p), state.p)
-    x, phi = propagate_stm(model.dynamics, state.x, dt, model.config.max_step_s)
+    at = state.x if about is None else about
+    f, phi = propagate_stm(model.dynamics, at, dt, model.config.max_step_s)
+    x = f if about is None else f + (phi @ (state.x - at)[..., None])[..., 0]
     cross = state.p @ np.swapaxes(phi, -1, -2)
-    p = model.add_process_noise(phi @ cross, state.x, x, dt)
+    p = model.add_process_noise(phi @ cross, at, f, dt)
     return Prediction(GaussianState(float(t_s), x, p), cross)
 
 
 def update(model: Model, prediction: Prediction, site_m: np.ndarray, observed: np.ndarray,
-           sigma_rad: np.ndarray, valid: np.ndarray) -> Update:
+           sigma_rad: np.ndarray, valid: np.ndarray, about: np.ndarray | None = None) -> Update:
     """Measurement update with the sensors' observations at the predicted epoch.
 
     ``site_m`` ``(S, 3)``, ``observed`` ``(..., S, 2)``, ``sigma_rad`` ``(..., S)`` and
-    ``valid`` ``(..., S)``.
+    ``valid`` ``(..., S)``. ``about`` is the point the measurement model is linearised at
+    (default: the predicted mean): ``h(x) ~ h(about) + H (x - about)``.
     """
     st = prediction.state
     x, p = st.x, st.p
     meas = model.measurement
-    pred, jac = meas.evaluate(x, site_m)  # (..., S, 2), (..., S, 2, n)
+    pred, jac = meas.evaluate(x if about is None else about, site_m)  # (..., S, 2, [n])
     y = np.where(valid[..., None], meas.residual(np.where(valid[..., None], observed, pred),
                                                  pred), 0.0)
     rdiag = meas.variance(pred, sigma_rad)
     s_count = pred.shape[-2]
     n = x.shape[-1]
     h = jac.reshape(jac.shape[:-3] + (2 * s_count, n))
+    if about is not None:  # the innovation of the mean, through the linearised model
+        y = y - np.where(valid[..., None], (jac @ (x - about)[..., None, :, None])[..., 0],
+                         0.0)
     if meas.position_only:  # H is zero past the position: a third of the work
         hp = h[..., 0:3] @ p[..., 0:3, :]
         pzz = hp[..., 0:3] @ np.swapaxes(h[..., 0:3], -1, -2)

@@ -54,3 +54,51 @@ def rts_smooth(result: FilterResult) -> SmootherResult:
     t0 = time.perf_counter()
     x_s, p_s = rts(result.p, result.p_pred, result.cross, result.x, result.x_pred)
     return SmootherResult(result.t_s, x_s, p_s, time.perf_counter() - t0)
+
+
+@dataclass(frozen=True)
+class IteratedSmoothing:
+    """The last filter pass and its smoothed trajectory, and how the iteration went."""
+
+    result: FilterResult
+    smoothed: SmootherResult
+    iterations: int
+    last_change_m: float
+
+
+def iterated_smooth(model, observations, initial, first: FilterResult | None = None,
+                    tolerance_m: float = 0.5, max_iterations: int = 10) -> IteratedSmoothing:
+    """Iterated extended Kalman smoother (Bell 1994): Gauss-Newton on the whole arc.
+
+    Each pass reruns the EKF with the dynamics and the measurement model linearised about
+    the previous smoothed trajectory instead of the running estimate, then smooths. One RTS
+    pass linearises about filtered states that may sit far from the final answer early in
+    the arc (a fireball's ``ln(beta)`` is unknown until drag bites), so its trajectory can
+    break the dynamics by metres per second per step; at convergence the smoothed
+    trajectory obeys the dynamics up to the process noise. Stops when no smoothed position
+    moves by more than ``tolerance_m``.
+    """
+    from kiseki.estimation.ekf import predict, run_ekf, update
+    from kiseki.estimation.sequential import run_filter
+
+    result = run_ekf(model, observations, initial) if first is None else first
+    smoothed = rts_smooth(result)
+    change, done = float("inf"), 0
+    while done < max_iterations:
+        done += 1
+        ref = {float(t): smoothed.x[..., k, :] for k, t in enumerate(result.t_s)}
+
+        def pred(m, state, t_s, ref=ref):
+            return predict(m, state, t_s, about=ref.get(float(state.t_s)))
+
+        def upd(m, pr, site, z, sigma, valid, ref=ref):
+            return update(m, pr, site, z, sigma, valid, about=ref[float(pr.state.t_s)])
+
+        result = run_filter(pred, upd, model, observations, initial)
+        new = rts_smooth(result)
+        change = float(np.max(np.linalg.norm(new.x[..., 0:3] - smoothed.x[..., 0:3],
+                                             axis=-1)))
+        smoothed = new
+        if change < tolerance_m:
+            break
+    return IteratedSmoothing(result, smoothed, done, change)
