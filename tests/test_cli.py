@@ -175,3 +175,54 @@ def test_exit_code_and_no_traceback_from_a_real_process(simulated, tmp_path):
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr
     assert "sensors.toml" in proc.stderr
+
+
+def test_round_trip_through_json_lines(simulated, tmp_path):
+    """The simulated JSON lines carry microsecond epochs: they start at the initial state."""
+    assert main(_estimate_args(simulated, tmp_path / "e", simulated / "measurements.jsonl")) == 0
+
+
+@pytest.mark.parametrize("args, message", [
+    (["simulate", "hayabusa", "--sites", "5"], "has 3 sensor(s), asked for 5"),
+    (["simulate", "hayabusa", "--rate", "0"], "field '--rate'"),
+    (["simulate", "hayabusa", "--run", "-1"], "field '--run'"),
+])
+def test_simulate_arguments(tmp_path, capsys, args, message):
+    assert main([*args, "--out", str(tmp_path / "s")]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_output_folder_problems_are_caught_before_the_run(simulated, tmp_path, capsys):
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    for out, message in ((afile, "exists and is not a folder"), ("", "must name a folder"),
+                         (afile / "sub", "cannot write")):
+        assert main(_estimate_args(simulated, out)) == 2
+        assert message in capsys.readouterr().err
+
+
+def test_the_same_data_twice_and_a_diverged_filter(simulated, tmp_path, capsys):
+    args = _estimate_args(simulated, tmp_path / "e", simulated / "measurements.tdm",
+                          simulated / "measurements.jsonl")
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "two measurements at" in err and "measurements.jsonl:1" in err
+    # An initial state ten minutes early: the filter cannot follow; outputs kept, exit 2.
+    text = (simulated / "initial.toml").read_text()
+    early = tmp_path / "early.toml"
+    early.write_text(text.replace("13:51:", "13:41:", 1))
+    assert main(_estimate_args(simulated, tmp_path / "e2", initial=early)) == 2
+    err = capsys.readouterr().err
+    assert "cannot be trusted" in err and (tmp_path / "e2" / "trajectory.csv").exists()
+
+
+def test_compare_missing_and_binary_files(simulated, tmp_path, capsys):
+    out = str(tmp_path / "c")
+    assert main(["compare", str(tmp_path / "none.oem"), "--reference",
+                 str(simulated / "truth.csv"), "--out", out]) == 2
+    assert "file not found" in capsys.readouterr().err
+    binary = tmp_path / "b.csv"
+    binary.write_bytes(bytes(range(256)))
+    assert main(["compare", str(simulated / "truth.csv"), "--reference", str(binary),
+                 "--out", out]) == 2
+    assert "not a text file" in capsys.readouterr().err

@@ -130,6 +130,12 @@ def _cmd_estimate(args) -> int:
     print(f"{est.observations.count} measurements from {len(est.observations.sensors)} "
           f"sensor(s) at {res.t_s.size} epochs, {rejected} rejected; "
           f"{time.perf_counter() - t0:.2f} s; wrote {len(written)} files to {args.out}/")
+    if rejected > 0.5 * est.observations.count:
+        print(f"kiseki: error: {rejected} of {est.observations.count} measurements were "
+              "rejected by the innovation gate, so the estimate cannot be trusted; check the "
+              "initial state, the stations and the clocks (the products are written for "
+              "inspection)", file=sys.stderr)
+        return EXIT_INPUT
     return 0
 
 
@@ -140,8 +146,11 @@ def _cmd_compare(args) -> int:
     from kiseki.compare import compare
     from kiseki.io.reference import read_reference
 
-    reference = read_reference(args.reference, args.body)
     est_path = Path(args.estimate)
+    for path, field in ((est_path, "estimate"), (Path(args.reference), "--reference")):
+        if not path.is_file():
+            raise InputError("file not found", source=path, field=field)
+    reference = read_reference(args.reference, args.body)
     cov = None
     if "CCSDS_OEM_VERS" in est_path.read_text(encoding="utf-8", errors="replace")[:200]:
         from kiseki.io.oem import read_oem
@@ -252,9 +261,36 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _check_out(out) -> None:
+    """The output folder exists or can be made, and is writable; checked before any work."""
+    if out is None:
+        return
+    if str(out).strip() == "":
+        raise InputError("must name a folder", field="--out")
+    path = Path(out)
+    if path.exists() and not path.is_dir():
+        raise InputError(f"'{out}' exists and is not a folder", field="--out")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / ".kiseki-write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise InputError(f"cannot write to '{out}' ({exc.strerror or exc})",
+                         field="--out") from None
+
+
 def _check_args(args) -> None:
+    _check_out(getattr(args, "out", None))
     if getattr(args, "runs", None) is not None and args.runs < 1:
         raise InputError("must be at least 1", field="--runs")
+    if getattr(args, "run", None) is not None and args.run < 0:
+        raise InputError("must be >= 0", field="--run")
+    if getattr(args, "rate", None) is not None and not args.rate > 0:
+        raise InputError(f"must be > 0, got {args.rate}", field="--rate")
+    for n in np.atleast_1d(getattr(args, "sites", None) or []):
+        if n < 1:
+            raise InputError(f"must be at least 1, got {n}", field="--sites")
     for r in getattr(args, "rates", None) or []:
         if not r > 0:
             raise InputError(f"rates must be > 0, got {r}", field="--rates")
@@ -287,6 +323,10 @@ def main(argv: list[str] | None = None) -> int:
             return args.func(args)
     except InputError as exc:
         print(f"kiseki: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except OSError as exc:  # writing the products: disk full, permissions, a folder in the way
+        name = f"{exc.filename}: " if exc.filename else ""
+        print(f"kiseki: error: {name}{exc.strerror or exc}", file=sys.stderr)
         return EXIT_INPUT
     except KeyboardInterrupt:
         print("kiseki: interrupted", file=sys.stderr)

@@ -60,7 +60,8 @@ def geometric_angle_2_deg(ser: AngleSeries) -> np.ndarray:
     return np.asarray(ser.angle_2_deg, dtype=float)
 
 
-def write_measurements_tdm(path: str | Path, series: list[AngleSeries]) -> None:
+def write_measurements_tdm(path: str | Path, series: list[AngleSeries],
+                           object_name: str = "UNKNOWN") -> None:
     """The measurements an estimate used as one CCSDS TDM, a segment per file and camera,
     in their own convention (Az/El refraction-free, RA/Dec in their frame)."""
     from kiseki.io.tdm import TdmSegment, write_tdm
@@ -69,7 +70,7 @@ def write_measurements_tdm(path: str | Path, series: list[AngleSeries]) -> None:
         s.sensor_id, s.kind, s.epochs, s.angle_1_deg, geometric_angle_2_deg(s),
         reference_frame=None if s.kind == "AZEL" else
         ("EME2000" if s.frame == "EME2000" else "GCRF"),
-        metadata={"PARTICIPANT_2": "UNKNOWN"}) for s in series]
+        metadata={"PARTICIPANT_2": object_name}) for s in series]
     write_tdm(path, segs, comments=(
         "kiseki estimate: the measurements used (points flagged exclude left out)",
         "AZEL: topocentric, azimuth east of north, refraction-free; RADEC: topocentric",
@@ -246,10 +247,16 @@ def load_measurements(series: list[AngleSeries], sensors: tuple[Sensor, ...],
     sigma = np.broadcast_to(np.array([s.sigma_rad for s in sensors]),
                             (t_s.size, s_count)).copy()
     valid = np.zeros((t_s.size, s_count), dtype=bool)
+    first: dict[tuple[int, int], tuple[str, int]] = {}
     for (_, j, ra, dec, sg, source, line), k in zip(records, epoch_index, strict=True):
         if valid[k, j]:
-            raise InputError(f"sensor '{sensors[j].id}' has two measurements at one epoch",
-                             source=source, line=line)
+            other = first[(k, j)]
+            when = tf.to_time(t_s[k]).utc
+            when.precision = 6
+            raise InputError(f"sensor '{sensors[j].id}' has two measurements at {when.isot} "
+                             f"UTC (the other: {other[0]}:{other[1]}); the same data given "
+                             "twice?", source=source, line=line)
+        first[(k, j)] = (source, line)
         angles[k, j] = (ra, dec)
         sigma[k, j] = sg
         valid[k, j] = True
@@ -328,7 +335,13 @@ def estimate(sensors, initial: InitialState | None, vehicle: Vehicle | None, pat
     model = Model.build(earth, vehicle, config).for_sensors([s.id for s in obs.sensors])
     t0 = float(earth.time_frame.from_time(initial.epoch))
     start = model.initial_state(t0, initial.x, initial.covariance)
+    lead = float(obs.t_s[0] - t0)
+    if lead > MAX_LEAD_S:
+        raise InputError(f"the initial state is {lead / 3600:.1f} h before the first "
+                         f"measurement; give one within {MAX_LEAD_S / 3600:g} h of the data "
+                         "(kiseki propagates it through the atmosphere)", field="epoch_utc")
     result = run_ekf(model, obs, start, progress)
+    _require_finite(result, obs, earth)
     smoothed, iterations = None, 0
     if smooth:
         it = iterated_smooth(model, obs, start, first=result)
@@ -339,7 +352,19 @@ def estimate(sensors, initial: InitialState | None, vehicle: Vehicle | None, pat
 
 
 #: A camera with more than this share of its points rejected gets a warning.
-REJECTED_SHARE_WARNING = 0.5
+REJECTED_SHARE_WARNING = 0.1
+#: The latest an initial state may precede the first measurement (s).
+MAX_LEAD_S = 6 * 3600.0
+
+
+def _require_finite(result, obs: ObservationSet, earth) -> None:
+    bad = ~np.all(np.isfinite(result.x), axis=-1)
+    if bad.any():
+        k = int(np.argmax(bad))
+        when = earth.time_frame.utc_strings(obs.t_s[k], precision=3)[0]
+        raise InputError(f"the filter diverged (no finite state from {when} UTC): check the "
+                         "initial state (epoch, position, velocity), the stations and the "
+                         "clocks")
 
 
 def _warn_rejected_cameras(obs: ObservationSet, result, series) -> None:
@@ -349,8 +374,8 @@ def _warn_rejected_cameras(obs: ObservationSet, result, series) -> None:
         if n and r > REJECTED_SHARE_WARNING * n:
             files = ", ".join(sorted({str(a.source) for a in series if a.sensor_id == s.id}))
             warnings.warn(f"sensor '{s.id}' ({files}): {r} of {n} points rejected by the "
-                          "innovation gate; check its station position, its clock and the "
-                          "angle convention", stacklevel=2)
+                          "innovation gate; check its station position, its clock, the angle "
+                          "convention, and the initial state", stacklevel=2)
 
 
 def write_kml(path: str | Path, name: str, latitude_deg, longitude_deg, height_m,
@@ -459,7 +484,7 @@ def write_estimate(est: Estimate, out: str | Path, plots: bool = True) -> list[P
     if est.series:
         # The inputs as CCSDS TDM (+ the stations, when all are fixed): re-runnable anywhere.
         path = out / "measurements_used.tdm"
-        write_measurements_tdm(path, list(est.series))
+        write_measurements_tdm(path, list(est.series), est.vehicle.name)
         written.append(path)
         if all(s.track is None for s in obs.sensors):
             from kiseki.io.inputs import write_sensors

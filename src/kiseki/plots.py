@@ -165,7 +165,13 @@ def innovation_figure(t_s, residual_arcsec, innovation_sigma_arcsec, noise_sigma
             if np.any(np.isfinite(noise)):
                 scale.append(1.3 * np.nanmedian(noise))
             if scale and np.isfinite(max(scale)) and max(scale) > 0:
-                ax.set_ylim(-max(scale), max(scale))
+                lim = max(scale)
+                ax.set_ylim(-lim, lim)
+                off = ok & (np.abs(np.nan_to_num(r)) > lim)
+                if np.any(off):  # beyond the axis: shown on its edge, not dropped
+                    edge = np.sign(r[off]) * lim * 0.97
+                    ax.scatter(t_s[off], edge, marker="d", s=14, facecolors="none",
+                               edgecolors="tab:red", label=f"off scale ({int(off.sum())})")
             ax.set_ylabel(f"{sid}\n{name} [arcsec]")
             ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=7, loc="upper right")

@@ -219,6 +219,11 @@ def write_simulation(scenario: Scenario, out, run: int = 0, rate_hz: float | Non
     out.mkdir(parents=True, exist_ok=True)
     rate = scenario.rates_hz[0] if rate_hz is None else rate_hz
     sites = len(scenario.sensors) if sites is None else sites
+    if not 1 <= sites <= len(scenario.sensors):
+        from kiseki.errors import InputError
+
+        raise InputError(f"scenario '{scenario.name}' has {len(scenario.sensors)} sensor(s), "
+                         f"asked for {sites}", field="--sites")
     earth = scenario.earth()
     t_start, t_end = observation_window(scenario, earth)
     epochs = epoch_grid(t_start, t_end, rate)

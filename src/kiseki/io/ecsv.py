@@ -174,7 +174,7 @@ def write_fireball_ecsv(path: str | Path, epochs: Time, r_itrs: np.ndarray,
     """Write a trajectory with DFN's solution column names (SI units)."""
     t = epochs.utc
     t.precision = 6
-    cols = {"datetime": list(t.isot), "t_rel": (t - t[0]).to_value("s")}
+    cols = {"datetime": list(t.isot), "t_rel": np.round((t - t[0]).to_value("s"), 6)}
     if no_cams is not None:
         cols["no_cams"] = np.asarray(no_cams, dtype=int)
     cols.update({"latitude": latitude_deg, "longitude": longitude_deg, "height": height_m})

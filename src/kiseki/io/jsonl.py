@@ -108,7 +108,9 @@ def write_jsonl(path: str | Path, series) -> None:
     """
     recs = []
     for epochs, sensor, radec_deg, sigma in series:
-        for e, (ra, dec), sg in zip(epochs.utc.isot, radec_deg, sigma, strict=True):
+        utc = epochs.utc.copy()
+        utc.precision = 6  # microseconds: the epochs must match the TDM's and initial.toml's
+        for e, (ra, dec), sg in zip(utc.isot, radec_deg, sigma, strict=True):
             recs.append((e, json.dumps({"epoch": e + "Z", "sensor": sensor,
                                         "ra_deg": round(float(ra), 9),
                                         "dec_deg": round(float(dec), 9),

@@ -70,12 +70,16 @@ def read_reference(path: str | Path, body: int | None = None) -> ReferenceTrajec
         raise InputError(f"cannot read reference ({exc})", source=path) from exc
     if "CCSDS_OEM_VERS" in head:
         segs = read_oem(path, expect_center="EARTH", expect_frames=("GCRF", "EME2000", "ICRF"))
-        epochs = Time(np.concatenate([s.epochs.utc.jd for s in segs]), format="jd",
-                      scale="utc")
+        utc = [s.epochs.utc for s in segs]  # two-part Julian dates: microseconds kept
+        epochs = Time(np.concatenate([u.jd1 for u in utc]), np.concatenate([u.jd2 for u in utc]),
+                      format="jd", scale="utc")
         states = np.concatenate([
             _frame_bias(s.states, s.epochs) if s.ref_frame.upper() == "EME2000" else s.states
             for s in segs])
         return ReferenceTrajectory(epochs, states, str(path))
+    if "\x00" in head or "\ufffd" in head:
+        raise InputError("not a text file (expected a CCSDS OEM, a trajectory CSV, or an "
+                         "SPK with extension .bsp)", source=path)
     epochs, states, _ = read_trajectory_csv(path)
     return ReferenceTrajectory(epochs, states, str(path))
 
