@@ -226,3 +226,17 @@ def test_compare_missing_and_binary_files(simulated, tmp_path, capsys):
     assert main(["compare", str(simulated / "truth.csv"), "--reference", str(binary),
                  "--out", out]) == 2
     assert "not a text file" in capsys.readouterr().err
+
+
+def test_typos_and_contradictions_in_input_files(simulated, tmp_path, capsys):
+    vehicle = tmp_path / "v.toml"
+    vehicle.write_text((simulated / "vehicle.toml").read_text().replace("mass_kg", "mas_kg"))
+    assert main(_estimate_args(simulated, tmp_path / "e", vehicle=vehicle)) == 2
+    assert "'mas_kg': unknown key; did you mean 'mass_kg'?" in capsys.readouterr().err
+    vehicle.write_text((simulated / "vehicle.toml").read_text() + "diameter_m = 0.4\n")
+    assert main(_estimate_args(simulated, tmp_path / "e", vehicle=vehicle)) == 2
+    assert "not both" in capsys.readouterr().err
+    initial = tmp_path / "i.toml"
+    initial.write_text((simulated / "initial.toml").read_text() + "sigma_position_m = 1.0\n")
+    assert main(_estimate_args(simulated, tmp_path / "e", initial=initial)) == 2
+    assert "not both" in capsys.readouterr().err

@@ -207,4 +207,12 @@ def write_fireball_ecsv(path: str | Path, epochs: Time, r_itrs: np.ndarray,
             table[c].unit = "m / s"
         elif c in units:
             table[c].unit = units[c]
+    described = {"pos_err": "1-sigma position error, sqrt(trace of the position covariance)",
+                 "D_DT_err": "1-sigma speed error: the velocity covariance along the "
+                             "Earth-relative velocity",
+                 "beta_err": "1-sigma of beta = m / (C_D S)", "t_rel": "seconds from the first row",
+                 "no_cams": "cameras with a measurement at this epoch"}
+    for c, text in described.items():
+        if c in table.colnames:
+            table[c].description = text
     table.write(path, format="ascii.ecsv", overwrite=True)

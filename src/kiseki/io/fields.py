@@ -54,6 +54,17 @@ class Fields:
     def _name(self, key: str) -> str:
         return f"{self.path}.{key}" if self.path else key
 
+    def check_keys(self, allowed) -> None:
+        """Refuse keys outside ``allowed`` (a typo must not pass as a default)."""
+        import difflib
+
+        for key in self.table:
+            if key not in allowed:
+                near = difflib.get_close_matches(key, list(allowed), n=1)
+                hint = f"; did you mean '{near[0]}'?" if near else \
+                    f" (expected: {', '.join(sorted(allowed))})"
+                raise self.error(key, f"unknown key{hint}")
+
     def error(self, key: str, message: str) -> InputError:
         return InputError(message, source=self.source, field=self._name(key))
 

@@ -60,8 +60,19 @@ def parse_sensors(fields: Fields, folder: Path | None = None) -> tuple[Sensor, .
     return tuple(sensors)
 
 
+SENSOR_KEYS = ("id", "sigma_arcsec", "latitude_deg", "longitude_deg", "height_m", "track",
+               "aircraft")
+VEHICLE_KEYS = ("name", "mass_kg", "reference_area_m2", "diameter_m", "cd", "cl")
+INITIAL_KEYS = ("epoch_utc", "frame", "position_m", "velocity_m_s", "covariance",
+                "sigma_position_m", "sigma_velocity_m_s")
+
+
 def read_sensors(path: str | Path) -> tuple[Sensor, ...]:
-    return parse_sensors(Fields(load_toml(path), str(path)), Path(path).parent)
+    f = Fields(load_toml(path), str(path))
+    f.check_keys(("sensor",))
+    for t in f.tables("sensor"):
+        t.check_keys(SENSOR_KEYS)
+    return parse_sensors(f, Path(path).parent)
 
 
 def parse_vehicle(t: Fields) -> Vehicle:
@@ -79,7 +90,11 @@ def parse_vehicle(t: Fields) -> Vehicle:
 
 def read_vehicle(path: str | Path) -> Vehicle:
     f = Fields(load_toml(path), str(path))
-    return parse_vehicle(f.sub("vehicle") if f.has("vehicle") else f)
+    t = f.sub("vehicle") if f.has("vehicle") else f
+    t.check_keys(VEHICLE_KEYS)
+    if t.has("reference_area_m2") and t.has("diameter_m"):
+        raise t.error("diameter_m", "give reference_area_m2 or diameter_m, not both")
+    return parse_vehicle(t)
 
 
 @dataclass(frozen=True)
@@ -118,7 +133,12 @@ def parse_initial(t: Fields) -> InitialState:
 
 def read_initial(path: str | Path) -> InitialState:
     f = Fields(load_toml(path), str(path))
-    return parse_initial(f.sub("initial") if f.has("initial") else f)
+    t = f.sub("initial") if f.has("initial") else f
+    t.check_keys(INITIAL_KEYS)
+    if t.has("covariance") and (t.has("sigma_position_m") or t.has("sigma_velocity_m_s")):
+        raise t.error("covariance", "give covariance or sigma_position_m / "
+                                    "sigma_velocity_m_s, not both")
+    return parse_initial(t)
 
 
 def _fmt(value) -> str:
