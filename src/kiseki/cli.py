@@ -202,8 +202,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--rates", type=float, nargs="+", help="measurement rates, Hz")
     s.add_argument("--sites", type=int, nargs="+", help="site counts (first N sensors)")
     s.add_argument("--estimators", nargs="+",
-                   help="estimators to compare: ekf ukf smoother ukf_smoother batch "
-                        "(default: the scenario's [study] estimators, else ekf)")
+                   help="estimators to compare: ekf ukf smoother ukf_smoother "
+                        "iterated_smoother batch (default: the scenario's [study] "
+                        "estimators, else ekf)")
     s.add_argument("--density-perturbation", type=float, metavar="PER_SQRT_KM",
                    help="override the truth's density random walk (0 switches it off)")
     s.add_argument("--chunk-runs", type=int,

@@ -22,7 +22,7 @@ from kiseki.estimation.bound import BoundSummary, posterior_crlb
 from kiseki.estimation.consistency import divergence_flags, mean_chi2_band, nees
 from kiseki.estimation.ekf import run_ekf
 from kiseki.estimation.model import GATED, Model
-from kiseki.estimation.smoother import rts_smooth
+from kiseki.estimation.smoother import iterated_smooth, rts_smooth
 from kiseki.estimation.ukf import run_ukf
 from kiseki.scenario import Scenario
 from kiseki.simulate import (
@@ -37,9 +37,9 @@ from kiseki.simulate import (
 #: The window of the last seconds of the arc over which headline figures are taken.
 FINAL_WINDOW_S = 30.0
 #: Estimators a study can run. Smoothers run over the filter of the same name.
-ESTIMATORS = ("ekf", "ukf", "smoother", "ukf_smoother", "batch")
+ESTIMATORS = ("ekf", "ukf", "smoother", "ukf_smoother", "iterated_smoother", "batch")
 #: Which bound each estimator is judged against.
-SMOOTHED = {"smoother": True, "ukf_smoother": True, "batch": True}
+SMOOTHED = {"smoother": True, "ukf_smoother": True, "iterated_smoother": True, "batch": True}
 #: A run has diverged when its final position error exceeds this many reported 1-sigma.
 DIVERGENCE_SIGMAS = 5.0
 
@@ -341,7 +341,8 @@ def run_configuration(scenario: Scenario, truth: Truth, epochs: np.ndarray, rate
     results: dict[str, EstimatorResult] = {}
     passes = {}
     for name in estimators:
-        base = {"smoother": "ekf", "ukf_smoother": "ukf"}.get(name, name)
+        base = {"smoother": "ekf", "ukf_smoother": "ukf", "iterated_smoother": "ekf"}.get(
+            name, name)
         if base in ("ekf", "ukf") and base not in passes:
             run = run_ekf if base == "ekf" else run_ukf
             passes[base] = run(model, obs, start, progress if not passes else None)
@@ -352,6 +353,12 @@ def run_configuration(scenario: Scenario, truth: Truth, epochs: np.ndarray, rate
             fr = passes[base]
             sm = rts_smooth(fr)
             results[name] = score(name, sm.x, sm.p, fr.seconds + sm.seconds, fr)
+        elif name == "iterated_smoother":
+            t_it = time.perf_counter()
+            it = iterated_smooth(model, obs, start, first=passes[base])
+            sm = it.smoothed
+            results[name] = score(name, sm.x, sm.p, passes[base].seconds
+                                  + time.perf_counter() - t_it, it.result)
         else:
             b = run_batch(model, obs, start)
             results[name] = score(name, b.x, b.p, b.seconds)
