@@ -139,7 +139,7 @@ def test_smoother_and_batch_equal_weighted_least_squares(case):
     from kiseki.estimation.smoother import iterated_smooth
 
     it = iterated_smooth(model, obs, init)  # linear: already converged after one pass
-    assert it.iterations == 1 and it.last_change_m < 1e-6
+    assert it.iterations == 1 and np.all(it.converged) and np.all(it.last_change_sigma < 1e-9)
     np.testing.assert_allclose(it.smoothed.x, x_ref, rtol=1e-8, atol=1e-6)
     np.testing.assert_allclose(it.smoothed.p, p_ref, rtol=1e-6, atol=1e-9)
     b = run_batch(model, obs, init)

@@ -446,8 +446,33 @@ def test_iterated_smoother_obeys_the_dynamics(fireball):
                                   - x[k + 1, 3:6]) / (t[k + 1] - t[k])
                    for k in range(len(t) - 1))
 
-    assert worst_miss(est.x) < 0.5  # m/s^2
+    assert est.smoother_converged
+    assert worst_miss(est.x) < 1e-3  # m/s^2
     one_pass = rts_smooth(estimate(None, None, None, FILES, smooth=False).result).x
     assert worst_miss(one_pass) > 20.0
     v_er = est.x[:, 3:6] - np.cross(est.observations.earth.omega_gcrs_rad_s, est.x[:, 0:3])
     assert np.all(np.diff(np.linalg.norm(v_er, axis=1)) < 0.5)
+
+
+def test_iterated_smoother_relinearises_the_step_from_an_earlier_initial_epoch():
+    """An initial state 10 s before the first measurement: the smoothed initial state,
+    propagated to the first epoch, lands on the smoothed trajectory there."""
+    from kiseki.estimation.initial import initial_state_from_lines
+    from kiseki.estimation.smoother import iterated_smooth
+    from kiseki.io.inputs import InitialState
+    from kiseki.propagate import propagate_stm
+
+    base = estimate(None, None, None, FILES)
+    earth, dyn = base.observations.earth, base.model.dynamics
+    x1, p1 = initial_state_from_lines(base.observations)
+    x0 = propagate_stm(dyn, np.concatenate([x1, base.x[0, 6:]]), -10.0, 0.25)[0][:6]
+    init = InitialState(earth.time_frame.to_time(base.result.t_s[0] - 10.0), x0, p1)
+    est = estimate(None, init, None, FILES)
+    assert est.smoother_converged
+    t0 = float(est.observations.earth.time_frame.from_time(init.epoch))
+    assert est.result.t_s[0] - t0 > 9.9
+    start = est.model.initial_state(t0, init.x, init.covariance)
+    it = iterated_smooth(est.model, est.observations, start)
+    reached = propagate_stm(dyn, it.initial, est.result.t_s[0] - t0, 0.25)[0]
+    assert np.linalg.norm(reached[:3] - it.smoothed.x[0, :3]) < 0.05
+    assert np.linalg.norm(reached[3:6] - it.smoothed.x[0, 3:6]) < 0.01  # m/s

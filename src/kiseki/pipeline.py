@@ -281,6 +281,7 @@ class Estimate:
     excluded: dict = field(default_factory=dict)  # sensor id -> points flagged exclude
     series: tuple = ()  # the AngleSeries used, as read
     smoother_iterations: int = 0  # passes of the iterated smoother (0: filtered only)
+    smoother_converged: bool | None = None
 
     @property
     def x(self) -> np.ndarray:
@@ -299,7 +300,10 @@ FIREBALL = Vehicle(100.0, 1.0, 1.0, 0.0, "FIREBALL")
 def estimate(sensors, initial: InitialState | None, vehicle: Vehicle | None, paths,
              config: FilterConfig | None = None, progress=None, smooth: bool = True,
              refracted=(), clock_offsets: bool = False) -> Estimate:
-    """Run the EKF (then the RTS smoother) on measurement files.
+    """Run the EKF (then the iterated smoother) on measurement files.
+
+    With the smoother, ``result`` is its last pass (the EKF relinearised about the smoothed
+    trajectory): its innovations and gate decisions go with the written trajectory.
 
     Without ``initial``, the initial state comes from the data alone (straight-line fit of
     the lines of sight, two stations or more). Without ``vehicle``, the object is a
@@ -342,13 +346,18 @@ def estimate(sensors, initial: InitialState | None, vehicle: Vehicle | None, pat
                          "(kiseki propagates it through the atmosphere)", field="epoch_utc")
     result = run_ekf(model, obs, start, progress)
     _require_finite(result, obs, earth)
-    smoothed, iterations = None, 0
+    smoothed, iterations, smoother_converged = None, 0, None
     if smooth:
         it = iterated_smooth(model, obs, start, first=result)
         result, smoothed, iterations = it.result, it.smoothed, it.iterations
+        smoother_converged = bool(np.all(it.converged))
+        if not np.all(it.converged):
+            warnings.warn(f"the iterated smoother stopped after {it.iterations} passes before "
+                          f"converging (last change {float(np.max(it.last_change_sigma)):.2g} "
+                          "sigma); the trajectory is the last pass", stacklevel=2)
     _warn_rejected_cameras(obs, result, series)
     return Estimate(model, obs, result, vehicle, smoothed, from_data, excluded,
-                    tuple(series), iterations)
+                    tuple(series), iterations, smoother_converged)
 
 
 #: A camera with more than this share of its points rejected gets a warning.
@@ -510,6 +519,7 @@ def write_estimate(est: Estimate, out: str | Path, plots: bool = True) -> list[P
         "last_measurement_utc": strings[-1],
         "trajectory": kind,
         "smoother_iterations": est.smoother_iterations,
+        "smoother_converged": est.smoother_converged,
         "estimated_parameters": list(reg.names),
         "sensors": stats,
         "first_point": _first_point(earth, res.t_s[0], x[0], p[0], v_itrs[0], strings[0]),

@@ -1,7 +1,8 @@
 """Propagation: fixed-step RK4 of the state with its state transition matrix, and events.
 
-The variational equation ``dPhi/dt = A(x) Phi`` is integrated with the same RK4 stages as the
-state, so ``Phi`` is the exact derivative of the discrete RK4 map to first order in the step.
+The state takes classical RK4 steps; each step's transition matrix is ``exp(A_mid dt)`` with
+the Jacobian near the step midpoint (see :func:`rk4_transition`): second-order accurate, not
+the exact derivative of the RK4 map (within 0.2 % of it, tested).
 Step error and convergence order are checked in ``tests/test_propagate.py``; at the default
 0.25 s step it is centimetres over a Hayabusa arc, far below any filter uncertainty.
 
