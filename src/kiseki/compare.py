@@ -64,24 +64,12 @@ def compare(epochs: Time, states: np.ndarray, reference: ReferenceTrajectory,
 def read_dfn_solution(path) -> dict:
     """A DFN solution table (``*_all_timesteps.ecsv``): epochs, ITRS positions and
     Earth-relative velocities, speed, and ``beta`` where present."""
-    import warnings
-
-    from astropy.table import Table
-
     from kiseki.errors import InputError
+    from kiseki.io.ecsv import read_ecsv_table
 
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            t = Table.read(path, format="ascii.ecsv")
-    except FileNotFoundError as exc:
-        raise InputError("file not found", source=path) from exc
-    except Exception as exc:
-        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise InputError(f"not a readable ECSV table ({first}); --solution takes DFN "
-                         "solution tables (*_all_timesteps.ecsv, or kiseki's trajectory.ecsv);"
-                         " compare OEM or CSV trajectories with 'kiseki compare'",
-                         source=path) from exc
+    t = read_ecsv_table(path, "; --solution takes DFN solution tables (*_all_timesteps.ecsv, "
+                              "or kiseki's trajectory.ecsv); compare OEM or CSV trajectories "
+                              "with 'kiseki compare'")
     need = ["datetime", "X_geo", "Y_geo", "Z_geo"]
     missing = [c for c in need if c not in t.colnames]
     if missing:

@@ -32,6 +32,20 @@ from kiseki.sensors import Sensor
 STATION_KEYS = ("obs_latitude", "obs_longitude", "obs_elevation")
 
 
+def read_ecsv_table(path: str | Path, hint: str = "") -> Table:
+    """An astropy ECSV table; an unreadable file is an :class:`InputError` (first line of
+    astropy's complaint, then ``hint``)."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return Table.read(path, format="ascii.ecsv")
+    except FileNotFoundError as exc:
+        raise InputError("file not found", source=path) from exc
+    except Exception as exc:  # astropy raises several kinds for malformed ECSV
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise InputError(f"not a readable ECSV table ({first}){hint}", source=path) from exc
+
+
 def _numbers(t: Table, name: str, source: Path) -> np.ndarray:
     """A column as floats, blank (masked) cells as NaN; text that is not a number is an
     error naming the rows."""
@@ -68,14 +82,7 @@ def read_fireball_ecsv(path: str | Path, default_sigma_arcsec: float = 120.0,
     default (False) takes them as refraction-free, as DFN's calibrated positions are used.
     """
     path = Path(path)
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            t = Table.read(path, format="ascii.ecsv")
-    except FileNotFoundError as exc:
-        raise InputError("file not found", source=path) from exc
-    except Exception as exc:  # astropy raises several kinds for malformed ECSV
-        raise InputError(f"not a readable ECSV table ({exc})", source=path) from exc
+    t = read_ecsv_table(path)
     meta = dict(t.meta)
     missing = [k for k in STATION_KEYS if k not in meta]
     if missing:
