@@ -74,7 +74,7 @@ def write_measurements_tdm(path: str | Path, series: list[AngleSeries],
     write_tdm(path, segs, comments=(
         "kiseki estimate: the measurements used (points flagged exclude left out)",
         "AZEL: topocentric, azimuth east of north, refraction-free; RADEC: topocentric",
-        "per-point sigmas are not carried by TDM: see sensors.toml or the source files"))
+        "per-point sigmas are not carried by TDM: see sensors_used.toml or the source files"))
 
 
 def tdm_series(path) -> list[AngleSeries]:
