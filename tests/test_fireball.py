@@ -476,3 +476,17 @@ def test_iterated_smoother_relinearises_the_step_from_an_earlier_initial_epoch()
     reached = propagate_stm(dyn, it.initial, est.result.t_s[0] - t0, 0.25)[0]
     assert np.linalg.norm(reached[:3] - it.smoothed.x[0, :3]) < 0.05
     assert np.linalg.norm(reached[3:6] - it.smoothed.x[0, 3:6]) < 0.01  # m/s
+
+
+def test_compare_reads_dfn_solutions_as_references(tmp_path, capsys):
+    """kiseki compare against a DFN solution (its GCRS columns) agrees with estimate's own
+    --solution comparison (ITRS columns): two routes, one number."""
+    out = tmp_path / "e"
+    assert main(["estimate", "--no-plots", "--out", str(out), *map(str, FILES)]) == 0
+    dtf = DATA / "solutions" / "DTF_all_timesteps.ecsv"
+    assert main(["compare", str(out / "trajectory.oem"), "--reference", str(dtf), "--out",
+                 str(tmp_path / "c"), "--no-plots"]) == 0
+    rms = json.loads((tmp_path / "c" / "comparison.json").read_text())["rms_position_m"]
+    est = estimate(None, None, None, FILES)
+    direct = compare_with_solution(est, read_dfn_solution(dtf))["rms_position_difference_m"]
+    assert abs(rms - direct) < 1.0

@@ -68,8 +68,8 @@ def read_dfn_solution(path) -> dict:
     from kiseki.io.ecsv import read_ecsv_table
 
     t = read_ecsv_table(path, "; --solution takes DFN solution tables (*_all_timesteps.ecsv, "
-                              "or kiseki's trajectory.ecsv); compare OEM or CSV trajectories "
-                              "with 'kiseki compare'")
+                              "or kiseki's trajectory.ecsv); compare OEM, CSV or SPK "
+                              "trajectories with 'kiseki compare'")
     need = ["datetime", "X_geo", "Y_geo", "Z_geo"]
     missing = [c for c in need if c not in t.colnames]
     if missing:

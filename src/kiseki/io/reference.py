@@ -1,4 +1,6 @@
-"""Reference trajectories to compare an estimate with: CCSDS OEM, trajectory CSV, NAIF SPK.
+"""Reference trajectories to compare an estimate with: CCSDS OEM, trajectory CSV, NAIF SPK,
+and fireball-network ECSV (DFN solutions, kiseki's trajectory.ecsv: their ``*_eci`` columns,
+which are GCRS; DFN's are astropy's GCRS, checked to millimetres).
 
 Every reader returns a :class:`ReferenceTrajectory`: epochs and GCRS states (m, m/s),
 Hermite-interpolated to any epoch inside its span. EME2000 / SPICE ``J2000`` states get
@@ -77,10 +79,32 @@ def read_reference(path: str | Path, body: int | None = None) -> ReferenceTrajec
             _frame_bias(s.states, s.epochs) if s.ref_frame.upper() == "EME2000" else s.states
             for s in segs])
         return ReferenceTrajectory(epochs, states, str(path))
+    if head.lstrip().startswith("# %ECSV"):
+        return _read_ecsv_reference(path)
     if "\x00" in head or "\ufffd" in head:
         raise InputError("not a text file (expected a CCSDS OEM, a trajectory CSV, or an "
                          "SPK with extension .bsp)", source=path)
     epochs, states, _ = read_trajectory_csv(path)
+    return ReferenceTrajectory(epochs, states, str(path))
+
+
+ECI_COLUMNS = ("X_eci", "Y_eci", "Z_eci", "DX_DT_eci", "DY_DT_eci", "DZ_DT_eci")
+
+
+def _read_ecsv_reference(path: Path) -> ReferenceTrajectory:
+    from kiseki.epochs import parse_utc
+    from kiseki.io.ecsv import read_ecsv_table
+
+    t = read_ecsv_table(path)
+    missing = [c for c in ("datetime", *ECI_COLUMNS) if c not in t.colnames]
+    if missing:
+        raise InputError("an ECSV reference needs datetime and the GCRS columns "
+                         f"{', '.join(ECI_COLUMNS)}", source=path, field=missing[0])
+    epochs = Time([parse_utc(str(v), source=str(path), field="datetime")
+                   for v in t["datetime"]])
+    states = np.stack([np.asarray(t[c], dtype=float) for c in ECI_COLUMNS], axis=1)
+    if not np.all(np.isfinite(states)):
+        raise InputError("non-finite states", source=path, field="X_eci")
     return ReferenceTrajectory(epochs, states, str(path))
 
 
