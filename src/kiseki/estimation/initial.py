@@ -34,7 +34,10 @@ MAX_RMS_MISS_M = 3.0e3
 
 
 def _directions(obs: ObservationSet) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    k, j = np.nonzero(obs.valid)
+    """Epochs, station indices, sites and unit lines of sight of every measurement from a
+    station with two points or more (one point makes no plane)."""
+    valid = obs.valid & (obs.valid.sum(axis=0) >= 2)
+    k, j = np.nonzero(valid)
     ra, dec = obs.radec_rad[k, j, 0], obs.radec_rad[k, j, 1]
     d = np.stack([np.cos(dec) * np.cos(ra), np.cos(dec) * np.sin(ra), np.sin(dec)], axis=-1)
     return obs.t_s[k], j, obs.site_m[k, j], d
@@ -60,8 +63,6 @@ def straight_line_fit(obs: ObservationSet) -> tuple[np.ndarray, np.ndarray, np.n
                          f"points each (points per station: {have}); or give a prior "
                          "initial state (--initial FILE)")
     t, j, sites, d = _directions(obs)
-    use = np.isin(j, stations)
-    t, j, sites, d = t[use], j[use], sites[use], d[use]
     normals = []
     for s in stations:
         m = j == s
@@ -105,7 +106,7 @@ def along_track(point, u, sites, d) -> np.ndarray:
     return (b * np.einsum("ki,ki->k", d, w) - w @ u) / np.maximum(1.0 - b * b, 1e-12)
 
 
-def _check(obs, what: str, detail: str) -> None:
+def _refuse(obs, what: str, detail: str) -> None:
     names = ", ".join(s.id for s in obs.sensors)
     raise InputError(f"no start from the data: {what} ({detail}); check the stations' "
                      "positions, the clocks and the angle conventions (degrees, azimuth east "
@@ -119,9 +120,6 @@ def initial_state_from_lines(obs: ObservationSet) -> tuple[np.ndarray, np.ndarra
     within 3 km RMS of the line); otherwise an :class:`InputError` says what failed."""
     point, u, miss = straight_line_fit(obs)
     t, j, sites, d = _directions(obs)
-    counts = obs.valid.sum(axis=0)
-    use = np.isin(j, np.flatnonzero(counts >= 2))
-    t, j, sites, d = t[use], j[use], sites[use], d[use]
     # Points far off the line (outliers) take no part in the speed; the filter's gate
     # judges them later.
     scale = 1.4826 * float(np.median(np.abs(miss)))
@@ -130,7 +128,7 @@ def initial_state_from_lines(obs: ObservationSet) -> tuple[np.ndarray, np.ndarra
     if not rms <= MAX_RMS_MISS_M:
         per = ", ".join(f"{obs.sensors[s].id} {np.sqrt(np.mean(miss[j == s] ** 2)) / 1e3:.1f} km"
                         for s in np.unique(j))
-        _check(obs, "the lines of sight do not meet along one straight line",
+        _refuse(obs, "the lines of sight do not meet along one straight line",
                f"RMS miss {np.sqrt(np.mean(miss**2)) / 1e3:.1f} km; per station {per}")
     t, sites, d, miss = t[inlier], sites[inlier], d[inlier], miss[inlier]
     ell = along_track(point, u, sites, d)
@@ -142,13 +140,13 @@ def initial_state_from_lines(obs: ObservationSet) -> tuple[np.ndarray, np.ndarra
     c = np.polyfit(t[early] - t0, ell[early], deg)
     ell0, speed = np.polyval(c, 0.0), np.polyval(np.polyder(c), 0.0)
     if not SPEED_RANGE_M_S[0] <= speed <= SPEED_RANGE_M_S[1]:
-        _check(obs, "the speed along the line is implausible",
+        _refuse(obs, "the speed along the line is implausible",
                f"{speed / 1e3:.2f} km/s; expected {SPEED_RANGE_M_S[0] / 1e3:g} to "
                f"{SPEED_RANGE_M_S[1] / 1e3:g} km/s")
     x0 = np.concatenate([point + ell0 * u, speed * u])
     height = float(obs.earth.height_m(x0[:3], t0))
     if not HEIGHT_RANGE_M[0] <= height <= HEIGHT_RANGE_M[1]:
-        _check(obs, "the first point is at an implausible height",
+        _refuse(obs, "the first point is at an implausible height",
                f"{height / 1e3:.1f} km; expected {HEIGHT_RANGE_M[0] / 1e3:g} to "
                f"{HEIGHT_RANGE_M[1] / 1e3:g} km")
     sig_r = max(3.0 * float(np.sqrt(np.mean(miss**2))), 200.0)
