@@ -74,12 +74,11 @@ def _error(t: Table, name: str, n: int, source: Path) -> np.ndarray | None:
     return np.mean(parts, axis=0) if parts else np.full(n, np.nan)
 
 
-def read_fireball_ecsv(path: str | Path, default_sigma_arcsec: float = 120.0,
-                       refracted: bool = False) -> AngleSeries:
+def read_fireball_ecsv(path: str | Path, default_sigma_arcsec: float = 120.0) -> AngleSeries:
     """Read one camera's ECSV into an :class:`~kiseki.observations.AngleSeries`.
 
-    ``refracted`` says whether Az/El elevations are apparent (refraction included); the
-    default (False) takes them as refraction-free, as DFN's calibrated positions are used.
+    Az/El are taken as refraction-free; a file whose elevations are apparent is marked in
+    :func:`kiseki.pipeline.read_measurement_files` (``refracted``), the one place for it.
     """
     path = Path(path)
     t = read_ecsv_table(path)
@@ -164,8 +163,7 @@ def read_fireball_ecsv(path: str | Path, default_sigma_arcsec: float = 120.0,
     return AngleSeries(camera, kind, epochs[order], np.mod(a1[order], 360.0), a2[order],
                        None if sigma is None else sigma[order], rows[order], str(path),
                        frame="EME2000" if kind == "RADEC" else "GCRS", sensor=sensor,
-                       refracted=refracted and kind == "AZEL", flags=flags,
-                       id_field=id_field)
+                       flags=flags, id_field=id_field)
 
 
 def _rows(rows: np.ndarray) -> str:
