@@ -21,8 +21,8 @@ from kiseki.estimation.batch import run_batch
 from kiseki.estimation.ekf import run_ekf
 from kiseki.estimation.smoother import rts_smooth
 from kiseki.estimation.ukf import run_ukf
-from kiseki.scenario import load_scenario
-from kiseki.simulate import simulate_case
+from kiseki.simulation.scenario import load_scenario
+from kiseki.simulation.simulate import simulate_case
 
 
 def case(rate_hz: float, runs: int):

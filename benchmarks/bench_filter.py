@@ -20,9 +20,9 @@ import time
 import numpy as np
 
 from kiseki.estimation.ekf import run_ekf
-from kiseki.scenario import load_scenario
-from kiseki.simulate import simulate_case
-from kiseki.study import run_study
+from kiseki.simulation.scenario import load_scenario
+from kiseki.simulation.simulate import simulate_case
+from kiseki.simulation.study import run_study
 
 
 def machine() -> str:

@@ -12,7 +12,7 @@ For each run, kiseki simulates the Hayabusa case (1 Hz, 3 sites) with an *unpert
 exponential atmosphere, so that the filters' model is exact for both tools, and writes the
 files of ``kiseki estimate``. Then on the very same measurements:
 
-* **kiseki EKF** (``kiseki.pipeline.estimate``, position/velocity only, gate off) and, for
+* **kiseki EKF** (``kiseki.estimate``, position/velocity only, gate off) and, for
   reference, the **kiseki UKF** on the same model and observations;
 * **Orekit EKF** (``KalmanEstimatorBuilder``) and **Orekit UKF**
   (``UnscentedKalmanEstimatorBuilder``, scaled unscented transform with alpha 1, beta 0,
@@ -70,6 +70,7 @@ import numpy as np
 from astropy.time import Time
 from bench_filter import machine
 
+from kiseki.apps.estimate import estimate_files as estimate
 from kiseki.atmosphere import (
     BASE_DENSITY_KG_M3,
     BASE_HEIGHT_M,
@@ -84,11 +85,10 @@ from kiseki.estimation.parameters import ParameterRegistry
 from kiseki.estimation.ukf import run_ukf
 from kiseki.frames import WGS84_A_M, WGS84_F
 from kiseki.io.inputs import read_initial, read_sensors, read_vehicle
+from kiseki.io.simulation_products import write_simulation
 from kiseki.io.tdm import read_tdm
 from kiseki.io.trajectory_csv import read_trajectory_csv
-from kiseki.pipeline import estimate
-from kiseki.scenario import load_scenario
-from kiseki.simulate import write_simulation
+from kiseki.simulation.scenario import load_scenario
 
 RATE_HZ = 1.0
 SITES = 3

@@ -4,7 +4,7 @@ the same numbers as one batch (every run has its own seeded streams)."""
 import numpy as np
 import pytest
 
-from kiseki.study import run_study
+from kiseki.simulation.study import run_study
 
 ARGS = {"runs": 5, "rates_hz": [1.0], "site_counts": [2], "estimators": ("ekf", "smoother")}
 

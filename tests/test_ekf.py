@@ -9,7 +9,7 @@ from scipy.stats import chi2
 from kiseki.estimation.consistency import mean_chi2_band, nees
 from kiseki.estimation.ekf import predict, run_ekf, update
 from kiseki.estimation.model import ABSENT, ACCEPTED, GATED
-from kiseki.simulate import simulate_case
+from kiseki.simulation.simulate import simulate_case
 
 
 @pytest.fixture(scope="module")
@@ -49,10 +49,10 @@ def test_density_scale_estimate_consistent(twin):
 
 def test_outlier_is_gated_and_equals_absent(twin):
     model, obs, init, truth, res = twin
-    one = dataclasses.replace(obs, radec_rad=obs.radec_rad[:1].copy(),
+    one = dataclasses.replace(obs, values_rad=obs.values_rad[:1].copy(),
                               sigma_rad=obs.sigma_rad[:1], valid=obs.valid[:1].copy())
     start = dataclasses.replace(init, x=init.x[:1], p=init.p[:1])
-    one.radec_rad[0, 20, 1, 1] += np.radians(1.0)  # 50 sigma off
+    one.values_rad[0, 20, 1, 1] += np.radians(1.0)  # 50 sigma off
     bad = run_ekf(model, one, start)
     assert bad.status[0, 20, 1] == GATED
     assert np.count_nonzero(bad.status == GATED) == 1
@@ -78,7 +78,7 @@ def test_predict_and_update_do_not_change_inputs(twin):
     x_before, p_before = init.x.copy(), init.p.copy()
     pr = predict(model, init, obs.t_s[0] + 1.0)
     x_pred, p_pred = pr.state.x.copy(), pr.state.p.copy()
-    up = update(model, pr, obs.site_m[1], obs.radec_rad[:, 1], obs.sigma_rad[:, 1],
+    up = update(model, pr, obs.site_m[1], obs.values_rad[:, 1], obs.sigma_rad[:, 1],
                 obs.valid[:, 1])
     assert np.array_equal(init.x, x_before) and np.array_equal(init.p, p_before)
     assert np.array_equal(pr.state.x, x_pred) and np.array_equal(pr.state.p, p_pred)

@@ -4,7 +4,7 @@ against the posterior Cramer-Rao bound, consistency, and no divergence with one 
 import numpy as np
 import pytest
 
-from kiseki.study import run_study
+from kiseki.simulation.study import run_study
 
 LIMITS = {"ekf": 1.3, "ukf": 1.25, "smoother": 1.15, "batch": 1.15}
 

@@ -44,13 +44,13 @@ class LinearPair:
     dim: int = 2
     position_only: bool = True
 
-    def evaluate(self, x, site):
+    def evaluate(self, x, site, axes=None):
         jac = np.zeros((2, 2, x.shape[-1]))
         jac[..., 0:3] = np.stack(SELECT)  # (S, 2, n)
         pred = np.einsum("sij,...j->...si", jac, x)
         return pred, np.broadcast_to(jac, pred.shape + (x.shape[-1],)).copy()
 
-    def predict(self, x, site):
+    def predict(self, x, site, axes=None):
         return np.einsum("sij,...j->...si", np.stack(SELECT), x[..., 0:3])
 
     def residual(self, observed, predicted):
@@ -94,7 +94,7 @@ def _closed_form_kf(obs, x0, p0):
         x, p = f @ x, f @ p @ f.T
         s = h @ p @ h.T + r
         kg = p @ h.T @ np.linalg.inv(s)
-        x = x + kg @ (obs.radec_rad[k].reshape(4) - h @ x)
+        x = x + kg @ (obs.values_rad[k].reshape(4) - h @ x)
         p = (np.eye(6) - kg @ h) @ p
         xs.append(x)
         ps.append(p)
@@ -113,7 +113,7 @@ def _closed_form_batch(obs, x0, p0):
     for k, f in enumerate(phis):
         hk = h @ f
         info = info + w * hk.T @ hk
-        rhs = rhs + w * hk.T @ obs.radec_rad[k].reshape(4)
+        rhs = rhs + w * hk.T @ obs.values_rad[k].reshape(4)
     p_hat = np.linalg.inv(info)
     x_hat = p_hat @ rhs
     return (np.array([f @ x_hat for f in phis]),

@@ -9,12 +9,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from kiseki.apps.estimate import estimate_files as estimate
 from kiseki.cli import main
-from kiseki.compare import compare_with_solution, read_dfn_solution
 from kiseki.errors import InputError
 from kiseki.io.ecsv import read_fireball_ecsv
 from kiseki.io.jsonl import read_jsonl
-from kiseki.pipeline import estimate, residual_statistics
+from kiseki.io.reference import read_dfn_solution
+from kiseki.products.compare import compare_with_solution
+from kiseki.products.estimate import residual_statistics
 
 DATA = Path(__file__).parent / "data" / "dfn-DN141125_01"
 FILES = sorted((DATA / "observations").glob("*.ecsv"))
@@ -296,7 +298,8 @@ def test_bad_pipeline_inputs(tmp_path, capsys):
 def test_refraction_is_a_per_file_setting(tmp_path, capsys):
     """Only the file marked refracted has its elevations lowered, by Bennett's refraction;
     a marked file that is not an input, or holds RA/Dec, is an error naming it."""
-    from kiseki.pipeline import bennett_refraction_deg, read_measurement_files
+    from kiseki.ingest import bennett_refraction_deg
+    from kiseki.io.formats import read_measurement_files
 
     plain = read_measurement_files(FILES)
     marked = read_measurement_files(FILES, refracted=[FILES[1]])
@@ -364,9 +367,11 @@ def test_ecsv_flag_column(tmp_path):
 
 def test_estimate_writes_its_inputs_as_tdm(tmp_path):
     """ECSV in, CCSDS TDM out: the written TDM and stations give back the same angles."""
+    from kiseki.apps.estimate import write_products as write_estimate
     from kiseki.frames import EarthRotation
+    from kiseki.ingest import to_observations as load_measurements
+    from kiseki.io.formats import read_measurement_files
     from kiseki.io.inputs import read_sensors
-    from kiseki.pipeline import load_measurements, read_measurement_files, write_estimate
 
     est = estimate(None, None, None, FILES, refracted=[FILES[0]])
     write_estimate(est, tmp_path, plots=False)
@@ -375,7 +380,7 @@ def test_estimate_writes_its_inputs_as_tdm(tmp_path):
     again = load_measurements(read_measurement_files([tmp_path / "measurements_used.tdm"]),
                               sensors, EarthRotation.at(est.observations.earth.time_frame
                                                         .to_time(0.0)))
-    np.testing.assert_allclose(again.radec_rad, est.observations.radec_rad, atol=5e-9,
+    np.testing.assert_allclose(again.values_rad, est.observations.values_rad, atol=5e-9,
                                equal_nan=True)
     assert "AZEL" in (tmp_path / "measurements_used.tdm").read_text()
 
@@ -388,7 +393,7 @@ def test_summary_gives_the_radiant_in_dfn_conventions(tmp_path, fireball):
 
     from astropy.table import Table
 
-    from kiseki.pipeline import write_estimate
+    from kiseki.apps.estimate import write_products as write_estimate
 
     est, _ = fireball
     write_estimate(est, tmp_path, plots=False)
@@ -419,7 +424,7 @@ def test_summary_gives_the_radiant_in_dfn_conventions(tmp_path, fireball):
 
 
 def test_clock_offsets_are_reported_with_their_convention(tmp_path):
-    from kiseki.pipeline import write_estimate
+    from kiseki.apps.estimate import write_products as write_estimate
 
     est = estimate(None, None, None, FILES, clock_offsets=True)
     write_estimate(est, tmp_path, plots=False)

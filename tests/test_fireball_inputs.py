@@ -10,11 +10,12 @@ import numpy as np
 import pytest
 from astropy.table import Table
 
+from kiseki.apps.estimate import estimate_files as estimate
 from kiseki.cli import main
 from kiseki.errors import InputError
+from kiseki.ingest import eme2000_to_gcrs as _eme2000_to_gcrs
 from kiseki.io.ecsv import read_fireball_ecsv
 from kiseki.io.jsonl import read_jsonl
-from kiseki.pipeline import _eme2000_to_gcrs, estimate
 
 DATA = Path(__file__).parent / "data" / "dfn-DN141125_01"
 FILES = sorted((DATA / "observations").glob("*.ecsv"))
@@ -51,7 +52,7 @@ def test_ecsv_in_ra_dec_gives_the_same_trajectory(tmp_path):
     obs = base.observations
     j = [s.id for s in obs.sensors].index("DFNSMALL40")
     ok = obs.valid[:, j]
-    rd = obs.radec_rad[ok, j]
+    rd = obs.values_rad[ok, j]
     u = np.stack([np.cos(rd[:, 1]) * np.cos(rd[:, 0]), np.cos(rd[:, 1]) * np.sin(rd[:, 0]),
                   np.sin(rd[:, 1])], axis=-1)
     rb = erfa.bp06(2456987.0, 0.14)[0]
@@ -137,7 +138,7 @@ def test_start_from_the_data_shrugs_off_a_few_wild_points(tmp_path):
         t["altitude"][k] = 0.5
     wild = _write(t, tmp_path / "wild36.ecsv")
     est = estimate(None, None, None, [wild, *FILES[1:]])
-    from kiseki.pipeline import residual_statistics
+    from kiseki.products.estimate import residual_statistics
 
     assert residual_statistics(est)["DFNSMALL36"]["rejected"] == 3
 
@@ -157,7 +158,7 @@ def test_jsonl_conventions_per_sensor_types_and_bom(tmp_path):
     with pytest.raises(InputError, match="field 'sensor'"):
         read_jsonl(p)
     p.write_bytes(b"\xef\xbb\xbf" + json.dumps(rec).encode() + b"\n")
-    from kiseki.pipeline import read_measurement_files
+    from kiseki.io.formats import read_measurement_files
 
     (s,) = read_measurement_files([p])
     assert s.sensor_id == "A" and s.id_field == "sensor"

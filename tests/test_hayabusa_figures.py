@@ -4,7 +4,7 @@ reported by ``kiseki study hayabusa``."""
 import numpy as np
 import pytest
 
-from kiseki.study import run_study
+from kiseki.simulation.study import run_study
 
 
 @pytest.fixture(scope="module")

@@ -3,17 +3,15 @@
 import numpy as np
 import pytest
 
+from kiseki.apps.estimate import estimate_files as estimate
 from kiseki.frames import EarthRotation
+from kiseki.ingest import eme2000_to_gcrs as _eme2000_to_gcrs
+from kiseki.ingest import to_observations as load_measurements
+from kiseki.io.formats import read_measurement_files
 from kiseki.io.inputs import read_initial, read_sensors, read_vehicle
+from kiseki.io.simulation_products import write_simulation
 from kiseki.io.tdm import TdmSegment, read_tdm, write_tdm
 from kiseki.measurements import radec_to_azel
-from kiseki.pipeline import (
-    _eme2000_to_gcrs,
-    estimate,
-    load_measurements,
-    read_measurement_files,
-)
-from kiseki.simulate import write_simulation
 
 twenty_mas_rad = np.radians(0.02 / 3600.0)
 
@@ -41,7 +39,7 @@ def test_azel_input_matches_radec(sim, tmp_path):
     write_tdm(tmp_path / "azel.tdm", segments)
     a = estimate(sensors, initial, vehicle, [sim / "measurements.tdm"])
     b = estimate(sensors, initial, vehicle, [tmp_path / "azel.tdm"])
-    np.testing.assert_allclose(a.observations.radec_rad, b.observations.radec_rad, atol=1e-10)
+    np.testing.assert_allclose(a.observations.values_rad, b.observations.values_rad, atol=1e-10)
     np.testing.assert_allclose(a.result.x[:, :6], b.result.x[:, :6], atol=1e-3)
 
 
@@ -59,7 +57,7 @@ def test_measurements_from_several_files_merge(sim, tmp_path):
     single = load_measurements(read_measurement_files([sim / "measurements.tdm"]), sensors,
                                earth)
     np.testing.assert_array_equal(merged.valid, single.valid)
-    np.testing.assert_allclose(merged.radec_rad, single.radec_rad)
+    np.testing.assert_allclose(merged.values_rad, single.values_rad)
 
 
 def test_eme2000_frame_bias_is_tens_of_milliarcseconds(hayabusa):
@@ -78,7 +76,7 @@ def _unit(rd):
 def test_simulated_jsonl_carries_per_point_sigma(tmp_path):
     """Stardust's blooming triples the noise at the end: the JSON lines carry it, the TDM
     (no per-point sigma in CCSDS TDM) cannot; the same points either way."""
-    from kiseki.scenario import load_scenario
+    from kiseki.simulation.scenario import load_scenario
 
     sim = tmp_path / "sd"
     write_simulation(load_scenario("stardust"), sim, run=0)
@@ -89,6 +87,6 @@ def test_simulated_jsonl_carries_per_point_sigma(tmp_path):
                             earth)
     js = load_measurements(read_measurement_files([sim / "measurements.jsonl"]), sensors,
                            earth)
-    np.testing.assert_allclose(js.radec_rad, tdm.radec_rad, atol=1e-10, equal_nan=True)
+    np.testing.assert_allclose(js.values_rad, tdm.values_rad, atol=1e-10, equal_nan=True)
     ratio = js.sigma_rad[js.valid] / tdm.sigma_rad[tdm.valid]
     assert ratio.min() == pytest.approx(1.0) and ratio.max() == pytest.approx(3.0, rel=1e-3)

@@ -6,11 +6,11 @@ import spiceypy as sp
 from astropy.time import TimeDelta
 
 from kiseki.cli import main
-from kiseki.compare import compare, rsw_axes
 from kiseki.errors import InputError
 from kiseki.io.oem import OemSegment, write_oem
 from kiseki.io.reference import J2000_TDB, read_reference, read_spk
 from kiseki.io.trajectory_csv import read_trajectory_csv
+from kiseki.products.compare import compare, rsw_axes
 
 one_millimetre = 1e-3
 one_metre = 1.0

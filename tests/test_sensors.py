@@ -7,8 +7,8 @@ from kiseki.errors import InputError
 from kiseki.frames import geodetic_to_itrs
 from kiseki.io.oem import OemSegment, write_oem
 from kiseki.io.tracks import inertial_to_itrs, read_track, write_track_csv
-from kiseki.scenario import Aircraft
 from kiseki.sensors import Sensor, Track
+from kiseki.simulation.scenario import Aircraft
 
 one_metre = 1.0
 ten_centimetres = 0.1

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from kiseki.cli import main
-from kiseki.scenario import load_scenario
-from kiseki.study import run_study
+from kiseki.simulation.scenario import load_scenario
+from kiseki.simulation.study import run_study
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,5 @@
-"""The ``kiseki`` command: ``study``, ``simulate`` and ``estimate``.
+"""The ``kiseki`` command: arguments, checks and exit codes. Each command is an app in
+:mod:`kiseki.apps` (read -> ingest -> solve -> derive -> write).
 
 Bad input prints one line naming the file and field and exits with code 2 (no traceback).
 """
@@ -7,12 +8,18 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
+import warnings
 from pathlib import Path
 
+import erfa
 import numpy as np
 
+from kiseki.apps import compare as compare_app
+from kiseki.apps import estimate as estimate_app
+from kiseki.apps import simulate as simulate_app
+from kiseki.apps import study as study_app
 from kiseki.errors import InputError
+from kiseki.estimation.registry import ESTIMATORS
 
 EXIT_INPUT = 2
 
@@ -38,155 +45,19 @@ def _progress_factory():
 
 
 def _cmd_study(args) -> int:
-    from kiseki.report import write_study
-    from kiseki.scenario import load_scenario
-    from kiseki.study import run_study
-
-    scenario = load_scenario(args.scenario)
-    if args.density_perturbation is not None:
-        import dataclasses
-
-        if not args.density_perturbation >= 0:
-            raise InputError("must be >= 0", field="--density-perturbation")
-        scenario = dataclasses.replace(scenario, perturbation=dataclasses.replace(
-            scenario.perturbation, sigma_per_sqrt_km=args.density_perturbation))
-    out = Path(args.out or f"{scenario.name}-study")
-    print(f"kiseki study {scenario.name}: {args.runs or scenario.runs} runs per configuration",
-          file=sys.stderr)
-    result = run_study(scenario, runs=args.runs, rates_hz=args.rates, site_counts=args.sites,
-                       estimators=args.estimators, progress_factory=_progress_factory(),
-                       chunk_runs=args.chunk_runs, scheduler=args.scheduler)
-    written = write_study(result, out, plots=not args.no_plots)
-    for c in result.configurations:
-        for e in c.estimators.values():
-            s = e.summary()["final_window"]
-            r = e.bound_ratio(c.bound)
-            rej = f", rejected {int(e.rejected.sum())}" if e.status is not None else ""
-            form = "+".join(c.formulation) or "r,v"
-            print(f"{c.sites} site(s) {c.rate_hz:>4g} Hz {form:>17} {e.name:>12}: last "
-                  f"{s['seconds']:.0f} s RMS position max {s['max_rms_position_m']:8.1f} m, "
-                  f"RMS velocity mean "
-                  f"{s['mean_rms_velocity_m_s']:6.2f} max {s['max_rms_velocity_m_s']:6.2f} m/s, "
-                  f"RMSE/bound {r['position_final_window']:.2f} (pos) "
-                  f"{r['velocity_final_window']:.2f} (vel), NEES in band "
-                  f"{100 * float(e.nees_in_band.mean()):5.1f} % of epochs{rej}")
-    print(f"wall time {result.wall_time_s:.1f} s; wrote {len(written)} files to {out}/")
-    return 0
+    return study_app.run(args, _progress_factory())
 
 
 def _cmd_simulate(args) -> int:
-    from kiseki.scenario import load_scenario
-    from kiseki.simulate import write_simulation
-
-    scenario = load_scenario(args.scenario)
-    written = write_simulation(scenario, args.out, run=args.run, rate_hz=args.rate,
-                               sites=args.sites)
-    print(f"wrote {', '.join(p.name for p in written)} to {args.out}/")
-    return 0
+    return simulate_app.run(args)
 
 
 def _cmd_estimate(args) -> int:
-    from kiseki.estimation.model import FilterConfig
-    from kiseki.estimation.parameters import ParameterRegistry
-    from kiseki.io.inputs import read_initial, read_sensors, read_vehicle
-    from kiseki.pipeline import estimate, write_estimate
-
-    t0 = time.perf_counter()
-    sensors = read_sensors(args.sensors) if args.sensors else ()
-    initial = read_initial(args.initial) if args.initial else None
-    vehicle = read_vehicle(args.vehicle) if args.vehicle else None
-    choice = args.estimate or ("log_density_scale" if vehicle is not None else "log_beta")
-    names = [] if choice == "none" else [choice]
-    config = FilterConfig(parameters=ParameterRegistry.of(*names),
-                          gate_probability=args.gate_probability)
-    solutions = {}
-    if args.solution:  # read first: a bad solution file must not cost a whole run
-        from kiseki.compare import read_dfn_solution
-
-        solutions = {Path(s).name: read_dfn_solution(s) for s in args.solution}
-    est = estimate(sensors, initial, vehicle, args.measurements, config,
-                   smooth=not args.no_smoother, refracted=args.refracted,
-                   clock_offsets=args.clock_offsets)
-    written = write_estimate(est, args.out, plots=not args.no_plots)
-    if solutions:
-        import json
-
-        from kiseki.compare import compare_with_solution
-
-        path = Path(args.out) / "summary.json"
-        summary = json.loads(path.read_text())
-        summary["solutions"] = {name: compare_with_solution(est, sol)
-                                for name, sol in solutions.items()}
-        path.write_text(json.dumps(summary, indent=1) + "\n")
-        for name, c in summary["solutions"].items():
-            line = f"against {name}: RMS position difference " \
-                   f"{c.get('rms_position_difference_m', float('nan')):.0f} m"
-            if "speed_difference_first_m_s" in c:
-                line += (f", speed at first common epoch {c['speed_difference_first_m_s']:+.0f}"
-                         f" m/s, radiant {c['radiant_difference_deg']:.3f} deg")
-            print(line)
-    res = est.result
-    rejected = int((res.status == 2).sum())
-    print(f"{est.observations.count} measurements from {len(est.observations.sensors)} "
-          f"sensor(s) at {res.t_s.size} epochs, {rejected} rejected; "
-          f"{time.perf_counter() - t0:.2f} s; wrote {len(written)} files to {args.out}/")
-    if rejected > 0.5 * est.observations.count:
-        print(f"kiseki: error: {rejected} of {est.observations.count} measurements were "
-              "rejected by the innovation gate, so the estimate cannot be trusted; check the "
-              "initial state, the stations and the clocks (the products are written for "
-              "inspection)", file=sys.stderr)
-        return EXIT_INPUT
-    return 0
+    return estimate_app.run(args, command=" ".join(["kiseki", *sys.argv[1:]]))
 
 
 def _cmd_compare(args) -> int:
-    import csv
-    import json
-
-    from kiseki.compare import compare
-    from kiseki.io.reference import read_reference
-
-    est_path = Path(args.estimate)
-    for path, field in ((est_path, "estimate"), (Path(args.reference), "--reference")):
-        if not path.is_file():
-            raise InputError("file not found", source=path, field=field)
-    reference = read_reference(args.reference, args.body)
-    cov = None
-    if "CCSDS_OEM_VERS" in est_path.read_text(encoding="utf-8", errors="replace")[:200]:
-        from kiseki.io.oem import read_oem
-
-        seg = read_oem(est_path)[0]
-        epochs, states = seg.epochs, seg.states
-        if seg.covariances is not None and len(seg.covariances) == len(epochs):
-            cov = seg.covariances
-    else:
-        from kiseki.io.trajectory_csv import read_trajectory_csv
-
-        epochs, states, _ = read_trajectory_csv(est_path)
-    cmp = compare(epochs, states, reference, cov)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    utc = epochs.utc
-    utc.precision = 6
-    with open(out / "comparison.csv", "w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
-        w.writerow(["epoch_utc", "dx_m", "dy_m", "dz_m", "dvx_m_s", "dvy_m_s", "dvz_m_s",
-                    "radial_m", "along_m", "cross_m", "radial_m_s", "along_m_s", "cross_m_s"])
-        for k in range(len(epochs)):
-            w.writerow([utc.isot[k]] + [f"{v:.4f}" for v in np.concatenate([
-                cmp.dr_gcrs_m[k], cmp.dv_gcrs_m_s[k], cmp.dr_rsw_m[k], cmp.dv_rsw_m_s[k]])])
-    summary = cmp.summary()
-    (out / "comparison.json").write_text(json.dumps(summary, indent=1) + "\n")
-    from kiseki.report import plotting_available
-
-    if plotting_available() and not args.no_plots:
-        from kiseki.plots import reference_comparison
-
-        reference_comparison(cmp, out)
-    print(f"{summary['epochs']} epochs: RMS position difference "
-          f"{summary['rms_position_m']:.1f} m, RMS velocity difference "
-          f"{summary['rms_velocity_m_s']:.2f} m/s; wrote {out}/")
-    return 0
+    return compare_app.run(args)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -242,8 +113,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "refraction-free, as star-calibrated all-sky positions are")
     s.add_argument("--clock-offsets", action="store_true",
                    help="estimate a constant clock offset for every sensor but the first")
+    s.add_argument("--estimator", default="iterated_smoother", choices=list(ESTIMATORS),
+                   help="the estimator (default: iterated_smoother, the post-flight "
+                        "reconstruction; ekf is the real-time estimate)")
     s.add_argument("--no-smoother", action="store_true",
-                   help="write the filtered (real-time) trajectory instead of the smoothed")
+                   help="write the filtered (real-time, EKF) trajectory: --estimator ekf")
     s.add_argument("--solution", nargs="+",
                    help="published solution tables (DFN *_all_timesteps.ecsv) to compare with")
     s.add_argument("--gate-probability", type=float, default=0.9999,
@@ -306,8 +180,6 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
 
 
 def main(argv: list[str] | None = None) -> int:
-    import warnings
-
     args = build_parser().parse_args(argv)
     shown = warnings.showwarning
     warnings.showwarning = _show_warning
@@ -315,8 +187,6 @@ def main(argv: list[str] | None = None) -> int:
         with warnings.catch_warnings():
             # Library chatter a user cannot act on (far-future ERFA years, poor polyfit
             # conditioning): kiseki checks these itself and says what matters.
-            import erfa
-
             warnings.simplefilter("default")  # shown, once per place, never raised
             warnings.simplefilter("ignore", erfa.ErfaWarning)
             warnings.simplefilter("ignore", np.exceptions.RankWarning)

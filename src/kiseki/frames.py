@@ -101,6 +101,13 @@ def enu_basis(lat_rad, lon_rad) -> np.ndarray:
     return np.stack([east, north, up], axis=-2)
 
 
+def frame_bias_matrix(epoch_tt) -> np.ndarray:
+    """ERFA's frame-bias matrix ``rb`` (IAU 2006, ``bp06``): ``u_j2000 = rb u_gcrs`` for
+    directions in the EME2000 (J2000 mean) frame; it is constant (23 mas)."""
+    return np.reshape(erfa.bp06(np.ravel(epoch_tt.jd1)[0], np.ravel(epoch_tt.jd2)[0])[0],
+                      (3, 3))
+
+
 def rotation_z(angle_rad) -> np.ndarray:
     """Frame rotation R3(angle) (IERS sign convention), shape ``(..., 3, 3)``."""
     a = np.asarray(angle_rad, dtype=float)

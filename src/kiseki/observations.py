@@ -8,7 +8,7 @@ treat exactly as an absent measurement.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -20,7 +20,12 @@ EXCLUDE_FLAG = "exclude"
 
 @dataclass(frozen=True)
 class ObservationSet:
-    """Angle measurements on a common epoch grid.
+    """Measurements on a common epoch grid, a column per sensor.
+
+    Each sensor's column holds the measurement of its kind (``kinds``: ``"radec"`` for a
+    camera, two values; ``"bearing"`` for a direction-finding station, one value), padded
+    with NaN to the widest kind ``M``; a measurement model
+    (:func:`kiseki.measurements.model_for_kind`) says how many values are real.
 
     Attributes
     ----------
@@ -32,47 +37,85 @@ class ObservationSet:
         Increasing epochs ``(K,)``, SI seconds from ``earth.time_frame.reference``.
     site_m:
         GCRS sensor positions ``(K, S, 3)``.
-    radec_rad:
-        Measured topocentric ``[alpha, delta]`` ``(..., K, S, 2)``.
+    values_rad:
+        Measured values ``(..., K, S, M)`` (rad): topocentric ``[alpha, delta]`` in GCRS
+        axes for cameras, ``[azimuth]`` east of north for bearings.
     sigma_rad:
-        Isotropic 1-sigma noise ``(..., K, S)``.
+        1-sigma noise ``(..., K, S)`` (isotropic on the sky for cameras).
     valid:
         Which entries hold a measurement ``(..., K, S)``.
     site_velocity_m_s:
-        GCRS sensor velocities ``(K, S, 3)`` where known (for light-time and aberration
-        corrections).
+        GCRS sensor velocities ``(K, S, 3)`` where known.
+    kinds:
+        The measurement kind of each column ``(S,)``; empty means every column is a camera.
+    site_axes:
+        Each site's local east, north, up unit vectors in GCRS axes ``(K, S, 3, 3)`` (rows),
+        where a measurement needs them (bearings).
     """
 
     earth: EarthRotation
     sensors: tuple[Sensor, ...]
     t_s: np.ndarray
     site_m: np.ndarray
-    radec_rad: np.ndarray
+    values_rad: np.ndarray
     sigma_rad: np.ndarray
     valid: np.ndarray
     site_velocity_m_s: np.ndarray | None = None
+    kinds: tuple[str, ...] = ()
+    site_axes: np.ndarray | None = None
+
+    @classmethod
+    def at_sites(cls, earth: EarthRotation, sensors, t_s, values_rad, sigma_rad, valid,
+                 kinds: tuple[str, ...] = ()) -> ObservationSet:
+        """Observations with the sensors' GCRS positions, velocities and (for kinds that
+        need them) local axes evaluated at the epochs."""
+        t_s = np.asarray(t_s, dtype=float)
+        states = [s.states_gcrs(earth, t_s) for s in sensors]
+        site = np.stack([st[0] for st in states], axis=1)
+        site_v = np.stack([st[1] for st in states], axis=1)
+        kinds = tuple(kinds)
+        axes = None
+        if any(k != "radec" for k in kinds):
+            axes = np.stack([s.enu_axes_gcrs(earth, t_s) for s in sensors], axis=1)
+        if all(k == "radec" for k in kinds):
+            kinds = ()
+        return cls(earth, tuple(sensors), t_s, site, values_rad, sigma_rad, valid, site_v,
+                   kinds, axes)
 
     @property
     def batch_shape(self) -> tuple[int, ...]:
-        return self.radec_rad.shape[:-3]
+        return self.values_rad.shape[:-3]
+
+    @property
+    def sensor_kinds(self) -> tuple[str, ...]:
+        """The kind of every column (``"radec"`` where ``kinds`` is empty)."""
+        return self.kinds or ("radec",) * len(self.sensors)
 
     @property
     def count(self) -> int:
-        """Number of valid measurements (pairs of angles) per run."""
+        """Number of valid measurements (one per sensor and epoch) per run."""
         return int(np.count_nonzero(self.valid)) // max(1, int(np.prod(self.batch_shape)))
 
     def take_sensors(self, indices) -> ObservationSet:
         """The same observations restricted to some sensors (by column index)."""
         idx = list(indices)
+        kinds = tuple(self.kinds[i] for i in idx) if self.kinds else ()
+        if all(k == "radec" for k in kinds):
+            kinds = ()
+        values = self.values_rad[..., idx, :]
+        if not kinds and values.shape[-1] > 2:
+            values = values[..., :2]
         return ObservationSet(
             self.earth,
             tuple(self.sensors[i] for i in idx),
             self.t_s,
             self.site_m[:, idx],
-            self.radec_rad[..., idx, :],
+            values,
             self.sigma_rad[..., idx],
             self.valid[..., idx],
             None if self.site_velocity_m_s is None else self.site_velocity_m_s[:, idx],
+            kinds,
+            None if self.site_axes is None or not kinds else self.site_axes[:, idx],
         )
 
     def take_epochs(self, mask_or_index) -> ObservationSet:
@@ -83,10 +126,12 @@ class ObservationSet:
             self.sensors,
             self.t_s[sel],
             self.site_m[sel],
-            self.radec_rad[..., sel, :, :],
+            self.values_rad[..., sel, :, :],
             self.sigma_rad[..., sel, :],
             self.valid[..., sel, :],
             None if self.site_velocity_m_s is None else self.site_velocity_m_s[sel],
+            self.kinds,
+            None if self.site_axes is None else self.site_axes[sel],
         )
 
 
@@ -100,14 +145,17 @@ class AngleSeries:
         The camera (TDM ``PARTICIPANT_1``, ECSV ``telescope`` / ``camera_id``, JSON
         ``sensor``).
     kind:
-        ``"RADEC"`` (topocentric, GCRS/ICRF axes unless ``frame`` says EME2000) or
-        ``"AZEL"`` (azimuth east of north, elevation).
+        ``"RADEC"`` (topocentric, GCRS/ICRF axes unless ``frame`` says EME2000),
+        ``"AZEL"`` (azimuth east of north, elevation), or ``"AZ"`` (a bearing: azimuth east
+        of north alone, e.g. of a radio beacon from a direction-finding station).
     epochs:
         Measurement epochs (astropy Time, any scale).
     angle_1_deg, angle_2_deg:
-        RA and Dec, or azimuth and elevation, degrees ``(N,)``.
+        RA and Dec, or azimuth and elevation, degrees ``(N,)``; ``angle_2_deg`` is ``None``
+        for a bearing.
     sigma_arcsec:
-        Per-point isotropic 1-sigma ``(N,)``, or ``None`` to use the sensor's.
+        Per-point 1-sigma ``(N,)`` (isotropic on the sky for angle pairs; of the azimuth
+        for a bearing), or ``None`` to use the sensor's.
     rows:
         Line or row numbers in the file ``(N,)``, for messages.
     source:
@@ -131,7 +179,7 @@ class AngleSeries:
     kind: str
     epochs: object
     angle_1_deg: np.ndarray
-    angle_2_deg: np.ndarray
+    angle_2_deg: np.ndarray | None
     sigma_arcsec: np.ndarray | None
     rows: np.ndarray
     source: str
@@ -143,10 +191,8 @@ class AngleSeries:
 
     def take(self, keep: np.ndarray) -> AngleSeries:
         """The points where ``keep`` is true."""
-        from dataclasses import replace
-
         return replace(self, epochs=self.epochs[keep], angle_1_deg=self.angle_1_deg[keep],
-                       angle_2_deg=self.angle_2_deg[keep],
+                       angle_2_deg=None if self.angle_2_deg is None else self.angle_2_deg[keep],
                        sigma_arcsec=None if self.sigma_arcsec is None
                        else self.sigma_arcsec[keep], rows=self.rows[keep],
                        flags=None if self.flags is None else self.flags[keep])

@@ -12,6 +12,15 @@ from pathlib import Path
 import numpy as np
 
 
+def plotting_available() -> bool:
+    """True when matplotlib (the ``plot`` extra) is installed."""
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
 def _pyplot():
     import matplotlib
 
@@ -133,19 +142,32 @@ def cd_plot(config, out: Path, tag: str, run: int = 0, table=None) -> Path:
     return _save(fig, out / f"cd_{tag}.png")
 
 
+#: How each measurement kind's values are labelled in plots: (name, unit) per value.
+COMPONENT_LABELS = {"radec": (("RA·cos(Dec)", "arcsec"), ("Dec", "arcsec")),
+                    "bearing": (("azimuth", "deg"),)}
+
+
 def innovation_figure(t_s, residual_arcsec, innovation_sigma_arcsec, noise_sigma_arcsec,
-                      rejected, sensor_ids, title: str, path: Path, xlabel: str) -> Path:
-    """Per sensor and angle: innovations or residuals ``(K, S, 2)`` (arcsec on the sky, NaN
-    where absent) with their +-3 sigma (``innovation_sigma_arcsec``, or ``None`` for post-fit
-    residuals) and the +-3 sigma noise ``(K, S)``; rejected points red. The vertical scale
-    follows the accepted points and the noise band (a rejected outlier or the first
-    innovation's wide band would flatten everything else)."""
+                      rejected, sensor_ids, title: str, path: Path, xlabel: str,
+                      kinds=None) -> Path:
+    """Per sensor and value: innovations or residuals ``(K, S, M)`` (in each kind's display
+    unit: arcsec on the sky for cameras, degrees for bearings; NaN where absent) with their
+    +-3 sigma (``innovation_sigma_arcsec``, or ``None`` for post-fit residuals) and the
+    +-3 sigma noise ``(K, S)`` (same units); rejected points red. ``kinds`` names each
+    sensor's measurement kind (default: all cameras). The vertical scale follows the
+    accepted points and the noise band (a rejected outlier or the first innovation's wide
+    band would flatten everything else)."""
     plt = _pyplot()
     s_count = len(sensor_ids)
-    fig, axes = plt.subplots(s_count, 2, figsize=(12, 2.6 * s_count + 0.6), sharex=True,
-                             squeeze=False)
+    kinds = kinds or ("radec",) * s_count
+    cols = residual_arcsec.shape[-1]
+    fig, axes = plt.subplots(s_count, cols, figsize=(6 * cols, 2.6 * s_count + 0.6),
+                             sharex=True, squeeze=False)
     for j, sid in enumerate(sensor_ids):
-        for i, name in enumerate(("RA·cos(Dec)", "Dec")):
+        labels = COMPONENT_LABELS[kinds[j]]
+        for i in range(len(labels), cols):
+            axes[j, i].set_visible(False)
+        for i, (name, unit) in enumerate(labels):
             ax = axes[j, i]
             r = residual_arcsec[:, j, i]
             ok = np.isfinite(r)
@@ -172,7 +194,7 @@ def innovation_figure(t_s, residual_arcsec, innovation_sigma_arcsec, noise_sigma
                     edge = np.sign(r[off]) * lim * 0.97
                     ax.scatter(t_s[off], edge, marker="d", s=14, facecolors="none",
                                edgecolors="tab:red", label=f"off scale ({int(off.sum())})")
-            ax.set_ylabel(f"{sid}\n{name} [arcsec]")
+            ax.set_ylabel(f"{sid}\n{name} [{unit}]")
             ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=7, loc="upper right")
     for ax in axes[-1]:
@@ -184,14 +206,12 @@ def innovation_figure(t_s, residual_arcsec, innovation_sigma_arcsec, noise_sigma
 def study_residuals(config, out: Path, tag: str, run: int = 0) -> Path:
     """Innovations of one run per sensor with their +-3 sigma (Fig. 10)."""
     e = config.primary
-    to_arcsec = np.degrees(1.0) * 3600.0
     present = e.status[run] != 1  # (K, S)
-    on_sky = np.stack([np.where(present, e.cos_dec[run], np.nan),
-                       np.where(present, 1.0, np.nan)], axis=-1)
+    scale = np.where(present[..., None], e.display_scale[run], np.nan)
     noise = np.full(present.shape, np.nan)  # the study's sigma is in the innovation band
     return innovation_figure(
-        config.t_s, e.innovation[run] * on_sky * to_arcsec,
-        e.innovation_sigma[run] * on_sky * to_arcsec, noise, e.status[run] == 2,
+        config.t_s, e.innovation[run] * scale,
+        e.innovation_sigma[run] * scale, noise, e.status[run] == 2,
         config.sensor_ids, f"Innovations, run {run} ({e.name}): {config.label}",
         out / f"residuals_{tag}.png", "time from first observation [s]")
 
@@ -242,13 +262,14 @@ def comparison(config, out: Path, tag: str) -> Path:
 
 def estimate_plots(t_s, sigma_position_m, sigma_velocity_m_s, residual_arcsec,
                    innovation_sigma_arcsec, noise_sigma_arcsec, rejected, sensor_ids,
-                   heights_m, out: Path, postfit_arcsec=None) -> list[Path]:
+                   heights_m, out: Path, postfit_arcsec=None, kinds=None) -> list[Path]:
     """Plots for ``kiseki estimate``: reported 1-sigma, innovations per sensor
     (``innovations.png``), post-fit residuals per sensor (``residuals.png``), height.
 
     ``residual_arcsec`` (the filter's innovations), ``innovation_sigma_arcsec`` and
-    ``postfit_arcsec`` are ``(K, S, 2)`` on the sky (RA scaled by cos Dec), NaN where
-    absent; ``rejected`` ``(K, S)`` marks gated points.
+    ``postfit_arcsec`` are ``(K, S, M)`` in each kind's display unit (arcsec on the sky for
+    cameras, RA scaled by cos Dec; degrees for bearings), NaN where absent; ``rejected``
+    ``(K, S)`` marks gated points; ``kinds`` each sensor's measurement kind.
     """
     noise_sigma_arcsec = np.broadcast_to(noise_sigma_arcsec, residual_arcsec.shape[:-1])
     plt = _pyplot()
@@ -267,12 +288,12 @@ def estimate_plots(t_s, sigma_position_m, sigma_velocity_m_s, residual_arcsec,
     paths.append(innovation_figure(
         t_s, residual_arcsec, innovation_sigma_arcsec, noise_sigma_arcsec, rejected,
         sensor_ids, "Innovations (observed - predicted before update) per sensor",
-        out / "innovations.png", "time from first measurement [s]"))
+        out / "innovations.png", "time from first measurement [s]", kinds))
     if postfit_arcsec is not None:
         paths.append(innovation_figure(
             t_s, postfit_arcsec, None, noise_sigma_arcsec, rejected, sensor_ids,
             "Residuals (observed - written trajectory) per sensor", out / "residuals.png",
-            "time from first measurement [s]"))
+            "time from first measurement [s]", kinds))
 
     fig, ax = plt.subplots(figsize=(6, 4.5))
     ax.plot(t_s, heights_m / 1e3)

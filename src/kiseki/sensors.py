@@ -22,7 +22,7 @@ from scipy.interpolate import CubicHermiteSpline, CubicSpline
 
 from kiseki.epochs import TimeFrame
 from kiseki.errors import InputError
-from kiseki.frames import EarthRotation, geodetic_to_itrs, itrs_to_geodetic
+from kiseki.frames import EarthRotation, enu_basis, geodetic_to_itrs, itrs_to_geodetic
 
 #: Measurement epochs may lie this far outside a track's span (s).
 TRACK_TOLERANCE_S = 1e-6
@@ -137,6 +137,13 @@ class Sensor:
     def positions_gcrs(self, earth: EarthRotation, t_s) -> np.ndarray:
         """GCRS positions (m) at times ``t_s`` ``(K,)``: shape ``(K, 3)``."""
         return self.states_gcrs(earth, t_s)[0]
+
+    def enu_axes_gcrs(self, earth: EarthRotation, t_s) -> np.ndarray:
+        """The platform's local east, north, up unit vectors in GCRS axes ``(K, 3, 3)``
+        (rows), from the WGS84 geodetic frame at ``t_s``."""
+        ts = np.atleast_1d(np.asarray(t_s, dtype=float))
+        lat, lon = self.geodetic_at(earth, ts)
+        return enu_basis(lat, lon) @ earth.gcrs_to_itrs(ts)
 
     def geodetic_at(self, earth: EarthRotation, t_s) -> tuple[np.ndarray, np.ndarray]:
         """WGS84 latitude and longitude (rad) ``(K,)`` of the platform at ``t_s``."""

@@ -82,7 +82,7 @@ class _Problem:
 
     def __init__(self, model: Model, obs: ObservationSet, initial: GaussianState,
                  config: BatchConfig) -> None:
-        self.model, self.obs, self.config = model, obs, config
+        self.model, self.obs, self.config = model.for_observations(obs), obs, config
         reg = model.config.parameters
         self.reg = reg
         self.has_cd = reg.index("cd") is not None
@@ -195,12 +195,13 @@ class _Problem:
         return aug, self.residuals(aug, theta)
 
     def residuals(self, aug: np.ndarray, theta: np.ndarray) -> np.ndarray:
-        pred = self.model.measurement.predict(aug, self.obs.site_m)  # (..., K, S, 2)
+        pred = self.model.measurement.predict(aug, self.obs.site_m,
+                                              self.obs.site_axes)  # (..., K, S, M)
         return self._whiten(pred, aug.shape[:-2], theta)
 
     def _whiten(self, pred, lead, theta):
         obs, meas = self.obs, self.model.measurement
-        z = np.broadcast_to(obs.radec_rad, self.batch + obs.radec_rad.shape[-3:])
+        z = np.broadcast_to(obs.values_rad, self.batch + obs.values_rad.shape[-3:])
         valid = np.broadcast_to(obs.valid, self.batch + obs.valid.shape[-2:])
         sigma = np.broadcast_to(obs.sigma_rad, self.batch + obs.sigma_rad.shape[-2:])
         extra = len(lead) - len(self.batch)
@@ -277,7 +278,8 @@ def run_batch(model: Model, observations: ObservationSet, initial: GaussianState
     obs = observations
     s_count = len(obs.sensors)
     k_count = obs.t_s.size
-    w = res[..., : k_count * s_count * 2].reshape(prob.batch + (k_count, s_count, 2))
+    m_dim = obs.values_rad.shape[-1]
+    w = res[..., : k_count * s_count * m_dim].reshape(prob.batch + (k_count, s_count, m_dim))
     valid = np.broadcast_to(obs.valid, prob.batch + obs.valid.shape[-2:])
     counts = valid.sum(axis=-2)
     rms = np.sqrt(np.sum(w**2, axis=-3) / np.maximum(counts, 1)[..., None])

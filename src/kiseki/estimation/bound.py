@@ -72,11 +72,17 @@ class BoundSummary:
 
 
 def _measurement_information(model: Model, x: np.ndarray, site: np.ndarray,
-                             sigma: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    """``H^T R^-1 H`` ``(..., n, n)`` of all valid sensors at the true states."""
-    pred, jac = model.measurement.evaluate(x, site)  # (..., S, 2), (..., S, 2, n)
+                             sigma: np.ndarray, valid: np.ndarray,
+                             axes: np.ndarray | None = None) -> np.ndarray:
+    """``H^T R^-1 H`` ``(..., n, n)`` of all valid sensors at the true states (padded
+    entries have zero rows of ``H``)."""
+    pred, jac = model.measurement.evaluate(x, site, axes)  # (..., S, M), (..., S, M, n)
     w = np.where(valid[..., None], 1.0 / model.measurement.variance(pred, sigma), 0.0)
     return np.einsum("...sai,...sa,...saj->...ij", jac, w, jac)
+
+
+def _axes(obs: ObservationSet, k: int) -> np.ndarray | None:
+    return None if obs.site_axes is None else obs.site_axes[k]
 
 
 def posterior_crlb(model: Model, truth: np.ndarray, observations: ObservationSet,
@@ -85,6 +91,7 @@ def posterior_crlb(model: Model, truth: np.ndarray, observations: ObservationSet
     ``[r, v, C_D?, ln scale?]``) at ``observations.t_s``, from the prior covariance ``p0``
     ``(n, n)`` or ``(runs, n, n)`` at ``t0_s`` (default: the first epoch)."""
     obs = observations
+    model = model.for_observations(obs)
     k_count = obs.t_s.size
     runs = truth.shape[0]
     n = truth.shape[-1]
@@ -113,7 +120,7 @@ def posterior_crlb(model: Model, truth: np.ndarray, observations: ObservationSet
         p_pred[:, k] = pp
         info = info.copy()
         info += _measurement_information(model, truth[:, k], obs.site_m[k], sigma[:, k],
-                                         valid[:, k])
+                                         valid[:, k], _axes(obs, k))
         pk = np.linalg.solve(info, eye)
         p_f[:, k] = 0.5 * (pk + np.swapaxes(pk, -1, -2))
         x_prev, t_prev = truth[:, k], float(obs.t_s[k])
@@ -127,6 +134,7 @@ def batch_fisher_bound(model: Model, truth: np.ndarray, observations: Observatio
     the first epoch's state, ``P_k = Phi_k (P0^-1 + sum Phi_j^T H_j^T R^-1 H_j Phi_j)^-1
     Phi_k^T``. A check of :func:`posterior_crlb` (they must agree)."""
     obs = observations
+    model = model.for_observations(obs)
     runs, k_count, n = truth.shape
     valid = np.broadcast_to(obs.valid, (runs,) + obs.valid.shape[-2:])
     sigma = np.broadcast_to(obs.sigma_rad, (runs,) + obs.sigma_rad.shape[-2:])
@@ -140,7 +148,7 @@ def batch_fisher_bound(model: Model, truth: np.ndarray, observations: Observatio
             phi = f @ phi
         phis[:, k] = phi
         m = _measurement_information(model, truth[:, k], obs.site_m[k], sigma[:, k],
-                                     valid[:, k])
+                                     valid[:, k], _axes(obs, k))
         info += np.swapaxes(phi, -1, -2) @ m @ phi
     p0_post = np.linalg.inv(info)
     return phis @ p0_post[:, None] @ np.swapaxes(phis, -1, -2)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from kiseki.estimation.model import GaussianState, Model, Prediction, Update, gated_update
+from kiseki.estimation.sequential import run_filter
 from kiseki.observations import ObservationSet
 from kiseki.propagate import propagate_stm
 
@@ -37,23 +38,25 @@ def predict(model: Model, state: GaussianState, t_s: float,
 
 
 def update(model: Model, prediction: Prediction, site_m: np.ndarray, observed: np.ndarray,
-           sigma_rad: np.ndarray, valid: np.ndarray, about: np.ndarray | None = None) -> Update:
+           sigma_rad: np.ndarray, valid: np.ndarray, about: np.ndarray | None = None,
+           axes: np.ndarray | None = None) -> Update:
     """Measurement update with the sensors' observations at the predicted epoch.
 
-    ``site_m`` ``(S, 3)``, ``observed`` ``(..., S, 2)``, ``sigma_rad`` ``(..., S)`` and
-    ``valid`` ``(..., S)``. ``about`` is the point the measurement model is linearised at
-    (default: the predicted mean): ``h(x) ~ h(about) + H (x - about)``.
+    ``site_m`` ``(S, 3)``, ``observed`` ``(..., S, M)``, ``sigma_rad`` ``(..., S)`` and
+    ``valid`` ``(..., S)``; ``axes`` ``(S, 3, 3)`` the sites' local axes where a kind needs
+    them. ``about`` is the point the measurement model is linearised at (default: the
+    predicted mean): ``h(x) ~ h(about) + H (x - about)``.
     """
     st = prediction.state
     x, p = st.x, st.p
     meas = model.measurement
-    pred, jac = meas.evaluate(x if about is None else about, site_m)  # (..., S, 2, [n])
+    pred, jac = meas.evaluate(x if about is None else about, site_m, axes)  # (..., S, M, [n])
     y = np.where(valid[..., None], meas.residual(np.where(valid[..., None], observed, pred),
                                                  pred), 0.0)
     rdiag = meas.variance(pred, sigma_rad)
-    s_count = pred.shape[-2]
+    s_count, m = pred.shape[-2:]
     n = x.shape[-1]
-    h = jac.reshape(jac.shape[:-3] + (2 * s_count, n))
+    h = jac.reshape(jac.shape[:-3] + (m * s_count, n))
     if about is not None:  # the innovation of the mean, through the linearised model
         y = y - np.where(valid[..., None], (jac @ (x - about)[..., None, :, None])[..., 0],
                          0.0)
@@ -92,6 +95,4 @@ def run_ekf(model: Model, observations: ObservationSet, initial: GaussianState,
 
     Returns a :class:`~kiseki.estimation.sequential.FilterResult`.
     """
-    from kiseki.estimation.sequential import run_filter
-
     return run_filter(predict, update, model, observations, initial, progress)

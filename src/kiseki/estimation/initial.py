@@ -34,13 +34,20 @@ MAX_RMS_MISS_M = 3.0e3
 
 
 def _directions(obs: ObservationSet) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Epochs, station indices, sites and unit lines of sight of every measurement from a
-    station with two points or more (one point makes no plane)."""
-    valid = obs.valid & (obs.valid.sum(axis=0) >= 2)
+    """Epochs, station indices, sites and unit lines of sight of every camera measurement
+    from a station with two points or more (one point makes no plane)."""
+    valid = _camera_valid(obs)
+    valid = valid & (valid.sum(axis=0) >= 2)
     k, j = np.nonzero(valid)
-    ra, dec = obs.radec_rad[k, j, 0], obs.radec_rad[k, j, 1]
+    ra, dec = obs.values_rad[k, j, 0], obs.values_rad[k, j, 1]
     d = np.stack([np.cos(dec) * np.cos(ra), np.cos(dec) * np.sin(ra), np.sin(dec)], axis=-1)
     return obs.t_s[k], j, obs.site_m[k, j], d
+
+
+def _camera_valid(obs: ObservationSet) -> np.ndarray:
+    """``valid`` ``(K, S)`` of the camera columns only (bearings give no line of sight)."""
+    cameras = np.array([k == "radec" for k in obs.sensor_kinds])
+    return obs.valid & cameras
 
 
 def _miss(point, u, sites, d):
@@ -52,7 +59,7 @@ def _miss(point, u, sites, d):
 
 def straight_line_fit(obs: ObservationSet) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Point ``(3,)``, unit direction ``(3,)`` (along the motion) and miss distances ``(N,)``."""
-    counts = obs.valid.sum(axis=0)
+    counts = _camera_valid(obs).sum(axis=0)
     stations = [j for j in range(len(obs.sensors)) if counts[j] >= 2]
     if np.count_nonzero(counts) < 2:
         raise InputError("a start from the data alone needs two or more stations; with one "

@@ -10,15 +10,15 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 from scipy.stats import chi2
 
 from kiseki.dynamics import ReentryDynamics
-from kiseki.estimation.parameters import ParameterRegistry
+from kiseki.estimation.parameters import CLOCK, ParameterRegistry
 from kiseki.frames import EarthRotation
-from kiseki.measurements import RaDec
+from kiseki.measurements import Measurements
 from kiseki.propagate import DEFAULT_MAX_STEP_S
 from kiseki.vehicle import Vehicle
 
@@ -39,8 +39,9 @@ class FilterConfig:
         Parameters estimated beside ``[r, v]``. Default: ``log_density_scale``, the
         density-scale random walk in altitude, which absorbs density fluctuations.
     gate_probability:
-        A sensor's measurement is rejected when its NIS exceeds the chi-square(2) quantile
-        at this probability (0.9999 -> 18.4). Set 1.0 to switch the gate off.
+        A sensor's measurement is rejected when its NIS exceeds the chi-square quantile of
+        its dimension at this probability (0.9999 -> 18.4 for an angle pair, 15.1 for a
+        bearing). Set 1.0 to switch the gate off.
     max_step_s:
         Largest RK4 step of the propagation.
     acceleration_noise_m2_s3:
@@ -57,10 +58,14 @@ class FilterConfig:
     acceleration_noise_m2_s3: float = 0.0
     j2: bool = True
 
-    @cached_property
-    def gate_threshold(self) -> float:
-        return float("inf") if self.gate_probability >= 1.0 else float(
-            chi2.ppf(self.gate_probability, 2))
+    def gate_threshold(self, dof: int = 2) -> float:
+        """The NIS above which a measurement of ``dof`` values is rejected."""
+        return _gate_threshold(self.gate_probability, int(dof))
+
+
+@lru_cache(maxsize=64)
+def _gate_threshold(probability: float, dof: int) -> float:
+    return float("inf") if probability >= 1.0 else float(chi2.ppf(probability, dof))
 
 
 @dataclass(frozen=True)
@@ -79,7 +84,7 @@ class Model:
 
     dynamics: ReentryDynamics
     config: FilterConfig
-    measurement: RaDec = field(default_factory=RaDec)
+    measurement: Measurements = field(default_factory=Measurements)
 
     @classmethod
     def build(cls, earth: EarthRotation, vehicle: Vehicle, config: FilterConfig) -> Model:
@@ -98,17 +103,33 @@ class Model:
     def size(self) -> int:
         return self.config.parameters.size
 
-    def for_sensors(self, sensor_ids) -> Model:
-        """This model with the measurement model told where each sensor's clock offset sits
-        in the state (``clock_offset:<id>`` parameters), for sensors in this order."""
-        from kiseki.estimation.parameters import CLOCK
-
+    def for_sensors(self, sensor_ids, kinds: tuple[str, ...] = ()) -> Model:
+        """This model for sensor columns in this order: each column's measurement kind
+        (empty: all cameras) and where each sensor's clock offset sits in the state
+        (``clock_offset:<id>`` parameters)."""
+        if not isinstance(self.measurement, Measurements):
+            return self  # a model of the tests' own (linear) kind
         reg = self.config.parameters
         index = tuple(reg.index(CLOCK + sid) for sid in sensor_ids)
+        kinds = tuple(kinds) if any(k != "radec" for k in kinds) else ()
         if not any(i is not None for i in index):
+            index = ()
+        if index == self.measurement.clock_index and kinds == self.measurement.kinds:
             return self
         return dataclasses.replace(self, measurement=dataclasses.replace(
-            self.measurement, clock_index=index))
+            self.measurement, clock_index=index, kinds=kinds))
+
+    def for_observations(self, observations) -> Model:
+        """This model for an :class:`~kiseki.observations.ObservationSet`'s columns."""
+        return self.for_sensors([s.id for s in observations.sensors], observations.kinds)
+
+    @cached_property
+    def gate_thresholds(self) -> np.ndarray | float:
+        """Per sensor column ``(S,)`` (or one value for all-camera models): the NIS gate."""
+        dims = getattr(self.measurement, "dims", None)
+        if dims is None:
+            return self.config.gate_threshold(getattr(self.measurement, "dim", 2))
+        return np.array([self.config.gate_threshold(d) for d in dims])
 
     def initial_state(self, t_s: float, x6: np.ndarray, p6: np.ndarray) -> GaussianState:
         """Augment a position-velocity mean ``(..., 6)`` and covariance ``(..., 6, 6)`` with
@@ -162,10 +183,11 @@ class Prediction:
 class Update:
     """Result of one measurement update.
 
-    ``innovation`` ``(..., S, 2)`` (rad, RA wrapped) with its predicted 1-sigma
-    ``innovation_sigma`` (rad, from the innovation covariance), ``nis_sensor`` ``(..., S)``
-    (each sensor's 2-dof NIS before gating), ``status`` ``(..., S)`` (:data:`ACCEPTED`,
-    :data:`ABSENT`, :data:`GATED`), ``nis`` ``(...)`` over the accepted ones with ``dof``.
+    ``innovation`` ``(..., S, M)`` (rad, angles wrapped; ``M`` values per sensor, padded
+    for narrower kinds) with its predicted 1-sigma ``innovation_sigma`` (rad, from the
+    innovation covariance), ``nis_sensor`` ``(..., S)`` (each sensor's NIS over its own
+    values, before gating), ``status`` ``(..., S)`` (:data:`ACCEPTED`, :data:`ABSENT`,
+    :data:`GATED`), ``nis`` ``(...)`` over the accepted ones with ``dof``.
     """
 
     state: GaussianState
@@ -181,36 +203,59 @@ class Update:
 class Gain:
     """What :func:`gated_update` hands back to a filter to finish its covariance update."""
 
-    gain: np.ndarray  # (..., n, 2S)
-    innovation: np.ndarray  # (..., 2S), zero where not used
-    mask: np.ndarray  # (..., 2S), 1.0 where used
-    noise: np.ndarray  # (..., 2S) measurement variances
-    s_mat: np.ndarray  # (..., 2S, 2S) innovation covariance of the used rows
+    gain: np.ndarray  # (..., n, S M)
+    innovation: np.ndarray  # (..., S M), zero where not used
+    mask: np.ndarray  # (..., S M), 1.0 where used
+    noise: np.ndarray  # (..., S M) measurement variances
+    s_mat: np.ndarray  # (..., S M, S M) innovation covariance of the used rows
     update: Update
+
+
+def _sensor_nis(y: np.ndarray, pzz: np.ndarray, pd: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Each sensor's NIS ``(..., S)`` over its own ``M x M`` block of the innovation
+    covariance (closed form for ``M <= 2``). Padded entries have zero innovation, zero
+    cross terms and unit variance, so they add nothing."""
+    s_count, m = y.shape[-2:]
+    if m == 1:
+        return y[..., 0] ** 2 / pd[..., 0]
+    if m == 2:
+        b00, b11 = pd[..., 0], pd[..., 1]
+        b01 = pzz[..., d[0::2], d[1::2]]
+        return (b11 * y[..., 0] ** 2 - 2.0 * b01 * y[..., 0] * y[..., 1]
+                + b00 * y[..., 1] ** 2) / (b00 * b11 - b01 * b01)
+    blocks = np.stack([pzz[..., s * m:(s + 1) * m, s * m:(s + 1) * m]
+                       for s in range(s_count)], axis=-3).copy()
+    idx = np.arange(m)
+    blocks[..., idx, idx] = pd
+    return np.sum(y * np.linalg.solve(blocks, y[..., None])[..., 0], axis=-1)
 
 
 def gated_update(model: Model, t_s: float, x: np.ndarray, y: np.ndarray, pzz: np.ndarray,
                  pxz: np.ndarray, rdiag: np.ndarray, valid: np.ndarray) -> Gain:
-    """Gate each sensor on its own 2-dof NIS, stack the accepted ones, and form the gain.
+    """Gate each sensor on its own NIS, stack the accepted ones, and form the gain.
 
-    ``y`` ``(..., S, 2)`` innovations (zero where ``valid`` is False), ``pzz``
-    ``(..., 2S, 2S)`` predicted measurement covariance without noise, ``pxz``
-    ``(..., n, 2S)`` state-measurement cross covariance, ``rdiag`` ``(..., S, 2)`` noise
-    variances. Rejected and absent rows are removed exactly (zero rows and columns).
+    ``y`` ``(..., S, M)`` innovations (zero where ``valid`` is False or an entry is
+    padding), ``pzz`` ``(..., SM, SM)`` predicted measurement covariance without noise,
+    ``pxz`` ``(..., n, SM)`` state-measurement cross covariance, ``rdiag`` ``(..., S, M)``
+    noise variances. Each sensor is gated at the chi-square quantile of its own dimension.
+    Rejected, absent and padded rows are removed exactly (zero rows and columns).
     The returned :class:`Update` carries the new mean; its covariance is the caller's.
     """
-    s_count = y.shape[-2]
-    k = 2 * s_count
+    s_count, m = y.shape[-2:]
+    k = m * s_count
     d = _DIAG[k]
-    pd = pzz[..., d, d].reshape(pzz.shape[:-2] + (s_count, 2)) + rdiag
-    b00, b11 = pd[..., 0], pd[..., 1]
-    b01 = pzz[..., d[0::2], d[1::2]]
-    nis_s = (b11 * y[..., 0] ** 2 - 2.0 * b01 * y[..., 0] * y[..., 1]
-             + b00 * y[..., 1] ** 2) / (b00 * b11 - b01 * b01)
-    gated = valid & (nis_s > model.config.gate_threshold)
+    pd = pzz[..., d, d].reshape(pzz.shape[:-2] + (s_count, m)) + rdiag
+    nis_s = _sensor_nis(y, pzz, pd, d)
+    gated = valid & (nis_s > model.gate_thresholds)
     use = valid & ~gated
     status = np.where(valid, np.where(gated, GATED, ACCEPTED), ABSENT).astype(np.int8)
-    m2 = np.repeat(use, 2, axis=-1).astype(float)  # (..., 2S)
+    comp = getattr(model.measurement, "component_mask", None)
+    if comp is None:
+        m2 = np.repeat(use, m, axis=-1).astype(float)  # (..., S M)
+        dof = m * use.sum(axis=-1)
+    else:
+        m2 = (use[..., None] & comp).reshape(use.shape[:-1] + (k,)).astype(float)
+        dof = (use * model.measurement.dims).sum(axis=-1)
     yv = y.reshape(y.shape[:-2] + (k,)) * m2
     rflat = rdiag.reshape(rdiag.shape[:-2] + (k,))
     s_mat = pzz * (m2[..., :, None] * m2[..., None, :])
@@ -219,9 +264,8 @@ def gated_update(model: Model, t_s: float, x: np.ndarray, y: np.ndarray, pzz: np
     n = x.shape[-1]
     sol = np.linalg.solve(s_mat, np.concatenate([np.swapaxes(pxz, -1, -2), yv[..., None]],
                                                 axis=-1))
-    gain = np.swapaxes(sol[..., :n], -1, -2)  # (..., n, 2S)
+    gain = np.swapaxes(sol[..., :n], -1, -2)  # (..., n, S M)
     nis = (yv * sol[..., n]).sum(axis=-1)
     x_new = x + (gain @ yv[..., None])[..., 0]
-    dof = 2 * use.sum(axis=-1)
     up = Update(GaussianState(t_s, x_new, None), y, np.sqrt(pd), nis_s, status, nis, dof)
     return Gain(gain=gain, innovation=yv, mask=m2, noise=rflat * m2, s_mat=s_mat, update=up)

@@ -7,6 +7,7 @@ needs, in a :class:`FilterResult` with arrays ``(..., K, ...)`` (batch first).
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,51 +45,69 @@ class FilterResult:
         return np.count_nonzero(self.status == GATED, axis=-2)
 
 
+def filter_step(predict, update, model: Model, state: GaussianState, t_s: float,
+                site_m: np.ndarray, values: np.ndarray, sigma: np.ndarray, valid: np.ndarray,
+                axes: np.ndarray | None = None):
+    """One epoch of a sequential filter: predict to ``t_s``, update with the sensors'
+    values there. Returns ``(prediction, update)``. :func:`run_filter` and the streaming
+    :class:`~kiseki.estimation.tracker.Tracker` both step with this."""
+    pr = predict(model, state, float(t_s))
+    kw = {} if axes is None else {"axes": axes}
+    return pr, update(model, pr, site_m, values, sigma, valid, **kw)
+
+
+#: FilterResult arrays kept per epoch, with the Prediction/Update attribute they come from.
+_KEPT = (("x_pred", lambda pr, up: pr.state.x), ("p_pred", lambda pr, up: pr.state.p),
+         ("cross", lambda pr, up: pr.cross), ("x", lambda pr, up: up.state.x),
+         ("p", lambda pr, up: up.state.p), ("innovation", lambda pr, up: up.innovation),
+         ("innovation_sigma", lambda pr, up: up.innovation_sigma),
+         ("nis_sensor", lambda pr, up: up.nis_sensor), ("status", lambda pr, up: up.status),
+         ("nis", lambda pr, up: up.nis), ("dof", lambda pr, up: up.dof))
+
+
+def result_from_steps(t_s, steps, seconds: float = 0.0) -> FilterResult:
+    """A :class:`FilterResult` from ``(prediction, update)`` pairs, one per epoch
+    (single run: no batch axis)."""
+    out = {name: np.stack([np.asarray(get(pr, up)) for pr, up in steps], axis=0)
+           for name, get in _KEPT}
+    return FilterResult(t_s=np.asarray(t_s, dtype=float), seconds=seconds, **out)
+
+
 def run_filter(predict, update, model: Model, observations: ObservationSet,
                initial: GaussianState, progress=None) -> FilterResult:
     """Fold ``predict(model, state, t)`` and ``update(model, prediction, site, z, sigma,
-    valid)`` over every epoch. ``progress`` is an optional callable ``(k, K)``."""
-    import time
+    valid[, axes=...])`` over every epoch (:func:`filter_step`). ``progress`` is an
+    optional callable ``(k, K)``.
 
+    ``model`` is told the observations' sensor columns (their kinds) first."""
     t0 = time.perf_counter()
     obs = observations
+    model = model.for_observations(obs)
     k_count = obs.t_s.size
     batch = initial.x.shape[:-1]
     n = initial.x.shape[-1]
     s_count = len(obs.sensors)
-    out = {
-        "x_pred": np.empty(batch + (k_count, n)),
-        "p_pred": np.empty(batch + (k_count, n, n)),
-        "cross": np.empty(batch + (k_count, n, n)),
-        "x": np.empty(batch + (k_count, n)),
-        "p": np.empty(batch + (k_count, n, n)),
-        "innovation": np.empty(batch + (k_count, s_count, 2)),
-        "innovation_sigma": np.empty(batch + (k_count, s_count, 2)),
-        "nis_sensor": np.empty(batch + (k_count, s_count)),
-        "status": np.empty(batch + (k_count, s_count), dtype=np.int8),
-        "nis": np.empty(batch + (k_count,)),
-        "dof": np.empty(batch + (k_count,), dtype=int),
-    }
-    radec_b = np.broadcast_to(obs.radec_rad, batch + obs.radec_rad.shape[-3:])
+    m = obs.values_rad.shape[-1]
+    shapes = {"x_pred": (n,), "p_pred": (n, n), "cross": (n, n), "x": (n,), "p": (n, n),
+              "innovation": (s_count, m), "innovation_sigma": (s_count, m),
+              "nis_sensor": (s_count,), "status": (s_count,), "nis": (), "dof": ()}
+    types = {"status": np.int8, "dof": int}
+    out = {name: np.empty(batch + (k_count,) + shape, dtype=types.get(name, float))
+           for name, shape in shapes.items()}
+    values_b = np.broadcast_to(obs.values_rad, batch + obs.values_rad.shape[-3:])
     sigma_b = np.broadcast_to(obs.sigma_rad, batch + obs.sigma_rad.shape[-2:])
     valid_b = np.broadcast_to(obs.valid, batch + obs.valid.shape[-2:])
     state = initial
+    nb = len(batch)
     for k in range(k_count):
-        pr = predict(model, state, float(obs.t_s[k]))
-        up = update(model, pr, obs.site_m[k], radec_b[..., k, :, :], sigma_b[..., k, :],
-                    valid_b[..., k, :])
+        pr, up = filter_step(predict, update, model, state, float(obs.t_s[k]), obs.site_m[k],
+                             values_b[..., k, :, :], sigma_b[..., k, :], valid_b[..., k, :],
+                             None if obs.site_axes is None else obs.site_axes[k])
         state = up.state
-        out["x_pred"][..., k, :] = pr.state.x
-        out["p_pred"][..., k, :, :] = pr.state.p
-        out["cross"][..., k, :, :] = pr.cross
-        out["x"][..., k, :] = state.x
-        out["p"][..., k, :, :] = state.p
-        out["innovation"][..., k, :, :] = up.innovation
-        out["innovation_sigma"][..., k, :, :] = up.innovation_sigma
-        out["nis_sensor"][..., k, :] = up.nis_sensor
-        out["status"][..., k, :] = up.status
-        out["nis"][..., k] = up.nis
-        out["dof"][..., k] = up.dof
+        at = (Ellipsis, k)
+        for name, get in _KEPT:
+            arr = out[name]
+            arr[at + (slice(None),) * (arr.ndim - nb - 1)] = get(pr, up)
         if progress is not None:
             progress(k + 1, k_count)
     return FilterResult(t_s=np.asarray(obs.t_s, dtype=float), seconds=time.perf_counter() - t0,

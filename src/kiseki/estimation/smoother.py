@@ -18,7 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from kiseki.estimation.sequential import FilterResult
+from kiseki.estimation.ekf import predict, run_ekf, update
+from kiseki.estimation.sequential import FilterResult, run_filter
 
 
 @dataclass(frozen=True)
@@ -101,9 +102,6 @@ def iterated_smooth(model, observations, initial, first: FilterResult | None = N
     the last pass. Passes stop when every run has converged, after ``max_iterations``, or
     when a pass goes non-finite (the previous pass is kept).
     """
-    from kiseki.estimation.ekf import predict, run_ekf, update
-    from kiseki.estimation.sequential import run_filter
-
     result = run_ekf(model, observations, initial) if first is None else first
     smoothed = rts_smooth(result)
     t_first = float(result.t_s[0])
@@ -122,8 +120,9 @@ def iterated_smooth(model, observations, initial, first: FilterResult | None = N
         def pred(m, state, t_s, ref=ref):
             return predict(m, state, t_s, about=ref.get(float(state.t_s)))
 
-        def upd(m, pr, site, z, sigma, valid, ref=ref):
-            return update(m, pr, site, z, sigma, valid, about=ref[float(pr.state.t_s)])
+        def upd(m, pr, site, z, sigma, valid, axes=None, ref=ref):
+            return update(m, pr, site, z, sigma, valid, about=ref[float(pr.state.t_s)],
+                          axes=axes)
 
         new_result = run_filter(pred, upd, model, observations, initial)
         new = rts_smooth(new_result)

@@ -23,6 +23,7 @@ from kiseki.estimation.model import (
     Update,
     gated_update,
 )
+from kiseki.estimation.sequential import run_filter
 from kiseki.observations import ObservationSet
 from kiseki.propagate import propagate
 
@@ -90,8 +91,8 @@ def predict(model: Model, state: GaussianState, t_s: float,
 
 
 def update(model: Model, prediction: Prediction, site_m: np.ndarray, observed: np.ndarray,
-           sigma_rad: np.ndarray, valid: np.ndarray, sigma: SigmaPoints | None = None
-           ) -> Update:
+           sigma_rad: np.ndarray, valid: np.ndarray, sigma: SigmaPoints | None = None,
+           axes: np.ndarray | None = None) -> Update:
     """Measurement update from sigma points of the prediction (same gating as the EKF)."""
     st = prediction.state
     x, p = st.x, st.p
@@ -99,11 +100,11 @@ def update(model: Model, prediction: Prediction, site_m: np.ndarray, observed: n
     wm, wc = sp.weights()
     pts = sp.points(x, p)  # (..., L, n)
     meas = model.measurement
-    z = meas.predict(pts, site_m)  # (..., L, S, 2)
-    z_mean = meas.mean(z, wm)  # (..., S, 2)
-    dz = meas.residual(z, z_mean[..., None, :, :])  # (..., L, S, 2)
-    s_count = z.shape[-2]
-    dzf = dz.reshape(dz.shape[:-2] + (2 * s_count,))  # (..., L, 2S)
+    z = meas.predict(pts, site_m, axes)  # (..., L, S, M)
+    z_mean = meas.mean(z, wm)  # (..., S, M)
+    dz = meas.residual(z, z_mean[..., None, :, :])  # (..., L, S, M)
+    s_count, m = z.shape[-2:]
+    dzf = dz.reshape(dz.shape[:-2] + (m * s_count,))  # (..., L, S M)
     pzz = np.einsum("l,...li,...lj->...ij", wc, dzf, dzf)
     pxz = np.einsum("l,...li,...lj->...ij", wc, pts - x[..., None, :], dzf)
     y = np.where(valid[..., None],
@@ -120,14 +121,12 @@ def update(model: Model, prediction: Prediction, site_m: np.ndarray, observed: n
 def run_ukf(model: Model, observations: ObservationSet, initial: GaussianState,
             progress=None, sigma: SigmaPoints | None = None):
     """Filter a whole :class:`ObservationSet` with the UKF."""
-    from kiseki.estimation.sequential import run_filter
-
     sp = sigma or SigmaPoints(initial.x.shape[-1])
 
     def _predict(m, s, t):
         return predict(m, s, t, sp)
 
-    def _update(m, pr, site, z, sig, val):
-        return update(m, pr, site, z, sig, val, sp)
+    def _update(m, pr, site, z, sig, val, axes=None):
+        return update(m, pr, site, z, sig, val, sp, axes)
 
     return run_filter(_predict, _update, model, observations, initial, progress)

@@ -13,12 +13,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-import erfa
 import numpy as np
 from astropy.time import Time, TimeDelta
 from scipy.interpolate import CubicHermiteSpline
 
+from kiseki.epochs import parse_utc
 from kiseki.errors import InputError
+from kiseki.frames import frame_bias_matrix
+from kiseki.io.ecsv import read_ecsv_table
+from kiseki.io.formats import recognise
 from kiseki.io.oem import read_oem
 from kiseki.io.trajectory_csv import read_trajectory_csv
 
@@ -50,9 +53,8 @@ class ReferenceTrajectory:
 
 
 def _frame_bias(states: np.ndarray, epochs: Time) -> np.ndarray:
-    """EME2000 (J2000 mean) to GCRS: ``x_gcrs = rb^T x_j2000`` (ERFA ``bp06``)."""
-    tt = epochs[0].tt
-    rb, _, _ = erfa.bp06(tt.jd1, tt.jd2)
+    """EME2000 (J2000 mean) to GCRS: ``x_gcrs = rb^T x_j2000``."""
+    rb = frame_bias_matrix(epochs[0].tt)
     return np.hstack([states[:, 0:3] @ rb, states[:, 3:6] @ rb])
 
 
@@ -62,15 +64,12 @@ def read_reference(path: str | Path, body: int | None = None) -> ReferenceTrajec
     ``body`` is the NAIF id of the object in an SPK (e.g. -29 for Stardust's SRC).
     """
     path = Path(path)
-    if path.suffix.lower() in (".bsp", ".spk"):
+    kind = recognise(path)
+    if kind == "spk":
         if body is None:
             raise InputError("an SPK reference needs the NAIF body id (--body)", source=path)
         return read_spk(path, body)
-    try:
-        head = path.read_text(encoding="utf-8", errors="replace")[:200]
-    except OSError as exc:
-        raise InputError(f"cannot read reference ({exc})", source=path) from exc
-    if "CCSDS_OEM_VERS" in head:
+    if kind == "oem":
         segs = read_oem(path, expect_center="EARTH", expect_frames=("GCRF", "EME2000", "ICRF"))
         utc = [s.epochs.utc for s in segs]  # two-part Julian dates: microseconds kept
         epochs = Time(np.concatenate([u.jd1 for u in utc]), np.concatenate([u.jd2 for u in utc]),
@@ -79,9 +78,9 @@ def read_reference(path: str | Path, body: int | None = None) -> ReferenceTrajec
             _frame_bias(s.states, s.epochs) if s.ref_frame.upper() == "EME2000" else s.states
             for s in segs])
         return ReferenceTrajectory(epochs, states, str(path))
-    if head.lstrip().startswith("# %ECSV"):
+    if kind == "ecsv":
         return _read_ecsv_reference(path)
-    if "\x00" in head or "\ufffd" in head:
+    if kind != "csv":
         raise InputError("not a text file (expected a CCSDS OEM, a trajectory CSV, or an "
                          "SPK with extension .bsp)", source=path)
     epochs, states, _ = read_trajectory_csv(path)
@@ -92,9 +91,6 @@ ECI_COLUMNS = ("X_eci", "Y_eci", "Z_eci", "DX_DT_eci", "DY_DT_eci", "DZ_DT_eci")
 
 
 def _read_ecsv_reference(path: Path) -> ReferenceTrajectory:
-    from kiseki.epochs import parse_utc
-    from kiseki.io.ecsv import read_ecsv_table
-
     t = read_ecsv_table(path)
     missing = [c for c in ("datetime", *ECI_COLUMNS) if c not in t.colnames]
     if missing:
@@ -151,3 +147,25 @@ def read_spk(path: str | Path, body: int, epochs: Time | None = None, step_s: fl
         raise InputError(f"not a readable SPK ({exc.short or exc})", source=path) from exc
     t = (J2000_TDB + TimeDelta(np.asarray(et, dtype=float), format="sec")).utc
     return ReferenceTrajectory(t, _frame_bias(np.array(states) * 1e3, t), str(path))
+
+
+def read_dfn_solution(path) -> dict:
+    """A DFN solution table (``*_all_timesteps.ecsv``): epochs, ITRS positions and
+    Earth-relative velocities, speed, and ``beta`` where present."""
+    t = read_ecsv_table(path, "; --solution takes DFN solution tables (*_all_timesteps.ecsv, "
+                              "or kiseki's trajectory.ecsv); compare OEM, CSV or SPK "
+                              "trajectories with 'kiseki compare'")
+    need = ["datetime", "X_geo", "Y_geo", "Z_geo"]
+    missing = [c for c in need if c not in t.colnames]
+    if missing:
+        raise InputError("not a DFN solution table", source=path, field=missing[0])
+    out = {
+        "epochs": Time([str(v) for v in t["datetime"]], format="isot", scale="utc"),
+        "r_itrs": np.stack([np.asarray(t[c], dtype=float) for c in need[1:]], axis=1),
+    }
+    if "DX_DT_geo" in t.colnames:
+        out["v_itrs"] = np.stack([np.asarray(t[c], dtype=float)
+                                  for c in ("DX_DT_geo", "DY_DT_geo", "DZ_DT_geo")], axis=1)
+    if "beta" in t.colnames:
+        out["beta"] = np.asarray(t["beta"], dtype=float)
+    return out

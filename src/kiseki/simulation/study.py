@@ -17,15 +17,12 @@ from functools import cached_property
 import numpy as np
 
 from kiseki.errors import InputError
-from kiseki.estimation.batch import run_batch
 from kiseki.estimation.bound import BoundSummary, posterior_crlb
 from kiseki.estimation.consistency import divergence_flags, mean_chi2_band, nees
-from kiseki.estimation.ekf import run_ekf
 from kiseki.estimation.model import GATED, Model
-from kiseki.estimation.smoother import iterated_smooth, rts_smooth
-from kiseki.estimation.ukf import run_ukf
-from kiseki.scenario import Scenario
-from kiseki.simulate import (
+from kiseki.estimation.registry import ESTIMATORS, get_estimators, run_estimators
+from kiseki.simulation.scenario import Scenario
+from kiseki.simulation.simulate import (
     Truth,
     epoch_grid,
     initial_estimates,
@@ -36,10 +33,6 @@ from kiseki.simulate import (
 
 #: The window of the last seconds of the arc over which headline figures are taken.
 FINAL_WINDOW_S = 30.0
-#: Estimators a study can run. Smoothers run over the filter of the same name.
-ESTIMATORS = ("ekf", "ukf", "smoother", "ukf_smoother", "iterated_smoother", "batch")
-#: Which bound each estimator is judged against.
-SMOOTHED = {"smoother": True, "ukf_smoother": True, "iterated_smoother": True, "batch": True}
 #: A run has diverged when its final position error exceeds this many reported 1-sigma.
 DIVERGENCE_SIGMAS = 5.0
 
@@ -64,9 +57,10 @@ class EstimatorResult:
     measurements: int
     status: np.ndarray | None = field(repr=False, default=None)  # (runs, K, S)
     nis_sensor: np.ndarray | None = field(repr=False, default=None)
-    innovation: np.ndarray | None = field(repr=False, default=None)  # (runs, K, S, 2)
+    innovation: np.ndarray | None = field(repr=False, default=None)  # (runs, K, S, M)
     innovation_sigma: np.ndarray | None = field(repr=False, default=None)
-    cos_dec: np.ndarray | None = field(repr=False, default=None)  # (runs, K, S)
+    #: rad -> each kind's display unit (arcsec on the sky for cameras) (runs, K, S, M)
+    display_scale: np.ndarray | None = field(repr=False, default=None)
     divergence: np.ndarray | None = field(repr=False, default=None)  # (runs, K) flags
     truth_log_density_scale: np.ndarray | None = field(repr=False, default=None)
 
@@ -119,7 +113,7 @@ class EstimatorResult:
 
     def bound_ratio(self, bound: BoundSummary) -> dict:
         """RMSE over the bound (the filtered or smoothed one, as fits the estimator)."""
-        smoothed = SMOOTHED.get(self.name, False)
+        smoothed = ESTIMATORS[self.name].smoothed
         w = self.final_window()
         out = {"against": "smoothed bound" if smoothed else "filter bound"}
         for label, rms, b in (("position", self.rms_position_m, bound.position_m(smoothed)),
@@ -288,14 +282,7 @@ class StudyResult:
 
 
 def check_estimators(names) -> tuple[str, ...]:
-    names = tuple(names)
-    for n in names:
-        if n not in ESTIMATORS:
-            raise InputError(f"unknown estimator '{n}' (known: {', '.join(ESTIMATORS)})",
-                             field="--estimators")
-    if not names:
-        raise InputError("name at least one estimator", field="--estimators")
-    return names
+    return tuple(e.name for e in get_estimators(names))
 
 
 def run_configuration(scenario: Scenario, truth: Truth, epochs: np.ndarray, rate_index: int,
@@ -330,7 +317,7 @@ def run_configuration(scenario: Scenario, truth: Truth, epochs: np.ndarray, rate
         if fr is not None:
             extra = {"status": fr.status, "nis_sensor": fr.nis_sensor,
                      "innovation": fr.innovation, "innovation_sigma": fr.innovation_sigma,
-                     "cos_dec": np.cos(obs.radec_rad[..., 1]),
+                     "display_scale": model.measurement.display_scale(obs.values_rad),
                      "divergence": divergence_flags(fr)}
         return EstimatorResult(name=name, x=x, variance=np.diagonal(p, axis1=-2, axis2=-1).copy(),
                                p_final=p[:, -1].copy(), position_error_m=err[..., 0:3],
@@ -338,30 +325,9 @@ def run_configuration(scenario: Scenario, truth: Truth, epochs: np.ndarray, rate
                                nees=nees(err, p[..., :6, :6]), seconds=seconds, **common,
                                **extra)
 
-    results: dict[str, EstimatorResult] = {}
-    passes = {}
-    for name in estimators:
-        base = {"smoother": "ekf", "ukf_smoother": "ukf", "iterated_smoother": "ekf"}.get(
-            name, name)
-        if base in ("ekf", "ukf") and base not in passes:
-            run = run_ekf if base == "ekf" else run_ukf
-            passes[base] = run(model, obs, start, progress if not passes else None)
-        if name in ("ekf", "ukf"):
-            fr = passes[name]
-            results[name] = score(name, fr.x, fr.p, fr.seconds, fr)
-        elif name in ("smoother", "ukf_smoother"):
-            fr = passes[base]
-            sm = rts_smooth(fr)
-            results[name] = score(name, sm.x, sm.p, fr.seconds + sm.seconds, fr)
-        elif name == "iterated_smoother":
-            t_it = time.perf_counter()
-            it = iterated_smooth(model, obs, start, first=passes[base])
-            sm = it.smoothed
-            results[name] = score(name, sm.x, sm.p, passes[base].seconds
-                                  + time.perf_counter() - t_it, it.result)
-        else:
-            b = run_batch(model, obs, start)
-            results[name] = score(name, b.x, b.p, b.seconds)
+    runs_out = run_estimators(estimators, model, obs, start, progress)
+    results = {name: score(name, r.x, r.p, r.seconds, r.filtered)
+               for name, r in runs_out.items()}
     # The bound along the truth, in the filter's state layout.
     reg = filter_config.parameters
     parts = [x_true]
@@ -410,7 +376,7 @@ def _merge(parts: list[ConfigurationResult]) -> ConfigurationResult:
     band = mean_chi2_band(6, runs)
     arrays = ("x", "variance", "p_final", "position_error_m", "velocity_error_m_s", "nees",
               "status",
-              "nis_sensor", "innovation", "innovation_sigma", "cos_dec", "divergence",
+              "nis_sensor", "innovation", "innovation_sigma", "display_scale", "divergence",
               "truth_log_density_scale")
     estimators = {}
     for name, e in first.estimators.items():

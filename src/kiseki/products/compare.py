@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from astropy.time import Time
+from scipy.interpolate import CubicHermiteSpline
 
 from kiseki.io.reference import ReferenceTrajectory
 
@@ -61,37 +62,10 @@ def compare(epochs: Time, states: np.ndarray, reference: ReferenceTrajectory,
     return Comparison(epochs, d[:, 0:3], d[:, 3:6], dr, dv, sig)
 
 
-def read_dfn_solution(path) -> dict:
-    """A DFN solution table (``*_all_timesteps.ecsv``): epochs, ITRS positions and
-    Earth-relative velocities, speed, and ``beta`` where present."""
-    from kiseki.errors import InputError
-    from kiseki.io.ecsv import read_ecsv_table
-
-    t = read_ecsv_table(path, "; --solution takes DFN solution tables (*_all_timesteps.ecsv, "
-                              "or kiseki's trajectory.ecsv); compare OEM, CSV or SPK "
-                              "trajectories with 'kiseki compare'")
-    need = ["datetime", "X_geo", "Y_geo", "Z_geo"]
-    missing = [c for c in need if c not in t.colnames]
-    if missing:
-        raise InputError("not a DFN solution table", source=path, field=missing[0])
-    out = {
-        "epochs": Time([str(v) for v in t["datetime"]], format="isot", scale="utc"),
-        "r_itrs": np.stack([np.asarray(t[c], dtype=float) for c in need[1:]], axis=1),
-    }
-    if "DX_DT_geo" in t.colnames:
-        out["v_itrs"] = np.stack([np.asarray(t[c], dtype=float)
-                                  for c in ("DX_DT_geo", "DY_DT_geo", "DZ_DT_geo")], axis=1)
-    if "beta" in t.colnames:
-        out["beta"] = np.asarray(t["beta"], dtype=float)
-    return out
-
-
 def compare_with_solution(est, solution: dict) -> dict:
-    """An :class:`~kiseki.pipeline.Estimate` against a published solution, over their common
+    """An :class:`~kiseki.estimation.solve.Estimate` against a published solution, over their common
     time span: position differences (ITRS), speed at the first and last common epochs, and
     the radiant (the direction the object comes from, Earth-relative) at the first."""
-    from scipy.interpolate import CubicHermiteSpline
-
     earth = est.observations.earth
     t_est = est.result.t_s
     t_sol = earth.time_frame.from_time(solution["epochs"])

@@ -1,23 +1,17 @@
-"""Products of a study: ``summary.json``, per-epoch CSV per configuration, PNG plots."""
+"""Writing a study's products: ``summary.json``, per-epoch CSV per configuration, PNG plots."""
 
 from __future__ import annotations
 
 import csv
-import json
 import warnings
 from pathlib import Path
 
 import numpy as np
 
-from kiseki.study import StudyResult
-
-
-def plotting_available() -> bool:
-    try:
-        import matplotlib  # noqa: F401
-    except ImportError:
-        return False
-    return True
+from kiseki import plots as kp
+from kiseki.io.summary import write_json
+from kiseki.plots import plotting_available
+from kiseki.simulation.study import StudyResult
 
 
 def _tag(c, with_formulation: bool = False) -> str:
@@ -32,10 +26,7 @@ def write_study(result: StudyResult, out: str | Path, plots: bool = True) -> lis
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     written = []
-    summary = result.summary()
-    p = out / "summary.json"
-    p.write_text(json.dumps(summary, indent=1) + "\n", encoding="utf-8")
-    written.append(p)
+    written.append(write_json(out / "summary.json", result.summary()))
     many = len({c.formulation for c in result.configurations}) > 1
     for c in result.configurations:
         p = out / f"errors_{_tag(c, many)}.csv"
@@ -68,8 +59,6 @@ def write_study(result: StudyResult, out: str | Path, plots: bool = True) -> lis
                       stacklevel=2)
         return written
     if plots:
-        from kiseki import plots as kp
-
         configs = result.configurations
         rates = sorted({c.rate_hz for c in configs})
         default = tuple(result.scenario.filter.parameters.names)

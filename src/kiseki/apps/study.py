@@ -1,0 +1,43 @@
+"""``kiseki study``: a scenario -> the Monte Carlo study -> its products."""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from pathlib import Path
+
+from kiseki.errors import InputError
+from kiseki.io.study_products import write_study
+from kiseki.simulation.scenario import load_scenario
+from kiseki.simulation.study import run_study
+
+
+def run(args, progress_factory=None) -> int:
+    scenario = load_scenario(args.scenario)
+    if args.density_perturbation is not None:
+        if not args.density_perturbation >= 0:
+            raise InputError("must be >= 0", field="--density-perturbation")
+        scenario = dataclasses.replace(scenario, perturbation=dataclasses.replace(
+            scenario.perturbation, sigma_per_sqrt_km=args.density_perturbation))
+    out = Path(args.out or f"{scenario.name}-study")
+    print(f"kiseki study {scenario.name}: {args.runs or scenario.runs} runs per configuration",
+          file=sys.stderr)
+    result = run_study(scenario, runs=args.runs, rates_hz=args.rates, site_counts=args.sites,
+                       estimators=args.estimators, progress_factory=progress_factory,
+                       chunk_runs=args.chunk_runs, scheduler=args.scheduler)
+    written = write_study(result, out, plots=not args.no_plots)
+    for c in result.configurations:
+        for e in c.estimators.values():
+            s = e.summary()["final_window"]
+            r = e.bound_ratio(c.bound)
+            rej = f", rejected {int(e.rejected.sum())}" if e.status is not None else ""
+            form = "+".join(c.formulation) or "r,v"
+            print(f"{c.sites} site(s) {c.rate_hz:>4g} Hz {form:>17} {e.name:>12}: last "
+                  f"{s['seconds']:.0f} s RMS position max {s['max_rms_position_m']:8.1f} m, "
+                  f"RMS velocity mean "
+                  f"{s['mean_rms_velocity_m_s']:6.2f} max {s['max_rms_velocity_m_s']:6.2f} m/s, "
+                  f"RMSE/bound {r['position_final_window']:.2f} (pos) "
+                  f"{r['velocity_final_window']:.2f} (vel), NEES in band "
+                  f"{100 * float(e.nees_in_band.mean()):5.1f} % of epochs{rej}")
+    print(f"wall time {result.wall_time_s:.1f} s; wrote {len(written)} files to {out}/")
+    return 0

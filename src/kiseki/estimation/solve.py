@@ -1,0 +1,169 @@
+"""``solve``: observations in, an :class:`Estimate` out. No files.
+
+The real-time filter pass is the streaming :class:`~kiseki.estimation.tracker.Tracker` fed
+the observations epoch by epoch (so a file and a live stream go through one filter); the
+chosen estimator from the registry (default: the iterated smoother) then runs on what the
+tracker kept.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from kiseki.errors import InputError
+from kiseki.estimation.initial import initial_state_from_lines
+from kiseki.estimation.model import FilterConfig, Model
+from kiseki.estimation.registry import EstimatorRun, get_estimators, run_estimators
+from kiseki.estimation.sequential import FilterResult
+from kiseki.estimation.smoother import SmootherResult
+from kiseki.estimation.tracker import Tracker
+from kiseki.ingest import ingest
+from kiseki.io.inputs import InitialState
+from kiseki.observations import ObservationSet
+from kiseki.vehicle import Vehicle
+
+#: The latest an initial state may precede the first measurement (s).
+MAX_LEAD_S = 6 * 3600.0
+#: The estimator ``kiseki estimate`` and :func:`solve` use by default.
+DEFAULT_ESTIMATOR = "iterated_smoother"
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """The products of one estimation: the model, the observations, the filter pass whose
+    innovations and gate decisions go with the reported trajectory (for the iterated
+    smoother its last pass), and the smoothed result when a smoother ran."""
+
+    model: Model
+    observations: ObservationSet
+    result: FilterResult
+    vehicle: Vehicle
+    smoothed: SmootherResult | None = None
+    initial_from_data: bool = False
+    excluded: dict = field(default_factory=dict)  # sensor id -> points flagged exclude
+    series: tuple = ()  # the AngleSeries used, as read
+    smoother_iterations: int = 0  # passes of the iterated smoother (0: filtered only)
+    smoother_converged: bool | None = None
+    estimator: str = DEFAULT_ESTIMATOR
+    initial: InitialState | None = None
+    realtime: FilterResult | None = None  # the tracker's pass (the real-time estimate)
+
+    @property
+    def x(self) -> np.ndarray:
+        """The product trajectory ``(K, n)``: smoothed when there is a smoother pass."""
+        return self.result.x if self.smoothed is None else self.smoothed.x
+
+    @property
+    def p(self) -> np.ndarray:
+        return self.result.p if self.smoothed is None else self.smoothed.p
+
+    @property
+    def kind(self) -> str:
+        """``"smoothed"`` or ``"filtered"``."""
+        return "filtered" if self.smoothed is None else "smoothed"
+
+
+def _require_finite(result: FilterResult, obs: ObservationSet) -> None:
+    bad = ~np.all(np.isfinite(result.x), axis=-1)
+    if bad.any():
+        k = int(np.argmax(bad))
+        when = obs.earth.time_frame.utc_strings(obs.t_s[k], precision=3)[0]
+        raise InputError(f"the filter diverged (no finite state from {when} UTC): check the "
+                         "initial state (epoch, position, velocity), the stations and the "
+                         "clocks")
+
+
+def solve(observations: ObservationSet, initial: InitialState | None = None,
+          vehicle: Vehicle | None = None, config: FilterConfig | None = None,
+          estimator: str = DEFAULT_ESTIMATOR, clock_offsets: bool = False,
+          progress=None) -> Estimate:
+    """Estimate the trajectory behind ``observations`` (a single run).
+
+    Without ``initial`` the start comes from the data alone (straight-line fit of the lines
+    of sight, two stations or more). Without ``vehicle`` the object is a fireball of unknown
+    make whose ``ln(beta)`` is estimated (unless ``config`` says otherwise).
+    ``clock_offsets`` estimates a constant clock offset for every sensor but the first (the
+    time reference). ``estimator`` is a name from
+    :data:`~kiseki.estimation.registry.ESTIMATORS` built on the EKF (``ekf``, ``smoother``,
+    ``iterated_smoother``) or not (``ukf``, ``ukf_smoother``, ``batch``).
+    """
+    obs = observations
+    est = get_estimators([estimator], field="estimator")[0]
+    earth = obs.earth
+    from_data = initial is None
+    if from_data:
+        x0, p0 = initial_state_from_lines(obs)
+        initial = InitialState(earth.time_frame.to_time(obs.t_s[0]), x0, p0)
+    t0 = float(earth.time_frame.from_time(initial.epoch))
+    lead = float(obs.t_s[0] - t0)
+    if lead > MAX_LEAD_S:
+        raise InputError(f"the initial state is {lead / 3600:.1f} h before the first "
+                         f"measurement; give one within {MAX_LEAD_S / 3600:g} h of the data "
+                         "(kiseki propagates it through the atmosphere)", field="epoch_utc")
+    tracker = Tracker.create(obs.sensors, initial, vehicle, config,
+                             clock_offsets=clock_offsets, earth=earth)
+    model = tracker.model
+    start = model.initial_state(t0, initial.x, initial.covariance)
+    passes = {}
+    realtime = None
+    if est.base == "ekf":
+        realtime = feed(tracker, obs, progress)
+        _require_finite(realtime, obs)
+        passes["ekf"] = realtime
+    runs: dict[str, EstimatorRun] = run_estimators([estimator], model, obs, start, progress,
+                                                   passes)
+    run = runs[estimator]
+    result = run.filtered if run.filtered is not None else realtime
+    if result is None:  # the batch fit reports no filter pass: give it the EKF's
+        result = feed(tracker, obs)
+    smoothed = run.smoothed
+    if smoothed is None and est.smoothed:
+        smoothed = SmootherResult(obs.t_s, run.x, run.p, run.seconds)
+    converged = None if run.converged is None else bool(np.all(run.converged))
+    if converged is False:
+        warnings.warn(f"the iterated smoother stopped after {run.iterations} passes before "
+                      f"converging (last change {float(np.max(run.last_change_sigma)):.2g} "
+                      "sigma); the trajectory is the last pass", stacklevel=2)
+    return Estimate(model, obs, result, tracker.vehicle, smoothed, from_data,
+                    estimator=estimator, smoother_iterations=run.iterations,
+                    smoother_converged=converged, initial=initial, realtime=realtime)
+
+
+def feed(tracker: Tracker, obs: ObservationSet, progress=None) -> FilterResult:
+    """Run a started tracker over every epoch of ``obs`` (columns in the tracker's sensor
+    order) and return what it kept."""
+    columns = [tracker.sensors.index(s) for s in obs.sensors]
+    tracker.set_kinds({c: k for c, k in zip(columns, obs.sensor_kinds, strict=True)})
+    s_count = len(tracker.sensors)
+    m = obs.values_rad.shape[-1]
+    k_count = obs.t_s.size
+    for k in range(k_count):
+        values = np.zeros((s_count, m))
+        sigma = np.array([s.sigma_rad for s in tracker.sensors])
+        valid = np.zeros(s_count, dtype=bool)
+        values[columns] = np.where(obs.valid[k][:, None], obs.values_rad[k], 0.0)
+        sigma[columns] = obs.sigma_rad[k]
+        valid[columns] = obs.valid[k]
+        tracker.step(float(obs.t_s[k]), values, sigma, valid)
+        if progress is not None:
+            progress(k + 1, k_count)
+    return tracker.result()
+
+
+def estimate(measurements, sensors=(), initial: InitialState | None = None,
+             vehicle: Vehicle | None = None, config: FilterConfig | None = None,
+             estimator: str = DEFAULT_ESTIMATOR, clock_offsets: bool = False) -> Estimate:
+    """The trajectory behind measurements in memory: a list of
+    :class:`~kiseki.observations.AngleSeries` (as :func:`kiseki.read_measurements` gives
+    them, or made by hand) or a ready :class:`~kiseki.observations.ObservationSet`.
+
+    ``sensors`` are those the series do not carry themselves (ECSV files carry their
+    station). See :func:`solve` for the rest. Touches no files."""
+    if isinstance(measurements, ObservationSet):
+        return solve(measurements, initial, vehicle, config, estimator, clock_offsets)
+    obs, excluded, used = ingest(list(measurements), sensors, initial)
+    est = solve(obs, initial, vehicle, config, estimator, clock_offsets)
+    return replace(est, excluded=excluded, series=used)

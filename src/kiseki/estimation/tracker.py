@@ -1,0 +1,351 @@
+"""The streaming tracker: the EKF fed one measurement (or a few) at a time, in real time.
+
+A :class:`Tracker` holds the filter state of one object. Measurements arrive as
+:class:`~kiseki.observations.AngleSeries` (any length: one point from a message, a chunk
+from a file) or through :meth:`Tracker.add`; each point is turned into its sensor's
+measurement exactly as :mod:`kiseki.ingest` turns a file's (refraction, Az/El, frame bias).
+Points wait in a reorder window: an epoch is processed once a point ``reorder_window_s``
+later has arrived (or on :meth:`Tracker.flush`), so that the sensors seeing one epoch update
+together, as in a batch estimate, and a message arriving a little late still counts. A
+point older than the last processed epoch is late: it is counted and left out.
+
+Every processed epoch is one :func:`~kiseki.estimation.sequential.filter_step` (the same
+step ``run_ekf`` folds over a file's epochs) and is kept, so :meth:`Tracker.result` is a
+:class:`~kiseki.estimation.sequential.FilterResult` that a smoother can run on. Fed the
+same measurements, the tracker gives the batch filter's numbers.
+
+Without an initial state the tracker waits for enough data from two cameras or more
+(``start_after_s`` of data, ``start_points`` points each) and starts from the straight-line
+fit of the lines of sight (:mod:`kiseki.estimation.initial`), then filters what it holds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+from astropy.time import Time
+
+from kiseki.epochs import check_iers_coverage
+from kiseki.errors import InputError
+from kiseki.estimation.ekf import predict, update
+from kiseki.estimation.initial import initial_state_from_lines
+from kiseki.estimation.model import FilterConfig, GaussianState, Model
+from kiseki.estimation.parameters import CLOCK, ParameterRegistry
+from kiseki.estimation.sequential import FilterResult, filter_step, result_from_steps
+from kiseki.frames import EarthRotation
+from kiseki.ingest import EPOCH_TOLERANCE_S, measurement_values, to_observations
+from kiseki.io.inputs import InitialState, require_known_sensor
+from kiseki.measurements import model_for_kind
+from kiseki.observations import AngleSeries, ObservationSet
+from kiseki.sensors import Sensor
+from kiseki.vehicle import Vehicle
+
+#: The default object when no vehicle is given: a meteoroid of beta = 100 kg/m^2 whose
+#: ``ln(beta)`` is estimated.
+FIREBALL = Vehicle(100.0, 1.0, 1.0, 0.0, "FIREBALL")
+
+
+def build_model(earth: EarthRotation, vehicle: Vehicle | None, config: FilterConfig | None,
+                sensor_ids, clock_offsets: bool = False) -> tuple[Model, Vehicle]:
+    """The filter model for these sensors: without a vehicle a fireball whose ``ln(beta)``
+    is estimated (unless ``config`` says otherwise); ``clock_offsets`` adds a clock offset
+    for every sensor but the first (the time reference)."""
+    if vehicle is None:
+        vehicle = FIREBALL
+        if config is None:
+            config = FilterConfig(parameters=ParameterRegistry.of("log_beta"))
+    config = FilterConfig() if config is None else config
+    if clock_offsets:
+        extra = ParameterRegistry.of(*(CLOCK + sid for sid in list(sensor_ids)[1:]))
+        config = dataclasses.replace(config, parameters=ParameterRegistry(
+            config.parameters.parameters + extra.parameters))
+    return Model.build(earth, vehicle, config), vehicle
+
+
+@dataclass(frozen=True)
+class TrackerUpdate:
+    """One processed epoch: the filtered state and what each sensor's measurement did.
+
+    ``sensors`` the ids of the columns; ``status`` ``(S,)`` (0 accepted, 1 absent, 2
+    rejected by the gate), ``innovation`` ``(S, M)`` rad, ``nis_sensor`` ``(S,)``."""
+
+    t_s: float
+    epoch_utc: str
+    x: np.ndarray
+    p: np.ndarray
+    sensors: tuple[str, ...]
+    status: np.ndarray
+    innovation: np.ndarray
+    innovation_sigma: np.ndarray
+    nis_sensor: np.ndarray
+
+
+@dataclass
+class _Point:
+    t_s: float
+    column: int
+    values: np.ndarray
+    sigma_rad: float
+    source: str
+    row: int
+
+
+@dataclass
+class Tracker:
+    """The EKF of one object fed measurements as they arrive (see the module docstring).
+
+    Create it with :meth:`Tracker.create`. ``late`` counts points that came after their
+    epoch was processed; ``updates`` is every processed epoch in order."""
+
+    sensors: tuple[Sensor, ...]
+    vehicle: Vehicle | None
+    config: FilterConfig | None
+    initial: InitialState | None
+    reorder_window_s: float = 0.0
+    clock_offsets: bool = False
+    start_after_s: float = 2.0
+    start_points: int = 5
+    earth: EarthRotation | None = None
+    model: Model | None = None
+    state: GaussianState | None = None
+    kinds: dict[int, str] = field(default_factory=dict)
+    late: int = 0
+    updates: list[TrackerUpdate] = field(default_factory=list)
+    _steps: list = field(default_factory=list)
+    _t: list = field(default_factory=list)
+    _pending: list[_Point] = field(default_factory=list)
+    _held: list[AngleSeries] = field(default_factory=list)  # before a start from the data
+    _latest_t: float = -np.inf
+    _done_t: float = -np.inf
+
+    @classmethod
+    def create(cls, sensors, initial: InitialState | None = None,
+               vehicle: Vehicle | None = None, config: FilterConfig | None = None,
+               reorder_window_s: float = 0.0, clock_offsets: bool = False,
+               earth: EarthRotation | None = None, start_after_s: float = 2.0,
+               start_points: int = 5) -> Tracker:
+        """A tracker for these sensors (every sensor that may report, in a fixed column
+        order). ``initial`` the prior state (else a start from the data once enough has
+        arrived); ``earth`` the Earth rotation whose reference epoch is ``t_s = 0``
+        (default: at the initial state's epoch, or the first measurement's)."""
+        if not reorder_window_s >= 0.0:
+            raise InputError(f"must be >= 0 s, got {reorder_window_s}",
+                             field="reorder_window_s")
+        trk = cls(tuple(sensors), vehicle, config, initial, float(reorder_window_s),
+                  clock_offsets, float(start_after_s), int(start_points))
+        if not trk.sensors:
+            raise InputError("a tracker needs at least one sensor")
+        if earth is None and initial is not None:
+            check_iers_coverage(initial.epoch)
+            earth = EarthRotation.at(initial.epoch)
+        trk.earth = earth
+        if initial is not None:
+            trk._start(initial)
+        return trk
+
+    # -- set-up ------------------------------------------------------------------------
+    def _start(self, initial: InitialState) -> None:
+        self.model, self.vehicle = build_model(self.earth, self.vehicle, self.config,
+                                               [s.id for s in self.sensors],
+                                               self.clock_offsets)
+        t0 = float(self.earth.time_frame.from_time(initial.epoch))
+        self.state = self.model.initial_state(t0, initial.x, initial.covariance)
+        self._done_t = t0 - EPOCH_TOLERANCE_S
+        self.initial = initial
+        self.set_kinds({})
+
+    def set_kinds(self, kinds: dict[int, str]) -> None:
+        """Declare sensor columns' measurement kinds (``"radec"``, ``"bearing"``)."""
+        self.kinds.update(kinds)
+        if self.model is not None:
+            all_kinds = tuple(self.kinds.get(j, "radec") for j in range(len(self.sensors)))
+            self.model = self.model.for_sensors([s.id for s in self.sensors], all_kinds)
+
+    @property
+    def started(self) -> bool:
+        return self.state is not None
+
+    # -- input -------------------------------------------------------------------------
+    def add_series(self, series: AngleSeries) -> list[TrackerUpdate]:
+        """Take a sensor's points (one or more, any order); process what the reorder
+        window releases. Returns the epochs processed now."""
+        if self.earth is None:
+            check_iers_coverage(series.epochs[:1], source=series.source)
+            self.earth = EarthRotation.at(series.epochs.utc[0])
+        if not self.started:
+            self._held.append(series)
+            self._try_start()
+            return self._release() if self.started else []
+        self._queue(series)
+        return self._release()
+
+    def add(self, sensor_id: str, epoch, *, ra_deg=None, dec_deg=None, az_deg=None,
+            el_deg=None, sigma_arcsec=None, frame: str = "GCRS", refracted: bool = False,
+            source: str = "<stream>", row: int = 0) -> list[TrackerUpdate]:
+        """Take one measurement: RA/Dec (``frame`` GCRS or EME2000), Az/El, or a bearing
+        (``az_deg`` alone). ``epoch`` an astropy Time or an ISO 8601 UTC string."""
+        epochs = Time([epoch] if isinstance(epoch, str) else epoch, scale="utc") \
+            if not isinstance(epoch, Time) else epoch.reshape((1,))
+        if ra_deg is not None and dec_deg is not None:
+            kind, a1, a2 = "RADEC", ra_deg, dec_deg
+        elif az_deg is not None and el_deg is not None:
+            kind, a1, a2 = "AZEL", az_deg, el_deg
+        elif az_deg is not None:
+            kind, a1, a2 = "AZ", az_deg, None
+        else:
+            raise InputError("a measurement needs ra_deg and dec_deg, az_deg and el_deg, or "
+                             "az_deg alone (a bearing)", source=source, line=row)
+        ser = AngleSeries(sensor_id, kind, epochs, np.array([float(a1)]),
+                          None if a2 is None else np.array([float(a2)]),
+                          None if sigma_arcsec is None else np.array([float(sigma_arcsec)]),
+                          np.array([row]), source, frame=frame, refracted=refracted,
+                          id_field="sensor")
+        return self.add_series(ser)
+
+    def flush(self) -> list[TrackerUpdate]:
+        """Process everything still waiting in the reorder window."""
+        if not self.started:
+            self._try_start(force=True)
+        return self._release(everything=True)
+
+    def _queue(self, ser: AngleSeries) -> None:
+        j = require_known_sensor(ser.sensor_id, self.sensors, ser.source,
+                                 int(ser.rows[0]) if len(ser.rows) else None, ser.id_field)
+        check_iers_coverage(ser.epochs, source=ser.source)
+        t = self.earth.time_frame.from_time(ser.epochs)
+        sensor = self.sensors[j]
+        kind, values = measurement_values(ser, sensor, self.earth, t)
+        if self.kinds.setdefault(j, kind) != kind:
+            raise InputError(f"sensor '{sensor.id}' gives both {self.kinds[j]} and {kind} "
+                             "measurements", source=ser.source, field=ser.id_field)
+        if model_for_kind(kind).dim != values.shape[-1]:
+            raise InputError(f"a {kind} measurement has {model_for_kind(kind).dim} values",
+                             source=ser.source)
+        self.set_kinds({j: kind})
+        sig = (np.full(t.size, sensor.sigma_rad) if ser.sigma_arcsec is None
+               else np.radians(np.asarray(ser.sigma_arcsec, dtype=float) / 3600.0))
+        late = t <= self._done_t + EPOCH_TOLERANCE_S
+        if np.any(late):
+            self.late += int(late.sum())
+            warnings.warn(f"{ser.source}: {int(late.sum())} point(s) of sensor '{sensor.id}' "
+                          "arrived after their epoch was processed (beyond the reorder "
+                          "window); left out", stacklevel=3)
+        for k in np.flatnonzero(~late):
+            self._pending.append(_Point(float(t[k]), j, values[k], float(sig[k]), ser.source,
+                                        int(ser.rows[k])))
+        if t.size:
+            self._latest_t = max(self._latest_t, float(np.max(t)))
+
+    def _try_start(self, force: bool = False) -> None:
+        """A start from the data once two cameras have enough points (or on flush)."""
+        held = self._held
+        if not held:
+            return
+        tf = self.earth.time_frame
+        spans: dict[str, list[float]] = {}
+        for s in held:
+            if s.kind == "AZ":
+                continue
+            t = tf.from_time(s.epochs)
+            spans.setdefault(s.sensor_id, []).extend(t.tolist())
+        ready = [sid for sid, t in spans.items()
+                 if len(t) >= self.start_points and max(t) - min(t) >= self.start_after_s]
+        if len(ready) < 2 and not force:
+            return
+        obs = to_observations(held, self.sensors, self.earth)
+        x0, p0 = initial_state_from_lines(obs)
+        self._start(InitialState(tf.to_time(obs.t_s[0]), x0, p0))
+        self._held = []
+        for s in held:
+            self._queue(s)
+
+    # -- processing --------------------------------------------------------------------
+    def _release(self, everything: bool = False) -> list[TrackerUpdate]:
+        if not self._pending:
+            return []
+        limit = np.inf if everything else self._latest_t - self.reorder_window_s
+        self._pending.sort(key=lambda q: (q.t_s, q.column))
+        done = []
+        while self._pending:
+            t0 = self._pending[0].t_s
+            if not t0 < limit - EPOCH_TOLERANCE_S and not everything:
+                break
+            group = []
+            while self._pending and self._pending[0].t_s - t0 <= EPOCH_TOLERANCE_S:
+                group.append(self._pending.pop(0))
+            done.append(self._process(group))
+        return done
+
+    def _process(self, group: list[_Point]) -> TrackerUpdate:
+        s_count = len(self.sensors)
+        m = self.model.measurement.dim
+        values = np.zeros((s_count, m))
+        sigma = np.array([s.sigma_rad for s in self.sensors])
+        valid = np.zeros(s_count, dtype=bool)
+        for q in group:
+            if valid[q.column]:
+                when = self.earth.time_frame.utc_strings(q.t_s, precision=6)[0]
+                raise InputError(f"sensor '{self.sensors[q.column].id}' has two measurements "
+                                 f"at {when} UTC; the same data given twice?", source=q.source,
+                                 line=q.row)
+            values[q.column, :q.values.size] = q.values
+            sigma[q.column] = q.sigma_rad
+            valid[q.column] = True
+        return self.step(group[0].t_s, values, sigma, valid)
+
+    def step(self, t_s: float, values: np.ndarray, sigma_rad: np.ndarray, valid: np.ndarray
+             ) -> TrackerUpdate:
+        """Process one epoch directly: ``values`` ``(S, M)`` rad in the tracker's sensor
+        columns, ``sigma_rad`` ``(S,)``, ``valid`` ``(S,)`` (no reorder window)."""
+        if not self.started:
+            raise InputError("the tracker has no state yet (no initial state, and not enough "
+                             "data for a start from the data)")
+        t, sigma = float(t_s), np.asarray(sigma_rad, dtype=float)
+        if t <= self._done_t:
+            raise InputError(f"epoch t = {t:.6f} s is not after the last processed one")
+        site, axes = self._geometry(t)
+        pr, up = filter_step(predict, update, self.model, self.state, t, site, values, sigma,
+                             valid, axes)
+        self.state = up.state
+        self._steps.append((pr, up))
+        self._t.append(t)
+        self._values.append(values)
+        self._sigma.append(sigma)
+        self._valid.append(valid)
+        self._done_t = t
+        tu = TrackerUpdate(t, self.earth.time_frame.utc_strings(t, precision=6)[0],
+                           up.state.x, up.state.p, tuple(s.id for s in self.sensors),
+                           up.status, up.innovation, up.innovation_sigma, up.nis_sensor)
+        self.updates.append(tu)
+        return tu
+
+    def __post_init__(self) -> None:
+        self._values: list[np.ndarray] = []
+        self._sigma: list[np.ndarray] = []
+        self._valid: list[np.ndarray] = []
+
+    def _geometry(self, t_s: float) -> tuple[np.ndarray, np.ndarray | None]:
+        ts = np.array([t_s])
+        site = np.stack([s.states_gcrs(self.earth, ts)[0][0] for s in self.sensors])
+        if all(k == "radec" for k in self.kinds.values()):
+            return site, None
+        axes = np.stack([s.enu_axes_gcrs(self.earth, ts)[0] for s in self.sensors])
+        return site, axes
+
+    # -- output ------------------------------------------------------------------------
+    def result(self) -> FilterResult:
+        """Every processed epoch as a :class:`FilterResult` (what a smoother runs on)."""
+        if not self._steps:
+            raise InputError("the tracker has processed no measurement yet")
+        return result_from_steps(self._t, self._steps)
+
+    def observations(self):
+        """The measurements processed so far as an
+        :class:`~kiseki.observations.ObservationSet` (the tracker's sensor columns)."""
+        kinds = tuple(self.kinds.get(j, "radec") for j in range(len(self.sensors)))
+        return ObservationSet.at_sites(self.earth, self.sensors, np.array(self._t),
+                                       np.stack(self._values), np.stack(self._sigma),
+                                       np.stack(self._valid), kinds)

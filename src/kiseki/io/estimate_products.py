@@ -1,0 +1,154 @@
+"""Writing an estimate's products (each once; nothing is read back): trajectory CSV, CCSDS
+OEM with covariance, fireball-network ECSV, KML, residuals CSV, the measurements used as
+CCSDS TDM (+ sensors TOML), ``summary.json`` and plots."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from kiseki.estimation.model import GATED, STATUS_NAMES
+from kiseki.ingest import geometric_angle_2_deg
+from kiseki.io.ecsv import write_fireball_ecsv
+from kiseki.io.inputs import write_sensors
+from kiseki.io.kml import write_kml
+from kiseki.io.oem import OemSegment, write_oem
+from kiseki.io.summary import write_json
+from kiseki.io.tdm import TdmSegment, write_tdm
+from kiseki.io.trajectory_csv import write_trajectory_csv
+from kiseki.measurements import MODELS
+from kiseki.observations import AngleSeries
+from kiseki.plots import estimate_plots, fireball_plots, plotting_available
+from kiseki.products.estimate import EstimateProducts
+
+
+def write_measurements_tdm(path: str | Path, series: list[AngleSeries],
+                           object_name: str = "UNKNOWN") -> None:
+    """The measurements an estimate used as one CCSDS TDM, a segment per file and sensor,
+    in their own convention (Az/El refraction-free, RA/Dec in their frame, bearings as
+    ``ANGLE_1`` alone)."""
+    segs = [TdmSegment.create(
+        s.sensor_id, "AZEL" if s.kind == "AZ" else s.kind, s.epochs, s.angle_1_deg,
+        geometric_angle_2_deg(s),
+        reference_frame=None if s.kind in ("AZEL", "AZ") else
+        ("EME2000" if s.frame == "EME2000" else "GCRF"),
+        metadata={"PARTICIPANT_2": object_name}) for s in series]
+    write_tdm(path, segs, comments=(
+        "kiseki estimate: the measurements used (points flagged exclude left out)",
+        "AZEL: topocentric, azimuth east of north, refraction-free (ANGLE_1 alone: a "
+        "bearing); RADEC: topocentric",
+        "per-point sigmas are not carried by TDM: see sensors_used.toml or the source files"))
+
+
+def _residual_columns(kinds) -> list[tuple[str, str, int]]:
+    """``(kind, column stem, value index)`` for every value of the kinds present, in the
+    registry's order (cameras first, as the CSV always had them)."""
+    out = []
+    for kind, model in MODELS.items():
+        if kind in kinds:
+            out += [(kind, f"{name}", i) for i, name in enumerate(model.components)]
+    return out
+
+
+def write_residuals_csv(path: Path, prod: EstimateProducts) -> None:
+    """Per measurement: innovation (before the filter's update) and post-fit residual
+    against the written trajectory, per value in its kind's unit, with sigma, NIS, status."""
+    est = prod.estimate
+    obs, res = est.observations, est.result
+    kinds = obs.sensor_kinds
+    cols = _residual_columns(set(kinds))
+    header = ["epoch_utc", "sensor"]
+    for kind, name, _ in cols:
+        unit = MODELS[kind].unit
+        header.append(f"{name}_innovation_{unit}")
+    for kind, name, _ in cols:
+        header.append(f"{name}_postfit_{MODELS[kind].unit}")
+    multi = len(set(kinds)) > 1
+    header += (["kind", "sigma"] if multi else ["sigma_arcsec"]) + ["nis", "status"]
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        for k in range(res.t_s.size):
+            for j, s in enumerate(obs.sensors):
+                if not obs.valid[k, j]:
+                    continue
+                row = [prod.epoch_strings[k], s.id]
+                for arr in (prod.innovation_display, prod.postfit_display):
+                    row += [f"{arr[k, j, i]:.3f}" if kind == kinds[j] else ""
+                            for kind, _, i in cols]
+                row += ([kinds[j]] if multi else []) + [f"{prod.noise_sigma_display[k, j]:.3f}",
+                                                        f"{res.nis_sensor[k, j]:.3f}",
+                                                        STATUS_NAMES[int(res.status[k, j])]]
+                w.writerow(row)
+
+
+def write_estimate(prod: EstimateProducts, out: str | Path, plots: bool = True) -> list[Path]:
+    """Write the products into ``out``: trajectory.csv, .oem and .ecsv (fireball-network
+    columns), trajectory.kml, residuals.csv, summary.json, the measurements used as CCSDS
+    TDM (``measurements_used.tdm``, with ``sensors_used.toml`` when every sensor is fixed)
+    and plots. The trajectory is the smoothed one when a smoother ran, the filtered one
+    otherwise (``summary.json`` says which)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    est = prod.estimate
+    obs, res = est.observations, est.result
+    earth = obs.earth
+    x, p = est.x, est.p
+    written = []
+    path = out / "trajectory.csv"
+    write_trajectory_csv(path, earth, res.t_s, x[:, :6], p, prod.parameters)
+    written.append(path)
+    path = out / "trajectory.oem"
+    write_oem(path, [OemSegment(
+        object_name=est.vehicle.name, object_id=est.vehicle.name, center_name="EARTH",
+        ref_frame="GCRF", time_system="UTC", epochs=prod.epochs, states=x[:, :6],
+        covariances=p[:, :6, :6], covariance_epochs=prod.epochs, source=str(path))],
+        comments=(f"kiseki {est.estimator} estimate ({est.kind}), GCRS position and "
+                  "velocity",))
+    written.append(path)
+    path = out / "trajectory.ecsv"
+    write_fireball_ecsv(path, prod.epochs, prod.r_itrs_m, prod.v_itrs_m_s, x[:, 0:3],
+                        x[:, 3:6], prod.latitude_deg, prod.longitude_deg, prod.height_m,
+                        np.sqrt(np.trace(p[:, 0:3, 0:3], axis1=1, axis2=2)),
+                        prod.speed_sigma_m_s, prod.beta_kg_m2, beta_err=prod.beta_sigma_kg_m2,
+                        no_cams=obs.valid.sum(axis=1),
+                        meta={"creator": "kiseki", "estimate": est.kind,
+                              "frames": "geo: ITRS (WGS84); eci: GCRS"})
+    written.append(path)
+    path = out / "trajectory.kml"
+    write_kml(path, est.vehicle.name, prod.latitude_deg, prod.longitude_deg, prod.height_m,
+              obs.sensors)
+    written.append(path)
+    path = out / "residuals.csv"
+    write_residuals_csv(path, prod)
+    written.append(path)
+    if est.series:
+        # The inputs as CCSDS TDM (+ the stations, when all are fixed): re-runnable anywhere.
+        path = out / "measurements_used.tdm"
+        write_measurements_tdm(path, list(est.series), est.vehicle.name)
+        written.append(path)
+        if all(s.track is None for s in obs.sensors):
+            # TDM carries no per-point sigma: each sensor gets its mean quoted one.
+            mean_sigma = [float(np.degrees(np.mean(obs.sigma_rad[obs.valid[:, j], j]))
+                                * 3600.0) for j in range(len(obs.sensors))]
+            path = out / "sensors_used.toml"
+            write_sensors(path, [dataclasses.replace(s, sigma_arcsec=g) for s, g in
+                                 zip(obs.sensors, mean_sigma, strict=True)])
+            written.append(path)
+    written.append(write_json(out / "summary.json", prod.summary))
+    if plots and plotting_available():
+        t = res.t_s - res.t_s[0]
+        written += estimate_plots(
+            t, np.sqrt(np.trace(p[:, 0:3, 0:3], axis1=1, axis2=2)),
+            np.sqrt(np.trace(p[:, 3:6, 3:6], axis1=1, axis2=2)), prod.innovation_display,
+            prod.innovation_sigma_display, prod.noise_sigma_display, res.status == GATED,
+            [s.id for s in obs.sensors], prod.height_m, out,
+            postfit_arcsec=prod.postfit_display, kinds=obs.sensor_kinds)
+        written += fireball_plots(t, prod.latitude_deg, prod.longitude_deg, prod.height_m,
+                                  np.linalg.norm(prod.v_earth_relative_gcrs_m_s, axis=1),
+                                  prod.speed_sigma_m_s, prod.beta_kg_m2,
+                                  prod.beta_sigma_kg_m2, obs.sensors, out)
+    return written
