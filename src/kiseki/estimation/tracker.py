@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from astropy.time import Time
 
-from kiseki.epochs import check_iers_coverage
+from kiseki.epochs import check_iers_coverage, parse_utc
 from kiseki.errors import InputError
 from kiseki.estimation.ekf import predict, update
 from kiseki.estimation.initial import initial_state_from_lines
@@ -153,7 +153,7 @@ class Tracker:
                                                self.clock_offsets)
         t0 = float(self.earth.time_frame.from_time(initial.epoch))
         self.state = self.model.initial_state(t0, initial.x, initial.covariance)
-        self._done_t = t0 - EPOCH_TOLERANCE_S
+        self._done_t = t0 - 2.0 * EPOCH_TOLERANCE_S  # a point at the initial epoch counts
         self.initial = initial
         self.set_kinds({})
 
@@ -187,8 +187,8 @@ class Tracker:
             source: str = "<stream>", row: int = 0) -> list[TrackerUpdate]:
         """Take one measurement: RA/Dec (``frame`` GCRS or EME2000), Az/El, or a bearing
         (``az_deg`` alone). ``epoch`` an astropy Time or an ISO 8601 UTC string."""
-        epochs = Time([epoch] if isinstance(epoch, str) else epoch, scale="utc") \
-            if not isinstance(epoch, Time) else epoch.reshape((1,))
+        epochs = (Time([parse_utc(epoch, source=source, field="epoch")])
+                  if isinstance(epoch, str) else Time(epoch).reshape((1,)))
         if ra_deg is not None and dec_deg is not None:
             kind, a1, a2 = "RADEC", ra_deg, dec_deg
         elif az_deg is not None and el_deg is not None:

@@ -47,7 +47,9 @@ def recognise(path: str | Path) -> str:
 
 def tdm_series(path) -> list[AngleSeries]:
     """A TDM file's segments as :class:`AngleSeries` (one per segment)."""
-    return [AngleSeries(seg.participant, seg.angle_type, seg.epochs, seg.angle_1_deg,
+    return [AngleSeries(seg.participant,
+                        "AZ" if seg.angle_2_deg is None else seg.angle_type, seg.epochs,
+                        seg.angle_1_deg,
                         seg.angle_2_deg, None, np.asarray(seg.lines), seg.source,
                         frame="EME2000" if seg.reference_frame == "EME2000" else "GCRS")
             for seg in read_tdm(path)]

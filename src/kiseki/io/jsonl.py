@@ -2,9 +2,10 @@
 
 Each line: ``{"epoch": "2014-11-25T15:21:15.386Z", "sensor": "DFNSMALL36",
 "ra_deg": 123.4, "dec_deg": -12.3, "sigma_arcsec": 90}`` or with ``az_deg`` / ``el_deg``
-instead (azimuth east of north); ``sigma_arcsec`` is optional (the sensor's then), and so is
-``flag`` (``"exclude"`` leaves the point out). Blank lines are skipped; every fault names
-the line.
+instead (azimuth east of north), or ``az_deg`` alone: the bearing of a radio beacon from a
+direction-finding station (its sigma as ``sigma_deg`` or ``sigma_arcsec``);
+``sigma_arcsec`` is optional (the sensor's then), and so is ``flag`` (``"exclude"`` leaves the
+point out). Blank lines are skipped; every fault names the line.
 """
 
 from __future__ import annotations
@@ -46,8 +47,11 @@ def read_jsonl(path: str | Path) -> list[AngleSeries]:
             kind, k1, k2 = "RADEC", "ra_deg", "dec_deg"
         elif {"az_deg", "el_deg"} <= rec.keys():
             kind, k1, k2 = "AZEL", "az_deg", "el_deg"
+        elif "az_deg" in rec and not {"ra_deg", "dec_deg"} & rec.keys():
+            kind, k1, k2 = "AZ", "az_deg", None  # a bearing: azimuth alone
         else:
-            raise InputError("expected ra_deg/dec_deg or az_deg/el_deg", source=path, line=i)
+            raise InputError("expected ra_deg/dec_deg, az_deg/el_deg, or az_deg alone (a "
+                             "bearing)", source=path, line=i)
         if kind == "RADEC" and {"az_deg", "el_deg"} & rec.keys():
             raise InputError("mixed angle conventions in one line", source=path, line=i)
         sensor = rec["sensor"]
@@ -59,14 +63,21 @@ def read_jsonl(path: str | Path) -> list[AngleSeries]:
             raise InputError(f"mixed angle conventions: sensor '{sensor}' gives {kind} here "
                              f"and {conventions[sensor][0]} on line {conventions[sensor][1]}; "
                              "keep one per sensor", source=path, line=i, field=k1)
-        for key in (k1, k2, "sigma_arcsec"):
+        for key in (k1, k2 or k1, "sigma_arcsec"):
             v = rec.get(key, 0.0)
             if isinstance(v, bool) or not isinstance(v, (int, float)):
                 raise InputError(f"expected a number, got {v!r}", source=path, line=i,
                                  field=key)
-        a1, a2 = float(rec[k1]), float(rec[k2])
+        a1, a2 = float(rec[k1]), (0.0 if k2 is None else float(rec[k2]))
         sig = float(rec["sigma_arcsec"]) if "sigma_arcsec" in rec else math.nan
-        if not (math.isfinite(a1) and math.isfinite(a2) and abs(a2) <= 90.0):
+        if kind == "AZ" and "sigma_deg" in rec:  # a bearing's sigma, in degrees
+            v = rec["sigma_deg"]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
+                raise InputError(f"expected a number > 0, got {v!r}", source=path, line=i,
+                                 field="sigma_deg")
+            sig = float(v) * 3600.0
+        if not (math.isfinite(a1) and math.isfinite(a2) and abs(a2) <= 90.0
+                and abs(a1) <= 720.0):
             raise InputError(f"angles out of range: {a1}, {a2}", source=path, line=i,
                              field=k2)
         if "sigma_arcsec" in rec and not (sig > 0):
@@ -94,7 +105,7 @@ def read_jsonl(path: str | Path) -> list[AngleSeries]:
         sig = np.array([r[3] for r in recs])
         flags = np.array([r[5] for r in recs], dtype=object)
         out.append(AngleSeries(sensor, kind, epochs, np.mod([r[1] for r in recs], 360.0),
-                               np.array([r[2] for r in recs]),
+                               None if kind == "AZ" else np.array([r[2] for r in recs]),
                                None if np.all(np.isnan(sig)) else sig,
                                np.array([r[4] for r in recs]), str(path),
                                flags=flags if any(flags) else None, id_field="sensor"))

@@ -89,7 +89,9 @@ class TdmSegment:
     angle_1_deg:
         ``(N,)`` right ascension or azimuth [deg].
     angle_2_deg:
-        ``(N,)`` declination or elevation [deg].
+        ``(N,)`` declination or elevation [deg], or ``None`` for an AZEL segment that has
+        ``ANGLE_1`` lines alone (a bearing: azimuth only, e.g. a direction-finding station;
+        TDM 503.0-B-2 makes every data line independent, so a segment may carry one angle).
     lines:
         ``(N,)`` 1-based line number of each point's ``ANGLE_1`` record (0 when not from a
         file).
@@ -105,7 +107,7 @@ class TdmSegment:
     time_system: str
     epochs: Time
     angle_1_deg: np.ndarray
-    angle_2_deg: np.ndarray
+    angle_2_deg: np.ndarray | None
     lines: np.ndarray
     metadata: dict[str, str] = field(default_factory=dict)
     source: str = ""
@@ -115,6 +117,11 @@ class TdmSegment:
             raise ValueError("TdmSegment.epochs: expected a 1-D astropy Time")
         n = self.epochs.size
         for name in ("angle_1_deg", "angle_2_deg", "lines"):
+            if getattr(self, name) is None and name == "angle_2_deg":
+                if self.angle_type != "AZEL":
+                    raise ValueError("TdmSegment.angle_2_deg: only an AZEL segment may "
+                                     "carry azimuths alone")
+                continue
             if np.shape(getattr(self, name)) != (n,):
                 raise ValueError(
                     f"TdmSegment.{name}: expected shape ({n},) like epochs, "
@@ -131,7 +138,7 @@ class TdmSegment:
         angle_type: str,
         epochs: Time,
         angle_1_deg: np.ndarray | Sequence[float],
-        angle_2_deg: np.ndarray | Sequence[float],
+        angle_2_deg: np.ndarray | Sequence[float] | None,
         reference_frame: str | None = "EME2000",
         time_system: str = "UTC",
         metadata: Mapping[str, str] | None = None,
@@ -181,7 +188,8 @@ class TdmSegment:
             time_system=time_system,
             epochs=t,
             angle_1_deg=np.asarray(angle_1_deg, dtype=float).reshape(-1),
-            angle_2_deg=np.asarray(angle_2_deg, dtype=float).reshape(-1),
+            angle_2_deg=None if angle_2_deg is None
+            else np.asarray(angle_2_deg, dtype=float).reshape(-1),
             lines=np.zeros(len(t), dtype=int),
             metadata=dict(metadata or {}),
             source="",
@@ -273,6 +281,12 @@ class _TdmReader(KvnReader):
         points: list[tuple[_Record, _Record]] = []
         pending: _Record | None = None
         i += 1
+        # An AZEL segment with ANGLE_1 lines alone holds bearings (azimuth only).
+        stop = next((j for j in range(i, len(lines)) if lines[j].keyword in
+                     ("DATA_STOP", "META_START", "DATA_START")), len(lines))
+        bearing = angle_type == "AZEL" and not any(
+            ln.keyword == "ANGLE_2" for ln in lines[i:stop]) and any(
+            ln.keyword == "ANGLE_1" for ln in lines[i:stop])
         while i < len(lines):
             ln = lines[i]
             if ln.keyword == "DATA_STOP" and ln.value is None:
@@ -297,7 +311,14 @@ class _TdmReader(KvnReader):
                     line=ln.number, field=ln.keyword,
                 )
             rec = self._record(ln, time_system, names)
-            if pending is None:
+            if bearing:
+                if points and rec.epoch.key <= points[-1][0].epoch.key:
+                    raise self.error(
+                        f"timestamps out of order: {rec.epoch.text} is not after "
+                        f"{points[-1][0].epoch.text} (line {points[-1][0].line})",
+                        line=rec.line, field=rec.keyword)
+                points.append((rec, None))
+            elif pending is None:
                 if points and rec.epoch.key <= points[-1][0].epoch.key:
                     prev = points[-1][0]
                     raise self.error(
@@ -357,7 +378,8 @@ class _TdmReader(KvnReader):
             time_system=time_system,
             epochs=epochs,
             angle_1_deg=np.array([a1.value for a1, _ in points], dtype=float),
-            angle_2_deg=np.array([a2.value for _, a2 in points], dtype=float),
+            angle_2_deg=None if points[0][1] is None
+            else np.array([a2.value for _, a2 in points], dtype=float),
             lines=np.array(lines, dtype=int),
             metadata=dict(meta),
             source=self.source,
@@ -402,7 +424,8 @@ def _segment_lines(seg: TdmSegment, index: int) -> list[str]:
     if len(seg) == 0:
         raise ValueError(f"{what}: no measurements to write")
     a1 = np.asarray(seg.angle_1_deg, dtype=float)
-    a2 = np.asarray(seg.angle_2_deg, dtype=float)
+    bearing = seg.angle_2_deg is None
+    a2 = np.zeros(a1.shape) if bearing else np.asarray(seg.angle_2_deg, dtype=float)
     if not (np.all(np.isfinite(a1)) and np.all(np.isfinite(a2))):
         raise ValueError(f"{what}: angles must be finite")
     if np.any(np.abs(a2) > 90.0):
@@ -447,7 +470,8 @@ def _segment_lines(seg: TdmSegment, index: int) -> list[str]:
     out += ["META_STOP", "DATA_START"]
     for e, v1, v2 in zip(epochs, a1, a2, strict=True):
         out.append(f"ANGLE_1 = {e} {v1:.{ANGLE_DECIMALS}f}")
-        out.append(f"ANGLE_2 = {e} {v2:.{ANGLE_DECIMALS}f}")
+        if not bearing:
+            out.append(f"ANGLE_2 = {e} {v2:.{ANGLE_DECIMALS}f}")
     out.append("DATA_STOP")
     return out
 
