@@ -98,16 +98,22 @@ def run_filter(predict, update, model: Model, observations: ObservationSet,
     sigma_b = np.broadcast_to(obs.sigma_rad, batch + obs.sigma_rad.shape[-2:])
     valid_b = np.broadcast_to(obs.valid, batch + obs.valid.shape[-2:])
     state = initial
-    nb = len(batch)
     for k in range(k_count):
         pr, up = filter_step(predict, update, model, state, float(obs.t_s[k]), obs.site_m[k],
                              values_b[..., k, :, :], sigma_b[..., k, :], valid_b[..., k, :],
                              None if obs.site_axes is None else obs.site_axes[k])
         state = up.state
-        at = (Ellipsis, k)
-        for name, get in _KEPT:
-            arr = out[name]
-            arr[at + (slice(None),) * (arr.ndim - nb - 1)] = get(pr, up)
+        out["x_pred"][..., k, :] = pr.state.x
+        out["p_pred"][..., k, :, :] = pr.state.p
+        out["cross"][..., k, :, :] = pr.cross
+        out["x"][..., k, :] = state.x
+        out["p"][..., k, :, :] = state.p
+        out["innovation"][..., k, :, :] = up.innovation
+        out["innovation_sigma"][..., k, :, :] = up.innovation_sigma
+        out["nis_sensor"][..., k, :] = up.nis_sensor
+        out["status"][..., k, :] = up.status
+        out["nis"][..., k] = up.nis
+        out["dof"][..., k] = up.dof
         if progress is not None:
             progress(k + 1, k_count)
     return FilterResult(t_s=np.asarray(obs.t_s, dtype=float), seconds=time.perf_counter() - t0,
