@@ -88,7 +88,7 @@ def test_rk4_and_ground_event_against_dop853():
     ref = solve_ivp(rhs, (0, 2000), x0, method="DOP853", rtol=1e-11, atol=1e-6,
                     events=ground)
     r_ref = ref.y_events[0][0][:3]
-    # Measured 0.2 m and 2 ms (RK4 steps of up to 2 s with the drag-time rule); 2 m bound.
+    # RK4 steps of up to 4 s, a third of the drag time: measured under 2 m and 10 ms; 2 m bound.
     assert np.linalg.norm(land.r_itrs_m[0] - r_ref) < 2.0
     assert land.t_s[0] == pytest.approx(ref.t_events[0][0], abs=0.05)
 
@@ -152,3 +152,14 @@ def test_end_point_direction():
     # Moving east (azimuth 90) and down at 30 degrees from the vertical.
     assert v @ e == pytest.approx(0.5) and v @ u == pytest.approx(-np.sqrt(3) / 2)
     assert abs(v @ n) < 1e-12
+
+
+def test_fast_geodetic_against_the_frames_module():
+    from kiseki.descent.flight import _geodetic_low
+    rng = np.random.default_rng(0)
+    lat = rng.uniform(-1.5, 1.5, 500)
+    lon = rng.uniform(-3, 3, 500)
+    h = rng.uniform(-1000.0, 100e3, 500)
+    la, lo, hh = _geodetic_low(geodetic_to_itrs(lat, lon, h))
+    # Measured below 0.1 mm in height and 1e-11 rad; 1 mm bound.
+    assert np.max(np.abs(hh - h)) < 1e-3 and np.max(np.abs(la - lat)) < 1e-9

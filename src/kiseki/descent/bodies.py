@@ -118,7 +118,8 @@ HAYABUSA_RECOVERY = Recovery(
 
 @dataclass(frozen=True)
 class Capsule:
-    """A capsule: ``(ln C_D scale, canopy height, canopy speed)`` parameters.
+    """A capsule: ``(ln C_D scale, canopy height, ln canopy speed)`` parameters (the speed's
+    sigma is taken as a log sigma of ``sigma / speed``).
 
     Attributes
     ----------
@@ -141,7 +142,7 @@ class Capsule:
     recovery: Recovery | None = HAYABUSA_RECOVERY
     name: str = "capsule"
 
-    parameter_names = ("ln_cd_scale", "canopy_height_m", "canopy_speed_m_s")
+    parameter_names = ("ln_cd_scale", "canopy_height_m", "ln_canopy_speed")
 
     def __post_init__(self):
         _check(self.mass_kg, 0.01, 1e5, "mass_kg")
@@ -156,18 +157,19 @@ class Capsule:
     def parameter_mean(self) -> np.ndarray:
         r = self.recovery
         return np.array([0.0, np.nan if r is None else r.canopy_height_m,
-                         np.nan if r is None else r.canopy_speed_m_s])
+                         0.0 if r is None else np.log(r.canopy_speed_m_s)])
 
     def parameter_covariance(self) -> np.ndarray:
         r = self.recovery
         return np.diag([self.sigma_ln_cd, 0.0 if r is None else r.sigma_canopy_height_m,
-                        0.0 if r is None else r.sigma_canopy_speed_m_s]) ** 2
+                        0.0 if r is None else r.sigma_canopy_speed_m_s / r.canopy_speed_m_s]
+                       ) ** 2
 
     def flight_parameters(self, theta: np.ndarray) -> FlightParameters:
         n = theta.shape[0]
         return FlightParameters(np.full(n, self.reference_area_m2 / self.mass_kg),
                                 np.exp(theta[:, 0]), None, theta[:, 1],
-                                np.maximum(theta[:, 2], 0.5))
+                                np.exp(theta[:, 2]))
 
     @property
     def description(self) -> str:

@@ -30,11 +30,19 @@ import numpy as np
 from kiseki.descent.drag import DragTable
 from kiseki.descent.profile import Profile
 from kiseki.dynamics import J2_EARTH, MU_EARTH_M3_S2, R_EARTH_M
-from kiseki.frames import ERA_RATE_RAD_S, itrs_to_geodetic
+from kiseki.frames import (
+    _EP2,
+    ERA_RATE_RAD_S,
+    WGS84_A_M,
+    WGS84_B_M,
+    WGS84_E2,
+)
 
 #: Sea-level density for the canopy terminal speed, kg/m^3 (US76).
 RHO_SEA_LEVEL_KG_M3 = 1.225
 _BISECTIONS = 12
+#: Step as a fraction of the drag e-folding time ``|v_rel| / |a_drag|``.
+STEP_FRACTION = 0.3
 
 
 @dataclass(frozen=True)
@@ -94,8 +102,21 @@ def _enu_to_itrs(lat, lon, east, north, up):
                      cl * north + sl * up], axis=-1)
 
 
+def _geodetic_low(r):
+    """WGS84 latitude, longitude (rad), height (m): Bowring's formula with one refinement,
+    below 1 mm from -1 to 100 km height (``tests/test_descent_flight.py``)."""
+    x, y, z = r[..., 0], r[..., 1], r[..., 2]
+    p = np.hypot(x, y)
+    beta = np.arctan2(z * WGS84_A_M, p * WGS84_B_M)
+    sb, cb = np.sin(beta), np.cos(beta)
+    lat = np.arctan2(z + _EP2 * WGS84_B_M * sb**3, p - WGS84_E2 * WGS84_A_M * cb**3)
+    sl, cl = np.sin(lat), np.cos(lat)
+    n = WGS84_A_M / np.sqrt(1.0 - WGS84_E2 * sl * sl)
+    return lat, np.arctan2(y, x), p * cl + z * sl - WGS84_A_M * WGS84_A_M / n
+
+
 def _wind(profile: Profile, r, offsets):
-    lat, lon, h = itrs_to_geodetic(r)
+    lat, lon, h = _geodetic_low(r)
     air = profile.at(h, offsets)
     wind = _enu_to_itrs(lat, lon, air.wind_east_m_s, air.wind_north_m_s, 0.0)
     return lat, lon, h, air, wind
@@ -140,15 +161,15 @@ def _crossing(x0, x1, dt, level):
     lo, hi = np.zeros(dt.shape), np.ones(dt.shape)
     for _ in range(_BISECTIONS):
         mid = 0.5 * (lo + hi)
-        below = itrs_to_geodetic(_hermite(x0, x1, mid, dt))[2] <= level
+        below = _geodetic_low(_hermite(x0, x1, mid, dt))[2] <= level
         hi = np.where(below, mid, hi)
         lo = np.where(below, lo, mid)
     return hi
 
 
 def fly(x0_itrs: np.ndarray, params: FlightParameters, profile: Profile, drag: DragTable, *,
-        ground_height_m: float = 0.0, max_step_s: float = 2.0, canopy_step_s: float = 10.0,
-        max_duration_s: float = 7200.0) -> Landing:
+        ground_height_m: float = 0.0, max_step_s: float = 4.0, canopy_step_s: float = 10.0,
+        max_duration_s: float = 14400.0) -> Landing:
     """Fly every state of ``x0_itrs (N, 6)`` to ``ground_height_m`` (ellipsoidal, m)."""
     x = np.array(x0_itrs, dtype=float)
     n = x.shape[0]
@@ -157,7 +178,7 @@ def fly(x0_itrs: np.ndarray, params: FlightParameters, profile: Profile, drag: D
     land_t = np.full(n, np.nan)
     canopy_h = (np.full(n, np.nan) if params.canopy_height_m is None
                 else np.asarray(params.canopy_height_m, dtype=float))
-    h = itrs_to_geodetic(x[:, :3])[2]
+    h = _geodetic_low(x[:, :3])[2]
     mode = np.where(h <= canopy_h, 1, 0)  # 0 ballistic, 1 under canopy
     done = h <= ground_height_m
     land_r[done], land_t[done] = x[done, :3], 0.0
@@ -174,13 +195,13 @@ def fly(x0_itrs: np.ndarray, params: FlightParameters, profile: Profile, drag: D
             xb = x[ib]
             k1, acc = ballistic_rates(xb, profile, drag, pb)
             speed = np.linalg.norm(xb[:, 3:], axis=-1) + 1.0
-            dt = np.clip(0.3 * speed / np.maximum(acc, 1e-9), 1e-3, max_step_s)
+            dt = np.clip(STEP_FRACTION * speed / np.maximum(acc, 1e-9), 1e-3, max_step_s)
             d = dt[:, None]
             k2, _ = ballistic_rates(xb + 0.5 * d * k1, profile, drag, pb)
             k3, _ = ballistic_rates(xb + 0.5 * d * k2, profile, drag, pb)
             k4, _ = ballistic_rates(xb + d * k3, profile, drag, pb)
             xn = xb + d / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-            hn = itrs_to_geodetic(xn[:, :3])[2]
+            hn = _geodetic_low(xn[:, :3])[2]
             level = np.where(np.isfinite(canopy_h[ib]), np.maximum(canopy_h[ib], ground),
                              ground)
             hit = hn <= level
@@ -211,7 +232,7 @@ def fly(x0_itrs: np.ndarray, params: FlightParameters, profile: Profile, drag: D
             k4 = canopy_velocity(r + d * k3, profile, pc)
             rn = r + d / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
             vn = canopy_velocity(rn, profile, pc)
-            hn = itrs_to_geodetic(rn)[2]
+            hn = _geodetic_low(rn)[2]
             hit = hn <= ground
             x[ic, 3:] = k1
             if np.any(hit):

@@ -237,7 +237,7 @@ def _ellipse(mean, cov, k, points=72):
 def predict_landing(start, body: Meteorite | Capsule, profile: Profile | None = None, *,
                     samples: int = 1000, method: str = "monte_carlo", seed=0,
                     ground_height_m: float = 0.0, fall_line_masses_kg=FALL_LINE_MASSES_KG,
-                    grid_cells: int = 81, max_step_s: float = 2.0) -> LandingPrediction:
+                    grid_cells: int = 81, max_step_s: float = 4.0) -> LandingPrediction:
     """Predict where ``body`` lands from an uncertain ``start``.
 
     Parameters
@@ -276,7 +276,7 @@ def predict_landing(start, body: Meteorite | Capsule, profile: Profile | None = 
                   max_step_s=max_step_s)
     if not np.all(np.isfinite(landing.t_s)):
         raise InputError(f"{np.count_nonzero(~np.isfinite(landing.t_s))} samples did not "
-                         "reach the ground within two hours", field="start")
+                         "reach the ground within four hours", field="start")
     lat, lon, _ = itrs_to_geodetic(landing.r_itrs_m)
     lat_deg, lon_deg = np.degrees(lat), np.degrees(lon)
     lat0, lon0 = float(lat_deg[0]), float(lon_deg[0])
