@@ -148,3 +148,21 @@ def test_end_point_reader(tmp_path):
     path.write_text(CFG.format(z0="18017.4").replace("dvtot = 300\n", ""))
     with pytest.raises(InputError, match="missing"):
         read_darkflight_cfg(path)
+
+
+def test_products_are_well_formed():
+    import io
+    import json
+    import xml.etree.ElementTree as ET
+    import zipfile
+
+    from kiseki.io.landing import to_geojson, to_gpx, to_kmz, to_rdm
+    p = predict_landing(_end_point(), Meteorite(1.0), samples=50, seed=0,
+                        fall_line_masses_kg=np.array([0.1, 1.0]), grid_cells=5)
+    gj = json.loads(to_geojson(p))
+    assert gj["features"][0]["geometry"]["coordinates"] == [p.point_lon_deg, p.point_lat_deg]
+    kml = zipfile.ZipFile(io.BytesIO(to_kmz(p))).read("doc.kml")
+    assert ET.fromstring(kml).tag.endswith("kml")
+    assert len(ET.fromstring(to_gpx(p))) == 3
+    rdm = to_rdm(p, "DN151127_01")
+    assert "PREDICTED_IMPACT_EPOCH = " + p.impact_epoch.utc.isot in rdm
