@@ -25,8 +25,8 @@ from kiseki.descent.calibration import GAUSSIAN_FRACTIONS, calibrate
 from kiseki.io.darkflight_cfg import read_darkflight_cfg
 from kiseki.io.wind_profile import read_dfn_profile
 from kiseki.propagate import descend_to_height
-from kiseki.scenario import load_scenario
-from kiseki.simulate import nominal_dynamics
+from kiseki.simulation.scenario import load_scenario
+from kiseki.simulation.simulate import nominal_dynamics
 
 MURRILI = Path(__file__).parents[2] / "shared" / "data" / "dfn-murrili-darkflight"
 

@@ -15,7 +15,8 @@ from astropy.time import Time
 from kiseki.epochs import parse_utc
 from kiseki.errors import InputError
 from kiseki.io.fields import Fields, load_toml
-from kiseki.sensors import Sensor
+from kiseki.io.tracks import read_track
+from kiseki.sensors import Sensor, geodetic_of_track
 from kiseki.vehicle import Vehicle
 
 
@@ -26,8 +27,6 @@ def parse_sensors(fields: Fields, folder: Path | None = None) -> tuple[Sensor, .
     gives ``track`` (a CSV or OEM file, relative to ``folder``) instead. A scenario's
     simulated aircraft (``[sensor.aircraft]``) gets its track when it is simulated.
     """
-    from kiseki.io.tracks import read_track
-    from kiseki.sensors import geodetic_of_track
 
     sensors = []
     for t in fields.tables("sensor"):

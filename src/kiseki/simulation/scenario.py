@@ -22,7 +22,7 @@ from kiseki.estimation.parameters import KNOWN, Parameter, ParameterRegistry, de
 from kiseki.frames import EarthRotation, enu_basis, geodetic_to_itrs
 from kiseki.io.fields import Fields, load_toml, loads_toml
 from kiseki.io.inputs import parse_sensors, parse_vehicle
-from kiseki.sensors import Sensor
+from kiseki.sensors import Sensor, Track
 from kiseki.vehicle import Vehicle
 
 
@@ -84,8 +84,6 @@ class Aircraft:
 
     def log(self, earth: EarthRotation, t_from_s: float, t_to_s: float, source: str):
         """The logged track covering ``[t_from_s, t_to_s]`` with a sample to spare each side."""
-        from kiseki.sensors import Track
-
         step = 1.0 / self.log_rate_hz
         t = np.arange(np.floor(t_from_s / step) - 2, np.ceil(t_to_s / step) + 3) * step
         lat, lon, h = self.geodetic(t)
