@@ -254,8 +254,9 @@ def test_bad_ecsv_inputs(tmp_path):
     data = [i for i, line in enumerate(text) if line.startswith("3162.")][0]
     dup = text[:data + 1] + [text[data]] + text[data + 1:]
     (tmp_path / "b.ecsv").write_text("\n".join(dup) + "\n")
-    with pytest.raises(InputError, match="duplicated epochs in rows 2"):
-        read_fireball_ecsv(tmp_path / "b.ecsv")
+    # A duplicated row is dropped with a warning naming it, not a hard error (issue 11).
+    with pytest.warns(UserWarning, match=r"b.ecsv: duplicated epochs.*rows 2;"):
+        assert len(read_fireball_ecsv(tmp_path / "b.ecsv").rows) == 186
     mixed = _edit(src, tmp_path / "c.ecsv", lambda t: t.replace(
         "# - {name: m_V, unit: adu / s, datatype: float64}",
         "# - {name: m_V, unit: adu / s, datatype: float64}\n"
@@ -264,7 +265,8 @@ def test_bad_ecsv_inputs(tmp_path):
     lines = mixed.read_text().splitlines()
     lines = [ln + " 1.0 2.0" if ln[:1].isdigit() else ln for ln in lines]
     mixed.write_text("\n".join(lines) + "\n")
-    with pytest.raises(InputError, match="mixed angle conventions"):
+    # RA/Dec beside Az/Alt is GFE's normal case; here they contradict each other.
+    with pytest.raises(InputError, match="c.ecsv.*ra/dec and azimuth/altitude disagree"):
         read_fireball_ecsv(mixed)
 
 

@@ -8,7 +8,7 @@ treat exactly as an absent measurement.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -125,6 +125,18 @@ class AngleSeries:
     id_field:
         The field that names the sensor in the file (``PARTICIPANT_1``, ``telescope``,
         ``sensor``), for messages.
+    magnitude:
+        The light curve ``(N,)`` where the file has one (GFE ``mag`` or ``FLUX_AUTO``,
+        named by ``magnitude_label``; blank cells NaN), else ``None``.
+    magnitude_label:
+        What ``magnitude`` is: ``"mag"`` (apparent magnitude in the file's photometric
+        band) or a network's own measure such as FRIPON's ``"FLUX_AUTO"``.
+    magnitude_sigma:
+        1-sigma of ``magnitude`` ``(N,)`` (GFE ``err_minus_mag`` / ``err_plus_mag``), or
+        ``None``.
+    metadata:
+        The file's table meta (station, camera, ``isodate_calib``, ``exposure_time``, ...)
+        as read, or ``None``. Informative: nothing in the estimate reads it.
     """
 
     sensor_id: str
@@ -140,6 +152,10 @@ class AngleSeries:
     refracted: bool = False
     flags: np.ndarray | None = None
     id_field: str = "PARTICIPANT_1"  # where the file names the sensor, for messages
+    magnitude: np.ndarray | None = None
+    magnitude_label: str | None = None
+    magnitude_sigma: np.ndarray | None = None
+    metadata: dict | None = field(default=None, compare=False)
 
     def take(self, keep: np.ndarray) -> AngleSeries:
         """The points where ``keep`` is true."""
@@ -149,7 +165,10 @@ class AngleSeries:
                        angle_2_deg=self.angle_2_deg[keep],
                        sigma_arcsec=None if self.sigma_arcsec is None
                        else self.sigma_arcsec[keep], rows=self.rows[keep],
-                       flags=None if self.flags is None else self.flags[keep])
+                       flags=None if self.flags is None else self.flags[keep],
+                       magnitude=None if self.magnitude is None else self.magnitude[keep],
+                       magnitude_sigma=None if self.magnitude_sigma is None
+                       else self.magnitude_sigma[keep])
 
     def excluded(self) -> np.ndarray:
         """Boolean ``(N,)``: the points the file flags ``exclude``."""

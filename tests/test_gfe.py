@@ -1,0 +1,243 @@
+"""Global Fireball Exchange files: the geoid, the reader (the whole v1.2 standard), bad
+data named and dropped, and the writer read back by kiseki and by astropy."""
+
+from __future__ import annotations
+
+import csv
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from astropy.table import Table
+
+from kiseki.errors import InputError
+from kiseki.geoid import geoid_height_m, msl_to_ellipsoidal_m
+from kiseki.io.ecsv import read_fireball_ecsv
+from kiseki.io.gfe import drop_repeated, gfe_file_name, read_gfe, write_gfe
+
+HERE = Path(__file__).parent
+EXAMPLE = HERE / "data" / "gfe" / "2021-04-07T03_56_41_UFO_EastBarnet.ecsv"
+DFN = sorted((HERE / "data" / "dfn-DN141125_01" / "observations").glob("*.ecsv"))
+
+
+def _quiet_read(path, **kw):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return read_gfe(path, **kw)
+
+
+# --- geoid ---------------------------------------------------------------------------
+
+def test_geoid_against_nga_egm96_check_points():
+    """EGM2008 against NGA's published EGM96 values at its six check points (an independent
+    model). The two models differ by at most 0.84 m there (measured: -0.07, -0.24, -0.84,
+    -0.08, +0.14, +0.10 m; the largest in Mongolia, where EGM96 had little gravity data);
+    EGM96's own commission error is 0.5-1 m, so 1 m is the bound."""
+    with open(HERE / "authorities" / "egm96-nga-test-points.csv") as f:
+        rows = [r for r in csv.DictReader(line for line in f if not line.startswith("#"))]
+    lat = np.array([float(r["latitude_deg"]) for r in rows])
+    lon = np.array([float(r["longitude_deg"]) for r in rows])
+    published = np.array([float(r["undulation_m"]) for r in rows])
+    one_metre = 1.0
+    np.testing.assert_allclose(geoid_height_m(lat, lon), published, atol=one_metre)
+    # The same longitude given west of Greenwich; broadcasting over leading axes.
+    np.testing.assert_allclose(geoid_height_m(lat, lon - 360.0), geoid_height_m(lat, lon))
+    h = msl_to_ellipsoidal_m(lat[:2, None], lon[:2, None], np.array([[0.0, 100.0]]))
+    assert h.shape == (2, 2)
+    np.testing.assert_allclose(h[:, 1] - h[:, 0], 100.0)
+
+
+def test_without_the_geoid_a_gfe_file_is_a_clear_error(monkeypatch):
+    import kiseki.geoid as geoid
+
+    def missing():
+        raise InputError(f"the geoid model is not installed: {geoid.INSTALL_HINT}")
+
+    monkeypatch.setattr(geoid, "_grid", missing)
+    with pytest.raises(InputError, match=r"EastBarnet.ecsv, field 'obs_elevation'.*mean sea "
+                                         r"level.*kiseki\[geoid\].*heights='ellipsoid'"):
+        _quiet_read(EXAMPLE)
+    (s,) = _quiet_read(EXAMPLE, heights="ellipsoid")
+    assert s.sensor.height_m == 86.0
+    # DFN's own files never ask for it: their heights are taken as ellipsoidal.
+    assert read_fireball_ecsv(DFN[0]).sensor.height_m == 149.1
+
+
+# --- reader --------------------------------------------------------------------------
+
+def test_the_standards_own_example():
+    """Appendix 1 of GFE v1.2, as printed. RA/Dec are the measurement; its Az/Alt are
+    0.23 deg from its RA/Dec (kiseki 845-847 arcsec; astropy's AltAz, which also applies
+    aberration, 862 arcsec): the reader says so, naming the rows, and uses RA/Dec."""
+    with pytest.warns(UserWarning, match=r"EastBarnet.ecsv: azimuth/altitude disagree with "
+                                         r"ra/dec by more than 3 sigma in rows 1, 2, 3, 4, 5 "
+                                         r"and 5 more \(up to 847 arcsec"):
+        (s,) = read_gfe(EXAMPLE)
+    assert (s.sensor_id, s.kind, s.frame, s.id_field) == ("EastBarnet_NW", "RADEC", "EME2000",
+                                                          "camera_id")
+    assert s.angle_1_deg[0] == 166.8385898 and s.angle_2_deg[-1] == 20.9758007
+    assert s.sigma_arcsec is None  # no per-point errors in the example
+    assert s.magnitude_label == "mag" and s.magnitude[0] == 0.16 and s.magnitude[-1] == -0.9
+    assert s.metadata["isodate_calib"] == "2021-04-07T03:56:42.590"
+    assert s.metadata["exposure_time"] == 4.68
+    # obs_elevation 86 m above MSL; EGM2008 puts the geoid 46.4 m above the ellipsoid there.
+    assert s.sensor.height_m == pytest.approx(86.0 + geoid_height_m(51.637402, -0.1692))
+    assert s.sensor.height_m == pytest.approx(132.36, abs=0.01)
+
+
+def _gfe_text(meta: str, header: str, rows: list[str], units: dict | None = None) -> str:
+    names = header.split(",")
+    units = units or {}
+    lines = ["# %ECSV 0.9", "# ---", "# datatype:"]
+    for n in names:
+        kind = "string" if n in ("datetime", "flag", "foo") else "float64"
+        u = f" unit: {units[n]}," if n in units else ""
+        lines.append(f"# - {{name: {n},{u} datatype: {kind}}}")
+    lines += ["# delimiter: ','", "# meta: !!omap", *[f"# - {{{m}}}" for m in meta.split(";")],
+              "# schema: astropy-2.0", header, *rows]
+    return "\n".join(lines) + "\n"
+
+
+STATION = "obs_latitude: -30.5;obs_longitude: 135.0;obs_elevation: 100.0"
+
+
+def test_ansi_text_odd_units_any_order_and_extra_columns(tmp_path):
+    """cp1252 text, columns in another order with an extra one, metadata in another order
+    with unknown items, ``degrees`` and ``arcsec`` unit labels, RA in hours."""
+    meta = ("comment: Besançon à l'heure;camera_id: FR0042;no_frags: 1;" + STATION
+            + ";network_private: 7")
+    header = "dec,foo,err_plus_altitude,ra,datetime,err_minus_altitude,err_minus_azimuth," \
+             "err_plus_azimuth"
+    rows = [f"{-40 + 0.01 * k:.6f},x{k},20.0,{1.0 + 0.001 * k:.7f},"
+            f"2020-01-01T00:00:0{k}.000,40.0,30.0,30.0" for k in range(5)]
+    p = tmp_path / "ansi.ecsv"
+    p.write_bytes(_gfe_text(meta, header, rows, {"ra": "hourangle", "dec": "degrees",
+                                                  "err_plus_altitude": "arcsec",
+                                                  "err_minus_altitude": "arcsec",
+                                                  "err_minus_azimuth": "arcsec",
+                                                  "err_plus_azimuth": "arcsec"}
+                            ).encode("cp1252"))
+    (s,) = read_gfe(p)
+    assert s.sensor_id == "FR0042" and s.metadata["comment"].startswith("Besançon")
+    np.testing.assert_allclose(s.angle_1_deg, 15.0 * (1.0 + 0.001 * np.arange(5)))
+    np.testing.assert_allclose(s.angle_2_deg, -40 + 0.01 * np.arange(5))
+    # e_alt = (40 + 20) / 2 = 30, e_az = 30 arcsec; sigma = sqrt((30^2 + (30 cos alt)^2) / 2)
+    # with alt the file's altitude: none here, so the measured declination stands in.
+    cos_dec = np.cos(np.radians(s.angle_2_deg))
+    np.testing.assert_allclose(s.sigma_arcsec, np.sqrt((30.0**2 + (30.0 * cos_dec) ** 2) / 2))
+    bad = tmp_path / "bad_unit.ecsv"
+    bad.write_text(_gfe_text(STATION, "datetime,ra,dec", rows[:1] and
+                             ["2020-01-01T00:00:00.000,1.0,2.0"], {"ra": "m"}))
+    with pytest.raises(InputError, match="bad_unit.ecsv, field 'ra': unit 'm' is not an angle"):
+        read_gfe(bad)
+
+
+def test_fragments_and_velocity_picks_are_separate_series(tmp_path):
+    meta = STATION + ";telescope: CAM7;no_frags: 2;mag_label: FLUX_AUTO"
+    header = "datetime,ra,dec,raV,decV,ra1,dec1,FLUX_AUTO,FLUX_AUTO1"
+    rows = []
+    for k in range(6):
+        frag1 = f"{20.5 + 0.01 * k:.6f},{-30.5:.6f}" if k >= 3 else ","
+        rows.append(f"2020-01-01T00:00:0{k}.000,{20 + 0.01 * k:.6f},{-30 - 0.01 * k:.6f},"
+                    f"{20.001 + 0.01 * k:.6f},{-30 - 0.01 * k:.6f},{frag1},{1000 + k},"
+                    + (f"{50 + k}" if k >= 3 else ""))
+    p = tmp_path / "frags.ecsv"
+    p.write_text(_gfe_text(meta, header, rows))
+    series = read_gfe(p)
+    assert [s.sensor_id for s in series] == ["CAM7", "CAM7.V", "CAM7.frag1"]
+    assert [len(s.rows) for s in series] == [6, 6, 3]
+    assert list(series[2].rows) == [4, 5, 6]
+    assert series[0].magnitude_label == "FLUX_AUTO" and series[0].magnitude[5] == 1005
+    assert series[2].magnitude[0] == 53
+    with pytest.warns(UserWarning, match=r"2 more series in the file \(CAM7.V, CAM7.frag1\)"):
+        assert read_fireball_ecsv(p).sensor_id == "CAM7"
+    half = tmp_path / "half.ecsv"
+    half.write_text(_gfe_text(STATION, "datetime,ra,dec,ra2", [
+        "2020-01-01T00:00:00.000,1.0,2.0,3.0"]))
+    with pytest.raises(InputError, match="half.ecsv, field 'dec2': ra2 without dec2"):
+        read_gfe(half)
+
+
+def test_stale_frames_and_duplicated_epochs_are_dropped_and_named(tmp_path):
+    """A stuck frame grabber repeats its Az/Alt (its pixels) while the RA/Dec computed at
+    each frame's epoch drift with the sky; a duplicated epoch with the same angles loses its
+    copy, one with different angles loses every row at it."""
+    from dataclasses import replace
+
+    (s,) = _quiet_read(EXAMPLE, heights="ellipsoid")
+    n = len(s.rows)
+    az = np.linspace(282.26, 282.20, n)
+    alt = np.linspace(18.2, 17.1, n)
+    az[5:8], alt[5:8] = az[4], alt[4]  # rows 6-8 repeat row 5
+    with pytest.warns(UserWarning, match=r"3 stale frame\(s\).*rows 6, 7, 8; dropped"):
+        got = drop_repeated(s, (az, alt))
+    assert len(got.rows) == n - 3
+    ep = s.epochs.copy()
+    ep[3] = ep[2]
+    a1 = s.angle_1_deg.copy()
+    a1[3] = a1[2]
+    a2 = s.angle_2_deg.copy()
+    a2[3] = a2[2]
+    dup = replace(s, epochs=ep, angle_1_deg=a1, angle_2_deg=a2)
+    with pytest.warns(UserWarning, match=r"duplicated epochs \(identical rows\).*rows 4;"):
+        assert list(drop_repeated(dup).rows) == [1, 2, 3, 5, 6, 7, 8, 9, 10]
+    clash = replace(s, epochs=ep)
+    with pytest.warns(UserWarning, match=r"different angles.*rows 3, 4; all of them"):
+        assert len(drop_repeated(clash).rows) == n - 2
+
+
+# --- writer --------------------------------------------------------------------------
+
+def test_writer_follows_the_standard_and_reads_back(tmp_path):
+    """DFN camera 36 (Az/El, per-point errors) written as GFE: the standard's file name,
+    meta and columns; astropy's own ECSV reader takes it; kiseki's reader gives back the
+    same directions (to the 1e-9 deg the file keeps), sigma, epochs and station (through the
+    geoid and back)."""
+    import kiseki.io.gfe as gfe
+    from kiseki.frames import EarthRotation
+    from kiseki.measurements import azel_to_radec
+
+    s = read_fireball_ecsv(DFN[0])
+    path = write_gfe(tmp_path, s, software="KISEKI")
+    assert path.name == "2014-11-25T15_21_15_KISEKI_Mulgathing.ecsv"
+    assert path.name == gfe_file_name(s.epochs[0], "KISEKI", "Mulgathing")
+    t = Table.read(path, format="ascii.ecsv")  # astropy's own reader
+    for c in ("datetime", "ra", "dec", "azimuth", "altitude", "err_minus_azimuth",
+              "err_plus_altitude"):
+        assert c in t.colnames
+    for k in ("obs_latitude", "obs_longitude", "obs_elevation", "origin", "location",
+              "telescope", "camera_id", "no_frags", "isodate_start_obs", "exposure_time"):
+        assert k in t.meta
+    assert t.meta["obs_elevation"] == pytest.approx(149.1 - geoid_height_m(-30.6607733333,
+                                                                          134.186036667),
+                                                    abs=1e-3)
+    assert path.read_text().splitlines()[-1].count(",") == len(t.colnames) - 1
+    (back,) = read_gfe(path)  # origin kiseki: heights above MSL, converted back
+    assert back.kind == "RADEC" and back.sensor_id == "DFNSMALL36"
+    assert back.sensor.height_m == pytest.approx(149.1, abs=1e-3)
+    assert np.all(back.epochs == s.epochs)
+    np.testing.assert_allclose(back.sigma_arcsec, s.sigma_arcsec, rtol=1e-6)
+    earth = EarthRotation.at(s.epochs[0])
+    t_s = earth.time_frame.from_time(s.epochs)
+    rd = azel_to_radec(np.radians(s.angle_1_deg), np.radians(s.angle_2_deg),
+                       s.sensor.latitude_rad, s.sensor.longitude_rad, earth, t_s)
+    u_in = np.stack([np.cos(rd[:, 1]) * np.cos(rd[:, 0]), np.cos(rd[:, 1]) * np.sin(rd[:, 0]),
+                     np.sin(rd[:, 1])], axis=-1)
+    u_back = gfe._j2000_to_gcrs_unit(back.angle_1_deg, back.angle_2_deg, back.epochs)
+    gap_arcsec = np.degrees(np.linalg.norm(u_in - u_back, axis=-1)) * 3600
+    assert gap_arcsec.max() < 1e-4  # the 9 decimals of degrees the writer keeps: 4 uas
+    # A fragment and a velocity pick of that camera go in as ra1/dec1 and raV/decV.
+    from dataclasses import replace
+
+    frag = replace(s.take(np.arange(len(s.rows)) >= 100), sensor_id="DFNSMALL36.frag1")
+    pick = replace(s, sensor_id="DFNSMALL36.V", angle_1_deg=s.angle_1_deg + 1e-3)
+    two = write_gfe(tmp_path / "two.ecsv", [s, pick, frag])
+    t2 = Table.read(two, format="ascii.ecsv")
+    assert {"ra1", "dec1", "raV", "decV", "azimuth1"} <= set(t2.colnames)
+    assert t2.meta["no_frags"] == 2
+    got = read_gfe(two)
+    assert [g.sensor_id for g in got] == ["DFNSMALL36", "DFNSMALL36.V", "DFNSMALL36.frag1"]
+    assert len(got[2].rows) == len(s.rows) - 100
+    with pytest.raises(InputError, match="not a fragment or velocity pick"):
+        write_gfe(tmp_path, [s, read_fireball_ecsv(DFN[1])])
