@@ -645,6 +645,10 @@ def write_gfe(path: str | Path, series, *, software: str = "KISEKI",
     # One time axis: every distinct epoch (to the microsecond).
     t0 = main.epochs[0]
     offsets = [np.round((s.epochs - t0).to_value("s") * 1e6).astype(np.int64) for s in items]
+    for s, off in zip(items, offsets, strict=True):
+        if np.unique(off).size != off.size:
+            raise InputError(f"series '{s.sensor_id}' has two points at one epoch (to the "
+                             "microsecond); drop them first (drop_repeated)", source=path)
     axis = np.unique(np.concatenate(offsets))
     epochs = (t0 + TimeDelta(axis / 1e6, format="sec")).utc
     epochs.precision = 6
