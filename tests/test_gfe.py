@@ -241,3 +241,14 @@ def test_writer_follows_the_standard_and_reads_back(tmp_path):
     assert len(got[2].rows) == len(s.rows) - 100
     with pytest.raises(InputError, match="not a fragment or velocity pick"):
         write_gfe(tmp_path, [s, read_fireball_ecsv(DFN[1])])
+
+
+def test_the_docs_example_runs(monkeypatch, capsys):
+    import re
+
+    root = HERE.parent
+    monkeypatch.chdir(root)
+    (block,) = re.findall(r"```python\n(.*?)```", (root / "docs" / "gfe.md").read_text(),
+                          flags=re.S)
+    exec(compile(block, "docs/gfe.md", "exec"), {})
+    assert "5 cameras, 916 points" in capsys.readouterr().out
