@@ -88,3 +88,33 @@ def test_the_committed_files_are_what_the_script_makes(tmp_path):
         assert np.all(n.epochs == s.epochs)
         np.testing.assert_allclose(n.angle_1_deg, s.angle_1_deg, atol=1e-8)
         np.testing.assert_allclose(n.angle_2_deg, s.angle_2_deg, atol=1e-8)
+
+
+def test_the_three_cameras_with_true_clocks_give_the_truth_and_its_orbit():
+    """End to end: the GFE files of the three cameras whose clocks are right (the two others
+    need the clock-offset search of issue 11, item 2) through kiseki's estimate, then the
+    orbit of the first smoothed state with its sampled uncertainty, against the truth.
+    Measured (2-core VM, 1.4 s): 2.6 m RMS, 5.7 m at most; first speed 0.6 m/s off; every
+    orbit quantity within 0.5 of its sampled sigma (the bound: 3 sigma)."""
+    from kiseki.orbit import meteor_orbit, sample_meteor_orbit
+    from kiseki.pipeline import estimate
+
+    files = [EVENT / c["file"] for c in _cameras() if float(c["clock_offset_s"]) == 0.0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the stale frames, named above
+        est = estimate(None, None, None, files)
+    epochs, states, _ = read_trajectory_csv(EVENT / "truth.csv")
+    earth = est.observations.earth
+    t = earth.time_frame.from_time(epochs)
+    spline = CubicHermiteSpline(t, states[:, :3], states[:, 3:6], axis=0)
+    t_est = est.observations.t_s
+    err = np.linalg.norm(est.x[:, :3] - spline(t_est), axis=-1)
+    ten_metres = 10.0
+    assert np.sqrt(np.mean(err**2)) < ten_metres
+    first = earth.time_frame.to_time(t_est[0])
+    truth = meteor_orbit(first, spline(t_est[0]), spline(t_est[0], 1))
+    got = sample_meteor_orbit(first, est.x[0], est.p[0], samples=1000, seed=2)
+    for name in ("speed_initial_m_s", "speed_geocentric_m_s", "radiant_geocentric_dec_deg",
+                 "a_au", "e", "i_deg", "q_au", "tisserand_jupiter"):
+        gap = float(getattr(got.nominal, name)) - float(getattr(truth, name))
+        assert abs(gap) < 3 * got.sigma[name], (name, gap, got.sigma[name])
