@@ -252,3 +252,39 @@ def test_the_docs_example_runs(monkeypatch, capsys):
                           flags=re.S)
     exec(compile(block, "docs/gfe.md", "exec"), {})
     assert "5 cameras, 916 points" in capsys.readouterr().out
+
+
+def test_meta_checks_and_a_grossly_inconsistent_file(tmp_path):
+    """A ``no_frags`` that the columns contradict, a malformed ``isodate_calib`` and
+    ``exposure_time`` are warnings (the file is read); Az/Alt a degree or more from RA/Dec
+    in most rows is an error naming the file; blank Az/Alt cells are not checked."""
+    (s,) = _quiet_read(EXAMPLE, heights="ellipsoid")
+    path = write_gfe(tmp_path, s, height_msl_m=86.0, meta={"no_frags": 3,
+                                                           "isodate_calib": "yesterday",
+                                                           "exposure_time": "long"})
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        (back,) = read_gfe(path, heights="ellipsoid")
+    text = " | ".join(str(w.message) for w in caught)
+    assert "no_frags is 3 but the columns describe 1 fragment" in text
+    assert "isodate_calib 'yesterday' is not ISO 8601" in text
+    assert "exposure_time 'long' is not a number" in text
+    assert "disagree" not in text  # kiseki's own Az/Alt agree with its RA/Dec
+    assert back.metadata["isodate_calib"] == "yesterday"
+    t = Table.read(path, format="ascii.ecsv")
+    t["azimuth"] = t["azimuth"] + 2.0
+    t.write(tmp_path / "turned.ecsv", format="ascii.ecsv", delimiter=",")
+    with pytest.raises(InputError, match=r"turned.ecsv, field 'azimuth': ra/dec and "
+                                         r"azimuth/altitude disagree by more than 1 deg in "
+                                         r"10 of 10 rows"):
+        _quiet_read(tmp_path / "turned.ecsv", heights="ellipsoid")
+    t = Table(Table.read(write_gfe(tmp_path / "good.ecsv", s, height_msl_m=86.0),
+                         format="ascii.ecsv"), masked=True)
+    t["azimuth"][:6] = np.ma.masked
+    t["altitude"][:6] = np.ma.masked
+    t["altitude"][6:] += 0.2  # 720 arcsec: beyond 3 x 120, within a degree
+    t.write(tmp_path / "blank.ecsv", format="ascii.ecsv", delimiter=",")
+    with pytest.warns(UserWarning, match=r"blank.ecsv: azimuth/altitude disagree .* rows "
+                                         r"7, 8, 9, 10 \(up to 720 arcsec"):
+        (got,) = read_gfe(tmp_path / "blank.ecsv", heights="ellipsoid")
+    assert len(got.rows) == 10
