@@ -1,0 +1,267 @@
+"""Mutation check: plant realistic bugs one at a time and see that the tests catch each.
+
+Not collected by pytest (the name does not start with ``test_``) and not run in CI: run it
+by hand before resolving a change to the models or estimators::
+
+    python tests/mutation/run_mutations.py            # each mutation against its subset
+    python tests/mutation/run_mutations.py --full     # each against the whole suite
+    python tests/mutation/run_mutations.py --only j2_sign clock_sign
+    python tests/mutation/run_mutations.py --list
+
+The repository (without ``.git``) is copied once to a temporary folder. For each mutation
+the named file under ``src/kiseki`` is restored, the exact old text (which must occur
+exactly once, or the script stops) is replaced, and pytest runs on the copy with
+``PYTHONPATH=<copy>/src`` and ``-x -q -p no:cacheprovider``. A mutation is *caught* when
+pytest fails (the first failing test is reported), *missed* when every test passes. The
+unmutated copy runs first: if it fails, nothing else is meaningful and the script stops.
+Exit status: 0 when every mutation is caught, 1 otherwise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+#: One mutation's pytest run may take at most this long (s); longer counts as a hang.
+TIMEOUT_S = 600.0
+
+
+@dataclass(frozen=True)
+class Mutation:
+    """One planted bug: in ``src/kiseki/<path>``, each ``old`` text replaced by its ``new``
+    (several pairs for a bug that touches more than one line, as a sign slip in a model and
+    its Jacobian); ``tests`` is the subset run without ``--full``; ``why`` is what the bug
+    stands for."""
+
+    name: str
+    path: str
+    old: tuple[str, ...]
+    new: tuple[str, ...]
+    tests: tuple[str, ...]
+    why: str
+
+
+def _m(name, path, old, new, tests, why) -> Mutation:
+    old = (old,) if isinstance(old, str) else tuple(old)
+    new = (new,) if isinstance(new, str) else tuple(new)
+    tests = (tests,) if isinstance(tests, str) else tuple(tests)
+    return Mutation(name, path, old, new, tests, why)
+
+
+MUTATIONS: tuple[Mutation, ...] = (
+    # The six that passed every test before the authority tests (issue 10, item 7).
+    _m("j2_sign", "dynamics.py",
+       '"_j2_k": -1.5 * J2_EARTH', '"_j2_k": 1.5 * J2_EARTH',
+       "tests/test_authority_gravity.py", "J2 term with its sign flipped (model and Jacobian)"),
+    _m("ukf_ra_mean_arithmetic", "measurements.py",
+       "out[..., 0] = np.mod(np.arctan2(np.sum(w * np.sin(ra), axis=-2),\n"
+       "                                        np.sum(w * np.cos(ra), axis=-2)), 2.0 * np.pi)",
+       "out[..., 0] = np.sum(w * ra, axis=-2)",
+       "tests/test_authority_ukf.py", "UKF RA mean taken arithmetically, not on the circle"),
+    _m("ukf_centre_weight", "estimation/ukf.py",
+       "wc[0] += 1.0 - self.alpha**2 + self.beta", "wc[0] += 1.0 - self.alpha + self.beta",
+       "tests/test_authority_ukf.py", "UKF centre covariance weight with 1 - alpha"),
+    _m("clock_sign", "measurements.py",
+       ("return r + x[..., None, 3:6] * dt[..., None]",
+        "jac[..., s, :, 3:6] = jr[..., s, :, :] * dt",
+        "jac[..., s, :, i] = np.einsum("),
+       ("return r - x[..., None, 3:6] * dt[..., None]",
+        "jac[..., s, :, 3:6] = -jr[..., s, :, :] * dt",
+        "jac[..., s, :, i] = -np.einsum("),
+       "tests/test_authority_angles.py",
+       "clock offset sign reversed in the seen position and its Jacobian"),
+    _m("eme2000_bias_backwards", "pipeline.py",
+       "return radec(u @ rb)", "return radec(u @ rb.T)",
+       "tests/test_authority_angles.py", "EME2000 frame bias applied backwards"),
+    _m("refraction_added", "pipeline.py",
+       "return ser.angle_2_deg - bennett_refraction_deg(ser.angle_2_deg)",
+       "return ser.angle_2_deg + bennett_refraction_deg(ser.angle_2_deg)",
+       "tests/test_authority_angles.py", "refraction added instead of removed"),
+    # Others of the kind we would make.
+    _m("drag_sign", "dynamics.py",
+       "a_drag = (-ks * u[0], -ks * u[1], -ks * u[2])",
+       "a_drag = (ks * u[0], ks * u[1], ks * u[2])",
+       "tests/test_dynamics.py", "drag along the Earth-relative velocity"),
+    _m("lift_jacobian_factor_2", "dynamics.py",
+       "kq = 2.0 * q_lift / speed2", "kq = q_lift / speed2",
+       "tests/test_dynamics.py", "missing factor 2 in d|v|^2/dv of the lift Jacobian"),
+    _m("bowring_e2_for_ep2", "dynamics.py",
+       "num = zc + _EP2 * WGS84_B_M * sb * sb * sb",
+       "num = zc + WGS84_E2 * WGS84_B_M * sb * sb * sb",
+       "tests/test_dynamics.py tests/test_authority_height.py",
+       "e^2 for e'^2 in Bowring's latitude (height and its normal)"),
+    _m("density_gradient_sign", "atmosphere.py",
+       "rho = rho0 * math.exp(-(height_m - h0) / scale)\n        return rho, -rho / scale",
+       "rho = rho0 * math.exp(-(height_m - h0) / scale)\n        return rho, rho / scale",
+       "tests/test_dynamics.py", "density derivative with the wrong sign (one-state path)"),
+    _m("earth_rotation_sign", "frames.py",
+       "return ERA_RATE_RAD_S * self.q[2]", "return -ERA_RATE_RAD_S * self.q[2]",
+       "tests/test_frames.py tests/test_dynamics.py",
+       "Earth rotation vector reversed (site velocity, v_er)"),
+    _m("rk4_weights", "propagate.py",
+       "return x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)",
+       "return x + (dt / 6.0) * (k1 + 2.0 * k2 + k3 + 2.0 * k4)",
+       "tests/test_propagate.py", "RK4 stage weights swapped"),
+    _m("azimuth_from_east", "measurements.py",
+       "enu = np.stack(np.broadcast_arrays(ce * np.sin(az), ce * np.cos(az), np.sin(el)),",
+       "enu = np.stack(np.broadcast_arrays(ce * np.cos(az), ce * np.sin(az), np.sin(el)),",
+       "tests/test_measurements.py", "azimuth counted from east instead of north"),
+    _m("wrap_to_0_2pi", "measurements.py",
+       "return np.pi - np.mod(np.pi - np.asarray(a, dtype=float), 2.0 * np.pi)",
+       "return np.mod(np.asarray(a, dtype=float), 2.0 * np.pi)",
+       "tests/test_measurements.py", "RA residual wrapped to [0, 2 pi) instead of (-pi, pi]"),
+    _m("ra_variance_without_cos_dec", "measurements.py",
+       "out[..., 0] = s2 / (c * c)", "out[..., 0] = s2",
+       "tests/test_measurements.py tests/test_authority_estimation.py",
+       "RA variance without the 1 / cos^2(dec) of isotropic noise"),
+    _m("gate_dof", "estimation/model.py",
+       "chi2.ppf(self.gate_probability, 2))", "chi2.ppf(self.gate_probability, 1))",
+       "tests/test_authority_estimation.py", "2-dof gate threshold taken with 1 dof"),
+    _m("nis_cross_term_sign", "estimation/model.py",
+       "- 2.0 * b01 * y[..., 0] * y[..., 1]", "+ 2.0 * b01 * y[..., 0] * y[..., 1]",
+       "tests/test_authority_estimation.py", "sign of the cross term of the 2x2 NIS"),
+    _m("joseph_noise_term_dropped", "estimation/ekf.py",
+       "p_new = ikh @ p @ np.swapaxes(ikh, -1, -2) + (g.gain * g.noise[..., None, :]) @ \\\n"
+       "        np.swapaxes(g.gain, -1, -2)",
+       "p_new = ikh @ p @ np.swapaxes(ikh, -1, -2)",
+       "tests/test_estimators_linear.py", "Joseph-form update without its K R K^T term"),
+    _m("rts_skips_first_epoch", "estimation/smoother.py",
+       "for k in range(k_count - 2, -1, -1):", "for k in range(k_count - 2, 0, -1):",
+       "tests/test_estimators_linear.py", "off-by-one in the RTS loop: epoch 0 not smoothed"),
+    _m("density_walk_per_metre", "estimation/parameters.py",
+       "return per_s * abs(dt_s) + per_km * (np.abs(descent_m) / 1e3)[..., None]",
+       "return per_s * abs(dt_s) + per_km * np.abs(descent_m)[..., None]",
+       "tests/test_authority_estimation.py",
+       "density random walk per metre instead of per km of descent"),
+    _m("tai_read_as_utc", "io/kvn.py",
+       '"TAI": "tai",', '"TAI": "utc",',
+       "tests/test_tdm.py", "TAI epochs taken as UTC (34 s in 2010)"),
+    _m("ecsv_lat_lon_swapped", "io/ecsv.py",
+       'STATION_KEYS = ("obs_latitude", "obs_longitude", "obs_elevation")',
+       'STATION_KEYS = ("obs_longitude", "obs_latitude", "obs_elevation")',
+       "tests/test_fireball_inputs.py", "station latitude and longitude swapped in the reader"),
+    _m("sigma_arcsec_as_arcmin", "pipeline.py",
+       "else np.radians(np.asarray(ser.sigma_arcsec) / 3600.0))",
+       "else np.radians(np.asarray(ser.sigma_arcsec) / 60.0))",
+       "tests/test_authority_estimation.py", "per-point sigma converted from arcmin, not arcsec"),
+)
+
+
+def apply(text: str, mutation: Mutation) -> str:
+    """``text`` with the mutation's replacements; each old text must occur exactly once."""
+    for old, new in zip(mutation.old, mutation.new, strict=True):
+        count = text.count(old)
+        if count != 1:
+            raise SystemExit(f"mutation '{mutation.name}': the old text occurs {count} times "
+                             f"in src/kiseki/{mutation.path} (expected exactly once):\n{old}")
+        text = text.replace(old, new)
+    return text
+
+
+def _copy_tree(dest: Path) -> None:
+    shutil.copytree(ROOT, dest, ignore=shutil.ignore_patterns(
+        ".git", "__pycache__", "*.pyc", ".pytest_cache", ".ruff_cache", "*.egg-info",
+        ".hypothesis", "build", "dist"))
+
+
+def _pytest(copy: Path, tests: list[str]) -> tuple[str, str, float]:
+    """Run pytest on the copy: ``(outcome, detail, seconds)`` with outcome ``pass``,
+    ``fail`` or ``timeout``."""
+    env = dict(os.environ, PYTHONPATH=str(copy / "src"), PYTHONDONTWRITEBYTECODE="1")
+    cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *tests]
+    t0 = time.perf_counter()
+    try:
+        done = subprocess.run(cmd, cwd=copy, env=env, capture_output=True, text=True,
+                              timeout=TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        return "timeout", f"no result within {TIMEOUT_S:.0f} s", time.perf_counter() - t0
+    seconds = time.perf_counter() - t0
+    if done.returncode == 0:
+        return "pass", "", seconds
+    out = done.stdout + done.stderr
+    found = re.search(r"^(FAILED|ERROR) (\S+)", out, flags=re.MULTILINE)
+    if found:
+        return "fail", found.group(2), seconds
+    last = [line for line in out.splitlines() if line.strip()]
+    return "fail", f"pytest exit {done.returncode}: {last[-1] if last else ''}", seconds
+
+
+def _check_import(copy: Path) -> None:
+    env = dict(os.environ, PYTHONPATH=str(copy / "src"))
+    where = subprocess.run([sys.executable, "-c", "import kiseki; print(kiseki.__file__)"],
+                           cwd=copy, env=env, capture_output=True, text=True, check=True)
+    if not Path(where.stdout.strip()).resolve().is_relative_to(copy.resolve()):
+        raise SystemExit(f"the copy does not import its own kiseki ({where.stdout.strip()})")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--full", action="store_true", help="run the whole suite each time")
+    parser.add_argument("--only", nargs="+", metavar="NAME", help="run these mutations")
+    parser.add_argument("--list", action="store_true", help="list the mutations and exit")
+    args = parser.parse_args(argv)
+    chosen = list(MUTATIONS)
+    if args.only:
+        known = {m.name for m in MUTATIONS}
+        unknown = sorted(set(args.only) - known)
+        if unknown:
+            raise SystemExit(f"unknown mutation(s): {', '.join(unknown)}")
+        chosen = [m for m in MUTATIONS if m.name in args.only]
+    if args.list:
+        for m in chosen:
+            print(f"{m.name:30s} src/kiseki/{m.path:24s} {m.why}")
+        return 0
+    for m in chosen:  # fail loudly before any run when a mutation no longer applies
+        apply((ROOT / "src" / "kiseki" / m.path).read_text(), m)
+        absent = [t for s in m.tests for t in s.split() if not (ROOT / t).exists()]
+        if absent:  # pytest would fail on a missing file and count the mutation as caught
+            raise SystemExit(f"mutation '{m.name}': no test file {', '.join(absent)}")
+
+    with tempfile.TemporaryDirectory(prefix="kiseki-mutants-") as tmp:
+        copy = Path(tmp) / "repo"
+        _copy_tree(copy)
+        _check_import(copy)
+
+        def subset(ms):
+            return ["tests"] if args.full else sorted({t for m in ms for s in m.tests
+                                                       for t in s.split()})
+
+        outcome, detail, seconds = _pytest(copy, subset(chosen))
+        print(f"unmutated copy: {outcome} ({seconds:.0f} s)", flush=True)
+        if outcome != "pass":
+            print(f"the unmutated tests do not pass ({detail}); stopping", file=sys.stderr)
+            return 2
+        rows = []
+        for m in chosen:
+            target = copy / "src" / "kiseki" / m.path
+            original = (ROOT / "src" / "kiseki" / m.path).read_text()
+            target.write_text(apply(original, m))
+            try:
+                outcome, detail, seconds = _pytest(copy, subset([m]))
+            finally:
+                target.write_text(original)
+            status = {"pass": "MISSED", "fail": "caught", "timeout": "caught (hang)"}[outcome]
+            rows.append((m.name, status, seconds, detail or "-"))
+            print(f"{m.name:30s} {status:14s} {seconds:6.1f} s  {detail or '-'}", flush=True)
+
+    print()
+    print("| mutation | result | seconds | caught by |\n|---|---|---|---|")
+    for name, status, seconds, detail in rows:
+        print(f"| {name} | {status} | {seconds:.1f} | {detail} |")
+    missed = [r[0] for r in rows if r[1] == "MISSED"]
+    print(f"\n{len(rows) - len(missed)} of {len(rows)} caught"
+          + (f"; missed: {', '.join(missed)}" if missed else ""))
+    return 1 if missed else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
