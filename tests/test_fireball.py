@@ -44,7 +44,9 @@ def test_against_dtf(fireball):
     c = compare_with_solution(est, read_dfn_solution(DATA / "solutions" /
                                                      "DTF_all_timesteps.ecsv"))
     assert c["common_epochs"] == 186
-    assert abs(c["speed_difference_first_m_s"]) < 200.0
+    # Measured -44.9 m/s (kiseki slower); the smoothed speed's own 1-sigma at the first
+    # epoch is 13.7 m/s.
+    assert abs(c["speed_difference_first_m_s"]) < 60.0
     assert c["rms_position_difference_m"] < 260.0
     assert c["radiant_difference_deg"] < 0.26
 
@@ -91,7 +93,7 @@ def test_against_dtf_in_its_own_azimuth_frame(tmp_path, fireball):
                                                      "DTF_all_timesteps.ecsv"))
     assert c["rms_position_difference_m"] < 150.0
     assert c["radiant_difference_deg"] < 0.2
-    assert abs(c["speed_difference_first_m_s"]) < 200.0
+    assert abs(c["speed_difference_first_m_s"]) < 60.0  # measured -46.3, 1-sigma 13.7 m/s
     ours = residual_statistics(fireball[0])
     theirs = residual_statistics(est)
     for sid in ours:

@@ -9,9 +9,14 @@ from astropy.time import Time, TimeDelta
 
 from kiseki.frames import EarthRotation, geodetic_to_itrs, itrs_to_geodetic
 
-one_metre = 1.0
 one_millimetre = 1e-3
-one_mm_per_s = 1e-3
+#: Earth orientation is frozen at the reference epoch apart from the Earth rotation angle
+#: (frames.EarthRotation), so kiseki drifts from astropy linearly in time: measured
+#: 1.805 cm and 1.52 um/s at +-600 s (3.0e-5 m per second of offset), 5.7 mm at 200 s.
+#: Deterministic (final IERS values for 2010, round-off ~1e-6 m); the bounds leave ~10 %.
+two_centimetres = 0.02
+two_um_per_s = 2e-6
+one_centimetre = 0.01
 REFERENCE = Time("2010-06-13T13:51:00", scale="utc")
 
 
@@ -29,8 +34,8 @@ def test_site_gcrs_matches_astropy_over_ten_minutes():
         r, v = earth.site_gcrs(np.radians(lat), np.radians(lon), h, np.array([dt]))
         ref_r = np.array([float(row[k]) for k in ("x_m", "y_m", "z_m")])
         ref_v = np.array([float(row[k]) for k in ("vx_m_s", "vy_m_s", "vz_m_s")])
-        assert np.linalg.norm(r[0] - ref_r) < one_metre, row
-        assert np.linalg.norm(v[0] - ref_v) < one_mm_per_s, row
+        assert np.linalg.norm(r[0] - ref_r) < two_centimetres, row
+        assert np.linalg.norm(v[0] - ref_v) < two_um_per_s, row
 
 
 def test_full_rotation_matches_erfa_c2t06a():
@@ -43,7 +48,7 @@ def test_full_rotation_matches_erfa_c2t06a():
                     yp.to_value("rad"))
     site = geodetic_to_itrs(np.radians(-31.2), np.radians(136.8), 165.0)
     ours = earth.to_gcrs(site, 200.0)
-    assert np.linalg.norm(ours - m.T @ site) < one_metre
+    assert np.linalg.norm(ours - m.T @ site) < one_centimetre  # measured 5.7 mm at 200 s
 
 
 def test_precession_matters():
@@ -85,8 +90,9 @@ def test_height_of_inertial_position_matches_astropy():
     c = GCRS(CartesianRepresentation(r * u.m), obstime=t).transform_to(ITRS(obstime=t))
     ref = c.earth_location.to_geodetic("WGS84")
     lat, lon, h = earth.geodetic(r, 60.0)
-    # astropy's GCRS->ITRS for a finite-distance point is geometric to well under a metre.
-    assert abs(h - ref.height.to_value(u.m)) < one_metre
+    # astropy's GCRS->ITRS for a finite-distance point is geometric: measured 4e-6 m at 60 s
+    # (the frozen-orientation drift above is 2 mm there, along the rotation, not height).
+    assert abs(h - ref.height.to_value(u.m)) < one_millimetre
     assert abs(np.degrees(lat) - ref.lat.to_value(u.deg)) < 1e-6
 
 

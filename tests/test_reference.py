@@ -104,7 +104,15 @@ def test_compare_command(truth, tmp_path, capsys):
     import json
 
     s = json.loads((tmp_path / "cmp" / "comparison.json").read_text())
-    assert 0 < s["rms_position_m"] < 3000
+    # The comparison through the SPK equals the direct difference of the two CSV files
+    # (measured 4e-6 m apart: the Hermite SPK is exact at its nodes, km in doubles).
+    est_epochs, est_states, _ = read_trajectory_csv(est / "trajectory.csv")
+    k = [int(np.argmin(np.abs((epochs - e).to_value("s")))) for e in est_epochs]
+    direct = np.sqrt(np.mean(np.sum((est_states[:, :3] - states[k, :3]) ** 2, axis=1)))
+    assert abs(s["rms_position_m"] - direct) < one_millimetre
+    # Measured 98.8 m; the estimate's own RMS 1-sigma over the arc is 623 m, which is how far
+    # another seed may move this one-run figure.
+    assert 0 < s["rms_position_m"] < 725.0
 
 
 def test_csv_epochs_keep_microseconds(tmp_path):

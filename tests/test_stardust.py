@@ -30,9 +30,11 @@ def test_no_divergence_with_drag_estimated(study, names):
     ekf = c.estimators["ekf"]
     assert ekf.runs_beyond(3.0, velocity=True).size == 0
     assert np.mean(ekf.nees_in_band) >= 0.8
-    # Final errors of the order the paper shows (about 1-2 km, up to 150 m/s).
+    # Final errors of the order the paper shows (about 1-2 km). Measured RMS over the 30 runs:
+    # 1175 m, 40.2 m/s (C_D) and 1165 m, 43.8 m/s (density scale); an RMS of 30 runs is known
+    # to about 1/sqrt(2 * 30) = 13 % (152 m, 5.7 m/s): the bounds are measured + 3 of that.
     s = ekf.summary()
-    assert s["final_position_m"] < 2500.0 and s["final_velocity_m_s"] < 150.0
+    assert s["final_position_m"] < 1650.0 and s["final_velocity_m_s"] < 62.0
 
 
 def test_known_cd_in_a_perturbed_atmosphere_fails_as_in_the_paper(study):
