@@ -95,7 +95,8 @@ def test_sigma_point_variance_of_a_square_has_its_closed_form(params):
 
 
 def test_julier_kappa_gives_the_exact_gaussian_variance_of_a_square():
-    """Julier & Uhlmann (1997): ``kappa = 3 - n`` matches the Gaussian fourth moment."""
+    """Julier & Uhlmann (1997): ``kappa = 3 - n`` (``alpha = 1, beta = 0``) matches the
+    Gaussian fourth moment; scaled to ``alpha = 0.5``, ``beta = 2 - 2 alpha^2`` restores it."""
     m, var, n = 3.0, 4.0, 6
     for a, b in ((1.0, 0.0), (0.5, 2.0 - 2.0 * 0.25)):  # alpha^2 (n + kappa - 1) + beta = 2
         up, sigma_z = _quadratic_update(dict(alpha=a, beta=b, kappa=3.0 - n), m, var)
