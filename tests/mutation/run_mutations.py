@@ -173,9 +173,9 @@ def _copy_tree(dest: Path) -> None:
         ".hypothesis", "build", "dist"))
 
 
-def _pytest(copy: Path, tests: list[str]) -> tuple[str, str, float]:
-    """Run pytest on the copy: ``(outcome, detail, seconds)`` with outcome ``pass``,
-    ``fail`` or ``timeout``."""
+def _pytest(copy: Path, tests: list[str]) -> tuple[str, str, float, str]:
+    """Run pytest on the copy: ``(outcome, detail, seconds, output)`` with outcome
+    ``pass``, ``fail`` or ``timeout``."""
     env = dict(os.environ, PYTHONPATH=str(copy / "src"), PYTHONDONTWRITEBYTECODE="1")
     cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *tests]
     t0 = time.perf_counter()
@@ -183,16 +183,16 @@ def _pytest(copy: Path, tests: list[str]) -> tuple[str, str, float]:
         done = subprocess.run(cmd, cwd=copy, env=env, capture_output=True, text=True,
                               timeout=TIMEOUT_S)
     except subprocess.TimeoutExpired:
-        return "timeout", f"no result within {TIMEOUT_S:.0f} s", time.perf_counter() - t0
+        return "timeout", f"no result within {TIMEOUT_S:.0f} s", time.perf_counter() - t0, ""
     seconds = time.perf_counter() - t0
-    if done.returncode == 0:
-        return "pass", "", seconds
     out = done.stdout + done.stderr
+    if done.returncode == 0:
+        return "pass", "", seconds, out
     found = re.search(r"^(FAILED|ERROR) (\S+)", out, flags=re.MULTILINE)
     if found:
-        return "fail", found.group(2), seconds
+        return "fail", found.group(2), seconds, out
     last = [line for line in out.splitlines() if line.strip()]
-    return "fail", f"pytest exit {done.returncode}: {last[-1] if last else ''}", seconds
+    return "fail", f"pytest exit {done.returncode}: {last[-1] if last else ''}", seconds, out
 
 
 def _check_import(copy: Path) -> None:
@@ -235,9 +235,10 @@ def main(argv: list[str] | None = None) -> int:
             return ["tests"] if args.full else sorted({t for m in ms for s in m.tests
                                                        for t in s.split()})
 
-        outcome, detail, seconds = _pytest(copy, subset(chosen))
+        outcome, detail, seconds, output = _pytest(copy, subset(chosen))
         print(f"unmutated copy: {outcome} ({seconds:.0f} s)", flush=True)
         if outcome != "pass":
+            print("\n".join(output.splitlines()[-40:]), file=sys.stderr)
             print(f"the unmutated tests do not pass ({detail}); stopping", file=sys.stderr)
             return 2
         rows = []
@@ -246,7 +247,7 @@ def main(argv: list[str] | None = None) -> int:
             original = (ROOT / "src" / "kiseki" / m.path).read_text()
             target.write_text(apply(original, m))
             try:
-                outcome, detail, seconds = _pytest(copy, subset([m]))
+                outcome, detail, seconds, _ = _pytest(copy, subset([m]))
             finally:
                 target.write_text(original)
             status = {"pass": "MISSED", "fail": "caught", "timeout": "caught (hang)"}[outcome]
