@@ -23,10 +23,11 @@ from astropy.time import Time
 from kiseki.estimation.ekf import run_ekf
 from kiseki.estimation.model import Model
 from kiseki.estimation.parameters import CLOCK, ParameterRegistry
+from kiseki.ingest import eme2000_to_gcrs as _eme2000_to_gcrs
+from kiseki.ingest import geometric_angle_2_deg
 from kiseki.measurements import radec
 from kiseki.observations import AngleSeries
-from kiseki.pipeline import _eme2000_to_gcrs, geometric_angle_2_deg
-from kiseki.simulate import simulate_case, simulate_truth
+from kiseki.simulation.simulate import simulate_case, simulate_truth
 
 AUTHORITIES = Path(__file__).parent / "authorities"
 MAS = np.radians(1.0 / 3.6e6)
@@ -131,7 +132,7 @@ def test_clock_offset_is_recovered_with_its_sign(hayabusa, clock_case, offset_s)
     angles[:, 1] += sigma * rng.standard_normal(sigma.size)
     angles[:, 0] = np.mod(angles[:, 0] + sigma * rng.standard_normal(sigma.size)
                           / np.cos(angles[:, 1]), 2.0 * np.pi)
-    measured = obs.radec_rad.copy()
+    measured = obs.values_rad.copy()
     measured[:, j] = angles
     name = CLOCK + obs.sensors[j].id
     clock = ParameterRegistry.of(name, **{name: dict(prior_sigma=1.0)})
@@ -141,7 +142,7 @@ def test_clock_offset_is_recovered_with_its_sign(hayabusa, clock_case, offset_s)
         [s.id for s in obs.sensors])
     init = clock_case.initial
     start = model.initial_state(init.t_s, init.x[:6], init.p[:6, :6])
-    res = run_ekf(model, dataclasses.replace(obs, radec_rad=measured), start)
+    res = run_ekf(model, dataclasses.replace(obs, values_rad=measured), start)
     i = config.parameters.index(name)
     est, sig = res.x[-1, i], np.sqrt(res.p[-1, i, i])
     assert np.all(res.status[:, j] == 0)  # every point of the late camera accepted

@@ -17,16 +17,22 @@ from astropy.time import Time
 from kiseki.estimation.model import FilterConfig, Model, gated_update
 from kiseki.estimation.parameters import ParameterRegistry
 from kiseki.frames import EarthRotation
+from kiseki.ingest import to_observations as load_measurements
 from kiseki.measurements import azel_to_radec, radec, radec_covariance
 from kiseki.observations import AngleSeries
-from kiseki.pipeline import load_measurements
 from kiseki.sensors import Sensor
 
 
 def test_gate_threshold_is_the_two_dof_chi_square_quantile():
+    """Closed forms: chi-square(2) quantile -2 ln(1 - p); chi-square(1) (a bearing) is the
+    square of the normal quantile, erfinv-based: 2 erfinv(p)^2."""
+    from scipy.special import erfinv
+
     for p in (0.99, 0.9999, 0.999999):
-        got = FilterConfig(gate_probability=p).gate_threshold
+        got = FilterConfig(gate_probability=p).gate_threshold(2)
         assert got == pytest.approx(-2.0 * np.log(1.0 - p), rel=1e-12)
+        one = FilterConfig(gate_probability=p).gate_threshold(1)
+        assert one == pytest.approx(2.0 * erfinv(p) ** 2, rel=1e-10)
 
 
 def _gate(y, pzz, rdiag, probability=0.9999):

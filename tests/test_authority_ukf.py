@@ -51,7 +51,7 @@ class SquareAndLinear:
     dim: int = 2
     position_only: bool = True
 
-    def predict(self, x, site):
+    def predict(self, x, site, axes=None):
         return np.stack([x[..., 0] ** 2, x[..., 1]], axis=-1)[..., None, :]
 
     def residual(self, observed, predicted):
