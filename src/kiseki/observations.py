@@ -102,15 +102,12 @@ class ObservationSet:
         kinds = tuple(self.kinds[i] for i in idx) if self.kinds else ()
         if all(k == "radec" for k in kinds):
             kinds = ()
-        values = self.values_rad[..., idx, :]
-        if not kinds and values.shape[-1] > 2:
-            values = values[..., :2]
         return ObservationSet(
             self.earth,
             tuple(self.sensors[i] for i in idx),
             self.t_s,
             self.site_m[:, idx],
-            values,
+            self.values_rad[..., idx, :],
             self.sigma_rad[..., idx],
             self.valid[..., idx],
             None if self.site_velocity_m_s is None else self.site_velocity_m_s[:, idx],
