@@ -3,7 +3,13 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.stats import chi2
+from scipy.special import chdtri
+
+
+def chi2_quantile(probability, dof):
+    """The chi-square(``dof``) quantile at ``probability`` (``chdtri`` inverts the survival
+    function; scipy.stats' ``chi2.ppf`` gives the same to 1e-12 and costs 0.6 s to import)."""
+    return chdtri(dof, 1.0 - np.asarray(probability, dtype=float))
 
 
 def nees(error: np.ndarray, covariance: np.ndarray) -> np.ndarray:
@@ -16,7 +22,8 @@ def mean_chi2_band(dof: int, runs: int, probability: float = 0.95) -> tuple[floa
     """Two-sided band of the mean of ``runs`` chi-square(``dof``) variables."""
     a = 0.5 * (1.0 - probability)
     total = dof * runs
-    return float(chi2.ppf(a, total) / runs), float(chi2.ppf(1.0 - a, total) / runs)
+    return (float(chi2_quantile(a, total) / runs),
+            float(chi2_quantile(1.0 - a, total) / runs))
 
 
 def divergence_flags(result, window: int = 10, probability: float = 0.9999) -> np.ndarray:
@@ -34,7 +41,7 @@ def divergence_flags(result, window: int = 10, probability: float = 0.9999) -> n
         [np.zeros(c_nis.shape[:-1] + (1,)), c_nis[..., :-window]], axis=-1)
     s_dof = c_dof[..., window - 1:] - np.concatenate(
         [np.zeros(c_dof.shape[:-1] + (1,), dtype=int), c_dof[..., :-window]], axis=-1)
-    limit = chi2.ppf(probability, np.maximum(s_dof, 1))
+    limit = chi2_quantile(probability, np.maximum(s_dof, 1))
     flags = np.zeros(nis.shape, dtype=bool)
     flags[..., window - 1:] = (s_dof > 0) & (s_nis > limit)
     return flags

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
 
 import numpy as np
-from scipy.stats import chi2
+from scipy.special import chdtri
 
 from kiseki.dynamics import ReentryDynamics
 from kiseki.estimation.parameters import CLOCK, ParameterRegistry
@@ -65,7 +65,8 @@ class FilterConfig:
 
 @lru_cache(maxsize=64)
 def _gate_threshold(probability: float, dof: int) -> float:
-    return float("inf") if probability >= 1.0 else float(chi2.ppf(probability, dof))
+    # chdtri(dof, q) inverts the chi-square survival function: the quantile at 1 - q.
+    return float("inf") if probability >= 1.0 else float(chdtri(dof, 1.0 - probability))
 
 
 @dataclass(frozen=True)
