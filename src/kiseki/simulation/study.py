@@ -285,16 +285,35 @@ def check_estimators(names) -> tuple[str, ...]:
     return tuple(e.name for e in get_estimators(names))
 
 
-def run_configuration(scenario: Scenario, truth: Truth, epochs: np.ndarray, rate_index: int,
-                      rate_hz: float, sites: int, estimators=("ekf",), progress=None,
-                      formulation: tuple[str, ...] | None = None) -> ConfigurationResult:
-    """Run the estimators on every run of one configuration as batches; score them.
+def _runs_slice(result, sl: slice, sites: int):
+    """One group of a stacked filter pass: runs ``sl``, the first ``sites`` sensors."""
+    per_sensor = {"innovation", "innovation_sigma", "nis_sensor", "status"}
+    return dataclasses.replace(result, **{
+        f.name: (getattr(result, f.name)[sl][..., :sites, :] if f.name in
+                 ("innovation", "innovation_sigma") else
+                 getattr(result, f.name)[sl][..., :sites] if f.name in per_sensor else
+                 getattr(result, f.name)[sl])
+        for f in dataclasses.fields(result) if f.name not in ("t_s", "seconds")})
 
-    ``formulation`` names the parameters estimated beside ``[r, v]`` (default: the
-    scenario's ``[filter] estimate``)."""
+
+def run_configurations(scenario: Scenario, truth: Truth, epochs: np.ndarray, rate_index: int,
+                       rate_hz: float, site_counts, estimators=("ekf",), progress=None,
+                       formulation: tuple[str, ...] | None = None
+                       ) -> list[ConfigurationResult]:
+    """Run the estimators on every run of several site counts at one rate; score them.
+
+    The site counts differ only in which sensors are used, so they run as ONE batch: the
+    runs repeated per site count, the sensors beyond each count masked (exactly absent: zero
+    rows of ``H``). The per-epoch cost of a filter pass or of the bound hardly depends on
+    the batch size, so this removes most of a study's fixed cost. Each configuration's
+    ``seconds`` is its share of the shared passes. ``formulation`` names the parameters
+    estimated beside ``[r, v]`` (default: the scenario's ``[filter] estimate``)."""
     t0 = time.perf_counter()
+    counts = tuple(int(c) for c in site_counts)
     earth = truth.earth
-    obs = simulate_observations(scenario, truth, epochs, rate_index).take_sensors(range(sites))
+    full = simulate_observations(scenario, truth, epochs, rate_index)
+    widest = max(counts)
+    obs = full.take_sensors(range(widest))
     k = np.searchsorted(truth.t_s, epochs)
     x_true = truth.x[:, k]
     s_true = truth.log_density_scale[:, k]
@@ -303,45 +322,66 @@ def run_configuration(scenario: Scenario, truth: Truth, epochs: np.ndarray, rate
                    else tuple(formulation))
     filter_config = scenario.filter_for(formulation)
     model = Model.build(earth, scenario.vehicle, filter_config)
-    start = model.initial_state(float(epochs[0]), x0, p0)
     runs = truth.runs.size
-    band = mean_chi2_band(6, runs)
-    measurements = int(np.count_nonzero(obs.valid))
-    common = {"sites": sites, "rate_hz": rate_hz, "runs": runs, "t_s": epochs - epochs[0],
-              "nees_band": band, "measurements": measurements,
-              "truth_log_density_scale": s_true}
-
-    def score(name, x, p, seconds, fr=None):
-        err = x[..., :6] - x_true
-        extra = {}
-        if fr is not None:
-            extra = {"status": fr.status, "nis_sensor": fr.nis_sensor,
-                     "innovation": fr.innovation, "innovation_sigma": fr.innovation_sigma,
-                     "display_scale": model.measurement.display_scale(obs.values_rad),
-                     "divergence": divergence_flags(fr)}
-        return EstimatorResult(name=name, x=x, variance=np.diagonal(p, axis1=-2, axis2=-1).copy(),
-                               p_final=p[:, -1].copy(), position_error_m=err[..., 0:3],
-                               velocity_error_m_s=err[..., 3:6],
-                               nees=nees(err, p[..., :6, :6]), seconds=seconds, **common,
-                               **extra)
-
-    runs_out = run_estimators(estimators, model, obs, start, progress)
-    results = {name: score(name, r.x, r.p, r.seconds, r.filtered)
-               for name, r in runs_out.items()}
-    # The bound along the truth, in the filter's state layout.
+    groups = len(counts)
+    used = np.arange(widest)[None, :] < np.array(counts)[:, None]  # (G, S)
+    valid = (obs.valid[None] & used[:, None, None, :]).reshape((groups * runs,)
+                                                               + obs.valid.shape[1:])
+    stacked = dataclasses.replace(
+        obs, values_rad=np.concatenate([obs.values_rad] * groups),
+        sigma_rad=np.concatenate([obs.sigma_rad] * groups), valid=valid)
+    start = model.initial_state(float(epochs[0]), np.concatenate([x0] * groups), p0)
+    runs_out = run_estimators(estimators, model, stacked, start, progress)
     reg = filter_config.parameters
     parts = [x_true]
     for pname in reg.names:
         parts.append((np.full(s_true.shape, scenario.vehicle.cd) if pname == "cd"
                       else s_true)[..., None])
-    aug = np.concatenate(parts, axis=-1)
-    bound = posterior_crlb(model, aug, obs, start.p).summary()
-    return ConfigurationResult(
-        sites=sites, sensor_ids=tuple(s.id for s in obs.sensors), rate_hz=rate_hz, runs=runs,
-        t_s=epochs - epochs[0], estimators=results, bound=bound, measurements=measurements,
-        wall_time_s=time.perf_counter() - t0, formulation=formulation,
-        cd_truth=scenario.vehicle.cd, cd_index=reg.index("cd"),
-        scale_index=reg.index("log_density_scale"))
+    aug = np.concatenate(parts, axis=-1)  # the bound along the truth, in the filter's layout
+    bound = posterior_crlb(model, np.concatenate([aug] * groups), stacked, start.p)
+    band = mean_chi2_band(6, runs)
+    share = (time.perf_counter() - t0) / groups
+    display = model.measurement.display_scale(obs.values_rad)
+    configs = []
+    for g, sites in enumerate(counts):
+        sl = slice(g * runs, (g + 1) * runs)
+        measurements = int(np.count_nonzero(valid[sl]))
+        common = {"sites": sites, "rate_hz": rate_hz, "runs": runs, "t_s": epochs - epochs[0],
+                  "nees_band": band, "measurements": measurements,
+                  "truth_log_density_scale": s_true}
+        results = {}
+        for name, r in runs_out.items():
+            x, p = r.x[sl], r.p[sl]
+            err = x[..., :6] - x_true
+            extra = {}
+            if r.filtered is not None:
+                fr = _runs_slice(r.filtered, sl, sites)
+                extra = {"status": fr.status, "nis_sensor": fr.nis_sensor,
+                         "innovation": fr.innovation, "innovation_sigma": fr.innovation_sigma,
+                         "display_scale": display[..., :sites, :],
+                         "divergence": divergence_flags(fr)}
+            results[name] = EstimatorResult(
+                name=name, x=x, variance=np.diagonal(p, axis1=-2, axis2=-1).copy(),
+                p_final=p[:, -1].copy(), position_error_m=err[..., 0:3],
+                velocity_error_m_s=err[..., 3:6], nees=nees(err, p[..., :6, :6]),
+                seconds=r.seconds / groups, **common, **extra)
+        own = dataclasses.replace(bound, p_filter=bound.p_filter[sl],
+                                  p_smooth=bound.p_smooth[sl]).summary()
+        configs.append(ConfigurationResult(
+            sites=sites, sensor_ids=tuple(s.id for s in obs.sensors[:sites]), rate_hz=rate_hz,
+            runs=runs, t_s=epochs - epochs[0], estimators=results, bound=own,
+            measurements=measurements, wall_time_s=share, formulation=formulation,
+            cd_truth=scenario.vehicle.cd, cd_index=reg.index("cd"),
+            scale_index=reg.index("log_density_scale")))
+    return configs
+
+
+def run_configuration(scenario: Scenario, truth: Truth, epochs: np.ndarray, rate_index: int,
+                      rate_hz: float, sites: int, estimators=("ekf",), progress=None,
+                      formulation: tuple[str, ...] | None = None) -> ConfigurationResult:
+    """One site count: :func:`run_configurations` with a single group."""
+    return run_configurations(scenario, truth, epochs, rate_index, rate_hz, (sites,),
+                              estimators, progress, formulation)[0]
 
 
 def _study_chunk(scenario: Scenario, runs: np.ndarray, rates: tuple[float, ...],
@@ -355,15 +395,18 @@ def _study_chunk(scenario: Scenario, runs: np.ndarray, rates: tuple[float, ...],
     truth = simulate_truth(scenario, earth, union, np.asarray(runs))
     configs = []
     for i, (rate, grid) in enumerate(zip(rates, grids, strict=True)):
-        for sites in counts:
-            for form in scenario.formulations or (tuple(scenario.filter.parameters.names),):
-                bar = None
-                if progress_factory is not None:
-                    bar = progress_factory(f"{sites} site(s), {rate:g} Hz, "
-                                           f"{'+'.join(form) or 'r,v'}, {len(runs)} runs",
-                                           grid.size)
-                configs.append(run_configuration(scenario, truth, grid, i, rate, sites,
-                                                 estimators, bar, form))
+        by_form = {}
+        for form in scenario.formulations or (tuple(scenario.filter.parameters.names),):
+            bar = None
+            if progress_factory is not None:
+                bar = progress_factory(f"{'/'.join(map(str, counts))} site(s), {rate:g} Hz, "
+                                       f"{'+'.join(form) or 'r,v'}, {len(runs)} runs",
+                                       grid.size)
+            by_form[form] = run_configurations(scenario, truth, grid, i, rate, counts,
+                                               estimators, bar, form)
+        # The order of the results: site count, then formulation (as before).
+        for g in range(len(counts)):
+            configs += [by_form[form][g] for form in by_form]
     return t_start, t_end, configs
 
 
