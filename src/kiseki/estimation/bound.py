@@ -86,13 +86,19 @@ def _axes(obs: ObservationSet, k: int) -> np.ndarray | None:
 
 
 def posterior_crlb(model: Model, truth: np.ndarray, observations: ObservationSet,
-                   p0: np.ndarray, t0_s: float | None = None) -> BoundResult:
+                   p0: np.ndarray, t0_s: float | None = None, groups: int = 1) -> BoundResult:
     """The PCRLB along true augmented states ``truth`` ``(runs, K, n)`` (registry layout:
     ``[r, v, C_D?, ln scale?]``) at ``observations.t_s``, from the prior covariance ``p0``
-    ``(n, n)`` or ``(runs, n, n)`` at ``t0_s`` (default: the first epoch)."""
+    ``(n, n)`` or ``(runs, n, n)`` at ``t0_s`` (default: the first epoch).
+
+    ``groups``: the observations hold ``groups`` sensor selections of the same runs, one
+    after the other along the run axis (``groups * runs``); the truth is propagated once
+    and its transition matrices shared."""
     obs = observations
     model = model.for_observations(obs)
     k_count = obs.t_s.size
+    unique = truth
+    truth = np.concatenate([truth] * groups) if groups > 1 else truth
     runs = truth.shape[0]
     n = truth.shape[-1]
     valid = np.broadcast_to(obs.valid, (runs,) + obs.valid.shape[-2:])
@@ -103,14 +109,16 @@ def posterior_crlb(model: Model, truth: np.ndarray, observations: ObservationSet
     eye = np.eye(n)
     t_prev = float(obs.t_s[0] if t0_s is None else t0_s)
     info = np.broadcast_to(np.linalg.inv(p0), (runs, n, n)).copy()
-    x_prev = truth[:, 0]
+    x_prev = unique[:, 0]
     for k in range(k_count):
         dt = float(obs.t_s[k] - t_prev)
         if dt != 0.0:
             _, f = propagate_stm(model.dynamics, x_prev, dt, model.config.max_step_s)
+            q = np.zeros(f.shape)
+            model.add_process_noise(q, x_prev, unique[:, k], dt)
+            if groups > 1:
+                f, q = np.concatenate([f] * groups), np.concatenate([q] * groups)
             p_prev = np.linalg.inv(info)
-            q = np.zeros((runs, n, n))
-            model.add_process_noise(q, x_prev, truth[:, k], dt)
             pp = f @ p_prev @ np.swapaxes(f, -1, -2) + q
             cross[:, k] = p_prev @ np.swapaxes(f, -1, -2)
             info = np.linalg.inv(pp)  # (Q + F J^-1 F^T)^-1
@@ -123,7 +131,7 @@ def posterior_crlb(model: Model, truth: np.ndarray, observations: ObservationSet
                                          valid[:, k], _axes(obs, k))
         pk = np.linalg.solve(info, eye)
         p_f[:, k] = 0.5 * (pk + np.swapaxes(pk, -1, -2))
-        x_prev, t_prev = truth[:, k], float(obs.t_s[k])
+        x_prev, t_prev = unique[:, k], float(obs.t_s[k])
     _, p_s = rts(p_f, p_pred, cross)
     return BoundResult(np.asarray(obs.t_s, dtype=float), p_f, p_s)
 

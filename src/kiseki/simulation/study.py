@@ -33,6 +33,8 @@ from kiseki.simulation.simulate import (
 
 #: The window of the last seconds of the arc over which headline figures are taken.
 FINAL_WINDOW_S = 30.0
+#: Site counts of one rate run stacked in one batch while it holds at most this many runs.
+STACK_RUNS = 256
 #: A run has diverged when its final position error exceeds this many reported 1-sigma.
 DIVERGENCE_SIGMAS = 5.0
 
@@ -338,7 +340,7 @@ def run_configurations(scenario: Scenario, truth: Truth, epochs: np.ndarray, rat
         parts.append((np.full(s_true.shape, scenario.vehicle.cd) if pname == "cd"
                       else s_true)[..., None])
     aug = np.concatenate(parts, axis=-1)  # the bound along the truth, in the filter's layout
-    bound = posterior_crlb(model, np.concatenate([aug] * groups), stacked, start.p)
+    bound = posterior_crlb(model, aug, stacked, start.p, groups=groups)
     band = mean_chi2_band(6, runs)
     share = (time.perf_counter() - t0) / groups
     display = model.measurement.display_scale(obs.values_rad)
@@ -402,8 +404,14 @@ def _study_chunk(scenario: Scenario, runs: np.ndarray, rates: tuple[float, ...],
                 bar = progress_factory(f"{'/'.join(map(str, counts))} site(s), {rate:g} Hz, "
                                        f"{'+'.join(form) or 'r,v'}, {len(runs)} runs",
                                        grid.size)
-            by_form[form] = run_configurations(scenario, truth, grid, i, rate, counts,
-                                               estimators, bar, form)
+            # Stack site counts while the batch stays small: stacking saves per-epoch
+            # overhead, which matters for small batches; large ones would only grow memory.
+            per = max(1, STACK_RUNS // max(len(runs), 1))
+            packs = [counts[a:a + per] for a in range(0, len(counts), per)]
+            by_form[form] = [c for j, pack in enumerate(packs)
+                             for c in run_configurations(scenario, truth, grid, i, rate, pack,
+                                                         estimators, bar if j == 0 else None,
+                                                         form)]
         # The order of the results: site count, then formulation (as before).
         for g in range(len(counts)):
             configs += [by_form[form][g] for form in by_form]
