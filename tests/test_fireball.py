@@ -433,9 +433,14 @@ def test_clock_offsets_are_reported_with_their_convention(tmp_path):
     est = estimate(None, None, None, FILES, clock_offsets=True)
     write_estimate(est, tmp_path, plots=False)
     clocks = json.loads((tmp_path / "summary.json").read_text())["clock_offsets"]
-    assert "true time = time tag + offset_s" in clocks["convention"]
-    assert set(clocks) == {"convention", "DFNSMALL38", "DFNSMALL40"}
-    assert abs(clocks["DFNSMALL38"]["offset_s"]) < 0.1 and clocks["DFNSMALL38"]["sigma_s"] > 0
+    # Issue 11: the reference is chosen by the clock search (here by quality), the others
+    # are refined by the filter; the sign is "camera clock minus the reference's".
+    assert "true time = time tag - offset_s" in clocks["convention"]
+    ref = clocks["reference"]
+    others = {"DFNSMALL36", "DFNSMALL38", "DFNSMALL40"} - {ref}
+    assert set(clocks) == {"convention", "reference", "reference_chosen_by", ref, *others}
+    for sid in others:
+        assert abs(clocks[sid]["offset_s"]) < 0.1 and clocks[sid]["sigma_s"] > 0
 
 
 def test_iterated_smoother_obeys_the_dynamics(fireball):

@@ -112,7 +112,14 @@ def build_parser() -> argparse.ArgumentParser:
                         "included): remove it (Bennett 1982). Repeat per file. Default: "
                         "refraction-free, as star-calibrated all-sky positions are")
     s.add_argument("--clock-offsets", action="store_true",
-                   help="estimate a constant clock offset for every sensor but the first")
+                   help="estimate a constant clock offset for every camera but the "
+                        "reference (the first, or the clock search's reference)")
+    s.add_argument("--clock-sigma", type=float, metavar="SECONDS",
+                   help="prior 1-sigma of each camera's clock offset refined by the filter "
+                        "after the clock search (default 0.02 s)")
+    s.add_argument("--reference-clock", metavar="CAMERA",
+                   help="the camera whose clock is the time reference (default: the best "
+                        "camera among those whose clocks agree)")
     s.add_argument("--estimator", default="iterated_smoother", choices=list(ESTIMATORS),
                    help="the estimator (default: iterated_smoother, the post-flight "
                         "reconstruction; ekf is the real-time estimate)")
@@ -169,6 +176,9 @@ def _check_args(args) -> None:
     for r in getattr(args, "rates", None) or []:
         if not r > 0:
             raise InputError(f"rates must be > 0, got {r}", field="--rates")
+    sigma = getattr(args, "clock_sigma", None)
+    if sigma is not None and not (np.isfinite(sigma) and sigma > 0):
+        raise InputError(f"must be a number of seconds > 0, got {sigma}", field="--clock-sigma")
     if getattr(args, "gate_probability", None) is not None and not (
             0.5 <= args.gate_probability <= 1.0):
         raise InputError("must be between 0.5 and 1", field="--gate-probability")

@@ -33,7 +33,7 @@ HEIGHT_RANGE_M = (0.0, 500.0e3)
 MAX_RMS_MISS_M = 3.0e3
 
 
-def _directions(obs: ObservationSet) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def camera_directions(obs: ObservationSet) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Epochs, station indices, sites and unit lines of sight of every camera measurement
     from a station with two points or more (one point makes no plane)."""
     valid = _camera_valid(obs)
@@ -69,7 +69,7 @@ def straight_line_fit(obs: ObservationSet) -> tuple[np.ndarray, np.ndarray, np.n
         raise InputError("a start from the data alone needs two stations with two or more "
                          f"points each (points per station: {have}); or give a prior "
                          "initial state (--initial FILE)")
-    t, j, sites, d = _directions(obs)
+    t, j, sites, d = camera_directions(obs)
     normals = []
     for s in stations:
         m = j == s
@@ -126,7 +126,7 @@ def initial_state_from_lines(obs: ObservationSet) -> tuple[np.ndarray, np.ndarra
     The result must be plausible (speed 1 to 80 km/s, height 0 to 500 km, lines of sight
     within 3 km RMS of the line); otherwise an :class:`InputError` says what failed."""
     point, u, miss = straight_line_fit(obs)
-    t, j, sites, d = _directions(obs)
+    t, j, sites, d = camera_directions(obs)
     # Points far off the line (outliers) take no part in the speed; the filter's gate
     # judges them later.
     scale = 1.4826 * float(np.median(np.abs(miss)))

@@ -50,6 +50,8 @@ class Estimate:
     estimator: str = DEFAULT_ESTIMATOR
     initial: InitialState | None = None
     realtime: FilterResult | None = None  # the tracker's pass (the real-time estimate)
+    clock_search: object = None  # estimation.clocks.ClockSearch: offsets found before
+    noise: object = None  # estimation.noise.NoiseEstimate: each camera's sigma and source
 
     @property
     def x(self) -> np.ndarray:

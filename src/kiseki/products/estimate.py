@@ -142,6 +142,42 @@ def first_point(earth, t_s, x, p, v_itrs, epoch_utc) -> dict:
     }
 
 
+def clock_offsets(est: Estimate) -> dict:
+    """Each camera's clock offset with its sigma (s): what the search found before the
+    filter plus what the filter refined (``clock_offset:<id>``, its smoothed sigma), or the
+    search's alone. Convention: camera clock minus the reference camera's (a camera's time
+    tags are the true epochs plus ``offset_s``)."""
+    x, p = est.x, est.p
+    reg = est.model.config.parameters
+    search = est.clock_search
+    out = {}
+    if search is not None:
+        out["reference"] = search.reference
+        out["reference_chosen_by"] = search.reference_chosen_by
+        applied = search.applied_s
+        for i, sid in enumerate(search.sensors):
+            if not np.isfinite(search.offset_s[i]):
+                continue
+            out[sid] = {"offset_s": float(applied.get(sid, 0.0)),
+                        "sigma_s": float(search.sigma_s[i]),
+                        "search_offset_s": float(search.offset_s[i]),
+                        "search_sigma_s": float(search.sigma_s[i]),
+                        "applied_before_filter_s": float(applied.get(sid, 0.0))}
+            if sid not in applied:  # not applied: the search's figure stands
+                out[sid]["offset_s"] = float(search.offset_s[i])
+    for name in reg.names:
+        if not name.startswith(CLOCK):
+            continue
+        sid, i = name[len(CLOCK):], reg.index(name)
+        # The filter's parameter is "true time = tag + dt": the clock is dt behind.
+        refined = -float(x[-1, i])
+        base = out.get(sid, {}).get("applied_before_filter_s", 0.0)
+        out.setdefault(sid, {})
+        out[sid].update({"offset_s": base + refined, "sigma_s": float(np.sqrt(p[-1, i, i])),
+                         "filter_refinement_s": refined})
+    return out
+
+
 def derive(est: Estimate, solutions: dict | None = None, command: str | None = None
            ) -> EstimateProducts:
     """Every product of an estimate as data; ``solutions`` maps names to reference
@@ -193,10 +229,7 @@ def estimate_summary(prod: EstimateProducts, command: str | None = None) -> dict
     x, p = est.x, est.p
     reg = est.model.config.parameters
     flat, fln, fh = earth.geodetic(x[-1, 0:3], res.t_s[-1])
-    clocks = {name[len(CLOCK):]: {"offset_s": float(x[-1, reg.index(name)]),
-                                  "sigma_s": float(np.sqrt(p[-1, reg.index(name),
-                                                             reg.index(name)]))}
-              for name in reg.names if name.startswith(CLOCK)}
+    clocks = clock_offsets(est)
     rejected = int(np.count_nonzero(res.status == GATED))
     out = {
         "kiseki_version": __version__,
@@ -218,9 +251,10 @@ def estimate_summary(prod: EstimateProducts, command: str | None = None) -> dict
         "first_point": first_point(earth, res.t_s[0], x[0], p[0], prod.v_itrs_m_s[0],
                                    prod.epoch_strings[0]),
         **({"clock_offsets": {
-            "convention": "a camera whose clock runs offset_s behind: true time = time tag "
-                          "+ offset_s (the first camera is the reference)",
+            "convention": "offset_s = camera clock minus the reference camera's clock: "
+                          "true time = time tag - offset_s",
             **clocks}} if clocks else {}),
+        **({"noise": est.noise.as_dict()} if est.noise is not None else {}),
         "final_state": {
             "epoch_utc": prod.epoch_strings[-1],
             "position_m": x[-1, 0:3].tolist(),

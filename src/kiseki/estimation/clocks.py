@@ -1,0 +1,345 @@
+"""Camera clocks off by seconds, found from the data alone before any filter runs.
+
+Cameras of different networks keep time differently; one clock seconds off makes its
+points land seconds up or down the track, and a filter started from the pooled data then
+rejects nearly everything. The straight line that the lines of sight meet
+(:func:`~kiseki.estimation.initial.straight_line_fit`, Borovicka 1990) does not depend on
+time at all, so it gives each measurement an along-track position ``l`` free of any clock.
+Every camera then sees one motion ``l = f(t_true)``; a camera whose clock reads ``t_true +
+dt`` sees ``l = f(t - dt)``. The search:
+
+1. the line, and each point's along-track position ``l`` (a camera whose lines of sight
+   miss the line far more than the others' is left out and the line refitted; points
+   missing it by more than five robust sigmas of their camera, or 500 m, take no part);
+2. each camera's along-track scatter ``s_j`` (robust, about a cubic in its own time);
+3. a first offset per camera against the best camera's cubic ``f`` (its inverse: the time
+   at which the best camera put the object at each of this camera's ``l``), the median;
+4. one robust least-squares fit of a cubic ``f`` and every offset (soft L1 beyond 2 ``s_j``,
+   so one bad camera cannot pull the others), the offsets relative to one reference clock;
+5. the reference: ``reference`` when named, else the best camera of the largest group
+   whose clocks agree (within 0.1 s), so one wrong clock is never the reference; offsets
+   and sigmas from the fit with the reference held at zero.
+
+An offset follows the convention "camera clock minus reference": the camera's time tags are
+the true epochs plus ``offset_s`` (so the true epoch is the tag minus ``offset_s``).
+:func:`shift_series` applies them to the series as read; ingest then evaluates each site at
+the true epochs (Earth rotation moves a site by ~300 m/s). The filter refines them as
+``clock_offset:<id>`` parameters.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from astropy import units as u
+from scipy.optimize import least_squares
+
+from kiseki.errors import InputError
+from kiseki.estimation.initial import along_track, camera_directions, straight_line_fit
+from kiseki.ingest import ingest
+from kiseki.observations import AngleSeries, ObservationSet
+
+#: Offsets searched (s): a camera further off than this is refused as unsynchronised.
+MAX_OFFSET_S = 10.0
+#: Clocks closer than this agree (s): the reference comes from the largest such group.
+AGREE_S = 0.1
+#: A searched offset is applied only beyond this (s) and beyond 3 sigma: below it the
+#: filter's own clock parameter (``--clock-offsets``) is the better judge. The search's
+#: straight line and cubic leave biases of tens of ms on a long decelerating track
+#: (DN141125_01, GPS-timed: 36 ms; 98 ms with its azimuths in DTF's frame, 330 arcsec
+#: rotated), so smaller ones are not applied.
+APPLY_MIN_S = 0.25
+#: A camera whose median miss of the common line exceeds this (m), and five times the
+#: median camera's, is off the line and gets no offset.
+OFF_LINE_M = 500.0
+#: Points a camera needs for its offset.
+MIN_POINTS = 6
+#: Degree of the along-track polynomial in time: a fireball decelerates smoothly over
+#: seconds; a cubic follows 14 -> 12 km/s over 8 s to a few metres.
+DEGREE = 3
+
+
+@dataclass(frozen=True)
+class ClockSearch:
+    """Per-camera clock offsets found before the filter.
+
+    Attributes
+    ----------
+    sensors:
+        The camera ids ``(S,)``, in the observations' column order.
+    off_line:
+        Cameras left out because their lines of sight miss the common line.
+    applied_s:
+        By sensor id, the shift applied to its epochs before the filter (s; by
+        :func:`synchronise`).
+    offset_s:
+        Camera clock minus the reference clock ``(S,)`` (s); NaN where a camera has too
+        few points on the line to say.
+    sigma_s:
+        1-sigma of each offset ``(S,)`` (s), 0 for the reference.
+    reference:
+        The reference camera's id.
+    reference_chosen_by:
+        ``"user"`` or ``"quality"``.
+    along_track_sigma_m:
+        Each camera's robust along-track scatter ``(S,)`` (m).
+    points:
+        Points of each camera used ``(S,)``.
+    """
+
+    sensors: tuple[str, ...]
+    offset_s: np.ndarray
+    sigma_s: np.ndarray
+    reference: str
+    reference_chosen_by: str
+    along_track_sigma_m: np.ndarray
+    points: np.ndarray
+    off_line: tuple[str, ...] = ()
+    applied_s: dict = field(default_factory=dict)  # sensor id -> shift applied (s)
+
+    def significant(self) -> dict[str, float]:
+        """The offsets worth applying before the filter: beyond 0.25 s and 3 sigma."""
+        return {s: float(o) for s, o, g in zip(self.sensors, self.offset_s, self.sigma_s,
+                                               strict=True)
+                if np.isfinite(o) and abs(o) > max(APPLY_MIN_S, 3.0 * g)}
+
+    def as_dict(self) -> dict:
+        """For ``summary.json``."""
+        return {"reference": self.reference, "reference_chosen_by": self.reference_chosen_by,
+                "off_line": list(self.off_line),
+                **{s: {"offset_s": _num(o), "sigma_s": _num(g), "points": int(n),
+                       "along_track_sigma_m": _num(a)}
+                   for s, o, g, n, a in zip(self.sensors, self.offset_s, self.sigma_s,
+                                            self.points, self.along_track_sigma_m,
+                                            strict=True)}}
+
+
+def _num(v) -> float | None:
+    return float(v) if np.isfinite(v) else None
+
+
+def _robust_scale(x: np.ndarray) -> float:
+    return 1.4826 * float(np.median(np.abs(x - np.median(x)))) if x.size else np.inf
+
+
+def off_line_cameras(obs: ObservationSet) -> list[int]:
+    """Columns of cameras whose lines of sight miss the common line far more than the
+    others' do: the median miss beyond 500 m and five times the median camera's, one at a
+    time, refitting without each (a camera with a wrong station, epochs of another event,
+    or a mirrored axis). Two cameras always remain."""
+    out: list[int] = []
+    while True:
+        keep = [j for j in range(len(obs.sensors)) if j not in out]
+        sub = obs.take_sensors(keep)
+        _, _, miss = straight_line_fit(sub)
+        _, j, _, _ = camera_directions(sub)
+        cams = np.unique(j)
+        if cams.size <= 2:
+            return out
+        med = np.array([np.median(np.abs(miss[j == s])) for s in cams])
+        worst = int(np.argmax(med))
+        if med[worst] <= max(OFF_LINE_M, 5.0 * float(np.median(med))):
+            return out
+        out.append(keep[int(cams[worst])])
+
+
+def along_track_points(obs: ObservationSet, skip=()) -> tuple[np.ndarray, np.ndarray,
+                                                              np.ndarray]:
+    """Epochs ``(N,)`` (s, as tagged), camera column ``(N,)`` and along-track position
+    ``(N,)`` (m) of every camera point near the straight line (robust to wild points),
+    leaving out the columns ``skip``."""
+    keep = [j for j in range(len(obs.sensors)) if j not in set(skip)]
+    sub = obs.take_sensors(keep)
+    point, u_line, miss = straight_line_fit(sub)
+    t, j, sites, d = camera_directions(sub)
+    near = np.zeros(t.size, dtype=bool)
+    for s in np.unique(j):
+        m = j == s
+        scale = _robust_scale(miss[m])
+        near[m] = np.abs(miss[m]) <= max(5.0 * scale, 500.0)
+    ell = along_track(point, u_line, sites[near], d[near])
+    return t[near], np.asarray(keep)[j[near]], ell
+
+
+def _cubic(t: np.ndarray, ell: np.ndarray, centre: float) -> np.ndarray:
+    deg = min(DEGREE, max(1, t.size - 3))
+    return np.polyfit(t - centre, ell, deg)
+
+
+def _first_guess(t, ell, ref_t, ref_ell, centre) -> float:
+    """Offset of points ``(t, ell)`` against a reference camera's motion: the median of
+    ``t`` minus the time the reference's cubic reaches each ``ell``."""
+    c = _cubic(ref_t, ref_ell, centre)
+    span = np.ptp(ref_t) + 2.0 * MAX_OFFSET_S + np.ptp(t)
+    grid = np.linspace(ref_t.min() - span, ref_t.max() + span, 4001)
+    f = np.polyval(c, grid - centre)
+    # Only the monotonic stretch around the reference's own data is an inverse.
+    inside = (grid >= ref_t.min()) & (grid <= ref_t.max())
+    rising = np.gradient(f) > 0
+    k0 = int(np.flatnonzero(inside)[0])
+    lo = k0 - int(np.argmax(~rising[k0::-1])) if not rising[k0::-1].all() else 0
+    hi = k0 + int(np.argmax(~rising[k0:])) if not rising[k0:].all() else grid.size
+    g, fv = grid[lo:hi], f[lo:hi]
+    if g.size < 2:
+        return np.nan
+    return float(np.median(t - np.interp(ell, fv, g)))
+
+
+def _joint_fit(t, j, ell, scale, offsets0, fixed: int, centre: float):
+    """Robust fit of one cubic in true time and every camera's offset but ``fixed``'s.
+
+    Returns offsets ``(S,)`` (s), their sigmas ``(S,)`` and the fitted cubic."""
+    cams = [s for s in range(offsets0.size) if np.isfinite(offsets0[s]) and s != fixed]
+    w = 1.0 / scale[j]
+
+    def unpack(q):
+        off = np.where(np.isfinite(offsets0), 0.0, np.nan)
+        off[cams] = q[DEGREE + 1:]
+        return q[:DEGREE + 1], off
+
+    def resid(q):
+        c, off = unpack(q)
+        return (ell - np.polyval(c, t - off[j] - centre)) * w
+
+    use = np.isfinite(offsets0[j])
+    t, j, ell, w = t[use], j[use], ell[use], w[use]
+    tt = t - offsets0[j]
+    c0 = np.polyfit(tt - centre, ell, DEGREE)
+    q0 = np.concatenate([c0, offsets0[cams]])
+    fit = least_squares(resid, q0, loss="soft_l1", f_scale=2.0, x_scale="jac")
+    c, off = unpack(fit.x)
+    # Sigmas: the Gauss-Newton covariance with the robust weights, scaled by the
+    # residuals' own robust spread (unit when each camera's scatter is right).
+    jac = fit.jac
+    r = fit.fun
+    s2 = max(_robust_scale(r), 1e-12) ** 2
+    try:
+        cov = np.linalg.pinv(jac.T @ jac) * s2
+    except np.linalg.LinAlgError:
+        cov = np.full((q0.size, q0.size), np.nan)
+    sig = np.where(np.isfinite(offsets0), 0.0, np.nan)
+    sig[cams] = np.sqrt(np.diag(cov)[DEGREE + 1:])
+    return off, sig, c
+
+
+def find_clock_offsets(obs: ObservationSet, reference: str | None = None
+                       ) -> ClockSearch | None:
+    """Each camera's clock offset from the data alone (see the module notes).
+
+    ``reference`` the camera whose clock is the time reference (default: the best camera
+    of the largest group of agreeing clocks); one that is not among the cameras is an
+    :class:`InputError`. A camera further than +-10 s from the best one is warned about
+    and left as it is (offset NaN). ``None`` when fewer than two cameras have six points
+    near the common line within 10 s of each other: then nothing can be said of a clock
+    (and a start from the data will say what is wrong)."""
+    ids = tuple(s.id for s in obs.sensors)
+    if reference is not None and reference not in ids:
+        raise InputError(f"no camera '{reference}' among {', '.join(ids)}",
+                         field="--reference-clock")
+    off_line = off_line_cameras(obs)
+    t, j, ell = along_track_points(obs, off_line)
+    s_count = len(ids)
+    counts = np.bincount(j, minlength=s_count)
+    centre = float(np.median(t))
+    scale = np.full(s_count, np.nan)
+    for s in range(s_count):
+        m = j == s
+        if counts[s] >= MIN_POINTS:
+            c = _cubic(t[m], ell[m], centre)
+            scale[s] = max(_robust_scale(ell[m] - np.polyval(c, t[m] - centre)), 1.0)
+    usable = np.isfinite(scale)
+    if np.count_nonzero(usable) < 2:
+        return None
+    # Quality: points per unit along-track variance, over the stretch of track covered.
+    span = np.array([np.ptp(ell[j == s]) if counts[s] else 0.0 for s in range(s_count)])
+    quality = np.where(usable, counts * span / np.where(usable, scale, 1.0) ** 2, -np.inf)
+    best = int(np.argmax(quality))
+    off0 = np.full(s_count, np.nan)
+    mb = j == best
+    for s in np.flatnonzero(usable):
+        off0[s] = 0.0 if s == best else _first_guess(t[j == s], ell[j == s], t[mb], ell[mb],
+                                                     centre)
+    far = ~(np.abs(off0) <= MAX_OFFSET_S) & usable
+    usable &= ~far
+    if np.count_nonzero(usable) < 2:
+        return None  # nothing agrees with the best camera: no clock can be judged
+    if far.any():
+        warnings.warn("clock search: " + ", ".join(
+            f"camera '{ids[s]}' " + (f"{off0[s]:+.0f} s" if np.isfinite(off0[s]) else
+                                     "with no overlap") for s in np.flatnonzero(far))
+            + f" from the best camera '{ids[best]}', beyond the {MAX_OFFSET_S:g} s searched; "
+            "its clock is left as it is (check its time zone and date)", stacklevel=3)
+        off0[far] = np.nan
+    off, sig, _ = _joint_fit(t, j, ell, np.where(usable, scale, 1.0), off0, best, centre)
+    chosen_by = "user"
+    if reference is None:
+        chosen_by = "quality"
+        groups = [np.flatnonzero(usable & (np.abs(off - off[s]) <= AGREE_S))
+                  for s in np.flatnonzero(usable)]
+        size = max(g.size for g in groups)
+        ref = max((s for g in groups if g.size == size for s in g), key=lambda s: quality[s])
+    else:
+        ref = ids.index(reference)
+        if not usable[ref]:
+            raise InputError(f"camera '{reference}' has too few points near the common line "
+                             f"to be the time reference ({int(counts[ref])})",
+                             field="--reference-clock")
+    if ref != best:
+        off, sig, _ = _joint_fit(t, j, ell, np.where(usable, scale, 1.0), off - off[ref],
+                                 ref, centre)
+    return ClockSearch(ids, off, sig, ids[ref], chosen_by, scale, counts,
+                       tuple(ids[s] for s in off_line))
+
+
+def shift_series(series, offsets_s: dict[str, float]) -> list[AngleSeries]:
+    """The series with each camera's epochs moved to the reference clock: ``t - offset``
+    (``offsets_s`` by sensor id; other series unchanged)."""
+    out = []
+    for s in series:
+        # A fragment or velocity pick (``CAM.frag1``, ``CAM.V``) keeps its camera's clock.
+        dt = offsets_s.get(s.sensor_id, offsets_s.get(s.sensor_id.split(".")[0]))
+        out.append(s if not dt else replace(s, epochs=s.epochs - dt * u.s))
+    return out
+
+
+#: Search passes at most, and the change in every offset that ends them (s).
+MAX_PASSES = 5
+CONVERGED_S = 1e-3
+
+
+def synchronise(series, sensors=(), initial=None, reference: str | None = None
+                ) -> tuple[ObservationSet, dict, tuple, ClockSearch | None]:
+    """Ingest with the clocks found: ``(observations, excluded, series used, search)``;
+    ``search`` is ``None`` when fewer than two cameras can be compared.
+
+    The search is repeated on the series shifted by what it found so far (each site is then
+    taken at the right time, which the first pass could not do) until no offset moves by
+    1 ms (at most five passes); only :meth:`ClockSearch.significant` offsets are applied.
+    The offsets in the result are the totals against the reference."""
+    obs, excluded, used = ingest(series, sensors, initial)
+    cameras = obs.valid & np.array([k == "radec" for k in obs.sensor_kinds])
+    if np.count_nonzero(cameras.sum(axis=0) >= MIN_POINTS) < 2:
+        return obs, excluded, used, None  # nothing to compare clocks with
+    total: dict[str, float] = {}  # applied so far (tags minus this are used)
+    for k in range(MAX_PASSES):
+        if k:
+            obs, excluded, used = ingest(shift_series(series, total), sensors, initial)
+        search = find_clock_offsets(obs, reference)
+        if search is None:
+            return obs, excluded, used, None
+        ids = search.sensors
+        # Against the unshifted tags: what was applied plus what is left, re-referenced.
+        found = np.array([total.get(s, 0.0) for s in ids]) + search.offset_s
+        found -= found[ids.index(search.reference)]
+        # A camera already shifted follows every refinement; others only significant ones.
+        step = set(search.significant()) | set(total)
+        new = {s: float(found[i]) for i, s in enumerate(ids)
+               if s in step and s != search.reference and np.isfinite(found[i])}
+        moved = max((abs(new.get(s, 0.0) - total.get(s, 0.0)) for s in ids), default=0.0)
+        if moved < CONVERGED_S:
+            break
+        total = new
+    offsets = found
+    return obs, excluded, used, replace(search, offset_s=offsets, applied_s=total)

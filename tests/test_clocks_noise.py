@@ -1,0 +1,119 @@
+"""Issue 11, items 2-4 and 6: clocks off by seconds, unknown noise and a robust start, on
+the simulated five-network event (tests/data/simulated-5-network, truth in its truth files)
+and on one camera made bad on purpose."""
+
+from __future__ import annotations
+
+import csv
+import time
+import warnings
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.interpolate import CubicHermiteSpline
+
+from kiseki.apps.estimate import estimate_files
+from kiseki.errors import InputError
+from kiseki.estimation.clocks import find_clock_offsets, shift_series, synchronise
+from kiseki.ingest import ingest
+from kiseki.io.formats import read_measurement_files
+from kiseki.io.trajectory_csv import read_trajectory_csv
+from kiseki.products.estimate import clock_offsets
+
+EVENT = Path(__file__).parent / "data" / "simulated-5-network"
+
+
+def _cameras() -> dict[str, dict]:
+    with open(EVENT / "truth_cameras.csv") as f:
+        return {c["camera_id"]: c for c in csv.DictReader(f)}
+
+
+def _series():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the stale frames and the duplicate, named elsewhere
+        return read_measurement_files(sorted(EVENT.glob("*.ecsv")))
+
+
+@pytest.fixture(scope="module")
+def event():
+    """The whole pipeline on the five files, timed (the figure: under 10 s)."""
+    files = sorted(EVENT.glob("*.ecsv"))
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        est = estimate_files(None, None, None, files)
+    return est, time.perf_counter() - t0
+
+
+def test_the_clock_search_alone_finds_the_offsets():
+    """Before any filter: within 5 ms of the truth (measured: 2 ms at most, AMS77; the
+    search's own sigma is about 1 ms), the reference a camera with a true clock."""
+    obs, _, _, search = synchronise(_series())
+    truth = {k: float(c["clock_offset_s"]) for k, c in _cameras().items()}
+    assert truth[search.reference] == 0.0 and search.reference_chosen_by == "quality"
+    five_ms = 0.005
+    for sid, off in zip(search.sensors, search.offset_s, strict=True):
+        assert abs(off - truth[sid]) < five_ms, (sid, off)
+    assert set(search.significant()) == {"DE000A", "AMS77"}
+
+
+def test_the_reference_can_be_named_and_a_wrong_clock_is_then_the_reference():
+    """With the 3.5 s camera as the reference every other offset is relative to it."""
+    _, _, _, search = synchronise(_series(), reference="AMS77")
+    truth = {k: float(c["clock_offset_s"]) - 3.5 for k, c in _cameras().items()}
+    assert search.reference == "AMS77" and search.reference_chosen_by == "user"
+    for sid, off in zip(search.sensors, search.offset_s, strict=True):
+        assert abs(off - truth[sid]) < 0.005, (sid, off)
+    with pytest.raises(InputError, match="no camera 'NOPE'"):
+        synchronise(_series(), reference="NOPE")
+
+
+def test_one_bad_camera_does_not_move_the_others_offsets():
+    """One camera's angles replaced by a wrong track (its direction turned 2 deg about the
+    line of sight's perpendicular): the other cameras' offsets stay within 10 ms."""
+    series = _series()
+    bad = [s for s in series if s.sensor_id == "UKF_MUC01"][0]
+    rng = np.random.default_rng(3)
+    wrecked = replace(bad, angle_1_deg=bad.angle_1_deg + 2.0 + rng.normal(0, 0.5, bad.rows.size),
+                      angle_2_deg=bad.angle_2_deg - 1.0)
+    series = [wrecked if s is bad else s for s in series]
+    obs, _, _ = ingest(shift_series(series, {"DE000A": -0.6, "AMS77": 3.5}))
+    search = find_clock_offsets(obs)
+    truth = {k: float(c["clock_offset_s"]) for k, c in _cameras().items()}
+    shifted = {"DE000A": -0.6, "AMS77": 3.5}
+    for sid, off in zip(search.sensors, search.offset_s, strict=True):
+        if sid != "UKF_MUC01":
+            assert abs(off + shifted.get(sid, 0.0) - truth[sid]) < 0.01, (sid, off)
+
+
+def test_figures_on_the_simulated_event(event):
+    """The issue's figures, each with its tolerance. Measured (2-core VM): offsets within
+    2 ms of the truth, speed at the first point 3 m/s off, position RMS error 6 m, sigmas
+    within 8 % of the truth, 4-6 s for the whole pipeline."""
+    est, seconds = event
+    cams = _cameras()
+    clocks = clock_offsets(est)
+    twenty_ms = 0.020
+    for sid, c in cams.items():
+        assert abs(clocks[sid]["offset_s"] - float(c["clock_offset_s"])) < twenty_ms, sid
+    # Against the truth at the true epochs (the reference clock is a true one).
+    epochs, states, _ = read_trajectory_csv(EVENT / "truth.csv")
+    earth = est.observations.earth
+    t = earth.time_frame.from_time(epochs)
+    spline = CubicHermiteSpline(t, states[:, :3], states[:, 3:6], axis=0)
+    t_est = est.observations.t_s
+    err = np.linalg.norm(est.x[:, :3] - spline(t_est), axis=-1)
+    hundred_metres = 100.0
+    assert np.sqrt(np.mean(err**2)) < hundred_metres
+    tenth_km_s = 100.0
+    assert abs(np.linalg.norm(est.x[0, 3:6]) - np.linalg.norm(spline(t_est[0], 1))) < tenth_km_s
+    for sid, c in cams.items():
+        got = est.noise.sigma_arcsec[sid]
+        assert abs(got / float(c["sigma_arcsec"]) - 1.0) < 0.2, (sid, got)
+        assert est.noise.source[sid] == ("file" if c["writes_errors"] == "True"
+                                         else "residuals")
+    assert int(np.count_nonzero(est.result.status == 2)) < 0.01 * est.observations.count
+    ten_seconds = 10.0
+    assert seconds < ten_seconds
