@@ -117,3 +117,29 @@ def test_figures_on_the_simulated_event(event):
     assert int(np.count_nonzero(est.result.status == 2)) < 0.01 * est.observations.count
     ten_seconds = 10.0
     assert seconds < ten_seconds
+
+
+def test_a_start_against_the_cameras_consensus_is_remade_without_the_outlier():
+    """Unsynchronised clocks (no search): the pooled speed of the first 1.5 s disagrees
+    with the cameras' own (median 14.2 km/s); the start is re-made without DE000A (0.6 s
+    early, inside the window), saying so, and lands within 10 % of the truth (14.0 km/s)."""
+    from kiseki.estimation.initial import initial_state_from_lines
+
+    obs, _, _ = ingest(_series())
+    with pytest.warns(UserWarning, match=r"re-made without camera\(s\) DE000A"):
+        x0, _ = initial_state_from_lines(obs)
+    assert abs(np.linalg.norm(x0[3:6]) / 14.0e3 - 1.0) < 0.1
+
+
+def test_a_start_no_subset_of_cameras_agrees_with_is_refused():
+    """Two cameras only, the second's clock 3.5 s behind and starting 1 s later: each has
+    its own speed (14 km/s) but the pooled fit of the first 1.5 s does not, and with two
+    cameras none can be left out; refused, naming both speeds."""
+    from kiseki.estimation.initial import consensus_start
+
+    t = np.concatenate([np.linspace(0, 3, 40), np.linspace(1, 4, 40)])
+    j = np.repeat([0, 1], 40)
+    ell = np.concatenate([14e3 * t[:40], 14e3 * (t[40:] - 3.5)])
+    with pytest.raises(InputError, match=r"disagrees with the cameras' own \(A 14.00 km/s, "
+                                         r"B 14.00 km/s"):
+        consensus_start(t, j, ell, 0.0, ["A", "B"])

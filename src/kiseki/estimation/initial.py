@@ -9,7 +9,8 @@ path over seconds is straight to within gravity's sag.
    method of planes); the two most nearly perpendicular planes cross along the first guess.
 2. Refine the line (a point and two direction angles) by least squares of the distances.
 3. Along-track position of each measurement: the point of the line closest to its line of
-   sight; a quadratic in time through the first seconds gives the initial speed.
+   sight; a quadratic in time through the first seconds gives the initial speed, pooled
+   over the cameras and checked against each camera's own (:func:`consensus_start`).
 
 The initial covariance is deliberately wide: the straight line neglects deceleration and
 gravity, so each position sigma is three times the RMS miss distance (at least 200 m) and
@@ -17,6 +18,8 @@ the speed sigma a tenth of the speed.
 """
 
 from __future__ import annotations
+
+import warnings
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -31,6 +34,8 @@ SPEED_WINDOW_S = 1.5
 SPEED_RANGE_M_S = (1.0e3, 80.0e3)
 HEIGHT_RANGE_M = (0.0, 500.0e3)
 MAX_RMS_MISS_M = 3.0e3
+#: The pooled speed must be within this fraction of the median of the cameras' own.
+CONSENSUS_TOLERANCE = 0.1
 
 
 def camera_directions(obs: ObservationSet) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -120,6 +125,65 @@ def _refuse(obs, what: str, detail: str) -> None:
                      f"of north) of {names}, or give a prior initial state (--initial FILE)")
 
 
+def _speed_fit(t: np.ndarray, ell: np.ndarray, t0: float) -> tuple[float, float]:
+    """Along-track position and speed at ``t0`` from the first 1.5 s of points after it
+    (a quadratic over more than 0.5 s, else a line; the first 12 when fewer than 6)."""
+    early = t <= t0 + SPEED_WINDOW_S
+    if np.count_nonzero(early) < 6:
+        early = np.argsort(t)[: min(12, t.size)]
+    deg = 2 if np.ptp(t[early]) > 0.5 else 1
+    c = np.polyfit(t[early] - t0, ell[early], deg)
+    return float(np.polyval(c, 0.0)), float(np.polyval(np.polyder(c), 0.0))
+
+
+def camera_speeds(t: np.ndarray, j: np.ndarray, ell: np.ndarray, t0: float
+                  ) -> dict[int, float]:
+    """Each camera's own speed along the line (m/s): its first 1.5 s of points, carried to
+    ``t0`` (cameras with fewer than six points give none)."""
+    out = {}
+    for s in np.unique(j):
+        m = j == s
+        if np.count_nonzero(m) >= 6:
+            out[int(s)] = _speed_fit(t[m], ell[m], float(t[m].min()))[1]
+    return out
+
+
+def consensus_start(t, j, ell, t0: float, ids) -> tuple[float, float, list[str]]:
+    """The pooled along-track position and speed at ``t0`` that agree with the cameras'
+    consensus (the median of their own speeds, within 10 %): when the pooled speed does
+    not, it is re-made without the camera whose removal brings it closest, up to all but
+    two cameras; returns ``(position, speed, cameras left out)``. A pooled speed that
+    still disagrees is refused, naming every camera's speed.
+
+    The issue's case: one clock 3.5 s off pooled with the others gave 3.3 km/s for a
+    14 km/s fireball whose cameras each gave 12.9-15.6 km/s."""
+    own = camera_speeds(t, j, ell, t0)
+    keep = np.ones(t.size, dtype=bool)
+    dropped: list[str] = []
+    ell0, speed = _speed_fit(t, ell, t0)
+    if len(own) < 2:
+        return ell0, speed, dropped
+    consensus = float(np.median(list(own.values())))
+    while abs(speed - consensus) > CONSENSUS_TOLERANCE * abs(consensus):
+        left = [s for s in np.unique(j[keep]) if s in own]
+        if len(left) <= 2:
+            per = ", ".join(f"{ids[s]} {v / 1e3:.2f} km/s" for s, v in own.items())
+            raise InputError(f"no start from the data: the pooled speed along the line "
+                             f"({speed / 1e3:.2f} km/s) disagrees with the cameras' own "
+                             f"({per}; median {consensus / 1e3:.2f} km/s) even without "
+                             f"{', '.join(dropped) or 'any one camera'}; check the cameras' "
+                             "clocks, or give a prior initial state (--initial FILE)")
+        trials = []
+        for s in left:
+            m = keep & (j != s)
+            trials.append((abs(_speed_fit(t[m], ell[m], t0)[1] - consensus), s))
+        _, worst = min(trials)
+        keep &= j != worst
+        dropped.append(ids[worst])
+        ell0, speed = _speed_fit(t[keep], ell[keep], t0)
+    return ell0, speed, dropped
+
+
 def initial_state_from_lines(obs: ObservationSet) -> tuple[np.ndarray, np.ndarray]:
     """Initial GCRS state ``(6,)`` at the first epoch and its covariance ``(6, 6)``.
 
@@ -137,15 +201,15 @@ def initial_state_from_lines(obs: ObservationSet) -> tuple[np.ndarray, np.ndarra
                         for s in np.unique(j))
         _refuse(obs, "the lines of sight do not meet along one straight line",
                f"RMS miss {np.sqrt(np.mean(miss**2)) / 1e3:.1f} km; per station {per}")
-    t, sites, d, miss = t[inlier], sites[inlier], d[inlier], miss[inlier]
+    t, j, sites, d, miss = t[inlier], j[inlier], sites[inlier], d[inlier], miss[inlier]
     ell = along_track(point, u, sites, d)
     t0 = obs.t_s[0]
-    early = t <= t0 + SPEED_WINDOW_S
-    if np.count_nonzero(early) < 6:
-        early = np.argsort(t)[: min(12, t.size)]
-    deg = 2 if np.ptp(t[early]) > 0.5 else 1
-    c = np.polyfit(t[early] - t0, ell[early], deg)
-    ell0, speed = np.polyval(c, 0.0), np.polyval(np.polyder(c), 0.0)
+    ell0, speed, dropped = consensus_start(t, j, ell, t0, [s.id for s in obs.sensors])
+    if dropped:
+        warnings.warn(f"the start from the data was re-made without camera(s) "
+                      f"{', '.join(dropped)}: with them the pooled speed disagreed with the "
+                      "cameras' own speeds (their clocks?); the filter still uses their "
+                      "points", stacklevel=2)
     if not SPEED_RANGE_M_S[0] <= speed <= SPEED_RANGE_M_S[1]:
         _refuse(obs, "the speed along the line is implausible",
                f"{speed / 1e3:.2f} km/s; expected {SPEED_RANGE_M_S[0] / 1e3:g} to "
