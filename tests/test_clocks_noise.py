@@ -143,3 +143,34 @@ def test_a_start_no_subset_of_cameras_agrees_with_is_refused():
     with pytest.raises(InputError, match=r"disagrees with the cameras' own \(A 14.00 km/s, "
                                          r"B 14.00 km/s"):
         consensus_start(t, j, ell, 0.0, ["A", "B"])
+
+
+def test_a_camera_rejected_entirely_is_named_in_the_summary_and_the_exit_code_says_usable(
+        tmp_path, capsys):
+    """DN141125_01 with one camera's tags a minute late (beyond the clock search): warned
+    about as beyond the search, then as rejected entirely, named with why in
+    ``summary.json``; the two others give a usable result (exit 0). With only two cameras
+    and one of them a minute late, no start from the data is usable: exit 2."""
+    import json
+
+    from astropy.table import Table
+
+    from kiseki.cli import main
+
+    dfn = sorted((Path(__file__).parent / "data" / "dfn-DN141125_01" / "observations")
+                 .glob("*.ecsv"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        t = Table.read(dfn[0], format="ascii.ecsv")
+    t["datetime"] = [str(v).replace("15:21:", "15:22:") for v in t["datetime"]]
+    late = tmp_path / "late36.ecsv"
+    t.write(late, format="ascii.ecsv")
+    assert main(["estimate", "--no-plots", "--out", str(tmp_path / "o"), str(late),
+                 *map(str, dfn[1:])]) == 0
+    err = capsys.readouterr().err
+    assert "beyond the 10 s searched" in err and "DFNSMALL36" in err
+    assert "sensor 'DFNSMALL36'" in err and "rejected entirely" in err
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert summary["usable"] is True
+    assert list(summary["rejected_cameras"]) == ["DFNSMALL36"]
+    assert "186 of 186 points rejected" in summary["rejected_cameras"]["DFNSMALL36"]

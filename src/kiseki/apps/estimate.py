@@ -20,7 +20,7 @@ from kiseki.io.estimate_products import write_estimate
 from kiseki.io.formats import read_measurement_files
 from kiseki.io.inputs import read_initial, read_sensors, read_vehicle
 from kiseki.io.reference import read_dfn_solution
-from kiseki.products.estimate import REJECTED_MAJORITY, clock_offsets, derive
+from kiseki.products.estimate import clock_offsets, derive, rejected_cameras
 
 #: A camera with more than this share of its points rejected gets a warning.
 REJECTED_SHARE_WARNING = 0.1
@@ -41,6 +41,11 @@ def warn_rejected_sensors(est: Estimate) -> None:
         if n and r > REJECTED_SHARE_WARNING * n:
             files = ", ".join(sorted({str(a.source) for a in est.series
                                       if a.sensor_id == s.id}))
+            if r == n:
+                warnings.warn(f"sensor '{s.id}' ({files}) rejected entirely: "
+                              f"{rejected_cameras(est)[s.id]}; the estimate is made without "
+                              "it", stacklevel=2)
+                continue
             warnings.warn(f"sensor '{s.id}' ({files}): {r} of {n} points rejected by the "
                           "innovation gate; check its station position, its clock, the angle "
                           "convention, and the initial state", stacklevel=2)
@@ -116,7 +121,8 @@ def write_products(est: Estimate, out, plots: bool = True, solutions=None,
 
 
 def run(args, command: str | None = None) -> int:
-    """The command: returns the exit code (2 when most points were rejected)."""
+    """The command: returns the exit code: 0 when the result is usable, 2 when it is not
+    (most points rejected, or a start from the data left with one camera)."""
     t0 = time.perf_counter()
     # Read: every input file, before any computing.
     sensors = read_sensors(args.sensors) if args.sensors else ()
@@ -150,7 +156,12 @@ def run(args, command: str | None = None) -> int:
     print(f"{count} measurements from {len(obs.sensors)} sensor(s) at {obs.t_s.size} epochs, "
           f"{rejected} rejected; {time.perf_counter() - t0:.2f} s; wrote {len(written)} files "
           f"to {args.out}/")
-    if rejected > REJECTED_MAJORITY * count:
+    if not prod.summary["usable"] and prod.summary["status"] == "complete":
+        print("kiseki: error: fewer than two cameras kept any point, so the estimate from the "
+              "data cannot be trusted (the products are written for inspection)",
+              file=sys.stderr)
+        return 2
+    if not prod.summary["usable"]:
         print(f"kiseki: error: {rejected} of {count} measurements were rejected by the "
               "innovation gate, so the estimate cannot be trusted; check the initial state, "
               "the stations and the clocks (the products are written for inspection)",

@@ -142,6 +142,33 @@ def first_point(earth, t_s, x, p, v_itrs, epoch_utc) -> dict:
     }
 
 
+def rejected_cameras(est: Estimate) -> dict[str, str]:
+    """The cameras that took no part in the estimate, each with why: every point rejected
+    by the gate, or (from the clock search) lines of sight off the common line."""
+    obs, res = est.observations, est.result
+    out = {}
+    off_line = set(getattr(est.clock_search, "off_line", ()) or ())
+    for j, s in enumerate(obs.sensors):
+        n = int(np.count_nonzero(obs.valid[:, j]))
+        if n and not np.any(obs.valid[:, j] & (res.status[:, j] != GATED)):
+            why = f"{n} of {n} points rejected by the innovation gate"
+            if s.id in off_line:
+                why += "; its lines of sight miss the line the other cameras' meet"
+            out[s.id] = why + " (check its station position, clock and angle convention)"
+    return out
+
+
+def usable(est: Estimate, rejected: int | None = None) -> bool:
+    """Whether the estimate can be used: at most half of the points rejected, and (for a
+    start from the data) two cameras or more with accepted points."""
+    obs, res = est.observations, est.result
+    if rejected is None:
+        rejected = int(np.count_nonzero(res.status == GATED))
+    cameras = int(np.count_nonzero(np.any(obs.valid & (res.status != GATED), axis=0)))
+    return (status_of(rejected, obs.count) == "complete"
+            and cameras >= (2 if est.initial_from_data else 1))
+
+
 def clock_offsets(est: Estimate) -> dict:
     """Each camera's clock offset with its sigma (s): what the search found before the
     filter plus what the filter refined (``clock_offset:<id>``, its smoothed sigma), or the
@@ -235,6 +262,8 @@ def estimate_summary(prod: EstimateProducts, command: str | None = None) -> dict
         "kiseki_version": __version__,
         **({"command": command} if command else {}),
         "status": status_of(rejected, obs.count),
+        "usable": usable(est, rejected),
+        "rejected_cameras": rejected_cameras(est),
         "estimator": est.estimator,
         "initial_epoch_utc": earth.time_frame.utc_strings(0.0, precision=6)[0],
         "initial_state_from": "the data (straight-line fit)" if est.initial_from_data
