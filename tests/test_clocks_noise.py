@@ -174,3 +174,51 @@ def test_a_camera_rejected_entirely_is_named_in_the_summary_and_the_exit_code_sa
     assert summary["usable"] is True
     assert list(summary["rejected_cameras"]) == ["DFNSMALL36"]
     assert "186 of 186 points rejected" in summary["rejected_cameras"]["DFNSMALL36"]
+
+
+def test_fireball_products(event, tmp_path):
+    """summary.json's fireball block (orbit with sampled sigmas) against the truth's orbit
+    within 3 sigma (+ 1 m/s and 0.01 deg: the truth's first state is interpolated), a
+    report.txt, each camera's light curve against time and height, and the measurements
+    used as GFE files that read back as used (clock-corrected epochs, same angles)."""
+    import json
+
+    from kiseki.io.estimate_products import write_estimate
+    from kiseki.io.gfe import read_gfe
+    from kiseki.orbit import meteor_orbit
+    from kiseki.products.estimate import derive
+
+    est, _ = event
+    prod = derive(est)
+    write_estimate(prod, tmp_path, plots=False)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    fb = summary["fireball"]
+    epochs, states, _ = read_trajectory_csv(EVENT / "truth.csv")
+    earth = est.observations.earth
+    spline = CubicHermiteSpline(earth.time_frame.from_time(epochs), states[:, :3],
+                                states[:, 3:6], axis=0)
+    t0 = est.observations.t_s[0]
+    truth = meteor_orbit(earth.time_frame.to_time(t0), spline(t0), spline(t0, 1)).as_dict()
+    slack = {"speed_initial_m_s": 1.0, "speed_geocentric_m_s": 1.0, "a_au": 1e-3,
+             "e": 1e-4, "q_au": 1e-5, "i_deg": 0.01, "radiant_geocentric_dec_deg": 0.01,
+             "radiant_geocentric_ra_deg": 0.01, "tisserand_jupiter": 1e-3}
+    for name, extra in slack.items():
+        gap = fb[name]["value"] - truth[name]
+        assert abs(gap) < 3 * fb[name]["sigma"] + extra, (name, gap, fb[name]["sigma"])
+    report = (tmp_path / "report.txt").read_text()
+    assert "usable: yes" in report and "initial speed" in report and "AMS77" in report
+    assert "time reference: camera FRST01" in report
+    with open(tmp_path / "lightcurve_FRST01.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 242 and "FLUX_AUTO" in rows[0]
+    heights = np.array([float(r["height_m"]) for r in rows if r["height_m"]])
+    assert 19e3 < heights.min() and heights.max() < 91e3 and np.all(np.diff(heights) < 0)
+    gfe = sorted((tmp_path / "measurements_used_gfe").glob("*.ecsv"))
+    assert len(gfe) == 5
+    used = {s.sensor_id: s for s in est.series}
+    for path in gfe:
+        (back,) = read_gfe(path)
+        s = used[back.sensor_id]
+        assert len(back.rows) == len(s.rows)
+        assert np.max(np.abs((back.epochs - s.epochs).to_value("s"))) < 1e-6
+        np.testing.assert_allclose(back.angle_2_deg, s.angle_2_deg, atol=1e-8)

@@ -1,18 +1,23 @@
 """Writing an estimate's products (each once; nothing is read back): trajectory CSV, CCSDS
 OEM with covariance, fireball-network ECSV, KML, residuals CSV, the measurements used as
-CCSDS TDM (+ sensors TOML), ``summary.json`` and plots."""
+CCSDS TDM (+ sensors TOML) and as GFE files, each camera's light curve, ``summary.json``,
+a fireball's ``report.txt`` and plots."""
 
 from __future__ import annotations
 
 import csv
 import dataclasses
+import re
+import warnings
 from pathlib import Path
 
 import numpy as np
 
+from kiseki.errors import InputError
 from kiseki.estimation.model import GATED, STATUS_NAMES
 from kiseki.ingest import geometric_angle_2_deg
 from kiseki.io.ecsv import write_fireball_ecsv
+from kiseki.io.gfe import write_gfe
 from kiseki.io.inputs import write_sensors
 from kiseki.io.kml import write_kml
 from kiseki.io.oem import OemSegment, write_oem
@@ -85,6 +90,59 @@ def write_residuals_csv(path: Path, prod: EstimateProducts) -> None:
                 w.writerow(row)
 
 
+def write_light_curves(out: Path, prod: EstimateProducts) -> list[Path]:
+    """``lightcurve_<camera>.csv`` per camera with a light curve: ``epoch_utc`` (on the
+    reference clock), ``height_m``, the magnitude under the file's label and its sigma."""
+    written = []
+    for sid, c in prod.light_curves.items():
+        path = out / f"lightcurve_{_safe(sid)}.csv"
+        with open(path, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["epoch_utc", "height_m", c["label"], f"sigma_{c['label']}"])
+            for e, h, m, g in zip(c["epoch_utc"], c["height_m"], c["magnitude"],
+                                  c["magnitude_sigma"], strict=True):
+                w.writerow([e, _cell(h, ".1f"), _cell(m, ".4f"), _cell(g, ".4f")])
+        written.append(path)
+    return written
+
+
+def _cell(v: float, fmt: str) -> str:
+    return "" if not np.isfinite(v) else format(float(v), fmt)
+
+
+def _safe(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]", "_", name)
+
+
+def write_measurements_gfe(out: Path, series) -> list[Path]:
+    """The measurements used as GFE v1.2 files in ``out`` (one per camera, fragments and
+    velocity picks beside it; epochs on the reference clock, as the estimate used them).
+    Apparent elevations are written refraction-free, as the estimate used them. Cameras
+    without a still station (TDM or JSON lines without one) are left out; one that cannot
+    be written (no geoid extra for heights above mean sea level) is a warning."""
+    cameras: dict[str, list] = {}
+    for s in series:
+        if s.sensor is not None and not s.sensor.moving and s.kind != "AZ":
+            if s.refracted:  # GFE altitudes are refraction-free: as the estimate used them
+                s = dataclasses.replace(s, angle_2_deg=geometric_angle_2_deg(s),
+                                        refracted=False)
+            cameras.setdefault(s.sensor.id, []).append(s)
+    if not cameras:
+        return []
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for items in cameras.values():
+        items.sort(key=lambda a: a.sensor_id != a.sensor.id)  # the camera's own first
+        try:
+            written.append(write_gfe(out, items, software="KISEKI", meta={
+                "comment": "kiseki estimate: the measurements used (epochs on the "
+                           "reference camera's clock)"}))
+        except InputError as exc:
+            warnings.warn(f"measurements of camera '{items[0].sensor.id}' not written as "
+                          f"GFE: {exc}", stacklevel=2)
+    return written
+
+
 def write_estimate(prod: EstimateProducts, out: str | Path, plots: bool = True) -> list[Path]:
     """Write the products into ``out``: trajectory.csv, .oem and .ecsv (fireball-network
     columns), trajectory.kml, residuals.csv, summary.json, the measurements used as CCSDS
@@ -139,6 +197,13 @@ def write_estimate(prod: EstimateProducts, out: str | Path, plots: bool = True) 
                                  zip(obs.sensors, mean_sigma, strict=True)])
             written.append(path)
     written.append(write_json(out / "summary.json", prod.summary))
+    written += write_light_curves(out, prod)
+    if est.series:
+        written += write_measurements_gfe(out / "measurements_used_gfe", est.series)
+    if prod.report:
+        path = out / "report.txt"
+        path.write_text(prod.report)
+        written.append(path)
     if plots and plotting_available():
         t = res.t_s - res.t_s[0]
         written += estimate_plots(

@@ -14,8 +14,13 @@ from kiseki._version import __version__
 from kiseki.estimation.model import GATED, STATUS_NAMES
 from kiseki.estimation.parameters import CLOCK
 from kiseki.estimation.solve import Estimate
+from kiseki.estimation.tracker import FIREBALL
 from kiseki.frames import enu_basis
+from kiseki.orbit import sample_meteor_orbit
 from kiseki.products.compare import compare_with_solution
+
+#: Draws from the first smoothed state's covariance for the orbit's uncertainties.
+ORBIT_SAMPLES = 1000
 
 
 @dataclass(frozen=True)
@@ -47,6 +52,9 @@ class EstimateProducts:
     sensor_statistics: dict
     summary: dict
     solutions: dict = field(default_factory=dict)
+    fireball: dict | None = None  # speeds, radiants, orbit with sigmas (fireballs only)
+    light_curves: dict = field(default_factory=dict)  # sensor id -> columns (see below)
+    report: str = ""  # report.txt
 
 
 #: More than this share of all points rejected by the gate: the estimate is not usable.
@@ -170,10 +178,11 @@ def usable(est: Estimate, rejected: int | None = None) -> bool:
 
 
 def clock_offsets(est: Estimate) -> dict:
-    """Each camera's clock offset with its sigma (s): what the search found before the
-    filter plus what the filter refined (``clock_offset:<id>``, its smoothed sigma), or the
-    search's alone. Convention: camera clock minus the reference camera's (a camera's time
-    tags are the true epochs plus ``offset_s``)."""
+    """Each camera's clock offset with its sigma (s), as the products use it: the shift the
+    search applied before the filter (only beyond 0.25 s) plus what the filter refined
+    (``clock_offset:<id>``, its smoothed sigma); beside it what the search measured
+    (``search_offset_s``, applied or not). Convention: camera clock minus the reference
+    camera's (a camera's time tags are the true epochs plus ``offset_s``)."""
     x, p = est.x, est.p
     reg = est.model.config.parameters
     search = est.clock_search
@@ -187,22 +196,111 @@ def clock_offsets(est: Estimate) -> dict:
                 continue
             out[sid] = {"offset_s": float(applied.get(sid, 0.0)),
                         "sigma_s": float(search.sigma_s[i]),
+                        "applied_before_filter": sid in applied,
                         "search_offset_s": float(search.offset_s[i]),
-                        "search_sigma_s": float(search.sigma_s[i]),
-                        "applied_before_filter_s": float(applied.get(sid, 0.0))}
-            if sid not in applied:  # not applied: the search's figure stands
-                out[sid]["offset_s"] = float(search.offset_s[i])
+                        "search_sigma_s": float(search.sigma_s[i])}
     for name in reg.names:
         if not name.startswith(CLOCK):
             continue
         sid, i = name[len(CLOCK):], reg.index(name)
         # The filter's parameter is "true time = tag + dt": the clock is dt behind.
         refined = -float(x[-1, i])
-        base = out.get(sid, {}).get("applied_before_filter_s", 0.0)
+        base = float(search.applied_s.get(sid, 0.0)) if search is not None else 0.0
         out.setdefault(sid, {})
         out[sid].update({"offset_s": base + refined, "sigma_s": float(np.sqrt(p[-1, i, i])),
                          "filter_refinement_s": refined})
     return out
+
+
+def fireball_orbit(est: Estimate) -> dict | None:
+    """For a fireball (no vehicle given): the initial (pre-atmospheric) speed, the apparent
+    and geocentric radiants (J2000), the geocentric speed and the heliocentric orbit of the
+    first point of the reported trajectory, each with its 1-sigma from 1000 states drawn
+    from that point's (smoothed) covariance (:func:`kiseki.orbit.sample_meteor_orbit`);
+    ``None`` for a vehicle."""
+    if est.vehicle is not FIREBALL:
+        return None
+    obs = est.observations
+    epoch = obs.earth.time_frame.to_time(float(obs.t_s[0]))
+    got = sample_meteor_orbit(epoch, est.x[0], est.p[0], samples=ORBIT_SAMPLES, seed=0)
+    return {"epoch_utc": obs.earth.time_frame.utc_strings(float(obs.t_s[0]), precision=6)[0],
+            "from": f"the first point of the {est.kind} trajectory; sigmas from "
+                    f"{ORBIT_SAMPLES} draws of its covariance",
+            **{name: {"value": value, "sigma": got.sigma[name]}
+               for name, value in got.nominal.as_dict().items()}}
+
+
+def light_curves(est: Estimate, t_track_s: np.ndarray, height_m: np.ndarray) -> dict:
+    """Each camera's light curve as used (epochs on the reference clock): ``epoch_utc``,
+    ``height_m`` (the trajectory's, interpolated), ``magnitude`` and its sigma, and the
+    file's label for it (``mag`` or a network's own, e.g. ``FLUX_AUTO``); cameras whose
+    files have none are left out."""
+    tf = est.observations.earth.time_frame
+    out = {}
+    for s in est.series:
+        if s.magnitude is None or not np.any(np.isfinite(s.magnitude)):
+            continue
+        t = np.asarray(tf.from_time(s.epochs), dtype=float)
+        inside = (t >= t_track_s[0]) & (t <= t_track_s[-1])
+        out[s.sensor_id] = {
+            "label": s.magnitude_label or "mag",
+            "epoch_utc": tf.utc_strings(t, precision=6),
+            "height_m": np.where(inside, np.interp(t, t_track_s, height_m), np.nan),
+            "magnitude": np.asarray(s.magnitude, dtype=float),
+            "magnitude_sigma": (np.full(t.size, np.nan) if s.magnitude_sigma is None
+                                else np.asarray(s.magnitude_sigma, dtype=float)),
+        }
+    return out
+
+
+def _pm(d: dict, name: str, fmt: str, scale: float = 1.0) -> str:
+    v, g = d[name]["value"] * scale, d[name]["sigma"] * scale
+    return f"{v:{fmt}} +- {g:{fmt}}"
+
+
+def report_text(summary: dict) -> str:
+    """A short human-readable report of a fireball estimate (``report.txt``)."""
+    lines = ["kiseki fireball report", ""]
+    first = summary["first_point"]
+    lines += [f"usable: {'yes' if summary['usable'] else 'NO'} ({summary['status']}); "
+              f"{summary['measurements']} measurements, {summary['rejected_measurements']} "
+              "rejected",
+              f"first point {first['epoch_utc']} UTC: {first['latitude_deg']:.4f} N "
+              f"{first['longitude_deg']:.4f} E, {first['height_m'] / 1e3:.2f} km",
+              f"last point  {summary['final_state']['epoch_utc']} UTC: "
+              f"{summary['final_state']['height_m'] / 1e3:.2f} km, "
+              f"{summary['final_state']['speed_earth_relative_m_s'] / 1e3:.2f} km/s", ""]
+    f = summary.get("fireball")
+    if f:
+        lines += [
+            f"initial speed (pre-atmospheric, Earth-relative) "
+            f"{_pm(f, 'speed_initial_m_s', '.3f', 1e-3)} km/s",
+            f"geocentric speed {_pm(f, 'speed_geocentric_m_s', '.3f', 1e-3)} km/s",
+            f"apparent radiant (J2000)   RA {_pm(f, 'radiant_apparent_ra_deg', '.3f')} deg, "
+            f"Dec {_pm(f, 'radiant_apparent_dec_deg', '.3f')} deg",
+            f"geocentric radiant (J2000) RA {_pm(f, 'radiant_geocentric_ra_deg', '.3f')} deg,"
+            f" Dec {_pm(f, 'radiant_geocentric_dec_deg', '.3f')} deg",
+            f"orbit (ecliptic J2000): a {_pm(f, 'a_au', '.3f')} au, e {_pm(f, 'e', '.4f')}, "
+            f"q {_pm(f, 'q_au', '.4f')} au, i {_pm(f, 'i_deg', '.3f')} deg",
+            f"  omega {_pm(f, 'omega_deg', '.3f')} deg, node {_pm(f, 'node_deg', '.4f')} deg,"
+            f" Tisserand (Jupiter) {_pm(f, 'tisserand_jupiter', '.3f')}", ""]
+    lines.append("cameras:")
+    noise = summary.get("noise", {})
+    clocks = summary.get("clock_offsets", {})
+    for sid, st in summary["sensors"].items():
+        n = noise.get(sid, {})
+        c = clocks.get(sid)
+        clock = "" if not isinstance(c, dict) else \
+            f", clock {c['offset_s']:+.3f} +- {c['sigma_s']:.3f} s"
+        sigma = "" if not n else f", sigma {n['sigma_arcsec']:.0f}\" ({n['from']})"
+        lines.append(f"  {sid}: {st['measurements']} points, {st['rejected']} rejected"
+                     f"{sigma}{clock}")
+    for sid, why in summary.get("rejected_cameras", {}).items():
+        lines.append(f"  REJECTED {sid}: {why}")
+    if clocks.get("reference"):
+        lines.append(f"time reference: camera {clocks['reference']} "
+                     f"(chosen by {clocks['reference_chosen_by']})")
+    return "\n".join(lines) + "\n"
 
 
 def derive(est: Estimate, solutions: dict | None = None, command: str | None = None
@@ -245,7 +343,12 @@ def derive(est: Estimate, solutions: dict | None = None, command: str | None = N
         speed_err, beta, beta_sig, params, scale, res.innovation * present,
         res.innovation_sigma * present, post, noise, stats, {}, comparisons)
     summary = estimate_summary(products, command)
-    return EstimateProducts(**{**products.__dict__, "summary": summary})
+    fireball = fireball_orbit(est)
+    if fireball is not None:
+        summary["fireball"] = fireball
+    return EstimateProducts(**{**products.__dict__, "summary": summary, "fireball": fireball,
+                               "light_curves": light_curves(est, res.t_s, h),
+                               "report": report_text(summary) if fireball else ""})
 
 
 def estimate_summary(prod: EstimateProducts, command: str | None = None) -> dict:
