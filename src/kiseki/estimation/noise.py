@@ -42,7 +42,9 @@ class NoiseEstimate:
 
     ``sigma_arcsec`` by sensor id; ``source`` by sensor id: ``"file"`` (per-point errors),
     ``"sensors file"`` (a user-given sigma), or ``"residuals"`` (estimated here);
-    ``solves`` how many solves the estimate took."""
+    ``solves`` how many solves the estimate took. An estimated sigma is the last one from
+    the residuals; the estimate returned was solved with the one before it, within 5 %
+    (on the simulated five-network event the first, pre-filter sigma already was)."""
 
     sigma_arcsec: dict[str, float]
     source: dict[str, str]
