@@ -222,3 +222,19 @@ def test_fireball_products(event, tmp_path):
         assert len(back.rows) == len(s.rows)
         assert np.max(np.abs((back.epochs - s.epochs).to_value("s"))) < 1e-6
         np.testing.assert_allclose(back.angle_2_deg, s.angle_2_deg, atol=1e-8)
+
+
+def test_the_two_clock_options_are_checked(tmp_path, capsys):
+    """``--clock-sigma`` must be a positive number of seconds and ``--reference-clock`` one
+    of the cameras: one line each, exit 2, before any estimate is written."""
+    from kiseki.cli import main
+
+    files = [str(p) for p in sorted(EVENT.glob("*.ecsv"))]
+    assert main(["estimate", "--out", str(tmp_path / "a"), "--clock-sigma", "-1",
+                 *files]) == 2
+    assert "--clock-sigma" in capsys.readouterr().err
+    assert main(["estimate", "--no-plots", "--out", str(tmp_path / "b"),
+                 "--reference-clock", "NOPE", *files]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert "no camera 'NOPE' among" in err[-1] and "--reference-clock" in err[-1]
+    assert not (tmp_path / "b" / "summary.json").exists()
