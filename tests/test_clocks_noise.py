@@ -149,8 +149,7 @@ def test_a_camera_rejected_entirely_is_named_in_the_summary_and_the_exit_code_sa
         tmp_path, capsys):
     """DN141125_01 with one camera's tags a minute late (beyond the clock search): warned
     about as beyond the search, then as rejected entirely, named with why in
-    ``summary.json``; the two others give a usable result (exit 0). With only two cameras
-    and one of them a minute late, no start from the data is usable: exit 2."""
+    ``summary.json``; the two others give a usable result (exit 0)."""
     import json
 
     from astropy.table import Table
