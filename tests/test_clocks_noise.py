@@ -115,8 +115,8 @@ def test_figures_on_the_simulated_event(event):
         assert est.noise.source[sid] == ("file" if c["writes_errors"] == "True"
                                          else "residuals")
     assert int(np.count_nonzero(est.result.status == 2)) < 0.01 * est.observations.count
-    ten_seconds = 10.0
-    assert seconds < ten_seconds
+    # The pipeline's wall time (under 10 s) is measured by benchmarks/bench_five_network.py,
+    # not asserted here: a timed unit test fails on a loaded machine.
 
 
 def test_a_start_against_the_cameras_consensus_is_remade_without_the_outlier():
