@@ -165,4 +165,16 @@ def test_products_are_well_formed():
     assert ET.fromstring(kml).tag.endswith("kml")
     assert len(ET.fromstring(to_gpx(p))) == 3
     rdm = to_rdm(p, "DN151127_01")
-    assert "PREDICTED_IMPACT_EPOCH = " + p.impact_epoch.utc.isot in rdm
+    assert "NOMINAL_IMPACT_EPOCH = " + p.impact_epoch.utc.isot in rdm
+    # CCSDS 508.1-B-1: the mandatory keywords, in the order of tables 3-1 to 3-3, and KVN
+    # without META/DATA blocks.
+    keys = [ln.split("=")[0].strip() for ln in rdm.splitlines() if "=" in ln]
+    mandatory = ["CCSDS_RDM_VERS", "CREATION_DATE", "ORIGINATOR", "MESSAGE_ID", "OBJECT_NAME",
+                 "INTERNATIONAL_DESIGNATOR", "CONTROLLED_REENTRY", "CENTER_NAME",
+                 "TIME_SYSTEM", "EPOCH_TZERO", "ORBIT_LIFETIME", "REENTRY_ALTITUDE"]
+    assert [k for k in keys if k in mandatory] == mandatory
+    assert "META_START" not in rdm and "DATA_START" not in rdm
+    conf = [float(ln.split("=")[1].split("[")[0]) for ln in rdm.splitlines()
+            if "_CONFIDENCE =" in ln]
+    assert conf == sorted(conf) and len(conf) == 3  # 3.5.16: increasing
+    assert keys.index("IMPACT_REF_FRAME") < keys.index("NOMINAL_IMPACT_LON")

@@ -16,7 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from astropy.time import Time
+from astropy.time import Time, TimeDelta
 
 from kiseki.errors import InputError
 from kiseki.frames import EarthRotation, enu_basis, geodetic_to_itrs
@@ -54,8 +54,17 @@ class CartesianStart:
     def from_gcrs(cls, epoch: Time, x_gcrs: np.ndarray, covariance_gcrs: np.ndarray,
                   description: str = "GCRS state") -> CartesianStart:
         """From a GCRS state and covariance (m, m/s) at ``epoch``."""
-        earth = EarthRotation.at(epoch)
-        m = earth.gcrs_to_itrs(0.0)
+        return cls.from_state(EarthRotation.at(epoch), 0.0, x_gcrs, covariance_gcrs,
+                              description)
+
+    @classmethod
+    def from_state(cls, earth: EarthRotation, t_s: float, x_gcrs: np.ndarray,
+                   covariance_gcrs: np.ndarray, description: str = "GCRS state"
+                   ) -> CartesianStart:
+        """From a GCRS state ``(6,)`` and covariance ``(6, 6)`` (m, m/s) at ``t_s`` seconds
+        after ``earth``'s reference epoch (a filter's ``GaussianState``): no ERFA call, so
+        it costs microseconds."""
+        m = earth.gcrs_to_itrs(float(t_s))
         w = np.cross(np.eye(3), earth.omega_gcrs_rad_s)  # rows: e_i x w = -(w x e_i)
         # v_itrs = M (v - w x r): d/dr = -M [w x], and [w x] e_i = w x e_i = -(e_i x w).
         j = np.zeros((6, 6))
@@ -64,6 +73,7 @@ class CartesianStart:
         j[3:, :3] = m @ w.T
         x = np.asarray(x_gcrs, dtype=float)
         check_covariance(covariance_gcrs, 6)
+        epoch = earth.time_frame.reference + TimeDelta(float(t_s), format="sec")
         return cls(epoch, j @ x, j @ np.asarray(covariance_gcrs) @ j.T, description)
 
     def to_itrs(self, params: np.ndarray) -> np.ndarray:

@@ -16,7 +16,7 @@ from xml.sax.saxutils import escape
 import numpy as np
 from astropy.time import TimeDelta
 
-from kiseki.descent.predict import LandingPrediction
+from kiseki.descent.predict import LandingPrediction, en_to_latlon
 
 
 def _ring(latlon: np.ndarray) -> list[list[float]]:
@@ -93,39 +93,94 @@ def to_gpx(p: LandingPrediction) -> str:
             f'xmlns="http://www.topografix.com/GPX/1/1">{wpt}</gpx>\n')
 
 
-def to_rdm(p: LandingPrediction, object_name: str = "UNKNOWN", originator: str = "KISEKI"
-           ) -> str:
-    """CCSDS Reentry Data Message (508.1-B-1) in KVN: impact epoch, point and confidence.
+#: 2-D Gaussian fraction inside k sigma, percent: 100 (1 - exp(-k^2 / 2)).
+_CONFIDENCE_PERCENT = {k: 100.0 * (1.0 - np.exp(-0.5 * k * k)) for k in (1, 2, 3)}
 
-    The impact location is the predicted point; ``IMPACT_WINDOW`` the 1st-99th percentiles
-    of the samples' times; ``IMPACT_LOCATION_CONFIDENCE`` the 3-sigma ellipse in kilometres
-    (``IMPACT_*_SEMI_*`` semi-axes and the major axis azimuth), written as user-defined
-    parameters where the standard has no keyword for an ellipse.
+
+def _track_direction_en(p: LandingPrediction) -> np.ndarray:
+    """Unit east-north vector of the nominal ground track's direction (start -> landing)."""
+    d = -p.to_en_m(p.track_lat_deg[0], p.track_lon_deg[0])
+    n = np.linalg.norm(d)
+    return np.array([0.0, 1.0]) if n < 1.0 else d / n
+
+
+def to_rdm(p: LandingPrediction, object_name: str = "UNKNOWN", originator: str = "KISEKI",
+           *, international_designator: str = "UNKNOWN", controlled: str = "UNKNOWN",
+           object_type: str = "OTHER", mass_kg: float | None = None) -> str:
+    """CCSDS Re-entry Data Message (508.1-B-1, KVN): impact epoch, point and confidence.
+
+    Keywords in the standard's order (tables 3-1 to 3-3; KVN has no META/DATA blocks):
+    the mandatory header, metadata (``OBJECT_NAME``, ``INTERNATIONAL_DESIGNATOR``,
+    ``CONTROLLED_REENTRY``, ``CENTER_NAME``, ``TIME_SYSTEM``, ``EPOCH_TZERO``) and data
+    (``ORBIT_LIFETIME`` 0 d and ``REENTRY_ALTITUDE`` the start height: the object has
+    already re-entered), then the ground-impact block: ``NOMINAL_IMPACT_EPOCH``, the
+    impact window (1st-99th percentiles of the samples' times), the predicted point
+    (``IMPACT_REF_FRAME = ITRF``, WGS84 geodetic; ``NOMINAL_IMPACT_ALT`` in m as table 3-3
+    gives it) and three confidence intervals ``IMPACT_n_*``: the 1/2/3-sigma ellipses
+    (39.3, 86.5, 98.9 %) as their extent along the nominal ground track (``START``/``STOP``
+    points) and their full cross-track size (km). The ellipses' axes and azimuth follow as
+    ``USER_DEFINED_`` parameters.
     """
     t0 = p.start_epoch.utc
     lo, hi = np.percentile(p.t_s, [1.0, 99.0])
     a, b, az = p.ellipse_axes_m(3.0)
+    u = _track_direction_en(p)
+    c = np.array([-u[1], u[0]])
+    along = float(np.sqrt(u @ p.covariance_en_m2 @ u))
+    cross = float(np.sqrt(c @ p.covariance_en_m2 @ c))
+    h0 = float(np.max(p.track_height_m))
 
     def when(dt):
         return (t0 + TimeDelta(dt, format="sec")).isot
+
+    def sanitize(text: str) -> str:
+        return " ".join(str(text).split())
+
     lines = [
-        "CCSDS_RDM_VERS = 1.0", f"CREATION_DATE = {t0.now().utc.isot}",
-        f"ORIGINATOR = {originator}", f"MESSAGE_ID = {originator}-{t0.isot}",
-        "META_START", f"OBJECT_NAME = {object_name}", "CENTER_NAME = EARTH",
-        "TIME_SYSTEM = UTC", "EPOCH_TZERO = " + t0.isot, "REENTRY_DISINTEGRATION = NONE",
-        "REENTRY_UNCERTAINTY_METHOD = "
-        + ("MONTE_CARLO" if p.method == "monte_carlo" else "UNSCENTED_TRANSFORM"),
-        "META_STOP", "DATA_START",
-        f"COMMENT atmosphere: {p.atmosphere}", f"COMMENT body: {p.body}",
-        f"PREDICTED_IMPACT_EPOCH = {p.impact_epoch.utc.isot}",
-        f"IMPACT_WINDOW_START = {when(lo)}", f"IMPACT_WINDOW_END = {when(hi)}",
-        f"NOMINAL_IMPACT_LAT = {p.point_lat_deg:.7f}",
-        f"NOMINAL_IMPACT_LON = {p.point_lon_deg:.7f}",
-        f"NOMINAL_IMPACT_ALT = {p.ground_height_m / 1e3:.4f}",
-        "IMPACT_LOCATION_CONFIDENCE = 98.9",
-        f"USER_DEFINED_IMPACT_SEMI_MAJOR_KM = {a / 1e3:.4f}",
-        f"USER_DEFINED_IMPACT_SEMI_MINOR_KM = {b / 1e3:.4f}",
-        f"USER_DEFINED_IMPACT_MAJOR_AZIMUTH_DEG = {az:.2f}",
-        "DATA_STOP",
+        "CCSDS_RDM_VERS = 1.0",
+        f"CREATION_DATE = {t0.now().utc.isot}",
+        f"ORIGINATOR = {originator}",
+        f"MESSAGE_ID = {originator}-{t0.isot}",
+        f"OBJECT_NAME = {object_name}",
+        f"INTERNATIONAL_DESIGNATOR = {international_designator}",
+        f"OBJECT_TYPE = {object_type}",
+        f"CONTROLLED_REENTRY = {controlled}",
+        "CENTER_NAME = EARTH",
+        "TIME_SYSTEM = UTC",
+        f"EPOCH_TZERO = {t0.isot}",
+        "GRAVITY_MODEL = WGS84 J2: 2D 0O",
+        f"ATMOSPHERIC_MODEL = {sanitize(p.atmosphere.split(';')[0])[:120]}",
+        "REENTRY_DISINTEGRATION = NONE",
+        "IMPACT_UNCERTAINTY_METHOD = "
+        + ("STOCHASTIC" if p.method == "monte_carlo" else "ANALYTICAL"),
+        f"COMMENT {p.method} prediction from the start state at EPOCH_TZERO; "
+        f"{p.samples} samples",
+        "ORBIT_LIFETIME = 0.0 [d]",
+        f"REENTRY_ALTITUDE = {h0 / 1e3:.3f} [km]",
+        f"COMMENT atmosphere: {sanitize(p.atmosphere)}",
+        f"COMMENT body: {sanitize(p.body)}",
+        "COMMENT impact location: WGS84 geodetic; confidence intervals are the 1, 2 and 3 "
+        "sigma ellipses of the predicted east-north covariance",
+        f"NOMINAL_IMPACT_EPOCH = {p.impact_epoch.utc.isot}",
+        f"IMPACT_WINDOW_START = {when(lo)}",
+        f"IMPACT_WINDOW_END = {when(hi)}",
+        "IMPACT_REF_FRAME = ITRF",
+        f"NOMINAL_IMPACT_LON = {p.point_lon_deg:.7f} [deg]",
+        f"NOMINAL_IMPACT_LAT = {p.point_lat_deg:.7f} [deg]",
+        f"NOMINAL_IMPACT_ALT = {p.ground_height_m:.1f} [m]",
     ]
+    for k in (1, 2, 3):
+        ends = p.mean_en_m + np.array([-1.0, 1.0])[:, None] * (k * along) * u
+        la, lo_ = en_to_latlon(p.origin_lat_deg, p.origin_lon_deg, ends, p.ground_height_m)
+        lines += [f"IMPACT_{k}_CONFIDENCE = {_CONFIDENCE_PERCENT[k]:.1f} [%]",
+                  f"IMPACT_{k}_START_LON = {lo_[0]:.7f} [deg]",
+                  f"IMPACT_{k}_START_LAT = {la[0]:.7f} [deg]",
+                  f"IMPACT_{k}_STOP_LON = {lo_[1]:.7f} [deg]",
+                  f"IMPACT_{k}_STOP_LAT = {la[1]:.7f} [deg]",
+                  f"IMPACT_{k}_CROSS_TRACK = {2.0 * k * cross / 1e3:.4f} [km]"]
+    if mass_kg is not None:
+        lines.append(f"WET_MASS = {float(mass_kg):g} [kg]")
+    lines += [f"USER_DEFINED_IMPACT_3SIGMA_SEMI_MAJOR_KM = {a / 1e3:.4f}",
+              f"USER_DEFINED_IMPACT_3SIGMA_SEMI_MINOR_KM = {b / 1e3:.4f}",
+              f"USER_DEFINED_IMPACT_MAJOR_AXIS_AZIMUTH_DEG = {az:.2f}"]
     return "\n".join(lines) + "\n"

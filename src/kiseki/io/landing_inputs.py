@@ -1,0 +1,114 @@
+"""Where ``kiseki land`` starts: an estimate folder, an OEM with covariance, or a DFN end point.
+
+* an estimate folder (what ``kiseki estimate`` writes): the last state of its
+  ``trajectory.oem`` with its covariance; ``summary.json`` must agree on that epoch (a
+  folder whose two files disagree was mixed by hand); ``sensors_used.toml``, when present,
+  gives the stations for the map;
+* a CCSDS OEM file: the last epoch that carries a covariance, with the state at that epoch
+  (``REF_FRAME`` GCRF, ICRF or EME2000, taken as GCRS: EME2000's 23 mas frame bias moves a
+  point at the Earth's radius by under a metre; or ITRF, taken as ITRS);
+* a DFN darkflight ``.cfg`` file (:func:`kiseki.io.darkflight_cfg.read_darkflight_cfg`).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from os import PathLike
+from pathlib import Path
+
+import numpy as np
+from astropy.time import Time
+
+from kiseki.descent.start import CartesianStart, EndPoint
+from kiseki.errors import InputError
+from kiseki.io.darkflight_cfg import read_darkflight_cfg
+from kiseki.io.formats import recognise
+from kiseki.io.inputs import read_sensors
+from kiseki.io.oem import read_oem
+from kiseki.sensors import Sensor
+
+GCRS_FRAMES = ("GCRF", "ICRF", "EME2000")
+ITRS_FRAMES = ("ITRF", "ITRF2000", "ITRF-93", "ITRF-97", "ITRF2008", "ITRF2014", "ITRF2020")
+#: Two epochs closer than this (s) are the same state.
+SAME_EPOCH_S = 1e-3
+
+
+@dataclass(frozen=True)
+class LandingSource:
+    """A start and what came with it: ``start`` (a ``CartesianStart`` or ``EndPoint``),
+    ``object_name``, the ``stations`` for the map, and ``source`` (the path read)."""
+
+    start: CartesianStart | EndPoint
+    object_name: str
+    source: str
+    stations: tuple[Sensor, ...] = field(default=())
+
+
+def _last_covariant_state(path: Path) -> tuple[CartesianStart, str]:
+    segs = read_oem(path, expect_frames=GCRS_FRAMES + ITRS_FRAMES)
+    seg = segs[-1]
+    if seg.covariances is None or len(seg.covariances) == 0:
+        raise InputError("the OEM has no covariance (COVARIANCE_START ... COVARIANCE_STOP): "
+                         "a landing prediction needs the state's uncertainty", source=path,
+                         field="COVARIANCE")
+    epoch = seg.covariance_epochs[-1]
+    dt = np.abs((seg.epochs - epoch).to_value("s"))
+    k = int(np.argmin(dt))
+    if dt[k] > SAME_EPOCH_S:
+        raise InputError(f"no state at the last covariance epoch {epoch.utc.isot}",
+                         source=path, field="EPOCH")
+    cov = seg.covariances[-1]
+    desc = f"{seg.ref_frame} state of {seg.object_name} at {epoch.utc.isot} ({path.name})"
+    try:
+        if seg.ref_frame.upper() in ITRS_FRAMES:
+            start = CartesianStart(epoch, np.asarray(seg.states[k], dtype=float), cov, desc)
+        else:
+            start = CartesianStart.from_gcrs(epoch, seg.states[k], cov, desc)
+    except InputError as exc:
+        raise exc.located(source=path, field="COVARIANCE") from None
+    return start, seg.object_name
+
+
+def _check_summary(path: Path, epoch: Time) -> None:
+    try:
+        summary = json.loads(path.read_text(encoding="utf-8"))
+        final = summary["final_state"]["epoch_utc"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise InputError(f"not an estimate summary (final_state.epoch_utc): {exc}",
+                         source=path, field="final_state") from None
+    try:
+        t = Time(final, scale="utc")
+    except ValueError:
+        raise InputError(f"'{final}' is not a UTC epoch", source=path,
+                         field="final_state.epoch_utc") from None
+    if abs((t - epoch).to_value("s")) > SAME_EPOCH_S:
+        raise InputError(f"the final state is at {final}, the trajectory.oem's last "
+                         f"covariance at {epoch.utc.isot}: the two files are not one "
+                         "estimate", source=path, field="final_state.epoch_utc")
+
+
+def read_landing_source(path: str | PathLike[str]) -> LandingSource:
+    """The start of a landing prediction from a folder, an OEM or a ``.cfg`` (see above)."""
+    p = Path(path)
+    if p.is_dir():
+        oem = p / "trajectory.oem"
+        if not oem.is_file():
+            raise InputError("not an estimate folder: no trajectory.oem", source=p)
+        start, name = _last_covariant_state(oem)
+        if (p / "summary.json").is_file():
+            _check_summary(p / "summary.json", start.epoch)
+        stations = read_sensors(p / "sensors_used.toml") if (
+            p / "sensors_used.toml").is_file() else ()
+        return LandingSource(start, name, str(p), tuple(stations))
+    if not p.is_file():
+        raise InputError("no such file or folder", source=p)
+    if p.suffix.lower() == ".cfg":
+        end = read_darkflight_cfg(p)
+        return LandingSource(end, end.name, str(p))
+    kind = recognise(p)
+    if kind != "oem":
+        raise InputError(f"expected an estimate folder, a CCSDS OEM or a DFN darkflight .cfg, "
+                         f"found {kind}", source=p)
+    start, name = _last_covariant_state(p)
+    return LandingSource(start, name, str(p))

@@ -1,0 +1,85 @@
+"""The landing map (matplotlib, the ``plot`` extra): ellipses over the ground track.
+
+Two panels in longitude / latitude (deg, the local panel's aspect set for its latitude):
+the landing area with the 1/2/3-sigma ellipses, the samples, the predicted point, the
+nominal ground track, the fall line with its masses and the stations, over whatever
+shorelines and borders fall inside; and a locator panel some degrees wide with the
+coastlines and borders around the point, so the map is never blank. The lines come from
+:func:`kiseki.io.coastlines.map_lines` (given, not read here).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from kiseki.plots import _pyplot, _save
+
+_STYLE = {"coast": ("tab:blue", 0.8), "lake": ("tab:cyan", 0.8),
+          "island in lake": ("tab:blue", 0.5), "pond": ("tab:cyan", 0.5),
+          "border": ("0.3", 0.8), "state border": ("0.55", 0.6)}
+
+
+def _draw_lines(ax, lines) -> None:
+    for kind, xy in lines:
+        colour, width = _STYLE.get(kind, ("0.5", 0.5))
+        ax.plot(xy[:, 0], xy[:, 1], color=colour, lw=width, zorder=1)
+
+
+def landing_map(path: Path, p, local_lines, wide_lines, wide_box, stations=(),
+                title: str = "landing prediction") -> Path:
+    """Write the map of prediction ``p`` (a ``LandingPrediction``) to ``path`` (PNG).
+
+    ``local_lines`` / ``wide_lines``: ``[(kind, (P, 2) lon/lat)]`` for the two panels;
+    ``wide_box``: ``((lon_w, lon_e), (lat_s, lat_n))`` of the locator panel; ``stations``:
+    objects with ``id``, ``latitude_deg``, ``longitude_deg``.
+    """
+    plt = _pyplot()
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(12, 6), gridspec_kw={"width_ratios": [3, 2]})
+    _draw_lines(ax, local_lines)
+    ax.scatter(p.lon_deg, p.lat_deg, s=2, color="0.6", alpha=0.5, label="samples", zorder=2)
+    for k, poly in p.ellipses.items():
+        ax.plot(poly[:, 1], poly[:, 0], color=("tab:green", "tab:orange", "tab:red")[k - 1],
+                lw=1.4, label=f"{k}-sigma", zorder=3)
+    ax.plot(p.track_lon_deg, p.track_lat_deg, color="k", lw=1.0, label="nominal track",
+            zorder=3)
+    if p.fall_line is not None:
+        f = p.fall_line
+        ax.plot(f.lon_deg, f.lat_deg, color="tab:purple", lw=1.2, marker=".",
+                label="fall line", zorder=4)
+        for m, la, lo in zip(f.mass_kg, f.lat_deg, f.lon_deg, strict=True):
+            if np.isclose(np.log10(m) % 1.0, 0.0, atol=1e-6) or np.isclose(
+                    np.log10(m) % 1.0, 1.0, atol=1e-6):
+                ax.annotate(f"{m:g} kg", (lo, la), fontsize=7, color="tab:purple")
+    ax.plot(p.point_lon_deg, p.point_lat_deg, "r*", ms=12, label="predicted point", zorder=5)
+    lons = np.concatenate([p.track_lon_deg, p.ellipses[3][:, 1]])
+    lats = np.concatenate([p.track_lat_deg, p.ellipses[3][:, 0]])
+    for s in stations:
+        ax.plot(s.longitude_deg, s.latitude_deg, "b^", ms=8, zorder=5)
+        ax.annotate(s.id, (s.longitude_deg, s.latitude_deg), fontsize=8, color="b")
+        lons, lats = np.append(lons, s.longitude_deg), np.append(lats, s.latitude_deg)
+    pad_lon = 0.05 * (np.ptp(lons) + 1e-3)
+    pad_lat = 0.05 * (np.ptp(lats) + 1e-3)
+    ax.set_xlim(lons.min() - pad_lon, lons.max() + pad_lon)
+    ax.set_ylim(lats.min() - pad_lat, lats.max() + pad_lat)
+    ax.set_aspect(1.0 / np.cos(np.radians(p.point_lat_deg)))
+    ax.set_xlabel("longitude, deg")
+    ax.set_ylabel("latitude, deg")
+    ax.set_title(title, fontsize=10)
+    ax.legend(fontsize=7, loc="best")
+    ax.grid(alpha=0.3)
+    _draw_lines(ax2, wide_lines)
+    ax2.plot(p.point_lon_deg, p.point_lat_deg, "r*", ms=12)
+    for s in stations:
+        ax2.plot(s.longitude_deg, s.latitude_deg, "b^", ms=5)
+    (w, e), (s_, n) = wide_box
+    ax2.set_xlim(w, e)
+    ax2.set_ylim(s_, n)
+    ax2.set_aspect(1.0 / np.cos(np.radians(p.point_lat_deg)))
+    ax2.set_title("locator" + ("" if wide_lines else " (no shoreline data: install "
+                               "kiseki[map])"), fontsize=9)
+    ax2.set_xlabel("longitude, deg")
+    ax2.grid(alpha=0.3)
+    fig.text(0.01, 0.01, p.atmosphere[:160], fontsize=6)
+    return _save(fig, path)
