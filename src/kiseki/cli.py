@@ -16,6 +16,7 @@ import numpy as np
 
 from kiseki.apps import compare as compare_app
 from kiseki.apps import estimate as estimate_app
+from kiseki.apps import land as land_app
 from kiseki.apps import simulate as simulate_app
 from kiseki.apps import study as study_app
 from kiseki.errors import InputError
@@ -58,6 +59,10 @@ def _cmd_estimate(args) -> int:
 
 def _cmd_compare(args) -> int:
     return compare_app.run(args)
+
+
+def _cmd_land(args) -> int:
+    return land_app.run(args)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -123,6 +128,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--gate-probability", type=float, default=0.9999,
                    help="per-sensor innovation gate probability (1 switches it off)")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    s.add_argument("--land", action="store_true",
+                   help="predict the landing from the final state into OUT/landing/ (the "
+                        "options of kiseki land; the body defaults to --vehicle as a capsule)")
+    land_app.add_landing_arguments(s)
     s.set_defaults(func=_cmd_estimate)
 
     s = sub.add_parser("compare", help="compare an estimate with a reference trajectory")
@@ -133,6 +142,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True, help="output folder")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG plot")
     s.set_defaults(func=_cmd_compare)
+
+    s = sub.add_parser("land", help="predict where the object lands (capsule or meteorite)")
+    s.add_argument("source", help="an estimate folder (trajectory.oem with covariance), a "
+                                  "CCSDS OEM with covariance, or a DFN darkflight .cfg")
+    s.add_argument("--out", required=True, help="output folder")
+    s.add_argument("--no-plots", action="store_true", help="skip the PNG map")
+    land_app.add_landing_arguments(s)
+    s.set_defaults(func=_cmd_land)
     return p
 
 

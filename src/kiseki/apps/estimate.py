@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from kiseki.apps.land import check_landing_args, land_estimate
 from kiseki.estimation.model import GATED, FilterConfig
 from kiseki.estimation.parameters import ParameterRegistry
 from kiseki.estimation.solve import Estimate, solve
@@ -59,6 +60,8 @@ def write_products(est: Estimate, out, plots: bool = True, solutions=None,
 def run(args, command: str | None = None) -> int:
     """The command: returns the exit code (2 when most points were rejected)."""
     t0 = time.perf_counter()
+    if getattr(args, "land", False):
+        check_landing_args(args)
     # Read: every input file, before any computing.
     sensors = read_sensors(args.sensors) if args.sensors else ()
     initial = read_initial(args.initial) if args.initial else None
@@ -90,6 +93,8 @@ def run(args, command: str | None = None) -> int:
     print(f"{count} measurements from {len(obs.sensors)} sensor(s) at {obs.t_s.size} epochs, "
           f"{rejected} rejected; {time.perf_counter() - t0:.2f} s; wrote {len(written)} files "
           f"to {args.out}/")
+    if getattr(args, "land", False):  # chain the landing prediction on the final state
+        land_estimate(est, args, Path(args.out) / "landing")
     if rejected > REJECTED_MAJORITY * count:
         print(f"kiseki: error: {rejected} of {count} measurements were rejected by the "
               "innovation gate, so the estimate cannot be trusted; check the initial state, "

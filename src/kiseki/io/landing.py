@@ -149,7 +149,7 @@ def to_rdm(p: LandingPrediction, object_name: str = "UNKNOWN", originator: str =
         "TIME_SYSTEM = UTC",
         f"EPOCH_TZERO = {t0.isot}",
         "GRAVITY_MODEL = WGS84 J2: 2D 0O",
-        f"ATMOSPHERIC_MODEL = {sanitize(p.atmosphere.split(';')[0])[:120]}",
+        f"ATMOSPHERIC_MODEL = {sanitize(p.atmosphere.split(' (')[0].split(';')[0])[:120]}",
         "REENTRY_DISINTEGRATION = NONE",
         "IMPACT_UNCERTAINTY_METHOD = "
         + ("STOCHASTIC" if p.method == "monte_carlo" else "ANALYTICAL"),
