@@ -66,7 +66,8 @@ def _last_covariant_state(path: Path) -> tuple[CartesianStart, str]:
         else:
             start = CartesianStart.from_gcrs(epoch, seg.states[k], cov, desc)
     except InputError as exc:
-        raise exc.located(source=path, field="COVARIANCE") from None
+        raise InputError(f"the last covariance ({epoch.utc.isot}): {exc.message}",
+                         source=path, field="COVARIANCE") from None
     return start, seg.object_name
 
 

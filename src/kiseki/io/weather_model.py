@@ -156,7 +156,7 @@ def _era5(ds, path: Path, lat: float, lon: float, epoch: Time, name: str):
     if tname is not None:
         when = f", {np.datetime_as_string(col[tname].values, unit='m')} UTC"
     return h, t, p, rho, east, north, (f"ERA5 pressure levels {name} at ({lat:.3f}, "
-                                       f"{lon:.3f}), bilinear{when}; {air}"), level
+                                       f"{lon:.3f}), bilinear{when}; {air}"), "z"
 
 
 def _wrf(ds, path: Path, lat: float, lon: float, epoch: Time, name: str):

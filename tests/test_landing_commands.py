@@ -1,0 +1,161 @@
+"""``kiseki land``, ``estimate --land`` and the live call ``predict_from_state``: products,
+the chain from an estimate, and bad input (one line, exit 2)."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from astropy.time import Time
+
+from kiseki.cli import main
+from kiseki.descent import HAYABUSA_CAPSULE, Profile
+from kiseki.descent.live import predict_from_state, start_from_state
+from kiseki.errors import InputError
+from kiseki.estimation.model import GaussianState
+from kiseki.frames import EarthRotation, enu_basis, geodetic_to_itrs
+from kiseki.io.oem import OemSegment, write_oem
+
+MURRILI = Path(__file__).parents[2] / "shared" / "data" / "dfn-murrili-darkflight"
+EPOCH = Time("2010-06-13T13:52:00", scale="utc")
+
+
+def _state(height_m=35e3, speed_m_s=1500.0, climb=False):
+    """A GCRS state over South Australia, 37 deg below the horizontal (or above it)."""
+    earth = EarthRotation.at(EPOCH)
+    lat, lon = np.radians(-30.0), np.radians(136.0)
+    r = geodetic_to_itrs(lat, lon, height_m)
+    e, _, u = enu_basis(lat, lon)
+    v = speed_m_s * (0.8 * e + (0.6 if climb else -0.6) * u)
+    m = earth.itrs_to_gcrs(0.0)
+    x = np.concatenate([m @ r, m @ v + np.cross(earth.omega_gcrs_rad_s, m @ r)])
+    return earth, x
+
+
+def _oem(path, x, cov):
+    write_oem(path, [OemSegment("CAPSULE", "CAPSULE", "EARTH", "GCRF", "UTC",
+                                Time([EPOCH]), x[None], cov[None], Time([EPOCH]))])
+    return path
+
+
+COV = np.diag([100.0] * 3 + [5.0] * 3) ** 2
+
+
+def test_predict_from_state_matches_the_tracker_layout():
+    earth, x = _state()
+    # A state with an estimated parameter after position and velocity, as the filter has.
+    xs = np.concatenate([x, [0.1]])
+    ps = np.zeros((7, 7))
+    ps[:6, :6], ps[6, 6] = COV, 0.01
+    p = predict_from_state(GaussianState(0.0, xs, ps), earth, HAYABUSA_CAPSULE,
+                           Profile.standard(top_m=40e3).with_wind_sigma(3.0))
+    assert p.method == "unscented" and p.start_epoch == EPOCH
+    a, b, _ = p.ellipse_axes_m(3)
+    # Under canopy from 10 km at ~6 m/s with a 3 m/s wind sigma: km-scale ellipse.
+    assert 1e3 < b <= a < 3e4
+    assert 15.0 < p.impact_t_s / 60.0 < 40.0
+    # t_s counts from the Earth rotation's reference epoch.
+    later = start_from_state(GaussianState(10.0, x, COV), earth)
+    assert (later.epoch - EPOCH).to_value("s") == pytest.approx(10.0)
+
+
+def test_predict_from_state_bad_input():
+    earth, x = _state()
+    bad = COV.copy()
+    bad[0, 0] = -1.0
+    with pytest.raises(InputError, match="not positive semi-definite"):
+        predict_from_state(GaussianState(0.0, x, bad), earth, HAYABUSA_CAPSULE)
+    with pytest.raises(InputError, match="not a state in the atmosphere"):
+        _, high = _state(height_m=400e3)
+        predict_from_state(GaussianState(0.0, high, COV), earth, HAYABUSA_CAPSULE)
+
+
+def test_land_from_an_oem_writes_every_product(tmp_path, capsys):
+    earth, x = _state()
+    oem = _oem(tmp_path / "state.oem", x, COV)
+    out = tmp_path / "out"
+    assert main(["land", str(oem), "--capsule", "hayabusa", "--out", str(out),
+                 "--samples", "100", "--no-plots"]) == 0
+    names = {p.name for p in out.iterdir()}
+    assert {"landing.kmz", "landing.geojson", "landing.gpx", "landing.rdm", "landing.json",
+            "landing_samples.csv"} <= names
+    summary = json.loads((out / "landing.json").read_text())
+    assert summary["samples"] == 100 and "still air" in summary["atmosphere"]
+    assert "CONTROLLED_REENTRY = YES" in (out / "landing.rdm").read_text()
+    assert "predicted landing" in capsys.readouterr().out
+
+
+@pytest.mark.skipif(not MURRILI.is_dir(), reason="shared Murrili data folder not present")
+def test_land_from_a_darkflight_cfg_with_the_wind(tmp_path):
+    out = tmp_path / "m"
+    assert main(["land", str(MURRILI / "DN151127_01_end_point.cfg"), "--wind",
+                 str(MURRILI / "DN151127_01_wind_profile.csv"), "--mass-kg", "1.68",
+                 "--ground-m", "-15", "--samples", "200", "--out", str(out)]) == 0
+    s = json.loads((out / "landing.json").read_text())
+    assert len(s["fall_line"]) == 31 and "DFN profile" in s["atmosphere"]
+    assert (out / "landing_map.png").stat().st_size > 10_000
+
+
+def _expect(capsys, argv, *needles):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and err.startswith("kiseki: error:"), err
+    for n in needles:
+        assert n in err, err
+
+
+def test_land_bad_input(tmp_path, capsys):
+    earth, x = _state()
+    good = _oem(tmp_path / "good.oem", x, COV)
+    out = ["--out", str(tmp_path / "o")]
+    bad_cov = COV.copy()
+    bad_cov[0, 1] = bad_cov[1, 0] = 2.0e4  # a correlation of 2: positive variances, not PSD
+    _expect(capsys, ["land", str(_oem(tmp_path / "npd.oem", x, bad_cov)), "--capsule",
+                     "hayabusa", *out], "npd.oem", "COVARIANCE", "positive semi-definite")
+    _, up = _state(climb=True)
+    _expect(capsys, ["land", str(_oem(tmp_path / "up.oem", up, COV)), "--capsule",
+                     "hayabusa", *out], "never descends to the recovery trigger")
+    _expect(capsys, ["land", str(good), "--mass-kg", "1e7", *out], "--mass-kg")
+    _expect(capsys, ["land", str(good), "--mass-kg", "1", "--density-kg-m3", "100", *out],
+            "--density-kg-m3")
+    _expect(capsys, ["land", str(good), *out], "give --mass-kg")
+    gap = tmp_path / "gap.csv"
+    gap.write_text("# Height, TempK, Press, RHum, Wind, WDir\n0, 288, 101325, 10, 5, 90\n"
+                   "1000, 281, nan, 10, 5, 90\n")
+    _expect(capsys, ["land", str(good), "--capsule", "hayabusa", "--wind", str(gap), *out],
+            "gap.csv:3", "Press", "gap")
+    down = tmp_path / "down.csv"
+    down.write_text("# Height, TempK, Press, RHum, Wind, WDir\n1000, 281, 89876, 10, 5, 90\n"
+                    "0, 288, 101325, 10, 5, 90\n")
+    _expect(capsys, ["land", str(good), "--capsule", "hayabusa", "--wind", str(down), *out],
+            "down.csv:3", "Height", "increase")
+    hpa = tmp_path / "hpa.csv"
+    hpa.write_text("# Height, TempK, Press, RHum, Wind, WDir\n0, 288, 1013.25, 10, 5, 90\n"
+                   "1000, 281, 898.76, 10, 5, 90\n")
+    _expect(capsys, ["land", str(good), "--capsule", "hayabusa", "--wind", str(hpa), *out],
+            "hPa")
+    _expect(capsys, ["land", str(tmp_path), *out], "no trajectory.oem")
+
+
+def test_estimate_land_chains_on_the_final_state(tmp_path, capsys):
+    sim = tmp_path / "sim"
+    assert main(["simulate", "hayabusa", "--out", str(sim)]) == 0
+    est = tmp_path / "est"
+    assert main(["estimate", "--sensors", str(sim / "sensors.toml"), "--initial",
+                 str(sim / "initial.toml"), "--vehicle", str(sim / "vehicle.toml"),
+                 "--out", str(est), str(sim / "measurements.tdm"), "--no-smoother",
+                 "--no-plots", "--land", "--samples", "50"]) == 0
+    s = json.loads((est / "landing" / "landing.json").read_text())
+    final = json.loads((est / "summary.json").read_text())["final_state"]
+    assert s["start_epoch_utc"][:19] == final["epoch_utc"][:19]
+    assert "HAYABUSA" in s["object"].upper()
+    # The folder is itself a landing source: the same final state, read back from files.
+    assert main(["land", str(est), "--out", str(tmp_path / "again"), "--samples", "50",
+                 "--capsule", "hayabusa", "--no-plots"]) == 0
+    again = json.loads((tmp_path / "again" / "landing.json").read_text())
+    # Same state, same seed and body: the same point to the OEM's 16 digits (1 m is loose).
+    d = np.subtract([again["predicted_point"]["latitude_deg"],
+                     again["predicted_point"]["longitude_deg"]],
+                    [s["predicted_point"]["latitude_deg"],
+                     s["predicted_point"]["longitude_deg"]])
+    assert np.all(np.abs(d) < 1e-5)
