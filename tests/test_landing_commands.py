@@ -159,3 +159,28 @@ def test_estimate_land_chains_on_the_final_state(tmp_path, capsys):
                     [s["predicted_point"]["latitude_deg"],
                      s["predicted_point"]["longitude_deg"]])
     assert np.all(np.abs(d) < 1e-5)
+
+
+def test_calibration_from_the_filter_state_small():
+    """Three simulated Hayabusa runs, EKF to 35 km, truth flown with its own draws (the
+    200-run figure is benchmarks/bench_landing_filter.py's)."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
+    from bench_landing_filter import filter_states
+
+    from kiseki.descent.calibration import calibrate_against_truths
+
+    runs = 3
+    earth, t_s, truth, x, p = filter_states(runs)
+    assert np.all(earth.height_m(truth[:, :3], t_s) >= 35e3)
+    starts = [start_from_state(GaussianState(float(t_s[r]), x[r], p[r]), earth)
+              for r in range(runs)]
+    truth_itrs = np.stack([start_from_state(GaussianState(float(t_s[r]), truth[r],
+                                                          np.zeros((6, 6))), earth).mean
+                           for r in range(runs)])
+    c = calibrate_against_truths(truth_itrs, starts, HAYABUSA_CAPSULE,
+                                 Profile.standard(top_m=40e3).with_wind_sigma(3.0), seed=5)
+    assert np.all(np.isfinite(c.mahalanobis))
+    # 200 runs put ~99 % inside 3 sigma; three runs with one outside would be a 3 % event.
+    assert c.fractions[3] >= 2 / 3

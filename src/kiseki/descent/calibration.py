@@ -59,3 +59,38 @@ def calibrate(start, body, profile: Profile | None = None, *, runs: int = 20,
         maha[r] = p.mahalanobis(la, lo)
         miss[r] = np.linalg.norm(p.to_en_m(la, lo) - p.mean_en_m)
     return Calibration(maha, {k: float(np.mean(maha <= k)) for k in (1, 2, 3)}, miss)
+
+
+def calibrate_against_truths(truth_itrs: np.ndarray, estimates, body,
+                             profile: Profile | None = None, *, samples: int = 200,
+                             method: str = "unscented", seed: int = 0,
+                             ground_height_m: float = 0.0) -> Calibration:
+    """Score predictions from given estimates against given true start states.
+
+    ``truth_itrs (R, 6)``: each run's true ITRS state (m, m/s) at its estimate's epoch (a
+    simulated trajectory where it passes the start height); ``estimates``: ``R``
+    :class:`~kiseki.descent.start.CartesianStart` (a filter's state and covariance there).
+    Each truth flies to the ground with its own body parameters and wind error, drawn from
+    the same priors the prediction samples (one batch); each prediction is then scored by
+    its truth's Mahalanobis distance, as in :func:`calibrate`.
+    """
+    truth = np.asarray(truth_itrs, dtype=float)
+    runs = truth.shape[0]
+    profile = Profile.standard() if profile is None else profile
+    setup = _setup(estimates[0], body, profile)
+    theta, _ = _draw(setup, "monte_carlo", runs, [seed, 2])
+    theta = theta[1:].copy()
+    theta[:, :6] = truth
+    x0, fp = _flight(setup, estimates[0], body, theta)
+    land = fly(x0, fp, setup.profile, body.drag, ground_height_m=ground_height_m)
+    lat, lon, _ = itrs_to_geodetic(land.r_itrs_m)
+    maha, miss = np.empty(runs), np.empty(runs)
+    for r, est in enumerate(estimates):  # one batched prediction per run
+        p = predict_landing(est, body, profile, samples=samples, method=method,
+                            seed=[seed, 3, r], ground_height_m=ground_height_m,
+                            fall_line_masses_kg=np.array([getattr(body, "mass_kg", 1.0)]),
+                            grid_cells=3)
+        la, lo = np.degrees(lat[r]), np.degrees(lon[r])
+        maha[r] = p.mahalanobis(la, lo)
+        miss[r] = np.linalg.norm(p.to_en_m(la, lo) - p.mean_en_m)
+    return Calibration(maha, {k: float(np.mean(maha <= k)) for k in (1, 2, 3)}, miss)
