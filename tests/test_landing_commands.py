@@ -49,7 +49,7 @@ def test_predict_from_state_matches_the_tracker_layout():
     ps[:6, :6], ps[6, 6] = COV, 0.01
     p = predict_from_state(GaussianState(0.0, xs, ps), earth, HAYABUSA_CAPSULE,
                            Profile.standard(top_m=40e3).with_wind_sigma(3.0))
-    assert p.method == "unscented" and p.start_epoch == EPOCH
+    assert p.method == "monte_carlo" and p.samples == 200 and p.start_epoch == EPOCH
     a, b, _ = p.ellipse_axes_m(3)
     # Under canopy from 10 km at ~6 m/s with a 3 m/s wind sigma: km-scale ellipse.
     assert 1e3 < b <= a < 3e4

@@ -8,10 +8,12 @@ reference epoch is its ``t_s = 0``, and returns a
 six state components (``ln beta``, a density scale, clock offsets) are not carried over:
 the descent model has its own body parameters and their sigmas.
 
-The default is the unscented mode (``2 D`` points, about 60 for a capsule in a wind
-profile), a few tenths of a second from 35 km, so it can follow a 1 Hz tracker;
-``method="monte_carlo"`` with ``samples=1000`` takes under a second from 35 km
-(``benchmarks/bench_landing.py``).
+The default is Monte Carlo with 200 samples and a fixed seed (common random numbers: two
+successive predictions differ by the state, not by the draws), about half a second from
+35 km on a loaded 2-core machine, so it can follow a 1 Hz tracker. The unscented mode is
+slower here: its points sit ``sqrt(D)`` (about 7) sigma out, and the one whose parachute
+sinks at a third of its speed takes three times as long to land, while the batch waits for
+it (``benchmarks/bench_landing_filter.py``).
 
 Example
 -------
@@ -30,8 +32,8 @@ Example
 >>> x = np.concatenate([m @ r, m @ v + np.cross(earth.omega_gcrs_rad_s, m @ r)])
 >>> state = GaussianState(0.0, x, np.diag([100.0] * 3 + [5.0] * 3) ** 2)
 >>> p = predict_from_state(state, earth, HAYABUSA_CAPSULE)
->>> bool(p.ellipse_axes_m(3)[0] > 0.0), p.method
-(True, 'unscented')
+>>> bool(p.ellipse_axes_m(3)[0] > 0.0), p.method, p.samples
+(True, 'monte_carlo', 200)
 """
 
 from __future__ import annotations
@@ -91,7 +93,7 @@ def check_start_height(start: CartesianStart, source: str | None = None) -> floa
 
 
 def predict_from_state(state, earth: EarthRotation, body: Capsule | Meteorite,
-                       profile: Profile | None = None, *, method: str = "unscented",
+                       profile: Profile | None = None, *, method: str = "monte_carlo",
                        samples: int = 200, seed=0, ground_height_m: float = 0.0,
                        description: str = "filter state", **options) -> LandingPrediction:
     """Where the tracked object lands, from the filter's current state.
@@ -104,7 +106,8 @@ def predict_from_state(state, earth: EarthRotation, body: Capsule | Meteorite,
     earth:
         The filter's Earth rotation (``Tracker.earth``, ``Model.dynamics.earth``).
     body, profile, method, samples, seed, ground_height_m:
-        As :func:`~kiseki.descent.predict.predict_landing` (default: unscented).
+        As :func:`~kiseki.descent.predict.predict_landing` (default: 200 Monte Carlo
+        samples, seed 0).
     options:
         Passed on to :func:`~kiseki.descent.predict.predict_landing`.
     """
