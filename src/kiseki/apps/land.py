@@ -122,7 +122,7 @@ def profile_from_args(args, start) -> Profile:
     path = Path(args.wind)
     if not path.is_file():
         raise InputError("file not found", source=path, field="--wind")
-    if is_netcdf(path):
+    if is_netcdf(path) or path.suffix.lower() in (".nc", ".nc4", ".netcdf"):
         return read_netcdf_profile(path, float(np.degrees(lat)), float(np.degrees(lon)),
                                    start.epoch, sigma)
     return read_dfn_profile(path, sigma)
