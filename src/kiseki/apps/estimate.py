@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from kiseki.apps.land import check_landing_args, land_estimate
 from kiseki.estimation.clocks import synchronise
 from kiseki.estimation.model import GATED, FilterConfig
 from kiseki.estimation.noise import NoiseEstimate, solve_with_unknown_noise, unknown_noise_columns
@@ -124,6 +125,8 @@ def run(args, command: str | None = None) -> int:
     """The command: returns the exit code: 0 when the result is usable, 2 when it is not
     (most points rejected, or a start from the data left with one camera)."""
     t0 = time.perf_counter()
+    if getattr(args, "land", False):
+        check_landing_args(args)
     # Read: every input file, before any computing.
     sensors = read_sensors(args.sensors) if args.sensors else ()
     initial = read_initial(args.initial) if args.initial else None
@@ -156,6 +159,8 @@ def run(args, command: str | None = None) -> int:
     print(f"{count} measurements from {len(obs.sensors)} sensor(s) at {obs.t_s.size} epochs, "
           f"{rejected} rejected; {time.perf_counter() - t0:.2f} s; wrote {len(written)} files "
           f"to {args.out}/")
+    if getattr(args, "land", False):  # chain the landing prediction on the final state
+        land_estimate(est, args, Path(args.out) / "landing")
     if not prod.summary["usable"] and prod.summary["status"] == "complete":
         print("kiseki: error: fewer than two cameras kept any point, so the estimate from the "
               "data cannot be trusted (the products are written for inspection)",
