@@ -12,7 +12,7 @@ import pytest
 from kiseki.apps.estimate import estimate_files as estimate
 from kiseki.cli import main
 from kiseki.errors import InputError
-from kiseki.io.ecsv import read_fireball_ecsv
+from kiseki.io.gfe import read_fireball_ecsv
 from kiseki.io.jsonl import read_jsonl
 from kiseki.io.reference import read_dfn_solution
 from kiseki.products.compare import compare_with_solution
@@ -338,7 +338,7 @@ def test_points_flagged_exclude_are_left_out_and_counted(tmp_path):
     p.write_text("\n".join(lines) + "\n")
     (got,) = read_jsonl(p)
     assert list(np.flatnonzero(got.excluded())) == [3, 7] and got.flags[0] == "M"
-    from kiseki.io.ecsv import read_fireball_ecsv as _read  # the station comes from ECSV
+    from kiseki.io.gfe import read_fireball_ecsv as _read  # the station comes from ECSV
 
     sensor = _read(FILES[0]).sensor
     with pytest.warns(UserWarning, match=r"cam36.jsonl: 2 point\(s\).*rows 4, 8"):

@@ -14,7 +14,7 @@ from kiseki.apps.estimate import estimate_files as estimate
 from kiseki.cli import main
 from kiseki.errors import InputError
 from kiseki.ingest import eme2000_to_gcrs as _eme2000_to_gcrs
-from kiseki.io.ecsv import read_fireball_ecsv
+from kiseki.io.gfe import read_fireball_ecsv
 from kiseki.io.jsonl import read_jsonl
 
 DATA = Path(__file__).parent / "data" / "dfn-DN141125_01"

@@ -13,8 +13,7 @@ from astropy.table import Table
 
 from kiseki.errors import InputError
 from kiseki.geoid import geoid_height_m, msl_to_ellipsoidal_m
-from kiseki.io.ecsv import read_fireball_ecsv
-from kiseki.io.gfe import drop_repeated, gfe_file_name, read_gfe, write_gfe
+from kiseki.io.gfe import drop_repeated, gfe_file_name, read_fireball_ecsv, read_gfe, write_gfe
 
 HERE = Path(__file__).parent
 EXAMPLE = HERE / "data" / "gfe" / "2021-04-07T03_56_41_UFO_EastBarnet.ecsv"

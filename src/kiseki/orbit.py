@@ -43,6 +43,7 @@ import numpy as np
 from astropy.time import Time
 
 from kiseki.dynamics import MU_EARTH_M3_S2
+from kiseki.frames import EarthRotation
 
 #: Heliocentric gravitational constant (m^3/s^2; IAU 2015 nominal / DE430).
 MU_SUN_M3_S2 = 1.32712440018e20
@@ -201,7 +202,6 @@ def meteor_orbit(epoch: Time, r_gcrs_m, v_gcrs_m_s, earth=None) -> MeteorOrbit:
         A :class:`kiseki.frames.EarthRotation` for the Earth's angular velocity (default:
         one at ``epoch``).
     """
-    from kiseki.frames import EarthRotation
 
     r = np.asarray(r_gcrs_m, dtype=float)
     v = np.asarray(v_gcrs_m_s, dtype=float)

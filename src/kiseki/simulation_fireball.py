@@ -32,8 +32,16 @@ from pathlib import Path
 import numpy as np
 from astropy.time import Time
 
+from kiseki.dynamics import ReentryDynamics
+from kiseki.frames import EarthRotation, enu_basis, geodetic_to_itrs
+from kiseki.geoid import geoid_height_m
+from kiseki.io.gfe import write_gfe
+from kiseki.io.trajectory_csv import write_trajectory_csv
+from kiseki.measurements import radec, radec_to_azel
 from kiseki.observations import AngleSeries
+from kiseki.propagate import descend_to_height, propagate
 from kiseki.sensors import Sensor
+from kiseki.vehicle import Vehicle
 
 
 @dataclass(frozen=True)
@@ -144,7 +152,6 @@ class FireballEvent:
 
 def entry_state_gcrs(entry: FireballEntry, earth) -> np.ndarray:
     """GCRS state ``(6,)`` at ``entry.epoch_utc`` (``t_s = 0`` of ``earth``)."""
-    from kiseki.frames import enu_basis, geodetic_to_itrs
 
     lat, lon = np.radians(entry.latitude_deg), np.radians(entry.longitude_deg)
     r_itrs = geodetic_to_itrs(lat, lon, entry.height_m)
@@ -166,12 +173,6 @@ def simulate_five_network_event(seed: int = 11, cameras=FIVE_NETWORKS,
     """
     from scipy.interpolate import CubicHermiteSpline
 
-    from kiseki.dynamics import ReentryDynamics
-    from kiseki.frames import EarthRotation
-    from kiseki.geoid import geoid_height_m
-    from kiseki.measurements import radec, radec_to_azel
-    from kiseki.propagate import descend_to_height, propagate
-    from kiseki.vehicle import Vehicle
 
     entry = entry or FireballEntry()
     t0 = Time(entry.epoch_utc, scale="utc")
@@ -259,9 +260,6 @@ def write_five_network_event(event: FireballEvent, folder: str | Path) -> list[P
     ``truth_cameras.csv``: each camera's true station (ellipsoidal height), sigma, clock
     offset and faults. Returns the GFE files, in camera order.
     """
-    from kiseki.frames import EarthRotation
-    from kiseki.io.gfe import write_gfe
-    from kiseki.io.trajectory_csv import write_trajectory_csv
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)

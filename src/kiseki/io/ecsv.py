@@ -4,7 +4,8 @@ Input (one camera per file) is read by :mod:`kiseki.io.gfe` (the whole GFE v1.2 
 DFN's own files: RA/Dec as the measurement with Az/Alt checked beside them, fragments and
 velocity picks as separate series, per-point errors, the light curve, MSL heights through
 the geoid, duplicated epochs and stale frames dropped with a warning);
-:func:`read_fireball_ecsv` gives a file's main series, :func:`kiseki.io.gfe.read_gfe` all.
+:func:`kiseki.io.gfe.read_fireball_ecsv` gives a file's main series,
+:func:`kiseki.io.gfe.read_gfe` all.
 
 Output: a trajectory table with the column names of DFN's own solutions (``datetime``,
 ``latitude``, ``longitude``, ``height``, ``X_geo``..., ``X_eci``..., ``DX_DT_geo``...,
@@ -21,17 +22,31 @@ from astropy.table import Table
 from astropy.time import Time
 
 from kiseki.errors import InputError
-from kiseki.observations import AngleSeries
 
 #: Table meta keys of the station position.
 STATION_KEYS = ("obs_latitude", "obs_longitude", "obs_elevation")
 
 
+def decode_text(path: Path) -> str:
+    """A text file as UTF-8 (with or without BOM), else Windows ANSI (cp1252), else
+    latin-1: the encodings GFE allows (section 3)."""
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError as exc:
+        raise InputError("file not found", source=path) from exc
+    except OSError as exc:
+        raise InputError(f"cannot read file ({exc})", source=path) from exc
+    for encoding in ("utf-8-sig", "cp1252"):
+        try:
+            return raw.decode(encoding)
+        except UnicodeDecodeError:
+            pass
+    return raw.decode("latin-1")
+
+
 def read_ecsv_table(path: str | Path, hint: str = "") -> Table:
     """An astropy ECSV table from UTF-8 or ANSI (cp1252 / latin-1) text; an unreadable file
     is an :class:`InputError` (first line of astropy's complaint, then ``hint``)."""
-    from kiseki.io.gfe import decode_text
-
     text = decode_text(Path(path))
     try:
         with warnings.catch_warnings():
@@ -40,26 +55,6 @@ def read_ecsv_table(path: str | Path, hint: str = "") -> Table:
     except Exception as exc:  # astropy raises several kinds for malformed ECSV
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise InputError(f"not a readable ECSV table ({first}){hint}", source=path) from exc
-
-
-def read_fireball_ecsv(path: str | Path, default_sigma_arcsec: float = 120.0) -> AngleSeries:
-    """Read one camera's ECSV into an :class:`~kiseki.observations.AngleSeries`: fragment
-    0's centroid positions (:func:`kiseki.io.gfe.read_gfe` for the rules). Other fragments
-    and velocity picks in the file are left out with a warning (``read_gfe`` gives them).
-
-    Az/El are taken as refraction-free; a file whose elevations are apparent is marked in
-    :func:`kiseki.io.formats.read_measurement_files` (``refracted``), the one place for it.
-    """
-    from kiseki.io.gfe import read_gfe
-
-    series = read_gfe(path, default_sigma_arcsec=default_sigma_arcsec)
-    if len(series) > 1:
-        warnings.warn(f"{path}: {len(series) - 1} more series in the file ("
-                      + ", ".join(s.sensor_id for s in series[1:])
-                      + f") are not used; only {series[0].sensor_id}: other fragments and "
-                      "velocity picks are other points, estimate them on their own "
-                      "(kiseki.io.gfe.read_gfe)", stacklevel=2)
-    return series[0]
 
 
 def write_fireball_ecsv(path: str | Path, epochs: Time, r_itrs: np.ndarray,

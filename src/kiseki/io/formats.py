@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from kiseki.errors import InputError
-from kiseki.io.ecsv import read_fireball_ecsv
+from kiseki.io.gfe import read_fireball_ecsv
 from kiseki.io.jsonl import read_jsonl
 from kiseki.io.tdm import read_tdm
 from kiseki.observations import AngleSeries

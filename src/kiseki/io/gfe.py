@@ -60,7 +60,12 @@ from pathlib import Path
 import numpy as np
 from astropy.time import Time, TimeDelta
 
+from kiseki._version import __version__
 from kiseki.errors import InputError
+from kiseki.frames import EarthRotation
+from kiseki.geoid import INSTALL_HINT, geoid_height_m, msl_to_ellipsoidal_m
+from kiseki.io.ecsv import read_ecsv_table
+from kiseki.measurements import azel_to_direction_itrs, azel_to_radec, radec, radec_to_azel
 from kiseki.observations import AngleSeries
 from kiseki.sensors import Sensor
 
@@ -106,23 +111,6 @@ class _Group:
         return f"{quantity}{tail}"
 
 
-def decode_text(path: Path) -> str:
-    """A text file as UTF-8 (with or without BOM), else Windows ANSI (cp1252), else
-    latin-1: the encodings GFE allows (section 3)."""
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError as exc:
-        raise InputError("file not found", source=path) from exc
-    except OSError as exc:
-        raise InputError(f"cannot read file ({exc})", source=path) from exc
-    for encoding in ("utf-8-sig", "cp1252"):
-        try:
-            return raw.decode(encoding)
-        except UnicodeDecodeError:
-            pass
-    return raw.decode("latin-1")
-
-
 def _is_dfn(meta: dict) -> bool:
     origin = str(meta.get("origin", "")).lower()
     return "desert fireball" in origin or "dfn_camera_codename" in meta
@@ -157,7 +145,6 @@ def read_gfe(path: str | Path, *, default_sigma_arcsec: float = 120.0,
     One :class:`~kiseki.observations.AngleSeries` per fragment and pick kind, fragment 0's
     centroid first (sensor ``CAMERA``), then ``CAMERA.V``, ``CAMERA.frag1``, ...
     """
-    from kiseki.io.ecsv import read_ecsv_table
 
     path = Path(path)
     t = read_ecsv_table(path)
@@ -176,7 +163,6 @@ def read_gfe(path: str | Path, *, default_sigma_arcsec: float = 120.0,
         raise InputError(f"heights must be 'msl' or 'ellipsoid', not '{heights}'",
                          source=path, field="obs_elevation")
     if heights == "msl":
-        from kiseki.geoid import INSTALL_HINT, msl_to_ellipsoidal_m
 
         try:
             h = float(msl_to_ellipsoidal_m(lat, lon, h))
@@ -432,8 +418,6 @@ def check_azalt_against_radec(s: AngleSeries, azimuth_deg: np.ndarray,
     ``default_sigma_arcsec`` where the file has none); an :class:`InputError` when most
     rows disagree by more than a degree. Blank Az/Alt cells are not checked.
     """
-    from kiseki.frames import EarthRotation
-    from kiseki.measurements import azel_to_direction_itrs
 
     ok = np.isfinite(azimuth_deg) & np.isfinite(altitude_deg)
     if not ok.any():
@@ -554,7 +538,6 @@ def _unit(ra_rad, dec_rad) -> np.ndarray:
 
 def _columns_of(s: AngleSeries, earth, t_s: np.ndarray) -> dict[str, np.ndarray]:
     """ra, dec (J2000), azimuth, altitude (of date, refraction-free) of one series (deg)."""
-    from kiseki.measurements import azel_to_radec, radec, radec_to_azel
 
     sen = s.sensor
     lat, lon = np.radians(sen.latitude_deg), np.radians(sen.longitude_deg)
@@ -619,8 +602,6 @@ def write_gfe(path: str | Path, series, *, software: str = "KISEKI",
     """
     from astropy.table import MaskedColumn, Table
 
-    import kiseki
-    from kiseki.frames import EarthRotation
 
     items = [series] if isinstance(series, AngleSeries) else list(series)
     if not items:
@@ -687,7 +668,6 @@ def write_gfe(path: str | Path, series, *, software: str = "KISEKI",
     if flags is not None:
         cols["flag"] = flags.astype(str)
     if height_msl_m is None:
-        from kiseki.geoid import geoid_height_m
 
         height_msl_m = sen.height_m - float(geoid_height_m(sen.latitude_deg,
                                                            sen.longitude_deg))
@@ -695,7 +675,7 @@ def write_gfe(path: str | Path, series, *, software: str = "KISEKI",
     header = {"obs_latitude": float(sen.latitude_deg),
               "obs_longitude": float((sen.longitude_deg + 180.0) % 360.0 - 180.0),
               "obs_elevation": round(float(height_msl_m), 3),
-              "origin": origin or f"kiseki {kiseki.__version__}",
+              "origin": origin or f"kiseki {__version__}",
               **{k: own[k] for k in CARRIED_META if k in own},
               "camera_id": camera}
     header.setdefault("location", camera)
@@ -718,3 +698,21 @@ def write_gfe(path: str | Path, series, *, software: str = "KISEKI",
         path = path / gfe_file_name(epochs[0], software, str(header["location"]))
     table.write(path, format="ascii.ecsv", delimiter=",", overwrite=True)
     return path
+
+
+def read_fireball_ecsv(path: str | Path, default_sigma_arcsec: float = 120.0) -> AngleSeries:
+    """Read one camera's ECSV into an :class:`~kiseki.observations.AngleSeries`: fragment
+    0's centroid positions (:func:`kiseki.io.gfe.read_gfe` for the rules). Other fragments
+    and velocity picks in the file are left out with a warning (``read_gfe`` gives them).
+
+    Az/El are taken as refraction-free; a file whose elevations are apparent is marked in
+    :func:`kiseki.io.formats.read_measurement_files` (``refracted``), the one place for it.
+    """
+    series = read_gfe(path, default_sigma_arcsec=default_sigma_arcsec)
+    if len(series) > 1:
+        warnings.warn(f"{path}: {len(series) - 1} more series in the file ("
+                      + ", ".join(s.sensor_id for s in series[1:])
+                      + f") are not used; only {series[0].sensor_id}: other fragments and "
+                      "velocity picks are other points, estimate them on their own "
+                      "(kiseki.io.gfe.read_gfe)", stacklevel=2)
+    return series[0]
