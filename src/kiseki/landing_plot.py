@@ -10,6 +10,7 @@ coastlines and borders around the point, so the map is never blank. The lines co
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -36,7 +37,7 @@ def landing_map(path: Path, p, local_lines, wide_lines, wide_box, stations=(),
     objects with ``id``, ``latitude_deg``, ``longitude_deg``.
     """
     plt = _pyplot()
-    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(12, 6), gridspec_kw={"width_ratios": [3, 2]})
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(13, 6), gridspec_kw={"width_ratios": [3, 2]})
     _draw_lines(ax, local_lines)
     ax.scatter(p.lon_deg, p.lat_deg, s=2, color="0.6", alpha=0.5, label="samples", zorder=2)
     for k, poly in p.ellipses.items():
@@ -53,21 +54,27 @@ def landing_map(path: Path, p, local_lines, wide_lines, wide_box, stations=(),
                     np.log10(m) % 1.0, 1.0, atol=1e-6):
                 ax.annotate(f"{m:g} kg", (lo, la), fontsize=7, color="tab:purple")
     ax.plot(p.point_lon_deg, p.point_lat_deg, "r*", ms=12, label="predicted point", zorder=5)
-    lons = np.concatenate([p.track_lon_deg, p.ellipses[3][:, 1]])
-    lats = np.concatenate([p.track_lat_deg, p.ellipses[3][:, 0]])
     for s in stations:
         ax.plot(s.longitude_deg, s.latitude_deg, "b^", ms=8, zorder=5)
         ax.annotate(s.id, (s.longitude_deg, s.latitude_deg), fontsize=8, color="b")
-        lons, lats = np.append(lons, s.longitude_deg), np.append(lats, s.latitude_deg)
-    pad_lon = 0.05 * (np.ptp(lons) + 1e-3)
-    pad_lat = 0.05 * (np.ptp(lats) + 1e-3)
-    ax.set_xlim(lons.min() - pad_lon, lons.max() + pad_lon)
-    ax.set_ylim(lats.min() - pad_lat, lats.max() + pad_lat)
+    # The view: the 3-sigma ellipse and the fall line, square on the ground, with a margin
+    # (the track and far stations run off it; the locator shows the wide view).
+    lats = [p.ellipses[3][:, 0]]
+    lons = [p.ellipses[3][:, 1]]
+    if p.fall_line is not None:
+        lats.append(p.fall_line.lat_deg)
+        lons.append(p.fall_line.lon_deg)
+    lats, lons = np.concatenate(lats), np.concatenate(lons)
+    coslat = np.cos(np.radians(p.point_lat_deg))
+    half = 0.65 * max(np.ptp(lats), np.ptp(lons) * coslat, 1e-4)
+    mid_lat, mid_lon = 0.5 * (lats.min() + lats.max()), 0.5 * (lons.min() + lons.max())
+    ax.set_xlim(mid_lon - half / coslat, mid_lon + half / coslat)
+    ax.set_ylim(mid_lat - half, mid_lat + half)
     ax.set_aspect(1.0 / np.cos(np.radians(p.point_lat_deg)))
     ax.set_xlabel("longitude, deg")
     ax.set_ylabel("latitude, deg")
     ax.set_title(title, fontsize=10)
-    ax.legend(fontsize=7, loc="best")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.grid(alpha=0.3)
     _draw_lines(ax2, wide_lines)
     ax2.plot(p.point_lon_deg, p.point_lat_deg, "r*", ms=12)
@@ -81,5 +88,9 @@ def landing_map(path: Path, p, local_lines, wide_lines, wide_box, stations=(),
                                "kiseki[map])"), fontsize=9)
     ax2.set_xlabel("longitude, deg")
     ax2.grid(alpha=0.3)
-    fig.text(0.01, 0.01, p.atmosphere[:160], fontsize=6)
+    ax.text(0.01, 0.01, "\n".join(textwrap.wrap(p.atmosphere, 90)[:4]), fontsize=6,
+            transform=ax.transAxes, va="bottom", zorder=6,
+            bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "none"})
+    for a in (ax, ax2):
+        a.ticklabel_format(useOffset=False, style="plain")
     return _save(fig, path)
