@@ -80,6 +80,8 @@ def landing_map(path: Path, p, local_lines, wide_lines, wide_box, stations=(),
     ax2.plot(p.point_lon_deg, p.point_lat_deg, "r*", ms=12)
     for s in stations:
         ax2.plot(s.longitude_deg, s.latitude_deg, "b^", ms=5)
+        ax2.annotate(s.id, (s.longitude_deg, s.latitude_deg), fontsize=7, color="b",
+                     xytext=(3, 3), textcoords="offset points")
     (w, e), (s_, n) = wide_box
     ax2.set_xlim(w, e)
     ax2.set_ylim(s_, n)
