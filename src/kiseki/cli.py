@@ -16,6 +16,8 @@ import numpy as np
 
 from kiseki.apps import compare as compare_app
 from kiseki.apps import estimate as estimate_app
+from kiseki.apps import replay as replay_app
+from kiseki.apps import serve as serve_app
 from kiseki.apps import simulate as simulate_app
 from kiseki.apps import study as study_app
 from kiseki.errors import InputError
@@ -58,6 +60,14 @@ def _cmd_estimate(args) -> int:
 
 def _cmd_compare(args) -> int:
     return compare_app.run(args)
+
+
+def _cmd_serve(args) -> int:
+    return serve_app.run(args)
+
+
+def _cmd_replay(args) -> int:
+    return replay_app.run(args)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -133,6 +143,22 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True, help="output folder")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG plot")
     s.set_defaults(func=_cmd_compare)
+
+    s = sub.add_parser("serve", help="live service: stations stream to it, the map watches")
+    s.add_argument("campaign", help="campaign TOML: stations and tokens, object, service")
+    s.add_argument("--host", help="bind address (default: the campaign's, else 127.0.0.1)")
+    s.add_argument("--port", type=int, help="port (default: the campaign's, else 8765)")
+    s.set_defaults(func=_cmd_serve)
+
+    s = sub.add_parser("replay", help="stream recorded measurements to a running service")
+    s.add_argument("files", nargs="+", help="JSON-lines measurement files")
+    s.add_argument("--to", required=True, help="the service, e.g. http://127.0.0.1:8765")
+    s.add_argument("--token-file", required=True,
+                   help="TOML with a [tokens] table (station = token); the campaign will do")
+    s.add_argument("--speed", default="1x", help="1x real time, 10x faster, max (default 1x)")
+    s.add_argument("--retry-s", type=float, default=30.0,
+                   help="keep retrying a message through a lost connection this long")
+    s.set_defaults(func=_cmd_replay)
     return p
 
 

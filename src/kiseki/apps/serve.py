@@ -1,0 +1,44 @@
+"""``kiseki serve CAMPAIGN.toml``: the live service (stations in, dashboard out).
+
+Reads the campaign, opens and replays its message log, and runs the Starlette app
+(:mod:`kiseki.service.app`) on uvicorn until interrupted. Needs the ``serve`` extra.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+
+from kiseki.errors import InputError
+from kiseki.io.campaign import LOOPBACK_HOSTS, read_campaign
+
+try:  # the serve extra
+    import uvicorn
+
+    from kiseki.service.app import create_app
+except ImportError as _exc:
+    uvicorn = create_app = None
+    _MISSING = _exc.name
+
+#: Largest WebSocket frame, bytes: a message is at most 4 KiB.
+WS_MAX_BYTES = 65536
+
+
+def run(args) -> int:
+    campaign = read_campaign(args.campaign)
+    host = args.host or campaign.host
+    port = campaign.port if args.port is None else args.port
+    if host not in LOOPBACK_HOSTS and campaign.viewer_token is None:
+        raise InputError(f"bound to '{host}', the dashboard needs a viewer_token in the "
+                         "campaign's [service] table", field="--host")
+    if uvicorn is None:
+        raise InputError(f"kiseki serve needs the serve extra: pip install 'kiseki[serve]' "
+                         f"({_MISSING} is missing)")
+    campaign = dataclasses.replace(campaign, host=host, port=port)
+    logging.basicConfig(level=logging.INFO, format="kiseki serve: %(message)s")
+    app = create_app(campaign)
+    print(f"kiseki serve: {len(campaign.sensors)} station(s), log {campaign.log_path}; "
+          f"dashboard http://{host}:{port}/", flush=True)
+    uvicorn.run(app, host=host, port=port, ws_max_size=WS_MAX_BYTES, log_level="warning",
+                access_log=False)
+    return 0

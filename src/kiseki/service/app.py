@@ -1,0 +1,362 @@
+"""The ASGI service of ``kiseki serve``: stations in, dashboard out (the ``serve`` extra).
+
+Routes (see ``docs/live.md``):
+
+* ``POST /api/v1/measurements``: a station's messages as JSON lines (one or more); headers
+  ``X-Kiseki-Station: ID`` and ``Authorization: Bearer TOKEN``. Answers one acknowledgement
+  per line, ``200`` when every line was accepted (or was a duplicate), ``422`` when some
+  were refused, ``401`` for an unknown station or bad token, ``413`` for a body over
+  :data:`MAX_BODY_BYTES`.
+* ``WS /ws/station``: the same headers on the handshake, then one message per text frame and
+  one acknowledgement back for each; a bad handshake gets one refusal and close code 1008.
+* ``WS /ws/viewer``: the dashboard's feed of snapshots (:mod:`kiseki.service.publish`) after
+  each update (at most ``publish_rate_hz``) and once a second regardless.
+* ``GET /api/v1/state``: the latest snapshot with the whole track; ``GET /api/v1/status``:
+  counters, publication lags and the log; ``GET /``: the dashboard (assets under
+  ``/static``, all bundled).
+
+Viewer routes need the campaign's ``viewer_token`` (``Authorization: Bearer`` or
+``?token=``) whenever it has one, which it must when bound beyond loopback.
+
+One event loop runs everything that touches the tracker, so no lock is needed; a landing
+prediction runs in a worker thread on a copy of the state.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import hmac
+import json
+import logging
+import math
+import time
+from collections import deque
+from pathlib import Path
+
+import numpy as np
+from astropy.time import Time
+from starlette.applications import Starlette
+from starlette.requests import Request
+from starlette.responses import FileResponse, JSONResponse, Response
+from starlette.routing import Mount, Route, WebSocketRoute
+from starlette.staticfiles import StaticFiles
+from starlette.websockets import WebSocket, WebSocketDisconnect
+
+from kiseki.descent.predict import predict_landing
+from kiseki.descent.start import CartesianStart
+from kiseki.io.campaign import Campaign
+from kiseki.service.core import LiveCore
+from kiseki.service.log import MeasurementLog
+from kiseki.service.protocol import Refusal
+from kiseki.service.publish import Publisher
+
+LOG = logging.getLogger("kiseki.service")
+STATIC = Path(__file__).parent / "static"
+#: Largest HTTP body, bytes (about 6,000 measurements).
+MAX_BODY_BYTES = 1 << 20
+#: Heartbeat of the viewer feed when nothing changes, s.
+HEARTBEAT_S = 1.0
+#: Points of the landing track kept in a snapshot.
+LANDING_TRACK_POINTS = 200
+
+
+def _bearer(headers, query=None) -> str | None:
+    auth = headers.get("authorization", "")
+    if auth.lower().startswith("bearer "):
+        return auth[7:].strip()
+    return None if query is None else query.get("token")
+
+
+def _peer(conn) -> str:
+    c = conn.client
+    return "?" if c is None else f"{c.host}:{c.port}"
+
+
+def _finite(obj):
+    """``obj`` with non-finite floats as None (JSON has no NaN)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    return obj
+
+
+def dumps(obj) -> str:
+    try:
+        return json.dumps(obj, allow_nan=False, separators=(",", ":"))
+    except ValueError:
+        return json.dumps(_finite(obj), allow_nan=False, separators=(",", ":"))
+
+
+def landing_summary(pred, from_epoch_utc: str, seconds: float) -> dict:
+    """The dashboard's part of a :class:`~kiseki.descent.LandingPrediction`."""
+    step = max(1, int(np.ceil(pred.track_lat_deg.size / LANDING_TRACK_POINTS)))
+    a3, b3, az = pred.ellipse_axes_m(3)
+    return {"from_epoch_utc": from_epoch_utc, "computed_in_s": seconds,
+            "method": pred.method, "samples": pred.samples,
+            "lat_deg": pred.point_lat_deg, "lon_deg": pred.point_lon_deg,
+            "impact_epoch_utc": pred.impact_epoch.utc.isot,
+            "ellipses": {str(k): v.tolist() for k, v in pred.ellipses.items()},
+            "semi_major_3sigma_m": a3, "semi_minor_3sigma_m": b3, "major_azimuth_deg": az,
+            "track": np.column_stack([pred.track_lat_deg, pred.track_lon_deg])[::step]
+            .tolist()}
+
+
+class Service:
+    """The running service: core, publisher, viewers and background tasks."""
+
+    def __init__(self, campaign: Campaign, clock=time.time) -> None:
+        self.campaign = campaign
+        self.clock = clock
+        self.log = MeasurementLog.open(campaign.log_path)
+        self.core = LiveCore(campaign, None, clock)
+        replayed = self.core.replay(self.log.records)
+        self.log.records = []
+        self.core.log = self.log
+        self.replayed = replayed
+        if replayed:
+            LOG.warning("replayed %d log record(s) from %s", replayed, campaign.log_path)
+        self.publisher = Publisher(self.core)
+        self.viewers: set[WebSocket] = set()
+        self.lags_s: deque = deque(maxlen=200_000)
+        self._dirty = asyncio.Event()
+        self._trigger_unix_s: float | None = None
+        self._last_publish = 0.0
+        self._tasks: list[asyncio.Task] = []
+        self._landing_epoch: str | None = None
+
+    # -- background -----------------------------------------------------------------------
+    async def start(self) -> None:
+        self._dirty = asyncio.Event()
+        self._tasks = [asyncio.create_task(self._publish_loop()),
+                       asyncio.create_task(self._idle_loop())]
+        if self.campaign.landing is not None:
+            self._tasks.append(asyncio.create_task(self._landing_loop()))
+
+    async def stop(self) -> None:
+        for t in self._tasks:
+            t.cancel()
+        for t in self._tasks:
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await t
+        self.log.close()
+
+    def updated(self, received_unix_s: float) -> None:
+        """New epochs were processed: publish soon (the receipt time measures the lag)."""
+        if self._trigger_unix_s is None:
+            self._trigger_unix_s = received_unix_s
+        self._dirty.set()
+
+    async def _publish_loop(self) -> None:
+        period = 1.0 / self.campaign.publish_rate_hz
+        while True:
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self._dirty.wait(), HEARTBEAT_S)
+            self._dirty.clear()
+            wait = self._last_publish + period - time.perf_counter()
+            if wait > 0:
+                await asyncio.sleep(wait)
+            try:
+                await self.publish()
+            except Exception:  # a snapshot must never stop the feed
+                LOG.exception("publishing a snapshot failed")
+
+    async def publish(self) -> None:
+        self._last_publish = time.perf_counter()
+        trigger, self._trigger_unix_s = self._trigger_unix_s, None
+        snap = self.publisher.snapshot()
+        snap["trigger_received_unix_s"] = trigger
+        text = dumps(snap)
+        for ws in list(self.viewers):
+            try:
+                await asyncio.wait_for(ws.send_text(text), 2.0)
+            except Exception:  # a gone or stuck viewer is dropped
+                self.viewers.discard(ws)
+        if trigger is not None:
+            self.lags_s.append(time.time() - trigger)
+
+    async def _idle_loop(self) -> None:
+        idle = self.campaign.idle_flush_s
+        while True:
+            await asyncio.sleep(0.25)
+            core = self.core
+            if (idle > 0 and core.tracker._pending and core.last_accept_unix_s is not None
+                    and self.clock() - core.last_accept_unix_s > idle):
+                now = self.clock()
+                if core.flush(now):
+                    self.updated(now)
+
+    async def _landing_loop(self) -> None:
+        settings = self.campaign.landing
+        while True:
+            await asyncio.sleep(settings.interval_s)
+            est = self.core.tracker.updates[-1] if self.core.tracker.updates else None
+            if est is None or est.epoch_utc == self._landing_epoch:
+                continue
+            self._landing_epoch = est.epoch_utc
+            x, p = est.x[:6].copy(), est.p[:6, :6].copy()
+            try:
+                t0 = time.perf_counter()
+                pred = await asyncio.to_thread(self._predict, est.epoch_utc, x, p)
+                self.publisher.landing = landing_summary(pred, est.epoch_utc,
+                                                         time.perf_counter() - t0)
+                self.publisher.landing_error = None
+            except Exception as exc:  # a state the descent model cannot fly: say so
+                self.publisher.landing_error = f"landing prediction failed: {exc}"
+                LOG.warning("%s", self.publisher.landing_error)
+            self._dirty.set()
+
+    def _predict(self, epoch_utc: str, x: np.ndarray, p: np.ndarray):
+        s = self.campaign.landing
+        start = CartesianStart.from_gcrs(Time(epoch_utc, scale="utc"), x, p,
+                                         "live estimate")
+        return predict_landing(start, s.capsule, samples=s.samples, method=s.method,
+                               ground_height_m=s.ground_height_m)
+
+    # -- access ---------------------------------------------------------------------------
+    def viewer_allowed(self, token: str | None) -> bool:
+        want = self.campaign.viewer_token
+        if want is None:
+            return True
+        return hmac.compare_digest((token or "").encode(), want.encode())
+
+    def status(self) -> dict:
+        lags = np.array(self.lags_s) if self.lags_s else np.zeros(0)
+
+        def q(f: float) -> float | None:
+            return float(np.quantile(lags, f)) if lags.size else None
+
+        return {"counters": self.core.counters(), "replayed": self.replayed,
+                "log": str(self.campaign.log_path), "viewers": len(self.viewers),
+                "publish_lag_s": {"count": int(lags.size), "p50": q(0.5), "p99": q(0.99),
+                                  "max": q(1.0)},
+                "filter_errors": self.core.filter_errors[-10:]}
+
+
+def create_app(campaign: Campaign, clock=time.time) -> Starlette:
+    """The Starlette application of ``campaign`` (log opened and replayed on start-up)."""
+    holder: dict[str, Service] = {}
+
+    @contextlib.asynccontextmanager
+    async def lifespan(app):
+        svc = Service(campaign, clock)
+        holder["svc"] = svc
+        app.state.service = svc
+        await svc.start()
+        try:
+            yield
+        finally:
+            await svc.stop()
+
+    def svc() -> Service:
+        return holder["svc"]
+
+    def denied() -> JSONResponse:
+        return JSONResponse({"ok": False, "reason": "viewer_token",
+                             "error": "a viewer token is needed (Authorization: Bearer or "
+                                      "?token=)"}, status_code=401)
+
+    async def index(request: Request) -> Response:
+        return FileResponse(STATIC / "index.html", media_type="text/html")
+
+    async def state(request: Request) -> Response:
+        s = svc()
+        if not s.viewer_allowed(_bearer(request.headers, request.query_params)):
+            return denied()
+        return Response(dumps(s.publisher.snapshot(track_points=None)),
+                        media_type="application/json")
+
+    async def status(request: Request) -> Response:
+        s = svc()
+        if not s.viewer_allowed(_bearer(request.headers, request.query_params)):
+            return denied()
+        return Response(dumps(s.status()), media_type="application/json")
+
+    async def measurements(request: Request) -> Response:
+        s = svc()
+        peer = _peer(request)
+        received = s.clock()
+        try:
+            station = s.core.authenticate(request.headers.get("x-kiseki-station"),
+                                          _bearer(request.headers))
+        except Refusal as r:
+            s.core.refuse(r, peer)
+            return JSONResponse(r.as_json(), status_code=401)
+        size = request.headers.get("content-length")
+        if size is not None and (not size.isdigit() or int(size) > MAX_BODY_BYTES):
+            r = Refusal("too_large", f"a request body is at most {MAX_BODY_BYTES} bytes")
+            s.core.refuse(r, peer)
+            return JSONResponse(r.as_json(), status_code=413)
+        body = bytearray()
+        async for chunk in request.stream():
+            body += chunk
+            if len(body) > MAX_BODY_BYTES:
+                r = Refusal("too_large", f"a request body is at most {MAX_BODY_BYTES} bytes")
+                s.core.refuse(r, peer)
+                return JSONResponse(r.as_json(), status_code=413)
+        acks, updated = [], False
+        for line in bytes(body).split(b"\n"):
+            if not line.strip():
+                continue
+            ack = s.core.submit_authenticated(station, line, peer, received)
+            updated |= bool(ack.updates)
+            acks.append(ack.as_json())
+        if updated:
+            s.updated(received)
+        if not acks:
+            r = Refusal("malformed", "no message in the request body")
+            s.core.refuse(r, peer)
+            return JSONResponse(r.as_json(), status_code=422)
+        ok = all(a["ok"] for a in acks)
+        return JSONResponse({"ok": ok, "acks": acks}, status_code=200 if ok else 422)
+
+    async def station_ws(ws: WebSocket) -> None:
+        s = svc()
+        peer = _peer(ws)
+        await ws.accept()
+        try:
+            station = s.core.authenticate(ws.headers.get("x-kiseki-station"),
+                                          _bearer(ws.headers))
+        except Refusal as r:
+            s.core.refuse(r, peer)
+            await ws.send_text(dumps(r.as_json()))
+            await ws.close(code=1008, reason=r.reason)
+            return
+        try:
+            while True:
+                text = await ws.receive_text()
+                received = s.clock()
+                ack = s.core.submit_authenticated(station, text, peer, received)
+                if ack.updates:
+                    s.updated(received)
+                await ws.send_text(dumps(ack.as_json()))
+        except (WebSocketDisconnect, RuntimeError):
+            return
+
+    async def viewer_ws(ws: WebSocket) -> None:
+        s = svc()
+        await ws.accept()
+        if not s.viewer_allowed(_bearer(ws.headers, ws.query_params)):
+            await ws.send_text(dumps({"type": "error", "reason": "viewer_token",
+                                      "error": "a viewer token is needed"}))
+            await ws.close(code=1008, reason="viewer_token")
+            return
+        await ws.send_text(dumps(s.publisher.snapshot()))
+        s.viewers.add(ws)
+        try:
+            while True:
+                await ws.receive_text()  # nothing is expected; this notices a disconnect
+        except (WebSocketDisconnect, RuntimeError):
+            pass
+        finally:
+            s.viewers.discard(ws)
+
+    routes = [Route("/", index), Route("/api/v1/state", state),
+              Route("/api/v1/status", status),
+              Route("/api/v1/measurements", measurements, methods=["POST"]),
+              WebSocketRoute("/ws/station", station_ws), WebSocketRoute("/ws/viewer", viewer_ws),
+              Mount("/static", StaticFiles(directory=STATIC), name="static")]
+    return Starlette(routes=routes, lifespan=lifespan)

@@ -1,0 +1,285 @@
+"""The live service's core, free of sockets: authenticate, check, log, filter, count.
+
+:class:`LiveCore` is what every transport (WebSocket, HTTP POST, a test) calls, one message at
+a time, from one thread. :meth:`LiveCore.submit` does, in order:
+
+1. the station's token, compared in constant time (:func:`hmac.compare_digest`); an unknown
+   station is compared against a dummy so its timing says nothing;
+2. the message (:func:`~kiseki.service.protocol.parse_message`), then the checks that need the
+   stream: the message names the token's station, its epoch is not far in the future (of the
+   wall clock, or of the latest accepted epoch), the station has no other message at that
+   epoch, and it keeps one kind of measurement (angles or bearings);
+3. a repeat of an accepted ``(sensor, seq)`` is acknowledged as a duplicate and dropped;
+4. the message is appended to the log (fsync'd), and only then acknowledged;
+5. it goes to the :class:`~kiseki.Tracker` (reorder window), whose updates are kept.
+
+A refused message never reaches the log or the filter; it is counted per reason and logged
+(at most :data:`LOG_REFUSALS_PER_S` lines a second, then a summary). :meth:`LiveCore.replay`
+feeds a log's records back through step 5 alone, which rebuilds the same estimate.
+"""
+
+from __future__ import annotations
+
+import hmac
+import logging
+import time
+import warnings
+from collections import Counter, deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from kiseki.errors import InputError
+from kiseki.estimation.tracker import Tracker, TrackerUpdate
+from kiseki.io.campaign import Campaign
+from kiseki.service.log import MeasurementLog
+from kiseki.service.protocol import REASONS, Message, Refusal, parse_message
+
+LOG = logging.getLogger("kiseki.service")
+#: Refusals logged one by one per second before they are only summed up.
+LOG_REFUSALS_PER_S = 10
+#: Window over which per-station message rates are measured, s.
+RATE_WINDOW_S = 10.0
+_DUMMY_TOKEN = b"\x00" * 32
+
+
+@dataclass
+class StationStats:
+    """What the dashboard shows of a station: messages, rate, the latest one."""
+
+    count: int = 0
+    last_receipt_unix_s: float | None = None
+    receipts: deque = field(default_factory=lambda: deque(maxlen=4096))
+    last: Message | None = None
+    kind: str | None = None  # "radec" or "bearing"
+
+    def rate_hz(self, now_unix_s: float) -> float:
+        while self.receipts and self.receipts[0] < now_unix_s - RATE_WINDOW_S:
+            self.receipts.popleft()
+        return len(self.receipts) / RATE_WINDOW_S
+
+
+@dataclass
+class Ack:
+    """The answer to one message: ``ok`` and, for an accepted one, its log index ``n``."""
+
+    ok: bool
+    seq: int | None = None
+    n: int | None = None
+    duplicate: bool = False
+    reason: str | None = None
+    error: str | None = None
+    updates: list[TrackerUpdate] = field(default_factory=list)
+
+    def as_json(self) -> dict:
+        if not self.ok:
+            return {"ok": False, "seq": self.seq, "reason": self.reason, "error": self.error}
+        out = {"ok": True, "seq": self.seq}
+        if self.duplicate:
+            out["duplicate"] = True
+        else:
+            out["n"] = self.n
+        return out
+
+
+class LiveCore:
+    """One campaign's tracker behind the checks of the module docstring.
+
+    ``log`` the open message log (None: nothing is kept, for tests of the checks);
+    ``clock`` wall-clock POSIX seconds (a test may pin it)."""
+
+    def __init__(self, campaign: Campaign, log: MeasurementLog | None = None,
+                 clock=time.time) -> None:
+        self.campaign = campaign
+        self.log = log
+        self.clock = clock
+        self.tracker = Tracker.create(campaign.sensors, campaign.initial, campaign.vehicle,
+                                      reorder_window_s=campaign.reorder_window_s)
+        self._tokens = {sid: tok.encode("utf-8") for sid, tok in campaign.tokens.items()}
+        self.stations = {s.id: StationStats() for s in campaign.sensors}
+        self._seen: dict[str, set[int]] = {s.id: set() for s in campaign.sensors}
+        self._epochs: dict[str, dict[int, int]] = {s.id: {} for s in campaign.sensors}
+        self.refused: Counter = Counter({r: 0 for r in REASONS})
+        self.accepted = 0
+        self.duplicates = 0
+        self.excluded = 0
+        self.filter_errors: list[str] = []
+        self.latest_epoch_unix_s: float | None = None
+        self.last_accept_unix_s: float | None = None
+        self._log_second = 0
+        self._log_count = 0
+        self._log_suppressed = 0
+
+    # -- checks ---------------------------------------------------------------------------
+    def authenticate(self, station: str | None, token: str | None) -> str:
+        """The station a token belongs to, or :class:`Refusal` (``unknown_station``,
+        ``bad_token``); the comparison takes the same time whether the station exists."""
+        given = (token or "").encode("utf-8")
+        expected = self._tokens.get(station or "")
+        ok = hmac.compare_digest(given, _DUMMY_TOKEN if expected is None else expected)
+        if expected is None:
+            raise Refusal("unknown_station", f"no station {station!r} in this campaign")
+        if not ok:
+            raise Refusal("bad_token", f"wrong token for station {station!r}")
+        return station
+
+    def refuse(self, refusal: Refusal, peer: str = "?", seq: int | None = None) -> Ack:
+        """Count and log a refusal; the :class:`Ack` to send back."""
+        self.refused[refusal.reason] += 1
+        now = int(self.clock())
+        if now != self._log_second:
+            if self._log_suppressed:
+                LOG.warning("refused %d more message(s) in the last second(s) (not shown)",
+                            self._log_suppressed)
+            self._log_second, self._log_count, self._log_suppressed = now, 0, 0
+        self._log_count += 1
+        if self._log_count <= LOG_REFUSALS_PER_S:
+            LOG.warning("refused from %s: %s: %s", peer, refusal.reason, refusal.detail)
+        else:
+            self._log_suppressed += 1
+        return Ack(False, seq, reason=refusal.reason, error=refusal.detail)
+
+    def _check_stream(self, station: str, msg: Message) -> None:
+        if msg.sensor != station:
+            raise Refusal("bad_token", f"this token is for station {station!r}, the message "
+                                       f"names {msg.sensor!r}")
+        c = self.campaign
+        now = self.clock()
+        if msg.epoch_unix_s > now + c.max_future_s:
+            raise Refusal("far_future", f"epoch {msg.epoch} is {msg.epoch_unix_s - now:.1f} s "
+                                        f"ahead of this service's clock (at most "
+                                        f"{c.max_future_s:g} s)")
+        if (self.latest_epoch_unix_s is not None
+                and msg.epoch_unix_s > self.latest_epoch_unix_s + c.max_gap_s):
+            raise Refusal("far_future", f"epoch {msg.epoch} is "
+                                        f"{msg.epoch_unix_s - self.latest_epoch_unix_s:.1f} s "
+                                        f"after the latest accepted one (at most "
+                                        f"{c.max_gap_s:g} s)")
+        other = self._epochs[station].get(_epoch_key(msg))
+        if other is not None:
+            raise Refusal("duplicate_epoch", f"station {station!r} already sent a measurement "
+                                             f"at {msg.epoch} (seq {other})")
+        kind = "bearing" if msg.kind == "AZ" else "radec"
+        had = self.stations[station].kind
+        if had is not None and had != kind:
+            raise Refusal("wrong_kind", f"station {station!r} sends {had} measurements; this "
+                                        f"is a {kind}")
+
+    # -- input ----------------------------------------------------------------------------
+    def submit(self, station: str | None, token: str | None, text, peer: str = "?",
+               received_unix_s: float | None = None) -> Ack:
+        """Everything one message goes through (module docstring); never raises for bad
+        input: the :class:`Ack` says what happened."""
+        try:
+            station = self.authenticate(station, token)
+        except Refusal as r:
+            return self.refuse(r, peer)
+        return self.submit_authenticated(station, text, peer, received_unix_s)
+
+    def submit_authenticated(self, station: str, text, peer: str = "?",
+                             received_unix_s: float | None = None) -> Ack:
+        """:meth:`submit` for a station whose token was checked once (a WebSocket)."""
+        try:
+            msg = parse_message(text)
+        except Refusal as r:
+            return self.refuse(r, peer)
+        if msg.sensor == station and msg.seq in self._seen[station]:
+            self.duplicates += 1
+            return Ack(True, msg.seq, duplicate=True)
+        try:
+            self._check_stream(station, msg)
+        except Refusal as r:
+            return self.refuse(r, peer, msg.seq)
+        received = self.clock() if received_unix_s is None else received_unix_s
+        n = None
+        if self.log is not None:
+            n = self.log.append({"received_unix_s": received, "event": "measurement",
+                                 "message": msg.record})
+        updates = self._apply(msg, received)
+        return Ack(True, msg.seq, n=n, updates=updates)
+
+    def flush(self, received_unix_s: float | None = None) -> list[TrackerUpdate]:
+        """Process the reorder window now (logged, so a replay does the same)."""
+        if not self.tracker._pending and self.tracker.started:
+            return []
+        received = self.clock() if received_unix_s is None else received_unix_s
+        if self.log is not None:
+            self.log.append({"received_unix_s": received, "event": "flush"})
+        return self._flush()
+
+    def _flush(self) -> list[TrackerUpdate]:
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                return self.tracker.flush()
+        except InputError as exc:
+            self._filter_error(exc)
+            return []
+
+    def replay(self, records) -> int:
+        """Feed a log's records through the filter (no checks, nothing logged): the state
+        a crash interrupted. Returns how many records were replayed."""
+        count = 0
+        for rec in records:
+            if rec["event"] == "flush":
+                self._flush()
+            else:
+                try:
+                    msg = parse_message(rec["message"])
+                except Refusal as r:
+                    raise InputError(f"log record {rec.get('n')} is not a valid message "
+                                     f"({r.detail})", source=self.log and self.log.path) from r
+                self._apply(msg, float(rec["received_unix_s"]))
+            count += 1
+        return count
+
+    def _apply(self, msg: Message, received_unix_s: float) -> list[TrackerUpdate]:
+        st = self.stations[msg.sensor]
+        self._seen[msg.sensor].add(msg.seq)
+        self._epochs[msg.sensor][_epoch_key(msg)] = msg.seq
+        st.count += 1
+        st.last_receipt_unix_s = received_unix_s
+        st.receipts.append(received_unix_s)
+        st.last = msg
+        st.kind = "bearing" if msg.kind == "AZ" else "radec"
+        self.accepted += 1
+        self.last_accept_unix_s = received_unix_s
+        if self.latest_epoch_unix_s is None or msg.epoch_unix_s > self.latest_epoch_unix_s:
+            self.latest_epoch_unix_s = msg.epoch_unix_s
+        if msg.exclude:
+            self.excluded += 1
+            return []
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # late points: counted by the tracker
+                return self.tracker.add(msg.sensor, msg.epoch, **msg.tracker_kwargs(),
+                                        source=f"station {msg.sensor}", row=msg.seq)
+        except InputError as exc:
+            self._filter_error(exc)
+            return []
+
+    def _filter_error(self, exc: InputError) -> None:
+        self.filter_errors.append(str(exc))
+        LOG.error("the filter refused data: %s", exc)
+
+    # -- output ---------------------------------------------------------------------------
+    def counters(self) -> dict:
+        """Message counts: accepted, duplicates, late, excluded and refused per reason."""
+        return {"accepted": self.accepted, "duplicates": self.duplicates,
+                "late": self.tracker.late, "excluded": self.excluded,
+                "refused": dict(self.refused), "refused_total": sum(self.refused.values()),
+                "filter_errors": len(self.filter_errors),
+                "logged": None if self.log is None else self.log.count,
+                "updates": len(self.tracker.updates)}
+
+    def estimate(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The latest filtered state ``(D,)`` and covariance ``(D, D)`` (None before any)."""
+        if not self.tracker.updates:
+            return None
+        u = self.tracker.updates[-1]
+        return u.x, u.p
+
+
+def _epoch_key(msg: Message) -> int:
+    """A station's epoch to the microsecond (the tracker's epoch tolerance)."""
+    return int(round(msg.epoch_unix_s * 1e6))

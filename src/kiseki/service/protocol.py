@@ -1,0 +1,169 @@
+"""What a station sends: one JSON object per message, checked before anything else sees it.
+
+A message is a line of the JSON-lines measurement schema (:mod:`kiseki.io.jsonl`) plus a
+per-station sequence number::
+
+    {"sensor": "WOOMERA", "seq": 17, "epoch": "2010-06-13T13:52:10.603429Z",
+     "ra_deg": 168.7, "dec_deg": 2.74, "sigma_arcsec": 72.0}
+
+with ``ra_deg``/``dec_deg``, ``az_deg``/``el_deg`` (azimuth east of north), or ``az_deg``
+alone (a beacon bearing, its sigma as ``sigma_deg`` or ``sigma_arcsec``); ``flag`` may be
+``"exclude"`` (logged, acknowledged, not filtered). ``seq`` is an integer from 0 that a
+station increases by one per message; the service keeps the first message of each
+``(sensor, seq)`` and acknowledges a repeat as a duplicate without using it.
+
+:func:`parse_message` turns the text into a :class:`Message` or raises :class:`Refusal`
+with a short machine-readable ``reason`` (``malformed``, ``out_of_range``, ...) and a
+sentence for the station's operator. Nothing here knows about sockets or files.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+
+from kiseki.epochs import check_iers_coverage, parse_utc
+from kiseki.errors import InputError
+
+#: Longest accepted message, bytes (a measurement is about 150).
+MAX_MESSAGE_BYTES = 4096
+#: Largest accepted sigma, arcsec (10 degrees: beyond that a point carries nothing).
+MAX_SIGMA_ARCSEC = 36000.0
+#: Largest sequence number (JSON integers beyond 2^53 do not survive every client).
+MAX_SEQ = 2**53
+
+ALLOWED_KEYS = frozenset(("sensor", "seq", "epoch", "ra_deg", "dec_deg", "az_deg", "el_deg",
+                          "sigma_arcsec", "sigma_deg", "flag", "frame"))
+#: Reasons a message is refused (the counters of ``/api/v1/status``).
+REASONS = ("unknown_station", "bad_token", "malformed", "out_of_range", "far_future",
+           "duplicate_epoch", "wrong_kind", "too_large")
+
+
+class Refusal(Exception):
+    """A refused message: ``reason`` (one of :data:`REASONS`) and ``detail`` (a sentence)."""
+
+    def __init__(self, reason: str, detail: str) -> None:
+        super().__init__(f"{reason}: {detail}")
+        self.reason = reason
+        self.detail = detail
+
+    def as_json(self) -> dict:
+        return {"ok": False, "reason": self.reason, "error": self.detail}
+
+
+@dataclass(frozen=True)
+class Message:
+    """A checked measurement. ``kind`` ``RADEC``, ``AZEL`` or ``AZ`` (a bearing); angles in
+    degrees as sent; ``sigma_arcsec`` or None (the sensor's); ``epoch_unix_s`` the epoch as
+    POSIX seconds (UTC, for the far-future check); ``record`` the message as a dict (what the
+    log keeps)."""
+
+    sensor: str
+    seq: int
+    epoch: str
+    kind: str
+    angle1_deg: float
+    angle2_deg: float | None
+    sigma_arcsec: float | None
+    frame: str
+    exclude: bool
+    epoch_unix_s: float
+    record: dict
+
+    def tracker_kwargs(self) -> dict:
+        """Keyword arguments of :meth:`kiseki.Tracker.add` for this measurement."""
+        a1, a2 = self.angle1_deg, self.angle2_deg
+        if self.kind == "RADEC":
+            angles = {"ra_deg": a1, "dec_deg": a2}
+        elif self.kind == "AZEL":
+            angles = {"az_deg": a1, "el_deg": a2}
+        else:
+            angles = {"az_deg": a1}
+        return {**angles, "sigma_arcsec": self.sigma_arcsec, "frame": self.frame}
+
+
+def _number(rec: dict, key: str) -> float:
+    v = rec[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise Refusal("malformed", f"field '{key}': expected a finite number, got {v!r}")
+    return float(v)
+
+
+def parse_message(text: str | bytes | dict) -> Message:
+    """Check one message (text, bytes or an already decoded object); :class:`Refusal` if
+    it is not a well-formed, in-range measurement."""
+    if isinstance(text, (bytes, bytearray)):
+        if len(text) > MAX_MESSAGE_BYTES:
+            raise Refusal("too_large", f"a message is at most {MAX_MESSAGE_BYTES} bytes")
+        try:
+            text = text.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise Refusal("malformed", "not UTF-8 text") from exc
+    if isinstance(text, str):
+        if len(text) > MAX_MESSAGE_BYTES:
+            raise Refusal("too_large", f"a message is at most {MAX_MESSAGE_BYTES} bytes")
+        try:
+            rec = json.loads(text)
+        except (json.JSONDecodeError, RecursionError) as exc:
+            raise Refusal("malformed", f"not JSON ({getattr(exc, 'msg', exc)})") from exc
+    else:
+        rec = text
+    if not isinstance(rec, dict):
+        raise Refusal("malformed", "expected a JSON object")
+    extra = sorted(set(rec) - ALLOWED_KEYS)
+    if extra:
+        raise Refusal("malformed", f"unknown field(s) {', '.join(map(repr, extra))} (expected "
+                                   f"{', '.join(sorted(ALLOWED_KEYS))})")
+    for key in ("sensor", "seq", "epoch"):
+        if key not in rec:
+            raise Refusal("malformed", f"field '{key}' missing")
+    sensor = rec["sensor"]
+    if not isinstance(sensor, str) or not sensor or len(sensor) > 64:
+        raise Refusal("malformed", f"field 'sensor': expected a station id, got {sensor!r}")
+    seq = rec["seq"]
+    if isinstance(seq, bool) or not isinstance(seq, int) or not 0 <= seq <= MAX_SEQ:
+        raise Refusal("malformed", f"field 'seq': expected an integer >= 0, got {seq!r}")
+    keys = rec.keys()
+    if {"ra_deg", "dec_deg"} <= keys and not {"az_deg", "el_deg"} & keys:
+        kind, k1, k2 = "RADEC", "ra_deg", "dec_deg"
+    elif {"az_deg", "el_deg"} <= keys and not {"ra_deg", "dec_deg"} & keys:
+        kind, k1, k2 = "AZEL", "az_deg", "el_deg"
+    elif "az_deg" in keys and not {"ra_deg", "dec_deg", "el_deg"} & keys:
+        kind, k1, k2 = "AZ", "az_deg", None
+    else:
+        raise Refusal("malformed", "expected ra_deg/dec_deg, az_deg/el_deg, or az_deg alone "
+                                   "(a bearing)")
+    a1 = _number(rec, k1)
+    a2 = None if k2 is None else _number(rec, k2)
+    if not -360.0 <= a1 <= 720.0:
+        raise Refusal("out_of_range", f"field '{k1}': {a1} outside -360..720 deg")
+    if a2 is not None and not -90.0 <= a2 <= 90.0:
+        raise Refusal("out_of_range", f"field '{k2}': {a2} outside -90..90 deg")
+    sigma = None
+    if "sigma_arcsec" in rec:
+        sigma = _number(rec, "sigma_arcsec")
+    if "sigma_deg" in rec:
+        if kind != "AZ" or sigma is not None:
+            raise Refusal("malformed", "sigma_deg is for a bearing without sigma_arcsec")
+        sigma = 3600.0 * _number(rec, "sigma_deg")
+    if sigma is not None and not 0.0 < sigma <= MAX_SIGMA_ARCSEC:
+        raise Refusal("out_of_range", f"sigma {sigma} arcsec outside (0, {MAX_SIGMA_ARCSEC}]")
+    frame = rec.get("frame", "GCRS")
+    if frame not in ("GCRS", "EME2000") or (kind != "RADEC" and "frame" in rec):
+        raise Refusal("malformed", f"field 'frame': GCRS or EME2000 for RA/Dec, got {frame!r}")
+    flag = rec.get("flag")
+    if flag not in (None, "", "exclude"):
+        raise Refusal("malformed", f"field 'flag': expected \"exclude\", got {flag!r}")
+    epoch = rec["epoch"]
+    if not isinstance(epoch, str) or len(epoch) > 40:
+        raise Refusal("malformed", f"field 'epoch': expected an ISO 8601 UTC string, got "
+                                   f"{epoch!r}")
+    try:
+        t = parse_utc(epoch, field="epoch")
+        check_iers_coverage(t)
+    except InputError as exc:
+        raise Refusal("out_of_range" if "Earth orientation" in exc.message else "malformed",
+                      f"field 'epoch': {exc.message}") from exc
+    return Message(sensor, seq, epoch, kind, a1, a2, sigma, frame, flag == "exclude",
+                   float(t.unix), dict(rec))

@@ -1,0 +1,144 @@
+"""What the dashboard sees: the estimate, track, stations and landing as one JSON snapshot.
+
+:class:`Publisher` turns a :class:`~kiseki.service.core.LiveCore`'s state into a JSON-able
+dict (:meth:`Publisher.snapshot`) and keeps the Earth-fixed track incrementally (one geodetic
+conversion per processed epoch). Lines of sight are drawn from each station along its latest
+measured direction out to the estimated range (a bearing: a horizontal line of
+:data:`BEARING_LINE_M`). Angles to the dashboard are in degrees, residuals in arcsec
+(bearings too), distances in metres.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from kiseki.frames import enu_basis, geodetic_to_itrs, itrs_to_geodetic
+from kiseki.service.core import LiveCore
+from kiseki.service.protocol import Message
+
+#: Length of a bearing's line on the map, m.
+BEARING_LINE_M = 150e3
+#: At most this many track points in a pushed snapshot (the JSON endpoint has them all).
+PUSHED_TRACK_POINTS = 400
+#: The dashboard calls the data stale after this long without an accepted message, s.
+STALE_AFTER_S = 5.0
+RAD_TO_ARCSEC = 180.0 / np.pi * 3600.0
+
+
+class Publisher:
+    """Snapshots of one core; ``landing`` the latest landing prediction (a dict) or None."""
+
+    def __init__(self, core: LiveCore) -> None:
+        self.core = core
+        self.track: list[list[float]] = []  # [t_s, lat_deg, lon_deg, height_m, speed_m_s]
+        self._done = 0
+        self.landing: dict | None = None
+        self.landing_error: str | None = None
+        self._reference_unix_s: float | None = None
+        self._sites = {s.id: geodetic_to_itrs(s.latitude_rad, s.longitude_rad, s.height_m)
+                       for s in core.campaign.sensors}
+
+    def _extend_track(self) -> None:
+        ups = self.core.tracker.updates[self._done:]
+        if not ups:
+            return
+        earth = self.core.tracker.earth
+        t = np.array([u.t_s for u in ups])
+        x = np.stack([u.x[:6] for u in ups])
+        r_itrs = earth.to_itrs(x[:, :3], t)
+        lat, lon, h = itrs_to_geodetic(r_itrs)
+        v_rel = x[:, 3:] - np.cross(earth.omega_gcrs_rad_s, x[:, :3])
+        speed = np.linalg.norm(v_rel, axis=-1)
+        self.track.extend(np.column_stack([t, np.degrees(lat), np.degrees(lon), h, speed])
+                          .tolist())
+        self._done += len(ups)
+
+    def _line_of_sight(self, sid: str, msg: Message, r_est_itrs: np.ndarray | None):
+        sensor = next(s for s in self.core.campaign.sensors if s.id == sid)
+        site = self._sites[sid]
+        lat, lon = sensor.latitude_rad, sensor.longitude_rad
+        e, n, u = enu_basis(lat, lon)
+        a1 = np.radians(msg.angle1_deg)
+        if msg.kind == "AZ":
+            d = np.sin(a1) * e + np.cos(a1) * n
+            length = BEARING_LINE_M
+        else:
+            if msg.kind == "AZEL":
+                a2 = np.radians(msg.angle2_deg)
+                d = np.cos(a2) * (np.sin(a1) * e + np.cos(a1) * n) + np.sin(a2) * u
+            else:
+                earth = self.core.tracker.earth
+                if earth is None:
+                    return None
+                if self._reference_unix_s is None:
+                    self._reference_unix_s = float(earth.time_frame.reference.utc.unix)
+                t_s = msg.epoch_unix_s - self._reference_unix_s
+                a2 = np.radians(msg.angle2_deg)
+                d_gcrs = np.array([np.cos(a2) * np.cos(a1), np.cos(a2) * np.sin(a1),
+                                   np.sin(a2)])
+                d = earth.gcrs_to_itrs(t_s) @ d_gcrs
+            length = (200e3 if r_est_itrs is None
+                      else float(np.linalg.norm(r_est_itrs - site)))
+        la, lo, _ = itrs_to_geodetic(np.stack([site, site + length * d]))
+        return np.column_stack([np.degrees(la), np.degrees(lo)]).tolist()
+
+    def snapshot(self, track_points: int | None = PUSHED_TRACK_POINTS,
+                 now_unix_s: float | None = None) -> dict:
+        """The JSON-able state: ``estimate`` (epoch, state, covariance, lat/lon/height,
+        speed), ``track``, ``stations``, ``landing``, ``counters``, ``stale``."""
+        core = self.core
+        now = time.time() if now_unix_s is None else now_unix_s
+        self._extend_track()
+        est, r_itrs = None, None
+        if core.tracker.updates:
+            u = core.tracker.updates[-1]
+            t_s, lat, lon, h, speed = self.track[-1]
+            r_itrs = core.tracker.earth.to_itrs(u.x[:3], u.t_s)
+            sig = np.sqrt(np.clip(np.diag(u.p)[:6], 0.0, None))
+            est = {"epoch_utc": u.epoch_utc, "t_s": u.t_s, "x": u.x.tolist(), "p": u.p.tolist(),
+                   "lat_deg": lat, "lon_deg": lon, "height_m": h, "speed_m_s": speed,
+                   "sigma_position_m": float(np.linalg.norm(sig[:3])),
+                   "sigma_velocity_m_s": float(np.linalg.norm(sig[3:]))}
+        residuals = self._residuals()
+        stations = []
+        for s in core.campaign.sensors:
+            st = core.stations[s.id]
+            los = None if st.last is None else self._line_of_sight(s.id, st.last, r_itrs)
+            stations.append({
+                "id": s.id, "lat_deg": s.latitude_deg, "lon_deg": s.longitude_deg,
+                "height_m": s.height_m, "kind": st.kind, "count": st.count,
+                "rate_hz": st.rate_hz(now),
+                "age_s": None if st.last_receipt_unix_s is None
+                else now - st.last_receipt_unix_s,
+                "line_of_sight": los, **residuals.get(s.id, {})})
+        track = self.track
+        if track_points is not None and len(track) > track_points:
+            step = int(np.ceil(len(track) / track_points))
+            track = track[::step] + [track[-1]]
+        age = None if core.last_accept_unix_s is None else now - core.last_accept_unix_s
+        return {"type": "snapshot", "generated_unix_s": now, "estimate": est,
+                "track": [p[1:4] for p in track], "stations": stations,
+                "landing": self.landing, "landing_error": self.landing_error,
+                "counters": core.counters(), "data_age_s": age,
+                "stale": age is None or age > STALE_AFTER_S}
+
+    def _residuals(self) -> dict:
+        """Each station's latest innovation (arcsec), status and NIS."""
+        out: dict = {}
+        names = ("accepted", "absent", "rejected")
+        for u in reversed(self.core.tracker.updates[-200:]):
+            for j, sid in enumerate(u.sensors):
+                if sid in out or u.status[j] == 1:
+                    continue
+                kind = self.core.stations[sid].kind
+                m = 1 if kind == "bearing" else 2
+                out[sid] = {"residual_arcsec": (u.innovation[j, :m] * RAD_TO_ARCSEC).tolist(),
+                            "residual_sigma_arcsec":
+                                (u.innovation_sigma[j, :m] * RAD_TO_ARCSEC).tolist(),
+                            "status": names[int(u.status[j])], "nis": float(u.nis_sensor[j]),
+                            "residual_epoch_utc": u.epoch_utc}
+            if len(out) == len(u.sensors):
+                break
+        return out

@@ -1,0 +1,55 @@
+"""Shared set-up of the live-service tests: a simulated Hayabusa run as a campaign."""
+
+from __future__ import annotations
+
+import json
+import socket
+from pathlib import Path
+
+import kiseki
+from kiseki.io.simulation_products import write_simulation
+
+TOKENS = {"COOBER_PEDY": "coober-pedy-token-0001", "TARCOOLA": "tarcoola-token-00000002",
+          "WOOMERA": "woomera-token-000000003"}
+VIEWER = "viewer-token-0000000004"
+
+
+def make_sim(folder: Path) -> Path:
+    """``kiseki simulate hayabusa`` (run 0, 1 Hz) into ``folder``."""
+    write_simulation(kiseki.load_scenario("hayabusa"), folder, run=0, rate_hz=1.0)
+    return folder
+
+
+def write_campaign(folder: Path, sim: Path, *, log: str = "log.jsonl", service: str = "",
+                   landing: str = "", tokens: dict | None = None) -> Path:
+    """A campaign file in ``folder`` over the simulation's sensors, initial state, vehicle."""
+    tokens = TOKENS if tokens is None else tokens
+    text = (f'sensors = "{sim / "sensors.toml"}"\ninitial = "{sim / "initial.toml"}"\n'
+            f'vehicle = "{sim / "vehicle.toml"}"\n\n[tokens]\n'
+            + "".join(f'{k} = "{v}"\n' for k, v in tokens.items())
+            + f'\n[service]\nlog = "{log}"\nidle_flush_s = 0\n{service}\n'
+            + (f"\n[landing]\n{landing}\n" if landing else ""))
+    path = folder / "campaign.toml"
+    path.write_text(text)
+    return path
+
+
+def messages(sim: Path) -> list[dict]:
+    """The simulation's measurements with per-station sequence numbers, in file order."""
+    out, seq = [], {}
+    for line in (sim / "measurements.jsonl").read_text().splitlines():
+        m = json.loads(line)
+        seq[m["sensor"]] = seq.get(m["sensor"], -1) + 1
+        out.append({**m, "seq": seq[m["sensor"]]})
+    return out
+
+
+def headers(station: str, token: str | None = None) -> dict:
+    return {"X-Kiseki-Station": station,
+            "Authorization": f"Bearer {TOKENS.get(station) if token is None else token}"}
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
