@@ -53,3 +53,51 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+def start_service(campaign: Path, port: int, log_file: Path):
+    """``kiseki serve`` as a child process on 127.0.0.1:port, once it answers (30 s at
+    most)."""
+    import os
+    import subprocess
+    import sys
+    import time
+    import urllib.request
+
+    src = str(Path(__file__).resolve().parents[1] / "src")
+    env = {**os.environ, "PYTHONPATH": src + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    out = open(log_file, "ab")  # noqa: SIM115 - closed with the process by stop_service
+    proc = subprocess.Popen([sys.executable, "-m", "kiseki", "serve", str(campaign),
+                             "--port", str(port)], stdout=out, stderr=subprocess.STDOUT,
+                            env=env)
+    proc.out = out
+    deadline = time.monotonic() + 30.0
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise RuntimeError(f"kiseki serve exited: {log_file.read_text()[-2000:]}")
+        try:
+            with urllib.request.urlopen(f"http://127.0.0.1:{port}/api/v1/status", timeout=1):
+                return proc
+        except OSError:
+            time.sleep(0.1)
+    proc.kill()
+    raise RuntimeError("kiseki serve did not answer within 30 s")
+
+
+def stop_service(proc, sig=None) -> None:
+    import signal
+
+    proc.send_signal(signal.SIGTERM if sig is None else sig)
+    try:
+        proc.wait(10)
+    except Exception:
+        proc.kill()
+        proc.wait(10)
+    proc.out.close()
+
+
+def get_json(url: str) -> dict:
+    import urllib.request
+
+    with urllib.request.urlopen(url, timeout=10) as r:
+        return json.loads(r.read())
