@@ -2,6 +2,7 @@
 the page loads, the Hayabusa simulation is replayed to the service with ``kiseki replay``,
 and the track and the landing ellipses appear; a screenshot is kept in ``.ci/artifacts/``."""
 
+import os
 import shutil
 import subprocess
 import sys
@@ -9,12 +10,11 @@ import time
 from pathlib import Path
 
 import pytest
+from live_helpers import free_port, make_sim, start_service, stop_service, write_campaign
 
 pytest.importorskip("uvicorn", reason="the serve extra is not installed")
 webdriver = pytest.importorskip("selenium.webdriver",
                                 reason="selenium is not installed (live-test extra)")
-
-from live_helpers import free_port, make_sim, start_service, stop_service, write_campaign
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 DRIVER = shutil.which("chromedriver") or "/usr/bin/chromedriver"
@@ -66,7 +66,7 @@ def test_dashboard_shows_track_and_landing_ellipse(tmp_path):
             [sys.executable, "-m", "kiseki", "replay", str(sim / "measurements.jsonl"),
              "--to", f"http://127.0.0.1:{port}", "--token-file", str(campaign),
              "--speed", "20x"], capture_output=True, text=True, timeout=120,
-            env={**__import__("os").environ,
+            env={**os.environ,
                  "PYTHONPATH": str(Path(__file__).resolve().parents[1] / "src")})
         assert replay.returncode == 0, replay.stderr
         points = _wait(driver, "return Number(document.body.dataset.trackPoints || 0) > 40 "

@@ -19,7 +19,8 @@ Viewer routes need the campaign's ``viewer_token`` (``Authorization: Bearer`` or
 ``?token=``) whenever it has one, which it must when bound beyond loopback.
 
 One event loop runs everything that touches the tracker, so no lock is needed; a landing
-prediction runs in a worker thread on a copy of the state.
+prediction runs in a worker process on a copy of the state (a thread would hold the
+interpreter lock for the 0.1-0.3 s of a prediction, and the feed's lag with it).
 """
 
 from __future__ import annotations
@@ -30,8 +31,10 @@ import hmac
 import json
 import logging
 import math
+import multiprocessing
 import time
 from collections import deque
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -105,6 +108,40 @@ def landing_summary(pred, from_epoch_utc: str, seconds: float) -> dict:
             .tolist()}
 
 
+def predict_summary(settings, epoch_utc: str, x: np.ndarray, p: np.ndarray) -> dict:
+    """A landing prediction from a GCRS state ``x (6,)`` and covariance ``p (6, 6)`` at
+    ``epoch_utc``, as the dashboard shows it (runs in the worker process)."""
+    t0 = time.perf_counter()
+    start = CartesianStart.from_gcrs(Time(epoch_utc, scale="utc"), x, p, "live estimate")
+    pred = predict_landing(start, settings.capsule, samples=settings.samples,
+                           method=settings.method, ground_height_m=settings.ground_height_m)
+    return landing_summary(pred, epoch_utc, time.perf_counter() - t0)
+
+
+class GroupCommit:
+    """fsync in a worker thread, shared by every message written meanwhile: a message is
+    acknowledged once :meth:`until` its log index returns (an fsync takes milliseconds,
+    so one per message would cap the service at a few hundred messages a second)."""
+
+    def __init__(self, log: MeasurementLog) -> None:
+        self.log = log
+        self.durable = log.count
+        self._task: asyncio.Task | None = None
+
+    async def until(self, n: int | None) -> None:
+        """Return once record ``n`` (and all before it) is on disk."""
+        while n is not None and self.durable <= n:
+            if self._task is None:
+                self._task = asyncio.create_task(self._sync())
+            await asyncio.shield(self._task)
+
+    async def _sync(self) -> None:
+        try:
+            self.durable = max(self.durable, await asyncio.to_thread(self.log.sync))
+        finally:
+            self._task = None
+
+
 class Service:
     """The running service: core, publisher, viewers and background tasks."""
 
@@ -112,10 +149,11 @@ class Service:
         self.campaign = campaign
         self.clock = clock
         self.log = MeasurementLog.open(campaign.log_path)
-        self.core = LiveCore(campaign, None, clock)
+        self.core = LiveCore(campaign, None, clock, sync=False)
         replayed = self.core.replay(self.log.records)
         self.log.records = []
         self.core.log = self.log
+        self.commit = GroupCommit(self.log)
         self.replayed = replayed
         if replayed:
             LOG.warning("replayed %d log record(s) from %s", replayed, campaign.log_path)
@@ -127,6 +165,7 @@ class Service:
         self._last_publish = 0.0
         self._tasks: list[asyncio.Task] = []
         self._landing_epoch: str | None = None
+        self._pool: ProcessPoolExecutor | None = None
 
     # -- background -----------------------------------------------------------------------
     async def start(self) -> None:
@@ -134,6 +173,7 @@ class Service:
         self._tasks = [asyncio.create_task(self._publish_loop()),
                        asyncio.create_task(self._idle_loop())]
         if self.campaign.landing is not None:
+            self._pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
             self._tasks.append(asyncio.create_task(self._landing_loop()))
 
     async def stop(self) -> None:
@@ -142,6 +182,9 @@ class Service:
         for t in self._tasks:
             with contextlib.suppress(asyncio.CancelledError, Exception):
                 await t
+        if self._pool is not None:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+        self.log.sync()
         self.log.close()
 
     def updated(self, received_unix_s: float) -> None:
@@ -188,6 +231,7 @@ class Service:
                 now = self.clock()
                 if core.flush(now):
                     self.updated(now)
+                await self.commit.until(self.log.count - 1)
 
     async def _landing_loop(self) -> None:
         settings = self.campaign.landing
@@ -199,22 +243,14 @@ class Service:
             self._landing_epoch = est.epoch_utc
             x, p = est.x[:6].copy(), est.p[:6, :6].copy()
             try:
-                t0 = time.perf_counter()
-                pred = await asyncio.to_thread(self._predict, est.epoch_utc, x, p)
-                self.publisher.landing = landing_summary(pred, est.epoch_utc,
-                                                         time.perf_counter() - t0)
+                loop = asyncio.get_running_loop()
+                self.publisher.landing = await loop.run_in_executor(
+                    self._pool, predict_summary, settings, est.epoch_utc, x, p)
                 self.publisher.landing_error = None
             except Exception as exc:  # a state the descent model cannot fly: say so
                 self.publisher.landing_error = f"landing prediction failed: {exc}"
                 LOG.warning("%s", self.publisher.landing_error)
             self._dirty.set()
-
-    def _predict(self, epoch_utc: str, x: np.ndarray, p: np.ndarray):
-        s = self.campaign.landing
-        start = CartesianStart.from_gcrs(Time(epoch_utc, scale="utc"), x, p,
-                                         "live estimate")
-        return predict_landing(start, s.capsule, samples=s.samples, method=s.method,
-                               ground_height_m=s.ground_height_m)
 
     # -- access ---------------------------------------------------------------------------
     def viewer_allowed(self, token: str | None) -> bool:
@@ -297,15 +333,17 @@ def create_app(campaign: Campaign, clock=time.time) -> Starlette:
                 r = Refusal("too_large", f"a request body is at most {MAX_BODY_BYTES} bytes")
                 s.core.refuse(r, peer)
                 return JSONResponse(r.as_json(), status_code=413)
-        acks, updated = [], False
+        acks, updated, last = [], False, None
         for line in bytes(body).split(b"\n"):
             if not line.strip():
                 continue
             ack = s.core.submit_authenticated(station, line, peer, received)
             updated |= bool(ack.updates)
+            last = ack.n if ack.n is not None else last
             acks.append(ack.as_json())
         if updated:
             s.updated(received)
+        await s.commit.until(last)  # on disk before anyone hears it was accepted
         if not acks:
             r = Refusal("malformed", "no message in the request body")
             s.core.refuse(r, peer)
@@ -332,6 +370,7 @@ def create_app(campaign: Campaign, clock=time.time) -> Starlette:
                 ack = s.core.submit_authenticated(station, text, peer, received)
                 if ack.updates:
                     s.updated(received)
+                await s.commit.until(ack.n)  # on disk before the acknowledgement
                 await ws.send_text(dumps(ack.as_json()))
         except (WebSocketDisconnect, RuntimeError):
             return

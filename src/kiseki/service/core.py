@@ -86,13 +86,16 @@ class LiveCore:
     """One campaign's tracker behind the checks of the module docstring.
 
     ``log`` the open message log (None: nothing is kept, for tests of the checks);
-    ``clock`` wall-clock POSIX seconds (a test may pin it)."""
+    ``clock`` wall-clock POSIX seconds (a test may pin it); ``sync`` fsync each record as
+    it is written (False: the caller syncs before it acknowledges, see
+    :class:`~kiseki.service.app.GroupCommit`)."""
 
     def __init__(self, campaign: Campaign, log: MeasurementLog | None = None,
-                 clock=time.time) -> None:
+                 clock=time.time, sync: bool = True) -> None:
         self.campaign = campaign
         self.log = log
         self.clock = clock
+        self.sync = sync
         self.tracker = Tracker.create(campaign.sensors, campaign.initial, campaign.vehicle,
                                       reorder_window_s=campaign.reorder_window_s)
         self._tokens = {sid: tok.encode("utf-8") for sid, tok in campaign.tokens.items()}
@@ -194,7 +197,7 @@ class LiveCore:
         n = None
         if self.log is not None:
             n = self.log.append({"received_unix_s": received, "event": "measurement",
-                                 "message": msg.record})
+                                 "message": msg.record}, sync=self.sync)
         updates = self._apply(msg, received)
         return Ack(True, msg.seq, n=n, updates=updates)
 
@@ -204,7 +207,7 @@ class LiveCore:
             return []
         received = self.clock() if received_unix_s is None else received_unix_s
         if self.log is not None:
-            self.log.append({"received_unix_s": received, "event": "flush"})
+            self.log.append({"received_unix_s": received, "event": "flush"}, sync=self.sync)
         return self._flush()
 
     def _flush(self) -> list[TrackerUpdate]:

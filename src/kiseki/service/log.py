@@ -54,17 +54,26 @@ class MeasurementLog:
                              source=path) from exc
         return cls(path, fd, records)
 
-    def append(self, record: dict) -> int:
-        """Write one record (``n`` is set here), flushed and fsync'd; returns its ``n``."""
+    def append(self, record: dict, sync: bool = True) -> int:
+        """Write one record (``n`` is set here) and, with ``sync``, fsync it; returns its
+        ``n``. Without ``sync`` the caller must :meth:`sync` before acknowledging (the
+        service does so for all the records written meanwhile at once: a group commit)."""
         n = self.count
         line = json.dumps({"n": n, **record}, separators=(",", ":"), allow_nan=False)
         data = (line + "\n").encode("utf-8")
-        while data:
+        while data:  # unbuffered: os.write goes straight to the kernel
             written = os.write(self._fd, data)
             data = data[written:]
-        os.fsync(self._fd)
         self.count += 1
+        if sync:
+            self.sync()
         return n
+
+    def sync(self) -> int:
+        """fsync everything written so far; returns how many records are now durable."""
+        count = self.count
+        os.fsync(self._fd)
+        return count
 
     def close(self) -> None:
         if self._fd >= 0:

@@ -19,9 +19,13 @@ sentence for the station's operator. Nothing here knows about sockets or files.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from dataclasses import dataclass
+from datetime import datetime
+
+from astropy.utils import iers
 
 from kiseki.epochs import check_iers_coverage, parse_utc
 from kiseki.errors import InputError
@@ -159,11 +163,39 @@ def parse_message(text: str | bytes | dict) -> Message:
     if not isinstance(epoch, str) or len(epoch) > 40:
         raise Refusal("malformed", f"field 'epoch': expected an ISO 8601 UTC string, got "
                                    f"{epoch!r}")
+    unix_s = _epoch_unix_s(epoch)
+    return Message(sensor, seq, epoch, kind, a1, a2, sigma, frame, flag == "exclude",
+                   unix_s, dict(rec))
+
+
+@functools.cache
+def _iers_mjd_range() -> tuple[float, float]:
+    table = iers.earth_orientation_table.get()
+    return float(table["MJD"][0].value), float(table["MJD"][-1].value)
+
+
+#: MJD of the POSIX epoch 1970-01-01.
+_MJD_UNIX = 40587.0
+
+
+def _epoch_unix_s(epoch: str) -> float:
+    """POSIX seconds of an ISO 8601 UTC epoch, refused if it is not one or lies outside the
+    bundled Earth orientation tables. The common form goes through :mod:`datetime` (an
+    astropy parse costs about ten times more per message); anything else (a leap second,
+    another form astropy reads) through :func:`kiseki.epochs.parse_utc`, as files do."""
+    try:
+        dt = datetime.fromisoformat(epoch[:-1] if epoch.endswith("Z") else epoch)
+    except ValueError:
+        dt = None
+    if dt is not None and dt.tzinfo is None:
+        unix_s = (dt - datetime(1970, 1, 1)).total_seconds()
+        lo, hi = _iers_mjd_range()
+        if lo <= unix_s / 86400.0 + _MJD_UNIX <= hi:
+            return unix_s
     try:
         t = parse_utc(epoch, field="epoch")
         check_iers_coverage(t)
     except InputError as exc:
         raise Refusal("out_of_range" if "Earth orientation" in exc.message else "malformed",
                       f"field 'epoch': {exc.message}") from exc
-    return Message(sensor, seq, epoch, kind, a1, a2, sigma, frame, flag == "exclude",
-                   float(t.unix), dict(rec))
+    return float(t.unix)
