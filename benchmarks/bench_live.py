@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import http.client
+import inspect
 import json
 import multiprocessing as mp
 import os
@@ -61,6 +62,8 @@ SITES = [("COOBER_PEDY", -29.013, 134.755, 220.0), ("TARCOOLA", -30.708, 134.571
          ("LEIGH_CREEK", -30.47, 138.42, 250.0), ("PORT_AUGUSTA", -32.49, 137.77, 20.0),
          ("WHYALLA", -33.03, 137.58, 30.0), ("CEDUNA", -32.13, 133.68, 20.0)]
 SIGMA_ARCSEC = 72.0
+#: websockets >= 14 wants connect() in a with block unless told otherwise.
+LEGACY = {"legacy": True} if "legacy" in inspect.signature(connect).parameters else {}
 
 
 def make_data(folder: Path, stations: int, rate_hz: float, seconds: float, seed: int = 1):
@@ -159,7 +162,7 @@ class Station(threading.Thread):
                 return connect(f"ws://127.0.0.1:{self.port}/ws/station",
                                additional_headers={"X-Kiseki-Station": self.sid,
                                                    "Authorization": f"Bearer {self.token}"},
-                               open_timeout=5, max_size=1 << 20)
+                               open_timeout=5, max_size=1 << 20, **LEGACY)
             except OSError:
                 if time.monotonic() > deadline:
                     raise

@@ -221,3 +221,26 @@ def test_cli_bad_campaign_one_line_exit_2(tmp_path, sim, capsys):
     assert main(["serve", str(path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "service.reorder_window_s" in err[0]
+
+
+def test_docs_campaign_example_reads(sim):
+    """docs/live.md's campaign file is a valid campaign (beside the simulation's files)."""
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "live.md").read_text()
+    block = re.findall(r"```toml\n(.*?)```", text, flags=re.S)[0]
+    (sim / "campaign.toml").write_text(block)
+    c = read_campaign(sim / "campaign.toml")
+    assert c.viewer_token and c.landing.capsule.recovery.canopy_height_m == 10000.0
+    assert set(c.tokens) == {s.id for s in c.sensors}
+
+
+def test_log_of_another_campaign_is_refused(tmp_path, sim, msgs):
+    path = write_campaign(tmp_path, sim)
+    (tmp_path / "log.jsonl").write_text(json.dumps(
+        {"n": 0, "received_unix_s": 0.0, "event": "measurement",
+         "message": {**msgs[0], "sensor": "ELSEWHERE"}}) + "\n")
+    core = LiveCore(read_campaign(path))
+    with pytest.raises(InputError, match="ELSEWHERE.*not in the campaign"):
+        core.replay(MeasurementLog.open(tmp_path / "log.jsonl").records)

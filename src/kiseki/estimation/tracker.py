@@ -21,6 +21,7 @@ fit of the lines of sight (:mod:`kiseki.estimation.initial`), then filters what 
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import warnings
 from dataclasses import dataclass, field
@@ -91,6 +92,10 @@ class _Point:
     sigma_rad: float
     source: str
     row: int
+
+
+def _order(q: _Point) -> tuple[float, int]:
+    return q.t_s, q.column
 
 
 @dataclass
@@ -234,8 +239,10 @@ class Tracker:
                           "arrived after their epoch was processed (beyond the reorder "
                           "window); left out", stacklevel=3)
         for k in np.flatnonzero(~late):
-            self._pending.append(_Point(float(t[k]), j, values[k], float(sig[k]), ser.source,
-                                        int(ser.rows[k])))
+            # kept in (epoch, column) order as points arrive: sorting the whole window
+            # again on every message cost O(window) per point (600 points at 10 x 30 Hz)
+            bisect.insort(self._pending, _Point(float(t[k]), j, values[k], float(sig[k]),
+                                                ser.source, int(ser.rows[k])), key=_order)
         if t.size:
             self._latest_t = max(self._latest_t, float(np.max(t)))
 
@@ -267,15 +274,15 @@ class Tracker:
         if not self._pending:
             return []
         limit = np.inf if everything else self._latest_t - self.reorder_window_s
-        self._pending.sort(key=lambda q: (q.t_s, q.column))
         done = []
         while self._pending:
             t0 = self._pending[0].t_s
             if not t0 < limit - EPOCH_TOLERANCE_S and not everything:
                 break
-            group = []
-            while self._pending and self._pending[0].t_s - t0 <= EPOCH_TOLERANCE_S:
-                group.append(self._pending.pop(0))
+            k = 0
+            while k < len(self._pending) and self._pending[k].t_s - t0 <= EPOCH_TOLERANCE_S:
+                k += 1
+            group, self._pending[:k] = self._pending[:k], []
             done.append(self._process(group))
         return done
 

@@ -203,7 +203,7 @@ class LiveCore:
 
     def flush(self, received_unix_s: float | None = None) -> list[TrackerUpdate]:
         """Process the reorder window now (logged, so a replay does the same)."""
-        if not self.tracker._pending and self.tracker.started:
+        if not (self.tracker._pending or self.tracker._held):
             return []
         received = self.clock() if received_unix_s is None else received_unix_s
         if self.log is not None:
@@ -231,10 +231,18 @@ class LiveCore:
                     msg = parse_message(rec["message"])
                 except Refusal as r:
                     raise InputError(f"log record {rec.get('n')} is not a valid message "
-                                     f"({r.detail})", source=self.log and self.log.path) from r
+                                     f"({r.detail})", source=self._log_name()) from r
+                if msg.sensor not in self.stations:
+                    raise InputError(f"log record {rec.get('n')} is from station "
+                                     f"'{msg.sensor}', which is not in the campaign (use a "
+                                     "new log for a changed campaign)",
+                                     source=self._log_name())
                 self._apply(msg, float(rec["received_unix_s"]))
             count += 1
         return count
+
+    def _log_name(self) -> str:
+        return str(self.campaign.log_path)
 
     def _apply(self, msg: Message, received_unix_s: float) -> list[TrackerUpdate]:
         st = self.stations[msg.sensor]

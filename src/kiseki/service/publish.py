@@ -16,7 +16,6 @@ import numpy as np
 
 from kiseki.frames import enu_basis, geodetic_to_itrs, itrs_to_geodetic
 from kiseki.service.core import LiveCore
-from kiseki.service.protocol import Message
 
 #: Length of a bearing's line on the map, m.
 BEARING_LINE_M = 150e3
@@ -37,8 +36,12 @@ class Publisher:
         self.landing: dict | None = None
         self.landing_error: str | None = None
         self._reference_unix_s: float | None = None
-        self._sites = {s.id: geodetic_to_itrs(s.latitude_rad, s.longitude_rad, s.height_m)
-                       for s in core.campaign.sensors}
+        sensors = core.campaign.sensors
+        lat = np.array([s.latitude_rad for s in sensors])
+        lon = np.array([s.longitude_rad for s in sensors])
+        self._site = geodetic_to_itrs(lat, lon, np.array([s.height_m for s in sensors]))
+        self._enu = enu_basis(lat, lon)  # (S, 3, 3): east, north, up rows
+        self._site_deg = [(s.latitude_deg, s.longitude_deg) for s in sensors]
 
     def _extend_track(self) -> None:
         ups = self.core.tracker.updates[self._done:]
@@ -55,34 +58,43 @@ class Publisher:
                           .tolist())
         self._done += len(ups)
 
-    def _line_of_sight(self, sid: str, msg: Message, r_est_itrs: np.ndarray | None):
-        sensor = next(s for s in self.core.campaign.sensors if s.id == sid)
-        site = self._sites[sid]
-        lat, lon = sensor.latitude_rad, sensor.longitude_rad
-        e, n, u = enu_basis(lat, lon)
-        a1 = np.radians(msg.angle1_deg)
-        if msg.kind == "AZ":
-            d = np.sin(a1) * e + np.cos(a1) * n
-            length = BEARING_LINE_M
-        else:
-            if msg.kind == "AZEL":
-                a2 = np.radians(msg.angle2_deg)
-                d = np.cos(a2) * (np.sin(a1) * e + np.cos(a1) * n) + np.sin(a2) * u
-            else:
-                earth = self.core.tracker.earth
-                if earth is None:
-                    return None
-                if self._reference_unix_s is None:
-                    self._reference_unix_s = float(earth.time_frame.reference.utc.unix)
-                t_s = msg.epoch_unix_s - self._reference_unix_s
-                a2 = np.radians(msg.angle2_deg)
-                d_gcrs = np.array([np.cos(a2) * np.cos(a1), np.cos(a2) * np.sin(a1),
-                                   np.sin(a2)])
-                d = earth.gcrs_to_itrs(t_s) @ d_gcrs
-            length = (200e3 if r_est_itrs is None
-                      else float(np.linalg.norm(r_est_itrs - site)))
-        la, lo, _ = itrs_to_geodetic(np.stack([site, site + length * d]))
-        return np.column_stack([np.degrees(la), np.degrees(lo)]).tolist()
+    def _lines_of_sight(self, r_est_itrs: np.ndarray | None) -> dict[str, list]:
+        """Each station's latest line of sight as ``[[lat, lon], [lat, lon]]`` (deg), all
+        stations in one batch: ``(S, 3)`` directions, one rotation, one conversion."""
+        ids, rows = [], []
+        for j, s in enumerate(self.core.campaign.sensors):
+            msg = self.core.stations[s.id].last
+            if msg is not None:
+                ids.append(s.id)
+                rows.append((j, msg))
+        if not rows:
+            return {}
+        j = np.array([r[0] for r in rows])
+        kind = np.array([r[1].kind for r in rows])
+        a1 = np.radians([r[1].angle1_deg for r in rows])
+        a2 = np.radians([0.0 if r[1].angle2_deg is None else r[1].angle2_deg for r in rows])
+        e, n, u = self._enu[j, 0], self._enu[j, 1], self._enu[j, 2]
+        horiz = np.sin(a1)[:, None] * e + np.cos(a1)[:, None] * n
+        d = np.where((kind == "AZ")[:, None], horiz,
+                     np.cos(a2)[:, None] * horiz + np.sin(a2)[:, None] * u)
+        radec = kind == "RADEC"
+        earth = self.core.tracker.earth
+        if np.any(radec) and earth is not None:
+            if self._reference_unix_s is None:
+                self._reference_unix_s = float(earth.time_frame.reference.utc.unix)
+            t_s = np.array([r[1].epoch_unix_s for r in rows]) - self._reference_unix_s
+            d_gcrs = np.stack([np.cos(a2) * np.cos(a1), np.cos(a2) * np.sin(a1), np.sin(a2)],
+                              axis=-1)
+            d_itrs = np.einsum("kij,kj->ki", earth.gcrs_to_itrs(t_s), d_gcrs)
+            d = np.where(radec[:, None], d_itrs, d)
+        site = self._site[j]
+        length = (np.full(j.size, 200e3) if r_est_itrs is None
+                  else np.linalg.norm(r_est_itrs - site, axis=-1))
+        length = np.where(kind == "AZ", BEARING_LINE_M, length)
+        la, lo, _ = itrs_to_geodetic(site + length[:, None] * d)
+        return {sid: [[self._site_deg[jj][0], self._site_deg[jj][1]],
+                      [float(np.degrees(la[k])), float(np.degrees(lo[k]))]]
+                for k, (sid, jj) in enumerate(zip(ids, j, strict=True))}
 
     def snapshot(self, track_points: int | None = PUSHED_TRACK_POINTS,
                  now_unix_s: float | None = None) -> dict:
@@ -102,10 +114,11 @@ class Publisher:
                    "sigma_position_m": float(np.linalg.norm(sig[:3])),
                    "sigma_velocity_m_s": float(np.linalg.norm(sig[3:]))}
         residuals = self._residuals()
+        lines = self._lines_of_sight(r_itrs)
         stations = []
         for s in core.campaign.sensors:
             st = core.stations[s.id]
-            los = None if st.last is None else self._line_of_sight(s.id, st.last, r_itrs)
+            los = lines.get(s.id)
             stations.append({
                 "id": s.id, "lat_deg": s.latitude_deg, "lon_deg": s.longitude_deg,
                 "height_m": s.height_m, "kind": st.kind, "count": st.count,
