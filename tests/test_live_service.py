@@ -9,16 +9,20 @@ import pytest
 pytest.importorskip("starlette", reason="the serve extra is not installed")
 pytest.importorskip("httpx2", reason="Starlette's TestClient needs httpx2 (live-test extra)")
 
+from astropy.time import Time
 from live_helpers import TOKENS, VIEWER, headers, make_sim, messages, write_campaign
 from starlette.testclient import TestClient
 
 import kiseki
 from kiseki.cli import main
 from kiseki.errors import InputError
+from kiseki.frames import enu_basis, geodetic_to_itrs
 from kiseki.io.campaign import read_campaign
+from kiseki.io.trajectory_csv import read_trajectory_csv
 from kiseki.service.app import create_app
 from kiseki.service.core import LiveCore
 from kiseki.service.log import MeasurementLog, read_records
+from kiseki.service.publish import Publisher
 
 #: The service's estimate against a Tracker fed directly (the issue asks 1e-9 relative).
 RELATIVE = 1e-9
@@ -244,3 +248,41 @@ def test_log_of_another_campaign_is_refused(tmp_path, sim, msgs):
     core = LiveCore(read_campaign(path))
     with pytest.raises(InputError, match="ELSEWHERE.*not in the campaign"):
         core.replay(MeasurementLog.open(tmp_path / "log.jsonl").records)
+
+
+def test_beacon_bearings_beside_angles(tmp_path, sim, msgs):
+    """A direction-finding station's bearings (az_deg alone) are filtered beside the
+    cameras' angles; its residual is one value."""
+    sensors = (sim / "sensors.toml").read_text() + (
+        '\n[[sensor]]\nid = "DF1"\nlatitude_deg = -31.0\nlongitude_deg = 136.0\n'
+        "height_m = 150.0\nsigma_arcsec = 3600.0\n")
+    (tmp_path / "sensors.toml").write_text(sensors)
+    path = write_campaign(tmp_path, sim, tokens={**TOKENS, "DF1": "df1-token-000000000005"})
+    path.write_text(path.read_text().replace(str(sim / "sensors.toml"),
+                                             str(tmp_path / "sensors.toml")))
+    campaign = read_campaign(path)
+    core = LiveCore(campaign)
+    pub = Publisher(core)
+    for m in msgs[:90]:
+        assert core.submit(m["sensor"], TOKENS[m["sensor"]], json.dumps(m)).ok
+    # the true bearing from DF1 at the 31st epoch (not yet out of the reorder window)
+    epochs, x, _ = read_trajectory_csv(sim / "truth.csv")
+    epoch = msgs[90]["epoch"]
+    k = int(np.argmin(np.abs((epochs - Time(epoch.rstrip("Z"), scale="utc")).to_value("s"))))
+    earth = core.tracker.earth
+    t_s = float(earth.time_frame.from_time(epochs[k]))
+    lat, lon = np.radians(-31.0), np.radians(136.0)
+    d = earth.to_itrs(x[k, :3], t_s) - geodetic_to_itrs(lat, lon, 150.0)
+    e, n, _ = enu_basis(lat, lon)
+    az = float(np.degrees(np.arctan2(e @ d, n @ d)) % 360.0)
+    ack = core.submit("DF1", "df1-token-000000000005", json.dumps(
+        {"sensor": "DF1", "seq": 0, "epoch": epoch, "az_deg": az, "sigma_deg": 1.0}))
+    assert ack.ok
+    for m in msgs[90:]:
+        assert core.submit(m["sensor"], TOKENS[m["sensor"]], json.dumps(m)).ok
+    core.flush()
+    assert core.tracker.kinds[3] == "bearing" and core.counters()["late"] == 0
+    df1 = next(s for s in pub.snapshot()["stations"] if s["id"] == "DF1")
+    assert df1["kind"] == "bearing" and len(df1["residual_arcsec"]) == 1
+    assert df1["status"] == "accepted"  # the true bearing passes the gate
+    assert len(df1["line_of_sight"]) == 2
