@@ -226,7 +226,8 @@ class Service:
         while True:
             await asyncio.sleep(0.25)
             core = self.core
-            if (idle > 0 and core.tracker._pending and core.last_accept_unix_s is not None
+            waiting = core.tracker._pending or core.tracker._held  # held: not started yet
+            if (idle > 0 and waiting and core.last_accept_unix_s is not None
                     and self.clock() - core.last_accept_unix_s > idle):
                 now = self.clock()
                 if core.flush(now):
