@@ -3,6 +3,12 @@
 :func:`run_filter` folds any ``predict``/``update`` pair (the EKF's, the UKF's) over the
 epochs and keeps every predicted and filtered moment and the cross covariances a smoother
 needs, in a :class:`FilterResult` with arrays ``(..., K, ...)`` (batch first).
+
+A step that fails numerically (an overflow in the dynamics, an innovation covariance that
+cannot be inverted) raises :class:`~kiseki.errors.NumericalError` naming the epoch and the
+sensors. The kept covariances are held to the conditioning floor of
+:mod:`kiseki.estimation.health` after the pass, where (and only where) they are singular to
+working precision (``docs/numerics.md``); the steps themselves are not changed.
 """
 
 from __future__ import annotations
@@ -12,6 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from kiseki.errors import NumericalError
+from kiseki.estimation.health import hold_to_floor, located
 from kiseki.estimation.model import GATED, GaussianState, Model
 from kiseki.observations import ObservationSet
 
@@ -50,10 +58,44 @@ def filter_step(predict, update, model: Model, state: GaussianState, t_s: float,
                 axes: np.ndarray | None = None):
     """One epoch of a sequential filter: predict to ``t_s``, update with the sensors'
     values there. Returns ``(prediction, update)``. :func:`run_filter` and the streaming
-    :class:`~kiseki.estimation.tracker.Tracker` both step with this."""
-    pr = predict(model, state, float(t_s))
+    :class:`~kiseki.estimation.tracker.Tracker` both step with this.
+
+    Raises :class:`~kiseki.errors.NumericalError` (epoch ``t_s``, the sensor columns with a
+    value here) instead of an overflow or a singular matrix; the caller names them."""
+    try:
+        pr = predict(model, state, float(t_s))
+    except _FAILURES as exc:
+        raise _step_error("the prediction to this epoch failed", exc, t_s, valid) from None
     kw = {} if axes is None else {"axes": axes}
-    return pr, update(model, pr, site_m, values, sigma, valid, **kw)
+    try:
+        return pr, update(model, pr, site_m, values, sigma, valid, **kw)
+    except _FAILURES as exc:
+        raise _step_error("the measurement update failed", exc, t_s, valid) from None
+
+
+#: What a filter step raises when its numbers leave float64's range or a matrix is singular.
+_FAILURES = (OverflowError, ZeroDivisionError, FloatingPointError, np.linalg.LinAlgError)
+
+
+def _step_error(what: str, exc: Exception, t_s: float, valid: np.ndarray) -> NumericalError:
+    """The located error of a failed step (sensor columns with a value in any run)."""
+    seen = np.any(np.reshape(valid, (-1, np.shape(valid)[-1])), axis=0)
+    if isinstance(exc, np.linalg.LinAlgError):
+        cause = ("a covariance is singular (measurements exactly redundant, or their sigmas "
+                 "negligible beside the state's uncertainty): check the sensor sigmas and "
+                 "positions, the initial covariance and the gate")
+    else:
+        cause = ("the state left the physical range (the filter diverged): check the "
+                 "initial state, the sensor sigmas and the gate")
+    return NumericalError(f"{what} ({exc}): {cause}", t_s=float(t_s),
+                          sensors=tuple(int(j) for j in np.nonzero(seen)[0]))
+
+
+def _held(out: dict) -> dict:
+    """The kept covariances held to the conditioning floor where they are below it."""
+    out["p"] = hold_to_floor(out["p"])
+    out["p_pred"] = hold_to_floor(out["p_pred"])
+    return out
 
 
 #: FilterResult arrays kept per epoch, with the Prediction/Update attribute they come from.
@@ -70,7 +112,7 @@ def result_from_steps(t_s, steps, seconds: float = 0.0) -> FilterResult:
     (single run: no batch axis)."""
     out = {name: np.stack([np.asarray(get(pr, up)) for pr, up in steps], axis=0)
            for name, get in _KEPT}
-    return FilterResult(t_s=np.asarray(t_s, dtype=float), seconds=seconds, **out)
+    return FilterResult(t_s=np.asarray(t_s, dtype=float), seconds=seconds, **_held(out))
 
 
 def run_filter(predict, update, model: Model, observations: ObservationSet,
@@ -99,9 +141,13 @@ def run_filter(predict, update, model: Model, observations: ObservationSet,
     valid_b = np.broadcast_to(obs.valid, batch + obs.valid.shape[-2:])
     state = initial
     for k in range(k_count):
-        pr, up = filter_step(predict, update, model, state, float(obs.t_s[k]), obs.site_m[k],
-                             values_b[..., k, :, :], sigma_b[..., k, :], valid_b[..., k, :],
-                             None if obs.site_axes is None else obs.site_axes[k])
+        try:
+            pr, up = filter_step(predict, update, model, state, float(obs.t_s[k]),
+                                 obs.site_m[k], values_b[..., k, :, :], sigma_b[..., k, :],
+                                 valid_b[..., k, :],
+                                 None if obs.site_axes is None else obs.site_axes[k])
+        except NumericalError as exc:
+            raise located(exc, obs.earth.time_frame, [s.id for s in obs.sensors]) from None
         state = up.state
         out["x_pred"][..., k, :] = pr.state.x
         out["p_pred"][..., k, :, :] = pr.state.p
@@ -117,4 +163,4 @@ def run_filter(predict, update, model: Model, observations: ObservationSet,
         if progress is not None:
             progress(k + 1, k_count)
     return FilterResult(t_s=np.asarray(obs.t_s, dtype=float), seconds=time.perf_counter() - t0,
-                        **out)
+                        **_held(out))

@@ -9,6 +9,21 @@ eqs. 8.6 and 9.1): with ``C_{k+1}`` the covariance of ``x_k|k`` with ``x_{k+1}|k
 
 For the EKF ``C = P_k|k Phi^T``; for the UKF it comes from the sigma points, so one recursion
 serves both (and the Cramer-Rao bound's smoothed form). Batched over leading axes.
+
+Computed so that a nearly singular ``P_{k+1|k}`` (a long, low arc, ``docs/numerics.md``)
+cannot break it. The gains do not depend on the smoothed values, so they are solved for the
+whole arc at once (:func:`smoother_gains`), on the correlation matrix of ``P_{k+1|k}`` held to
+:data:`~kiseki.estimation.health.CONDITION_FLOOR` where it is below it. The covariance is
+taken in the Joseph form of the backward step,
+
+    P_k|K = [I, -G_k] J_k [I, -G_k]^T + G_k P_{k+1}|K G_k^T,
+    J_k = [[P_k|k, C_{k+1}], [C_{k+1}^T, P_{k+1|k}]],
+
+the covariance of ``x_k - G_k x_{k+1}`` given the data to ``k`` plus the smoothed part: a sum
+of positive semi-definite terms for any ``G_k``, in which an error of ``G_k`` enters in second
+order (the textbook form takes it in first order, and with a gain solved against rounding
+noise compounds it backwards into variances of -1e47 m^2). The first term is computed for
+every epoch at once, so the backward loop is two small products per epoch.
 """
 
 from __future__ import annotations
@@ -18,7 +33,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from kiseki.errors import NumericalError
 from kiseki.estimation.ekf import predict, run_ekf, update
+from kiseki.estimation.health import correlation, hold_to_floor
 from kiseki.estimation.sequential import FilterResult, run_filter
 
 
@@ -32,22 +49,47 @@ class SmootherResult:
     seconds: float = 0.0
 
 
+def smoother_gains(p_pred: np.ndarray, cross: np.ndarray) -> np.ndarray:
+    """RTS gains ``G = C P_pred^-1`` ``(..., n, n)`` for any leading axes (epochs, runs).
+
+    ``P_pred = D R D`` with ``D`` the 1-sigma diagonal, so ``G^T = D^-1 R^-1 D^-1 C^T``; ``R``
+    is held to the conditioning floor where it is below it (elsewhere it is used as is), so
+    the solve never divides by rounding noise.
+    """
+    d, r = correlation(p_pred)
+    r = hold_to_floor(r, scaled=True)
+    gt = np.linalg.solve(r, np.swapaxes(cross, -1, -2) / d[..., :, None]) / d[..., :, None]
+    return np.swapaxes(gt, -1, -2)
+
+
 def rts(p: np.ndarray, p_pred: np.ndarray, cross: np.ndarray, x: np.ndarray | None = None,
         x_pred: np.ndarray | None = None) -> tuple[np.ndarray | None, np.ndarray]:
-    """The backward recursion on arrays ``(..., K, n[, n])``; means are optional."""
+    """The backward recursion on arrays ``(..., K, n[, n])``; means are optional.
+
+    Gains and the Joseph form of the module docstring; the smoothed covariances are held to
+    the conditioning floor where they fall below it (none do on a well-conditioned arc).
+    """
     k_count = p.shape[-3]
     p_s = np.array(p, copy=True)
     x_s = None if x is None else np.array(x, copy=True)
+    if k_count < 2:
+        return x_s, p_s
+    pp = p_pred[..., 1:, :, :]
+    c = cross[..., 1:, :, :]
+    g = smoother_gains(pp, c)  # G_k for k = 0 .. K-2
+    gt = np.swapaxes(g, -1, -2)
+    gc = g @ np.swapaxes(c, -1, -2)  # G C^T
+    joint = p[..., :-1, :, :] - gc
+    joint -= np.swapaxes(gc, -1, -2)
+    joint += g @ pp @ gt  # [I, -G] J [I, -G]^T
+    del gc
     for k in range(k_count - 2, -1, -1):
-        pp = p_pred[..., k + 1, :, :]
-        gt = np.linalg.solve(pp, np.swapaxes(cross[..., k + 1, :, :], -1, -2))
-        g = np.swapaxes(gt, -1, -2)  # G_k
         if x_s is not None:
             dx = x_s[..., k + 1, :] - x_pred[..., k + 1, :]
-            x_s[..., k, :] = x[..., k, :] + (g @ dx[..., None])[..., 0]
-        ps = p[..., k, :, :] + g @ (p_s[..., k + 1, :, :] - pp) @ gt
+            x_s[..., k, :] = x[..., k, :] + (g[..., k, :, :] @ dx[..., None])[..., 0]
+        ps = joint[..., k, :, :] + g[..., k, :, :] @ p_s[..., k + 1, :, :] @ gt[..., k, :, :]
         p_s[..., k, :, :] = 0.5 * (ps + np.swapaxes(ps, -1, -2))
-    return x_s, p_s
+    return x_s, hold_to_floor(p_s)
 
 
 def rts_smooth(result: FilterResult) -> SmootherResult:
@@ -78,8 +120,7 @@ def _smoothed_initial(result: FilterResult, smoothed: SmootherResult, x0: np.nda
     """One more RTS step, back to the initial epoch (the first step's linearisation point)."""
     if same_epoch:
         return smoothed.x[..., 0, :]
-    g = np.swapaxes(np.linalg.solve(result.p_pred[..., 0, :, :],
-                                    np.swapaxes(result.cross[..., 0, :, :], -1, -2)), -1, -2)
+    g = smoother_gains(result.p_pred[..., 0, :, :], result.cross[..., 0, :, :])
     dx = smoothed.x[..., 0, :] - result.x_pred[..., 0, :]
     return x0 + (g @ dx[..., None])[..., 0]
 
@@ -100,7 +141,7 @@ def iterated_smooth(model, observations, initial, first: FilterResult | None = N
     A run has converged when no smoothed position moved by more than ``tolerance_m`` or
     ``tolerance_sigma`` of its 1-sigma, and no measurement changed its gate decision, in
     the last pass. Passes stop when every run has converged, after ``max_iterations``, or
-    when a pass goes non-finite (the previous pass is kept).
+    when a pass goes non-finite or fails numerically (the previous pass is kept).
     """
     result = run_ekf(model, observations, initial) if first is None else first
     smoothed = rts_smooth(result)
@@ -124,7 +165,10 @@ def iterated_smooth(model, observations, initial, first: FilterResult | None = N
             return update(m, pr, site, z, sigma, valid, about=ref[float(pr.state.t_s)],
                           axes=axes)
 
-        new_result = run_filter(pred, upd, model, observations, initial)
+        try:
+            new_result = run_filter(pred, upd, model, observations, initial)
+        except NumericalError:
+            break  # a pass that fails numerically: keep the last one, "not converged"
         new = rts_smooth(new_result)
         if not np.all(np.isfinite(new.x)):
             break  # keep the last finite pass; its runs stay "not converged"

@@ -13,7 +13,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from kiseki.errors import InputError
+from kiseki.errors import InputError, NumericalError
+from kiseki.estimation.health import check_estimate
 from kiseki.estimation.initial import initial_state_from_lines
 from kiseki.estimation.model import FilterConfig, Model
 from kiseki.estimation.registry import EstimatorRun, get_estimators, run_estimators
@@ -67,13 +68,10 @@ class Estimate:
 
 
 def _require_finite(result: FilterResult, obs: ObservationSet) -> None:
-    bad = ~np.all(np.isfinite(result.x), axis=-1)
-    if bad.any():
-        k = int(np.argmax(bad))
-        when = obs.earth.time_frame.utc_strings(obs.t_s[k], precision=3)[0]
-        raise InputError(f"the filter diverged (no finite state from {when} UTC): check the "
-                         "initial state (epoch, position, velocity), the stations and the "
-                         "clocks")
+    """The real-time pass must stay finite: else a located error (first bad epoch, sensors)."""
+    check_estimate(obs, [("filtered", result.x, None)],
+                   "check the initial state (epoch, position, velocity), the stations and "
+                   "the clocks")
 
 
 def solve(observations: ObservationSet, initial: InitialState | None = None,
@@ -113,8 +111,12 @@ def solve(observations: ObservationSet, initial: InitialState | None = None,
         realtime = feed(tracker, obs, progress)
         _require_finite(realtime, obs)
         passes["ekf"] = realtime
-    runs: dict[str, EstimatorRun] = run_estimators([estimator], model, obs, start, progress,
-                                                   passes)
+    try:
+        runs: dict[str, EstimatorRun] = run_estimators([estimator], model, obs, start,
+                                                       progress, passes)
+    except np.linalg.LinAlgError as exc:  # outside a filter step (the batch fit's normal eqs)
+        raise NumericalError(f"the {estimator} estimate failed ({exc}): check the initial "
+                             "covariance, the sensor sigmas and the stations") from None
     run = runs[estimator]
     result = run.filtered if run.filtered is not None else realtime
     if result is None:  # the batch fit reports no filter pass: give it the EKF's
@@ -127,6 +129,9 @@ def solve(observations: ObservationSet, initial: InitialState | None = None,
         warnings.warn(f"the iterated smoother stopped after {run.iterations} passes before "
                       f"converging (last change {float(np.max(run.last_change_sigma)):.2g} "
                       "sigma); the trajectory is the last pass", stacklevel=2)
+    product = ("filtered", result.x, result.p) if smoothed is None else \
+        ("smoothed", smoothed.x, smoothed.p)
+    check_estimate(obs, [product])  # never a product with a NaN or non-PD covariance
     return Estimate(model, obs, result, tracker.vehicle, smoothed, from_data,
                     estimator=estimator, smoother_iterations=run.iterations,
                     smoother_converged=converged, initial=initial, realtime=realtime)

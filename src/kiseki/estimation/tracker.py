@@ -29,8 +29,9 @@ import numpy as np
 from astropy.time import Time
 
 from kiseki.epochs import check_iers_coverage, parse_utc
-from kiseki.errors import InputError
+from kiseki.errors import InputError, NumericalError
 from kiseki.estimation.ekf import predict, update
+from kiseki.estimation.health import located
 from kiseki.estimation.initial import initial_state_from_lines
 from kiseki.estimation.model import FilterConfig, GaussianState, Model
 from kiseki.estimation.parameters import CLOCK, ParameterRegistry
@@ -307,8 +308,11 @@ class Tracker:
         if t <= self._done_t:
             raise InputError(f"epoch t = {t:.6f} s is not after the last processed one")
         site, axes = self._geometry(t)
-        pr, up = filter_step(predict, update, self.model, self.state, t, site, values, sigma,
-                             valid, axes)
+        try:
+            pr, up = filter_step(predict, update, self.model, self.state, t, site, values,
+                                 sigma, valid, axes)
+        except NumericalError as exc:
+            raise located(exc, self.earth.time_frame, [s.id for s in self.sensors]) from None
         self.state = up.state
         self._steps.append((pr, up))
         self._t.append(t)

@@ -1,0 +1,172 @@
+"""Covariance health: a conditioning floor applied only where needed, and located checks.
+
+Why (``docs/numerics.md``): the filter has no process noise on position and velocity, and
+low in the atmosphere drag damps the air-relative velocity within seconds, so the model's
+covariance of a few velocity combinations decays like ``exp(-2 t g / v)``, below what
+float64 can hold beside the other variances. The covariance becomes singular to working
+precision (correlation eigenvalues of 1e-16, some negative by rounding); a solve with it (the
+RTS gain) divides by rounding noise.
+
+:func:`hold_to_floor` keeps the smallest eigenvalue of the *correlation* matrix (the
+covariance scaled to unit diagonal, so units drop out) at or above :data:`CONDITION_FLOOR`:
+no combination of the state is claimed known better than a millionth of its own 1-sigma.
+It works on a whole arc at once, and a well-conditioned batch costs one batched Cholesky
+factorisation and comes back as the same array, bit for bit.
+
+:func:`check_estimate` is the last line before products are written: finite means and
+finite, symmetric, positive-definite covariances at every epoch, or a
+:class:`~kiseki.errors.NumericalError` naming the first bad epoch (UTC) and its sensors.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from kiseki.errors import NumericalError
+
+#: Smallest eigenvalue kept in a correlation matrix: 1e-6 of a 1-sigma in any direction.
+#: 1e4 times float64 rounding (about 1e-16 of the unit diagonal) and far below what any
+#: measurement supports on the normal arcs (their smallest correlation eigenvalue stays
+#: above 1e-7, ``docs/numerics.md``); a solve with the floored matrix has a condition number
+#: of at most ``n / CONDITION_FLOOR``.
+CONDITION_FLOOR = 1e-12
+#: A correlation eigenvalue at or below this is rounding noise: not positive definite.
+PD_TOLERANCE = 64 * np.finfo(float).eps
+#: Largest relative asymmetry ``|P_ij - P_ji| / (sigma_i sigma_j)`` accepted.
+SYMMETRY_TOLERANCE = 1e-9
+
+
+def correlation(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """1-sigma scales ``d`` ``(..., n)`` (1 where a variance is not positive) and the
+    symmetrised correlation matrix ``(..., n, n)`` of covariances ``p`` ``(..., n, n)``."""
+    var = np.diagonal(p, axis1=-2, axis2=-1)
+    d = np.sqrt(np.where(var > 0.0, var, 1.0))
+    r = p / (d[..., :, None] * d[..., None, :])
+    return d, 0.5 * (r + np.swapaxes(r, -1, -2))
+
+
+def _floored(r: np.ndarray, floor: float) -> np.ndarray:
+    """Correlation matrices ``(..., n, n)`` with their eigenvalues raised to ``floor``."""
+    w, v = np.linalg.eigh(r)
+    out = (v * np.maximum(w, floor)[..., None, :]) @ np.swapaxes(v, -1, -2)
+    return 0.5 * (out + np.swapaxes(out, -1, -2))
+
+
+def hold_to_floor(p: np.ndarray, floor: float = CONDITION_FLOOR, scaled: bool = False
+                  ) -> np.ndarray:
+    """Covariances ``p`` ``(..., n, n)`` whose correlation eigenvalues are at least ``floor``.
+
+    Only the matrices below the floor change (their small eigenvalues are raised in the
+    eigenbasis of the correlation matrix and the variances scaled back); when none is, the
+    test is one batched Cholesky factorisation of ``R - floor I`` and ``p`` itself is
+    returned. A matrix with a non-finite entry or a variance that is not positive is left
+    for :func:`check_estimate` to report. ``scaled``: ``p`` is already a correlation matrix.
+    """
+    p = np.asarray(p, dtype=float)
+    if scaled:
+        d, r = None, p
+    else:
+        d, r = correlation(p)
+    shift = r - floor * np.eye(p.shape[-1])
+    try:
+        np.linalg.cholesky(shift)
+        if np.all(np.isfinite(p)):  # numpy may factor a NaN without complaint
+            return p
+    except np.linalg.LinAlgError:
+        pass
+    var = np.diagonal(p, axis1=-2, axis2=-1)
+    usable = np.all(np.isfinite(p), axis=(-2, -1)) & (scaled or np.all(var > 0.0, axis=-1))
+    w_min = np.full(p.shape[:-2], np.inf)
+    w_min[usable] = np.linalg.eigvalsh(r[usable])[..., 0]
+    low = usable & (w_min < floor)
+    if not np.any(low):
+        return p
+    out = np.array(p, copy=True)
+    r_new = _floored(r[low], floor)
+    out[low] = r_new if d is None else r_new * (d[low][..., :, None] * d[low][..., None, :])
+    return out
+
+
+def smallest_correlation_eigenvalue(p: np.ndarray) -> np.ndarray:
+    """The smallest eigenvalue of each correlation matrix ``(...)`` (NaN where ``p`` has a
+    non-finite entry or a variance that is not positive)."""
+    p = np.asarray(p, dtype=float)
+    var = np.diagonal(p, axis1=-2, axis2=-1)
+    usable = np.all(np.isfinite(p), axis=(-2, -1)) & np.all(var > 0.0, axis=-1)
+    out = np.full(p.shape[:-2], np.nan)
+    out[usable] = np.linalg.eigvalsh(correlation(p[usable])[1])[..., 0]
+    return out
+
+
+def diagnose(p: np.ndarray) -> np.ndarray:
+    """Why each covariance ``(..., n, n)`` is unusable, as text ``(...)`` ('' when healthy):
+    finite, every variance positive, symmetric to :data:`SYMMETRY_TOLERANCE` and smallest
+    correlation eigenvalue above :data:`PD_TOLERANCE`."""
+    p = np.asarray(p, dtype=float)
+    finite = np.all(np.isfinite(p), axis=(-2, -1))
+    var = np.diagonal(p, axis1=-2, axis2=-1)
+    positive = np.all(var > 0.0, axis=-1)
+    d, _ = correlation(np.where(finite[..., None, None], p, 1.0))
+    asym = np.abs(p - np.swapaxes(p, -1, -2)) / (d[..., :, None] * d[..., None, :])
+    symmetric = np.all(np.where(finite[..., None, None], asym, 0.0) <= SYMMETRY_TOLERANCE,
+                       axis=(-2, -1))
+    w_min = smallest_correlation_eigenvalue(p)
+    reason = np.full(p.shape[:-2], "", dtype=object)
+    reason[~(w_min > PD_TOLERANCE)] = ("not positive definite (smallest correlation "
+                                       "eigenvalue at rounding level or below)")
+    reason[~symmetric] = "not symmetric"
+    reason[~positive] = "has a variance that is zero or negative"
+    reason[~finite] = "not finite (NaN or infinite)"
+    return reason
+
+
+def utc(time_frame, t_s: float) -> str:
+    """ISO 8601 UTC (ms) of ``t_s`` on ``time_frame`` (an ``EarthRotation.time_frame``)."""
+    return time_frame.utc_strings(float(t_s), precision=3)[0]
+
+
+def located(exc: NumericalError, time_frame, sensor_ids) -> NumericalError:
+    """``exc`` with its epoch in UTC and its sensor column indices turned into ids."""
+    ids = tuple(sensor_ids[i] if isinstance(i, int | np.integer) else i for i in exc.sensors)
+    when = exc.epoch_utc
+    if when is None and exc.t_s is not None:
+        when = utc(time_frame, exc.t_s)
+    return exc.at(when, ids)
+
+
+def _first_bad(bad: np.ndarray) -> tuple[int, tuple[int, ...]]:
+    """The first epoch (last axis of ``bad`` ``(..., K)``) bad in any run, and that run."""
+    k = int(np.argmax(np.any(bad.reshape((-1,) + bad.shape[-1:]), axis=0)))
+    run = tuple(int(i) for i in np.argwhere(bad[..., k])[0]) if bad.ndim > 1 else ()
+    return k, run
+
+
+def check_estimate(observations, passes, advice: str = "") -> None:
+    """Check the covariances and means that go into products, before anything is written.
+
+    ``observations`` an :class:`~kiseki.observations.ObservationSet` whose epochs the
+    arrays run over; ``passes`` ``[(name, x (..., K, n), p (..., K, n, n))]`` (``"smoothed"``,
+    ``"filtered"``; ``p`` None checks the means alone). Raises
+    :class:`~kiseki.errors.NumericalError` at the first epoch whose mean is not finite or
+    whose covariance is not finite, symmetric and positive definite, naming it in UTC with
+    the sensors that measured there.
+    """
+    hint = advice or ("check the initial state and its covariance, the sensor sigmas and "
+                      "positions, the clocks and the gate")
+    for name, x, p in passes:
+        bad_x = ~np.all(np.isfinite(x), axis=-1)
+        reason = np.full(bad_x.shape, "", dtype=object) if p is None else diagnose(p)
+        bad = bad_x | (reason != "")
+        if not np.any(bad):
+            continue
+        k, run = _first_bad(bad)
+        index = run + (k,)
+        what = (f"the {name} state is not finite (the estimate diverged)" if bad_x[index]
+                else f"the {name} covariance is {reason[index]}")
+        valid = np.broadcast_to(observations.valid,
+                                bad.shape + (len(observations.sensors),))[index]
+        seen = tuple(s.id for s, v in zip(observations.sensors, valid, strict=True) if v)
+        in_run = f" (run {run[0] if len(run) == 1 else run})" if run else ""
+        t_s = float(observations.t_s[k])
+        raise NumericalError(f"{what}{in_run}; {hint}", t_s=t_s,
+                             epoch_utc=utc(observations.earth.time_frame, t_s), sensors=seen)
