@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from kiseki.errors import InputError
 from kiseki.estimation.model import GATED, FilterConfig
 from kiseki.estimation.parameters import ParameterRegistry
 from kiseki.estimation.solve import Estimate, solve
@@ -20,6 +21,8 @@ from kiseki.io.inputs import read_initial, read_sensors, read_vehicle
 from kiseki.io.reference import read_dfn_solution
 from kiseki.products.estimate import REJECTED_MAJORITY, derive
 
+#: Fields of the initial-state file that ``solve`` may find at fault.
+INITIAL_FIELDS = ("epoch_utc", "position_m")
 #: A camera with more than this share of its points rejected gets a warning.
 REJECTED_SHARE_WARNING = 0.1
 
@@ -72,8 +75,13 @@ def run(args, command: str | None = None) -> int:
                           gate_probability=args.gate_probability)
     obs, excluded, used = ingest(series, sensors, initial)
     estimator = "ekf" if args.no_smoother else args.estimator
-    est = replace(solve(obs, initial, vehicle, config, estimator=estimator,
-                        clock_offsets=args.clock_offsets), excluded=excluded, series=used)
+    try:
+        est = replace(solve(obs, initial, vehicle, config, estimator=estimator,
+                            clock_offsets=args.clock_offsets), excluded=excluded, series=used)
+    except InputError as exc:  # a field of the initial state: name its file
+        if args.initial and exc.field in INITIAL_FIELDS:
+            raise exc.located(source=args.initial) from None
+        raise
     warn_rejected_sensors(est)
     # Derive and write.
     prod = derive(est, solutions, command)

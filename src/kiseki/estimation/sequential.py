@@ -65,30 +65,41 @@ def filter_step(predict, update, model: Model, state: GaussianState, t_s: float,
     try:
         pr = predict(model, state, float(t_s))
     except _FAILURES as exc:
-        raise _step_error("the prediction to this epoch failed", exc, t_s, valid) from None
+        raise _step_error("the prediction to this epoch failed", exc, t_s, valid, model,
+                          state.x) from None
     kw = {} if axes is None else {"axes": axes}
     try:
         return pr, update(model, pr, site_m, values, sigma, valid, **kw)
     except _FAILURES as exc:
-        raise _step_error("the measurement update failed", exc, t_s, valid) from None
+        raise _step_error("the measurement update failed", exc, t_s, valid, model,
+                          pr.state.x) from None
 
 
 #: What a filter step raises when its numbers leave float64's range or a matrix is singular.
 _FAILURES = (OverflowError, ZeroDivisionError, FloatingPointError, np.linalg.LinAlgError)
 
 
-def _step_error(what: str, exc: Exception, t_s: float, valid: np.ndarray) -> NumericalError:
-    """The located error of a failed step (sensor columns with a value in any run)."""
+def _step_error(what: str, exc: Exception, t_s: float, valid: np.ndarray, model: Model,
+                x: np.ndarray) -> NumericalError:
+    """The located error of a failed step: the sensor columns with a value here (in any
+    run), and the height of the state ``x`` ``(..., n)`` the step started from."""
     seen = np.any(np.reshape(valid, (-1, np.shape(valid)[-1])), axis=0)
     if isinstance(exc, np.linalg.LinAlgError):
         cause = ("a covariance is singular (measurements exactly redundant, or their sigmas "
-                 "negligible beside the state's uncertainty): check the sensor sigmas and "
-                 "positions, the initial covariance and the gate")
+                 "negligible beside the state's uncertainty)")
     else:
-        cause = ("the state left the physical range (the filter diverged): check the "
-                 "initial state, the sensor sigmas and the gate")
-    return NumericalError(f"{what} ({exc}): {cause}", t_s=float(t_s),
-                          sensors=tuple(int(j) for j in np.nonzero(seen)[0]))
+        cause = "the state left the physical range (the filter diverged)"
+    with np.errstate(all="ignore"):
+        height_m = np.asarray(model.dynamics.height_m(x), dtype=float)
+    if np.all(np.isfinite(height_m)):
+        low = float(np.min(height_m))
+        cause += (f"; the state was {-low / 1e3:.4g} km below the ground" if low < 0.0 else
+                  f"; the state was at a height of {low / 1e3:.4g} km")
+    else:
+        cause += "; the state was not finite"
+    return NumericalError(f"{what} ({exc}): {cause}; check the initial state and its "
+                          "covariance, the sensor sigmas and positions, and the gate",
+                          t_s=float(t_s), sensors=tuple(int(j) for j in np.nonzero(seen)[0]))
 
 
 def _held(out: dict) -> dict:

@@ -28,6 +28,9 @@ from kiseki.vehicle import Vehicle
 
 #: The latest an initial state may precede the first measurement (s).
 MAX_LEAD_S = 6 * 3600.0
+#: The lowest start accepted (m, WGS84): below the deepest land (-0.43 km) by a margin for
+#: geoid and ellipsoid (about 0.1 km); a start further down is a wrong position or frame.
+MIN_START_HEIGHT_M = -1000.0
 #: The estimator ``kiseki estimate`` and :func:`solve` use by default.
 DEFAULT_ESTIMATOR = "iterated_smoother"
 
@@ -101,6 +104,11 @@ def solve(observations: ObservationSet, initial: InitialState | None = None,
         raise InputError(f"the initial state is {lead / 3600:.1f} h before the first "
                          f"measurement; give one within {MAX_LEAD_S / 3600:g} h of the data "
                          "(kiseki propagates it through the atmosphere)", field="epoch_utc")
+    height_m = float(earth.height_m(np.asarray(initial.x, dtype=float)[:3], t0))
+    if height_m < MIN_START_HEIGHT_M:
+        raise InputError(f"the initial state is {-height_m / 1e3:.1f} km below the WGS84 "
+                         "ellipsoid; check its position, frame (GCRS) and epoch",
+                         field="position_m")
     tracker = Tracker.create(obs.sensors, initial, vehicle, config,
                              clock_offsets=clock_offsets, earth=earth)
     model = tracker.model
