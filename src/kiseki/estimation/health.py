@@ -99,7 +99,8 @@ def smallest_correlation_eigenvalue(p: np.ndarray) -> np.ndarray:
 
 
 def diagnose(p: np.ndarray) -> np.ndarray:
-    """Why each covariance ``(..., n, n)`` is unusable, as text ``(...)`` ('' when healthy):
+    """Why each covariance ``(..., n, n)`` is unusable, as a predicate ``(...)`` ("is not
+    symmetric"; '' when healthy):
     finite, every variance positive, symmetric to :data:`SYMMETRY_TOLERANCE` and smallest
     correlation eigenvalue above :data:`PD_TOLERANCE`."""
     p = np.asarray(p, dtype=float)
@@ -112,11 +113,11 @@ def diagnose(p: np.ndarray) -> np.ndarray:
                        axis=(-2, -1))
     w_min = smallest_correlation_eigenvalue(p)
     reason = np.full(p.shape[:-2], "", dtype=object)
-    reason[~(w_min > PD_TOLERANCE)] = ("not positive definite (smallest correlation "
+    reason[~(w_min > PD_TOLERANCE)] = ("is not positive definite (smallest correlation "
                                        "eigenvalue at rounding level or below)")
-    reason[~symmetric] = "not symmetric"
+    reason[~symmetric] = "is not symmetric"
     reason[~positive] = "has a variance that is zero or negative"
-    reason[~finite] = "not finite (NaN or infinite)"
+    reason[~finite] = "is not finite (NaN or infinite)"
     return reason
 
 
@@ -162,7 +163,7 @@ def check_estimate(observations, passes, advice: str = "") -> None:
         k, run = _first_bad(bad)
         index = run + (k,)
         what = (f"the {name} state is not finite (the estimate diverged)" if bad_x[index]
-                else f"the {name} covariance is {reason[index]}")
+                else f"the {name} covariance {reason[index]}")
         valid = np.broadcast_to(observations.valid,
                                 bad.shape + (len(observations.sensors),))[index]
         seen = tuple(s.id for s, v in zip(observations.sensors, valid, strict=True) if v)
