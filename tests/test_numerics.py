@@ -75,11 +75,11 @@ def test_the_textbook_step_fails_on_the_low_arc(low_arc):
     textbook step on it gives broken covariances."""
     case, res = low_arc
     p_pred, p, cross = raw_filter(case)
-    # Rounding level: measured 2e-16 (6e-13 on the normal 1 Hz arc's worst epoch).
+    # Rounding level: measured 6e-16.
     assert np.min(smallest_correlation_eigenvalue(p_pred)) < 1e-14
     p_s = textbook_rts(p, p_pred, cross)
     bad = diagnose(p_s) != ""
-    assert np.count_nonzero(bad) > 10  # measured: 35 of 53 epochs
+    assert np.count_nonzero(bad) > 10  # measured: all 53 epochs
     assert np.count_nonzero(diagnose(rts(p, p_pred, cross)[1]) != "") == 0
 
 
@@ -92,7 +92,7 @@ def test_low_arc_smoothed_covariances_are_covariances(low_arc):
             (1.0 - FLOOR_ROUNDING) * CONDITION_FLOOR
     check_estimate(case.observations, [("smoothed", smooth.x, smooth.p)])
     # The sigmas mean something: every position error inside 4 sigma (measured: 2.6 at
-    # worst) and no sigma above the 1 km prior of the first epoch (measured: 190 m).
+    # worst) and no sigma above the 1 km prior of the first epoch (measured: 52 m).
     err = smooth.x[:, :3] - case.truth.x[0, :, :3]
     sigma = np.sqrt(np.diagonal(smooth.p, axis1=-2, axis2=-1))[:, :3]
     assert np.all(np.abs(err) < 4.0 * sigma)
@@ -110,6 +110,16 @@ def test_low_arc_gain_solves_its_equation(low_arc):
     # 1e-9 of the largest entry: the solve's rounding times a condition number below 1e7.
     assert np.allclose(g @ res.p_pred[1:][healthy], c, rtol=0.0,
                        atol=1e-9 * np.abs(c).max())
+
+
+def test_a_diverged_pass_smooths_to_nan_without_raising(low_arc):
+    """A filter pass gone non-finite gives NaN where it is, for the checks to report."""
+    case, res = low_arc
+    p_pred = res.p_pred.copy()
+    p_pred[9] = np.nan
+    x_s, p_s = rts(res.p, p_pred, res.cross, res.x, res.x_pred)
+    assert np.all(np.isnan(x_s[:9])) and np.all(np.isfinite(x_s[9:]))
+    assert np.all(diagnose(p_s[9:]) == "")
 
 
 def test_iterated_smoother_on_the_low_arc(low_arc):
@@ -130,11 +140,12 @@ def test_rts_equals_the_textbook_on_a_normal_arc(normal_arc):
     and the scaled gain give the textbook numbers to rounding."""
     case = normal_arc
     res = run_ekf(case.model, case.observations, case.initial)
+    # Measured 3.7e-4: eight decades above the floor.
     assert smallest_correlation_eigenvalue(res.p_pred).min() > 1e4 * CONDITION_FLOOR
     _, p_new = rts(res.p, res.p_pred, res.cross)
     p_ref = textbook_rts(res.p, res.p_pred, res.cross)
     s = np.sqrt(np.diagonal(p_ref, axis1=-2, axis2=-1))
-    # 1e-9 of sigma_i sigma_j: measured 2e-12 (rounding of the two forms).
+    # 1e-9 of sigma_i sigma_j: measured 1.2e-12 (rounding of the two forms).
     assert np.max(np.abs(p_new - p_ref) / (s[..., :, None] * s[..., None, :])) < 1e-9
 
 

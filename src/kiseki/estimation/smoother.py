@@ -57,8 +57,13 @@ def smoother_gains(p_pred: np.ndarray, cross: np.ndarray) -> np.ndarray:
     the solve never divides by rounding noise.
     """
     d, r = correlation(p_pred)
+    finite = np.all(np.isfinite(r), axis=(-2, -1))
+    if not np.all(finite):  # a diverged pass: NaN gains there (the checks report it), no raise
+        r = np.where(finite[..., None, None], r, np.eye(r.shape[-1]))
     r = hold_to_floor(r, scaled=True)
     gt = np.linalg.solve(r, np.swapaxes(cross, -1, -2) / d[..., :, None]) / d[..., :, None]
+    if not np.all(finite):
+        gt = np.where(finite[..., None, None], gt, np.nan)
     return np.swapaxes(gt, -1, -2)
 
 
