@@ -17,6 +17,8 @@ the baseline) and their spread (min to max). Cases:
 3. ``iterated_smooth`` on the same case (the default estimator of ``kiseki estimate``).
 4. ``estimate`` of DN141125_01 (three DFN cameras, start from the data, ``log_beta``
    estimated, the tracker then the iterated smoother), the README example.
+5. ``study``: 10 Monte Carlo runs of Hayabusa at 20 Hz, 3 sites, EKF, RTS and iterated
+   smoother in one batch (the batched arrays, ``(10, 1116, 7, 7)``).
 
 Each interpreter takes the median of ``--repeats`` timings after one warm-up.
 """
@@ -38,7 +40,14 @@ import statistics, sys, time
 from pathlib import Path
 import numpy as np
 case, repeats = sys.argv[1], int(sys.argv[2])
-if case == "estimate":
+if case == "study":
+    from kiseki.simulation.scenario import load_scenario
+    from kiseki.simulation.study import run_study
+    sc = load_scenario("hayabusa")
+    def work():
+        run_study(sc, runs=10, rates_hz=[20.0], site_counts=[3],
+                  estimators=["ekf", "smoother", "iterated_smoother"])
+elif case == "estimate":
     import kiseki
     files = sorted(Path(sys.argv[3]).glob("*.ecsv"))
     series = kiseki.read_measurements(files)
@@ -66,7 +75,7 @@ for _ in range(repeats):
 print(statistics.median(cpu), statistics.median(wall))
 """
 
-CASES = {"run_ekf": 5, "rts_smooth": 15, "iterated_smooth": 3, "estimate": 3}
+CASES = {"run_ekf": 5, "rts_smooth": 15, "iterated_smooth": 3, "estimate": 3, "study": 1}
 
 
 def timed(src: Path, case: str, repeats: int) -> tuple[float, float]:
