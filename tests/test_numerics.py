@@ -28,6 +28,7 @@ from kiseki.estimation.health import (
 from kiseki.estimation.model import GaussianState
 from kiseki.estimation.sequential import filter_step, run_filter
 from kiseki.estimation.smoother import iterated_smooth, rts, rts_smooth, smoother_gains
+from kiseki.estimation.ukf import SigmaPoints
 from kiseki.io.simulation_products import write_simulation
 from kiseki.simulation.simulate import simulate_case
 
@@ -303,3 +304,30 @@ def test_cli_tiny_initial_covariance_has_no_traceback(two_cameras, tmp_path, cap
     assert code == 2 and "Traceback" not in err
     assert "rejected by the innovation gate" in err.strip().splitlines()[-1]
     assert Path(tmp_path / "est" / "trajectory.oem").exists()
+
+
+def test_sigma_points_of_a_covariance_singular_by_rounding():
+    """The UKF's Cholesky factor: a covariance with a rounding-level negative eigenvalue
+    (as on the long arc at 20 Hz) is factored at the floor instead of failing; a healthy
+    one is factored as it is."""
+    rng = np.random.default_rng(3)
+    b = rng.normal(size=(7, 6))
+    scale = np.array([1e2, 1e2, 1e2, 1.0, 1.0, 1.0, 1e-1])
+    p = (b @ b.T) * np.outer(scale, scale)
+    w, v = np.linalg.eigh(p)
+    w[0] = -1e-15 * w[-1]  # rank 6 plus rounding of the wrong sign
+    p = (v * w) @ v.T
+    sp = SigmaPoints(7)
+    with pytest.raises(np.linalg.LinAlgError):
+        np.linalg.cholesky(7.0 * p)
+    pts = sp.points(np.zeros(7), p)
+    assert np.all(np.isfinite(pts))
+    wm, wc = sp.weights()
+    cov = np.einsum("l,li,lj->ij", wc, pts, pts)
+    s = np.sqrt(np.diag(p))
+    # The points carry the covariance to its floor share of sigma_i sigma_j (1e-12).
+    assert np.max(np.abs(cov - p) / np.outer(s, s)) < 1e-10
+    healthy = p + np.diag(scale**2)
+    assert np.array_equal(sp.points(np.zeros(7), healthy),
+                          np.concatenate([np.linalg.cholesky(7.0 * healthy).T,
+                                          -np.linalg.cholesky(7.0 * healthy).T]))

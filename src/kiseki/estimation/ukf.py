@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from kiseki.estimation.health import hold_to_floor
 from kiseki.estimation.model import (
     GaussianState,
     Model,
@@ -59,7 +60,10 @@ class SigmaPoints:
 
     def points(self, x: np.ndarray, p: np.ndarray) -> np.ndarray:
         """Sigma points ``(..., L, n)`` of mean ``(..., n)`` and covariance ``(..., n, n)``."""
-        root = np.linalg.cholesky((self.n + self.lam) * p)  # lower, columns are offsets
+        try:
+            root = np.linalg.cholesky((self.n + self.lam) * p)  # lower, columns are offsets
+        except np.linalg.LinAlgError:  # singular to working precision (docs/numerics.md)
+            root = np.linalg.cholesky((self.n + self.lam) * hold_to_floor(p))
         offsets = np.swapaxes(root, -1, -2)  # rows
         pts = [x[..., None, :] + offsets, x[..., None, :] - offsets]
         if self.centre:
