@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from kiseki.apps.land import check_landing_args, land_estimate
+from kiseki.errors import InputError
 from kiseki.estimation.clocks import synchronise
 from kiseki.estimation.model import GATED, FilterConfig
 from kiseki.estimation.noise import NoiseEstimate, solve_with_unknown_noise, unknown_noise_columns
@@ -23,6 +24,8 @@ from kiseki.io.inputs import read_initial, read_sensors, read_vehicle
 from kiseki.io.reference import read_dfn_solution
 from kiseki.products.estimate import clock_offsets, derive, rejected_cameras
 
+#: Fields of the initial-state file that ``solve`` may find at fault.
+INITIAL_FIELDS = ("epoch_utc", "position_m")
 #: A camera with more than this share of its points rejected gets a warning.
 REJECTED_SHARE_WARNING = 0.1
 #: A clock offset beyond this (s) gets a warning.
@@ -139,8 +142,13 @@ def run(args, command: str | None = None) -> int:
     config = FilterConfig(parameters=ParameterRegistry.of(*names),
                           gate_probability=args.gate_probability)
     estimator = "ekf" if args.no_smoother else args.estimator
-    est = solve_series(series, sensors, initial, vehicle, config, estimator,
-                       args.clock_offsets, args.reference_clock, args.clock_sigma)
+    try:
+        est = solve_series(series, sensors, initial, vehicle, config, estimator,
+                           args.clock_offsets, args.reference_clock, args.clock_sigma)
+    except InputError as exc:  # a field of the initial state: name its file
+        if args.initial and exc.field in INITIAL_FIELDS:
+            raise exc.located(source=args.initial) from None
+        raise
     obs = est.observations
     warn_clocks(est)
     warn_rejected_sensors(est)
