@@ -7,9 +7,9 @@ Bad input prints one line naming the file and field and exits with code 2 (no tr
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import warnings
-from pathlib import Path
 
 import erfa
 import numpy as np
@@ -20,6 +20,7 @@ from kiseki.apps import simulate as simulate_app
 from kiseki.apps import study as study_app
 from kiseki.errors import InputError
 from kiseki.estimation.registry import ESTIMATORS
+from kiseki.io.staging import check_replaceable
 
 EXIT_INPUT = 2
 
@@ -53,11 +54,17 @@ def _cmd_simulate(args) -> int:
 
 
 def _cmd_estimate(args) -> int:
-    return estimate_app.run(args, command=" ".join(["kiseki", *sys.argv[1:]]))
+    return estimate_app.run(args, command=args.command_line)
 
 
 def _cmd_compare(args) -> int:
     return compare_app.run(args)
+
+
+def _add_force(s: argparse.ArgumentParser) -> None:
+    s.add_argument("--force", action="store_true",
+                   help="replace --out even when it holds files kiseki did not write (a "
+                        "folder of kiseki's products is always replaced as a whole)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -84,6 +91,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--scheduler", help="dask.distributed scheduler address (tcp://host:8786) "
                    "to spread chunks of runs over a cluster (the cluster extra)")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    _add_force(s)
     s.set_defaults(func=_cmd_study)
 
     s = sub.add_parser("simulate", help="write one simulated run as estimate input files")
@@ -92,6 +100,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--run", type=int, default=0, help="Monte Carlo run index (seeded)")
     s.add_argument("--rate", type=float, help="measurement rate, Hz (default: the first)")
     s.add_argument("--sites", type=int, help="use the first N sensors (default: all)")
+    _add_force(s)
     s.set_defaults(func=_cmd_simulate)
 
     s = sub.add_parser("estimate", help="estimate a trajectory from measurement files")
@@ -123,6 +132,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--gate-probability", type=float, default=0.9999,
                    help="per-sensor innovation gate probability (1 switches it off)")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    _add_force(s)
     s.set_defaults(func=_cmd_estimate)
 
     s = sub.add_parser("compare", help="compare an estimate with a reference trajectory")
@@ -132,31 +142,20 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--body", type=int, help="NAIF id of the object in an SPK")
     s.add_argument("--out", required=True, help="output folder")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG plot")
+    _add_force(s)
     s.set_defaults(func=_cmd_compare)
     return p
 
 
-def _check_out(out) -> None:
-    """The output folder exists or can be made, and is writable; checked before any work."""
-    if out is None:
-        return
-    if str(out).strip() == "":
-        raise InputError("must name a folder", field="--out")
-    path = Path(out)
-    if path.exists() and not path.is_dir():
-        raise InputError(f"'{out}' exists and is not a folder", field="--out")
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-        probe = path / ".kiseki-write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as exc:
-        raise InputError(f"cannot write to '{out}' ({exc.strerror or exc})",
-                         field="--out") from None
+def _check_out(out, force: bool = False) -> None:
+    """The output folder can be written (or replaced as a whole); checked before any work.
+    The products are written beside it and renamed into place (:mod:`kiseki.io.staging`)."""
+    if out is not None:
+        check_replaceable(out, force)
 
 
 def _check_args(args) -> None:
-    _check_out(getattr(args, "out", None))
+    _check_out(getattr(args, "out", None), getattr(args, "force", False))
     if getattr(args, "runs", None) is not None and args.runs < 1:
         raise InputError("must be at least 1", field="--runs")
     if getattr(args, "run", None) is not None and args.run < 0:
@@ -179,10 +178,28 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
     print(f"kiseki: warning: {message}", file=sys.stderr if file is None else file)
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the process is so that the products folder is left whole."""
+
+
+def _on_sigterm(signum, frame) -> None:
+    raise Terminated()
+
+
+def _install_sigterm():
+    """SIGTERM raises :class:`Terminated` (main thread only); returns the old handler."""
+    try:
+        return signal.signal(signal.SIGTERM, _on_sigterm)
+    except ValueError:  # not the main thread (a service or a test runner calling main)
+        return None
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    args.command_line = " ".join(["kiseki", *(sys.argv[1:] if argv is None else argv)])
     shown = warnings.showwarning
     warnings.showwarning = _show_warning
+    previous_term = _install_sigterm()
     try:
         with warnings.catch_warnings():
             # Library chatter a user cannot act on (far-future ERFA years, poor polyfit
@@ -199,11 +216,38 @@ def main(argv: list[str] | None = None) -> int:
         name = f"{exc.filename}: " if exc.filename else ""
         print(f"kiseki: error: {name}{exc.strerror or exc}", file=sys.stderr)
         return EXIT_INPUT
+    except Terminated:
+        print(f"kiseki: terminated (SIGTERM){_left_as_it_was(args)}", file=sys.stderr)
+        return 128 + signal.SIGTERM
     except KeyboardInterrupt:
-        print("kiseki: interrupted", file=sys.stderr)
+        print(f"kiseki: interrupted{_left_as_it_was(args)}", file=sys.stderr)
         return 130
+    except Exception as exc:  # the last resort: one line, never a traceback
+        print(f"kiseki: error: {_last_resort(args, exc)}", file=sys.stderr)
+        return EXIT_INPUT
     finally:
         warnings.showwarning = shown
+        if previous_term is not None:
+            signal.signal(signal.SIGTERM, previous_term)
+
+
+def _left_as_it_was(args) -> str:
+    out = getattr(args, "out", None)
+    return f"; '{out}' holds its old products or none, never part of this run" if out else ""
+
+
+def _last_resort(args, exc: Exception) -> str:
+    """One line for an exception no check foresaw: what was being done, what to check."""
+    what = f"{type(exc).__name__}: {exc}".strip().splitlines()[0][:300]
+    if isinstance(exc, MemoryError):
+        hint = ("the run needs more memory than this machine has: fewer runs or rates, "
+                "--chunk-runs, or shorter data")
+    elif isinstance(exc, ArithmeticError | np.linalg.LinAlgError | FloatingPointError):
+        hint = ("a numerical failure: check extreme values among the inputs (sigmas, "
+                "initial covariance, rates, step sizes, epochs)")
+    else:
+        hint = "check the inputs; if they are right, this is a kiseki bug worth reporting"
+    return f"kiseki {args.command} stopped unexpectedly ({what}); {hint}"
 
 
 if __name__ == "__main__":

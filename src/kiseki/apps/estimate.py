@@ -18,6 +18,7 @@ from kiseki.io.estimate_products import write_estimate
 from kiseki.io.formats import read_measurement_files
 from kiseki.io.inputs import read_initial, read_sensors, read_vehicle
 from kiseki.io.reference import read_dfn_solution
+from kiseki.io.staging import staged_folder
 from kiseki.products.estimate import REJECTED_MAJORITY, derive
 
 #: A camera with more than this share of its points rejected gets a warning.
@@ -72,12 +73,13 @@ def run(args, command: str | None = None) -> int:
                           gate_probability=args.gate_probability)
     obs, excluded, used = ingest(series, sensors, initial)
     estimator = "ekf" if args.no_smoother else args.estimator
-    est = replace(solve(obs, initial, vehicle, config, estimator=estimator,
-                        clock_offsets=args.clock_offsets), excluded=excluded, series=used)
-    warn_rejected_sensors(est)
-    # Derive and write.
-    prod = derive(est, solutions, command)
-    written = write_estimate(prod, args.out, plots=not args.no_plots)
+    # Solve, derive and write into a folder that replaces --out only when complete.
+    with staged_folder(args.out, command, getattr(args, "force", False)) as folder:
+        est = replace(solve(obs, initial, vehicle, config, estimator=estimator,
+                            clock_offsets=args.clock_offsets), excluded=excluded, series=used)
+        warn_rejected_sensors(est)
+        prod = derive(est, solutions, command)
+        written = write_estimate(prod, folder, plots=not args.no_plots)
     for name, c in prod.solutions.items():
         line = f"against {name}: RMS position difference " \
                f"{c.get('rms_position_difference_m', float('nan')):.0f} m"

@@ -3,12 +3,19 @@
 from __future__ import annotations
 
 from kiseki.io.simulation_products import write_simulation
+from kiseki.io.staging import staged_folder
+from kiseki.io.summary import run_header, write_json
 from kiseki.simulation.scenario import load_scenario
 
 
 def run(args) -> int:
     scenario = load_scenario(args.scenario)
-    written = write_simulation(scenario, args.out, run=args.run, rate_hz=args.rate,
-                               sites=args.sites)
+    command = getattr(args, "command_line", None)
+    with staged_folder(args.out, command, getattr(args, "force", False)) as folder:
+        written = write_simulation(scenario, folder, run=args.run, rate_hz=args.rate,
+                                   sites=args.sites)
+        written.append(write_json(folder / "summary.json", {
+            **run_header(command), "scenario": scenario.name, "run": args.run,
+            "files": [p.name for p in written]}))
     print(f"wrote {', '.join(p.name for p in written)} to {args.out}/")
     return 0

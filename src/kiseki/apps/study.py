@@ -7,7 +7,9 @@ import sys
 from pathlib import Path
 
 from kiseki.errors import InputError
+from kiseki.io.staging import staged_folder
 from kiseki.io.study_products import write_study
+from kiseki.io.summary import run_header
 from kiseki.simulation.scenario import load_scenario
 from kiseki.simulation.study import run_study
 
@@ -22,10 +24,14 @@ def run(args, progress_factory=None) -> int:
     out = Path(args.out or f"{scenario.name}-study")
     print(f"kiseki study {scenario.name}: {args.runs or scenario.runs} runs per configuration",
           file=sys.stderr)
-    result = run_study(scenario, runs=args.runs, rates_hz=args.rates, site_counts=args.sites,
-                       estimators=args.estimators, progress_factory=progress_factory,
-                       chunk_runs=args.chunk_runs, scheduler=args.scheduler)
-    written = write_study(result, out, plots=not args.no_plots)
+    command = getattr(args, "command_line", None)
+    with staged_folder(out, command, getattr(args, "force", False)) as folder:
+        result = run_study(scenario, runs=args.runs, rates_hz=args.rates,
+                           site_counts=args.sites, estimators=args.estimators,
+                           progress_factory=progress_factory, chunk_runs=args.chunk_runs,
+                           scheduler=args.scheduler)
+        written = write_study(result, folder, plots=not args.no_plots,
+                              header=run_header(command))
     for c in result.configurations:
         for e in c.estimators.values():
             s = e.summary()["final_window"]

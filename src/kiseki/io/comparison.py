@@ -34,8 +34,10 @@ def read_estimate_trajectory(path: Path):
     return epochs, states, None
 
 
-def write_comparison(cmp: Comparison, out: str | Path, plots: bool = True) -> dict:
-    """Write the comparison files into ``out``; returns the summary written."""
+def write_comparison(cmp: Comparison, out: str | Path, plots: bool = True,
+                     header: dict | None = None) -> dict:
+    """Write the comparison files into ``out``; returns the summary written (``header``,
+    version, command and status, first)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     utc = cmp.epochs.utc
@@ -47,7 +49,7 @@ def write_comparison(cmp: Comparison, out: str | Path, plots: bool = True) -> di
         for k in range(len(cmp.epochs)):
             w.writerow([utc.isot[k]] + [f"{v:.4f}" for v in np.concatenate([
                 cmp.dr_gcrs_m[k], cmp.dv_gcrs_m_s[k], cmp.dr_rsw_m[k], cmp.dv_rsw_m_s[k]])])
-    summary = cmp.summary()
+    summary = {**(header or {}), **cmp.summary()}
     write_json(out / "comparison.json", summary)
     if plots and plotting_available():
         reference_comparison(cmp, out)

@@ -21,12 +21,14 @@ def _tag(c, with_formulation: bool = False) -> str:
     return tag
 
 
-def write_study(result: StudyResult, out: str | Path, plots: bool = True) -> list[Path]:
-    """Write everything a study produced into ``out``; returns the paths written."""
+def write_study(result: StudyResult, out: str | Path, plots: bool = True,
+                header: dict | None = None) -> list[Path]:
+    """Write everything a study produced into ``out``; returns the paths written.
+    ``header`` (version, command, status) leads ``summary.json``."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     written = []
-    written.append(write_json(out / "summary.json", result.summary()))
+    written.append(write_json(out / "summary.json", {**(header or {}), **result.summary()}))
     many = len({c.formulation for c in result.configurations}) > 1
     for c in result.configurations:
         p = out / f"errors_{_tag(c, many)}.csv"
