@@ -28,6 +28,7 @@ from kiseki.io.inputs import require_known_sensor
 from kiseki.measurements import azel_to_radec, model_for_kind, radec, radec_to_azel
 from kiseki.observations import AngleSeries, ObservationSet
 from kiseki.sensors import Sensor
+from kiseki.time_sanity import check_workload, drop_isolated
 
 #: Epochs closer than this are one epoch (s).
 EPOCH_TOLERANCE_S = 1e-6
@@ -230,10 +231,14 @@ def ingest(series: list[AngleSeries], sensors=(), initial=None
            ) -> tuple[ObservationSet, dict[str, int], tuple[AngleSeries, ...]]:
     """Series as read -> ``(observations, points excluded per sensor, series used)``.
 
-    The reference epoch is the initial state's when given, else the first point's."""
+    The reference epoch is the initial state's when given, else the first point's. Points
+    far from the rest of their series (mistyped epochs) are left out with a warning, and
+    epochs spanning far more time than the data justify are refused (:mod:`time_sanity`)."""
     sensors = merge_sensors(sensors, series)
     series, excluded = drop_excluded(series)
+    series = drop_isolated(series)
     reference = reference_epoch(series, initial)
+    check_workload(series, reference)
     check_iers_coverage(reference)
     earth = EarthRotation.at(reference)
     return to_observations(series, tuple(sensors), earth), excluded, tuple(series)

@@ -12,8 +12,9 @@ import numpy as np
 from kiseki.errors import InputError
 from kiseki.io.ecsv import read_fireball_ecsv
 from kiseki.io.jsonl import read_jsonl
-from kiseki.io.tdm import read_tdm
+from kiseki.io.tdm import read_tdm, tdm_declared_span
 from kiseki.observations import AngleSeries
+from kiseki.time_sanity import within_declared_span
 
 #: Bytes read to recognise a file.
 HEAD_CHARS = 400
@@ -46,13 +47,13 @@ def recognise(path: str | Path) -> str:
 
 
 def tdm_series(path) -> list[AngleSeries]:
-    """A TDM file's segments as :class:`AngleSeries` (one per segment)."""
-    return [AngleSeries(seg.participant,
-                        "AZ" if seg.angle_2_deg is None else seg.angle_type, seg.epochs,
-                        seg.angle_1_deg,
-                        seg.angle_2_deg, None, np.asarray(seg.lines), seg.source,
-                        frame="EME2000" if seg.reference_frame == "EME2000" else "GCRS")
-            for seg in read_tdm(path)]
+    """A TDM file's segments as :class:`AngleSeries` (one per segment), without the points
+    outside a segment's START_TIME / STOP_TIME (a warning names them)."""
+    return [within_declared_span(AngleSeries(
+        seg.participant, "AZ" if seg.angle_2_deg is None else seg.angle_type, seg.epochs,
+        seg.angle_1_deg, seg.angle_2_deg, None, np.asarray(seg.lines), seg.source,
+        frame="EME2000" if seg.reference_frame == "EME2000" else "GCRS"),
+        *tdm_declared_span(seg)) for seg in read_tdm(path)]
 
 
 #: Measurement readers by format.

@@ -386,6 +386,20 @@ class _TdmReader(KvnReader):
         )
 
 
+def tdm_declared_span(seg: TdmSegment) -> tuple[Time | None, Time | None]:
+    """A segment's START_TIME and STOP_TIME (UTC; ``None`` where absent or unreadable)."""
+    out = []
+    for key in ("START_TIME", "STOP_TIME"):
+        text = seg.metadata.get(key)
+        try:
+            e = parse_epoch(text, seg.time_system, source=seg.source or "", line=0)
+            out.append(epochs_to_utc([e], seg.time_system, source=seg.source or "",
+                                     lines=[0])[0])
+        except (InputError, TypeError):
+            out.append(None)
+    return out[0], out[1]
+
+
 def read_tdm(path: str | PathLike[str]) -> list[TdmSegment]:
     """Read the angle segments of a CCSDS TDM file in KVN form.
 
