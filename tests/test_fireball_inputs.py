@@ -171,4 +171,4 @@ def test_a_bad_solution_file_fails_before_the_run(tmp_path, capsys):
     assert main(["estimate", "--no-plots", "--out", str(out), *map(str, FILES),
                  "--solution", str(bad)]) == 2
     assert "kiseki compare" in capsys.readouterr().err
-    assert not any(out.iterdir())  # checked before the run: nothing written
+    assert not out.exists()  # checked before the run: nothing written, not even --out

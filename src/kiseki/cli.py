@@ -7,6 +7,7 @@ Bad input prints one line naming the file and field and exits with code 2 (no tr
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import sys
 import warnings
@@ -23,6 +24,8 @@ from kiseki.estimation.registry import ESTIMATORS
 from kiseki.io.staging import check_replaceable
 
 EXIT_INPUT = 2
+#: Run indices seed numpy's generators as 64-bit integers.
+MAX_RUN_INDEX = 2**63
 
 
 def _progress_factory():
@@ -158,16 +161,16 @@ def _check_args(args) -> None:
     _check_out(getattr(args, "out", None), getattr(args, "force", False))
     if getattr(args, "runs", None) is not None and args.runs < 1:
         raise InputError("must be at least 1", field="--runs")
-    if getattr(args, "run", None) is not None and args.run < 0:
-        raise InputError("must be >= 0", field="--run")
-    if getattr(args, "rate", None) is not None and not args.rate > 0:
-        raise InputError(f"must be > 0, got {args.rate}", field="--rate")
+    if getattr(args, "run", None) is not None and not 0 <= args.run < MAX_RUN_INDEX:
+        raise InputError(f"must be 0 to {MAX_RUN_INDEX - 1}, got {args.run}", field="--run")
+    if getattr(args, "rate", None) is not None and not 0 < args.rate < math.inf:
+        raise InputError(f"must be a finite number > 0, got {args.rate}", field="--rate")
     for n in np.atleast_1d(getattr(args, "sites", None) or []):
         if n < 1:
             raise InputError(f"must be at least 1, got {n}", field="--sites")
     for r in getattr(args, "rates", None) or []:
-        if not r > 0:
-            raise InputError(f"rates must be > 0, got {r}", field="--rates")
+        if not 0 < r < math.inf:
+            raise InputError(f"rates must be finite numbers > 0, got {r}", field="--rates")
     if getattr(args, "gate_probability", None) is not None and not (
             0.5 <= args.gate_probability <= 1.0):
         raise InputError("must be between 0.5 and 1", field="--gate-probability")

@@ -24,7 +24,7 @@ import numpy as np
 from kiseki.epochs import check_iers_coverage
 from kiseki.errors import InputError
 from kiseki.frames import EarthRotation, frame_bias_matrix, geodetic_to_itrs
-from kiseki.io.inputs import require_known_sensor
+from kiseki.io.inputs import MIN_SIGMA_ARCSEC, SIGMA_FLOOR_MESSAGE, require_known_sensor
 from kiseki.measurements import azel_to_radec, model_for_kind, radec, radec_to_azel
 from kiseki.observations import AngleSeries, ObservationSet
 from kiseki.sensors import Sensor
@@ -195,6 +195,11 @@ def to_observations(series: list[AngleSeries], sensors: tuple[Sensor, ...],
         _check_above_horizon(ser, s, kind, values, earth, t, minimum_elevation_deg)
         sig = (np.full(t.size, s.sigma_rad) if ser.sigma_arcsec is None
                else np.radians(np.asarray(ser.sigma_arcsec) / 3600.0))
+        fine = sig < np.radians(MIN_SIGMA_ARCSEC / 3600.0)
+        if fine.any():
+            k = int(np.argmax(fine))
+            raise InputError(SIGMA_FLOOR_MESSAGE.format(np.degrees(sig[k]) * 3600.0),
+                             source=ser.source, line=int(ser.rows[k]), field="sigma")
         for k in range(t.size):
             records.append((t[k], j, values[k], sig[k], ser.source, int(ser.rows[k])))
     records.sort(key=lambda r: (r[0], r[1]))

@@ -6,10 +6,13 @@ from kiseki.io.simulation_products import write_simulation
 from kiseki.io.staging import staged_folder
 from kiseki.io.summary import run_header, write_json
 from kiseki.simulation.scenario import load_scenario
+from kiseki.simulation.workload import check_study
 
 
 def run(args) -> int:
     scenario = load_scenario(args.scenario)
+    check_study(scenario, 1, [args.rate or scenario.rates_hz[0]],
+                [args.sites or len(scenario.sensors)], 1, what="the simulation")
     command = getattr(args, "command_line", None)
     with staged_folder(args.out, command, getattr(args, "force", False)) as folder:
         written = write_simulation(scenario, folder, run=args.run, rate_hz=args.rate,

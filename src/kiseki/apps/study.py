@@ -12,15 +12,29 @@ from kiseki.io.study_products import write_study
 from kiseki.io.summary import run_header
 from kiseki.simulation.scenario import load_scenario
 from kiseki.simulation.study import run_study
+from kiseki.simulation.workload import check_study
+
+#: Largest density random walk accepted (per sqrt(km)): e per sqrt(km) already makes the
+#: density a thousand times off over a 50 km arc.
+MAX_DENSITY_PERTURBATION = 1.0
 
 
 def run(args, progress_factory=None) -> int:
     scenario = load_scenario(args.scenario)
     if args.density_perturbation is not None:
-        if not args.density_perturbation >= 0:
-            raise InputError("must be >= 0", field="--density-perturbation")
+        if not 0 <= args.density_perturbation <= MAX_DENSITY_PERTURBATION:
+            raise InputError(f"must be 0 to {MAX_DENSITY_PERTURBATION:g} per sqrt(km) (the "
+                             "scenarios use 0.02), got "
+                             f"{args.density_perturbation}", field="--density-perturbation")
         scenario = dataclasses.replace(scenario, perturbation=dataclasses.replace(
             scenario.perturbation, sigma_per_sqrt_km=args.density_perturbation))
+    for n in args.sites or ():
+        if n > len(scenario.sensors):
+            raise InputError(f"scenario '{scenario.name}' has {len(scenario.sensors)} "
+                             f"sensor(s), asked for {n}", field="--sites")
+    check_study(scenario, args.runs or scenario.runs, args.rates or scenario.rates_hz,
+                args.sites or scenario.site_counts,
+                len(args.estimators or scenario.estimators), args.chunk_runs)
     out = Path(args.out or f"{scenario.name}-study")
     print(f"kiseki study {scenario.name}: {args.runs or scenario.runs} runs per configuration",
           file=sys.stderr)

@@ -12,13 +12,14 @@ from pathlib import Path
 from typing import Any
 
 from kiseki.errors import InputError
+from kiseki.io.guard import check_input_file
 
 _MISSING = object()
 
 
 def load_toml(path: str | Path) -> dict[str, Any]:
     """Parse a TOML file; syntax errors name the file and line."""
-    p = Path(path)
+    p = check_input_file(path)
     try:
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError as exc:
@@ -139,6 +140,32 @@ class Fields:
         if length is not None and len(value) != length:
             raise self.error(key, f"expected {length} numbers, got {len(value)}")
         return [float(v) for v in value]
+
+    def integers(self, key: str, default: Any = _MISSING) -> list[int]:
+        """A list of integers (``1.7`` or ``2.0`` refused: a count is written as one)."""
+        value = self.table.get(key, default)
+        if value is _MISSING:
+            raise self.error(key, "missing (expected a list of integers)")
+        if not isinstance(value, list) or any(
+                isinstance(v, bool) or not isinstance(v, int) for v in value):
+            raise self.error(key, f"expected a list of integers, got {value!r}")
+        return [int(v) for v in value]
+
+    def check_tree(self, schema: dict) -> None:
+        """Refuse unknown keys here and in the sub-tables ``schema`` describes: a mapping of
+        allowed key -> ``None`` (a value), a dict (a table), or a one-element list of dict
+        (an array of tables)."""
+        self.check_keys(schema)
+        for key, sub in schema.items():
+            if sub is None or key not in self.table:
+                continue
+            if isinstance(sub, list):
+                value = self.table[key]
+                if isinstance(value, list):
+                    for i, v in enumerate(value):
+                        Fields(v, self.source, f"{self._name(key)}[{i}]").check_tree(sub[0])
+            elif isinstance(self.table[key], dict):
+                self.sub(key).check_tree(sub)
 
     def strings(self, key: str, default: Any = _MISSING) -> list[str]:
         value = self.table.get(key, default)

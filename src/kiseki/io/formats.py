@@ -11,6 +11,7 @@ import numpy as np
 
 from kiseki.errors import InputError
 from kiseki.io.ecsv import read_fireball_ecsv
+from kiseki.io.guard import check_input_file
 from kiseki.io.jsonl import read_jsonl
 from kiseki.io.tdm import read_tdm, tdm_declared_span
 from kiseki.observations import AngleSeries
@@ -24,6 +25,7 @@ def recognise(path: str | Path) -> str:
     """``"tdm"``, ``"oem"``, ``"ecsv"``, ``"jsonl"``, ``"spk"``, ``"binary"`` or ``"csv"``
     (anything else that is text) for the file at ``path``."""
     path = Path(path)
+    check_input_file(path)
     if path.suffix.lower() in (".bsp", ".spk"):
         return "spk"
     try:

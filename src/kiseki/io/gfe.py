@@ -61,6 +61,7 @@ import numpy as np
 from astropy.time import Time, TimeDelta
 
 from kiseki.errors import InputError
+from kiseki.io.guard import check_input_file
 from kiseki.observations import AngleSeries
 from kiseki.sensors import Sensor
 
@@ -109,6 +110,7 @@ class _Group:
 def decode_text(path: Path) -> str:
     """A text file as UTF-8 (with or without BOM), else Windows ANSI (cp1252), else
     latin-1: the encodings GFE allows (section 3)."""
+    check_input_file(path)
     try:
         raw = path.read_bytes()
     except FileNotFoundError as exc:

@@ -19,6 +19,14 @@ from kiseki.io.tracks import read_track
 from kiseki.sensors import Sensor, geodetic_of_track
 from kiseki.vehicle import Vehicle
 
+#: The finest angle noise accepted (arcsec): 1 mas, far below what any camera on the ground
+#: measures; a sigma of 1e-6 arcsec against a prior of a kilometre asks the filter for a
+#: gain conditioned beyond double precision (an overflow, or a singular matrix).
+MIN_SIGMA_ARCSEC = 1e-3
+SIGMA_FLOOR_MESSAGE = ("sigma {:g} arcsec is below 0.001 arcsec (1 mas): no camera on the "
+                       "ground measures that finely and the filter's arithmetic cannot carry "
+                       "it; give the real 1-sigma")
+
 
 def parse_sensors(fields: Fields, folder: Path | None = None) -> tuple[Sensor, ...]:
     """``[[sensor]]`` tables -> sensors (ids unique).
@@ -32,6 +40,8 @@ def parse_sensors(fields: Fields, folder: Path | None = None) -> tuple[Sensor, .
     for t in fields.tables("sensor"):
         sid = t.string("id")
         sigma = t.number("sigma_arcsec", positive=True)
+        if sigma < MIN_SIGMA_ARCSEC:
+            raise t.error("sigma_arcsec", SIGMA_FLOOR_MESSAGE.format(sigma))
         if t.has("track"):
             name = t.string("track")
             path = Path(name) if folder is None or Path(name).is_absolute() else folder / name

@@ -19,12 +19,13 @@ from astropy.time import Time
 
 from kiseki.epochs import parse_utc
 from kiseki.errors import InputError
+from kiseki.io.guard import check_input_file
 from kiseki.observations import AngleSeries
 
 
 def read_jsonl(path: str | Path) -> list[AngleSeries]:
     """Read angle lines, grouped into one series per (sensor, convention)."""
-    path = Path(path)
+    path = check_input_file(path)
     try:
         text = path.read_text(encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError) as exc:

@@ -36,6 +36,7 @@ from astropy.time import Time, TimeDelta
 
 from kiseki import epochs as _epochs  # noqa: F401  (configures astropy offline first)
 from kiseki.errors import InputError
+from kiseki.io.guard import check_input_file
 
 #: GPS time runs a constant 19 s behind TAI (TAI - GPS = 19 s).
 GPS_MINUS_TAI_S = -19.0
@@ -100,7 +101,7 @@ def read_kvn_lines(path: str | PathLike[str]) -> list[KvnLine]:
         If the file is missing, unreadable or not UTF-8, or a ``KEY = value`` line has a
         keyword that is not upper-case letters, digits and underscores.
     """
-    p = Path(path)
+    p = check_input_file(path)
     try:
         text = p.read_text(encoding="utf-8-sig")
     except FileNotFoundError as exc:

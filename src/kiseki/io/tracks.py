@@ -18,6 +18,7 @@ from astropy.time import Time
 
 from kiseki.epochs import parse_utc
 from kiseki.errors import InputError
+from kiseki.io.guard import check_input_file
 from kiseki.io.oem import read_oem
 from kiseki.sensors import Track
 
@@ -27,7 +28,7 @@ INERTIAL_FRAMES = ("GCRF", "EME2000", "ICRF")
 
 def read_track(path: str | Path) -> Track:
     """A :class:`~kiseki.sensors.Track` from a CSV or OEM file (chosen by content)."""
-    path = Path(path)
+    path = check_input_file(path, "track file")
     try:
         head = path.read_text(encoding="utf-8", errors="replace")[:200]
     except OSError as exc:
@@ -38,8 +39,15 @@ def read_track(path: str | Path) -> Track:
 
 
 def _track_from_csv(path: Path) -> Track:
-    with open(path, newline="", encoding="utf-8") as fh:
-        rows = list(csv.reader(fh))
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as fh:
+            rows = list(csv.reader(fh))
+    except UnicodeDecodeError as exc:
+        raise InputError(f"track file is not UTF-8 text ({exc.reason} at byte {exc.start}); "
+                         "expected CSV " + ",".join(TRACK_COLUMNS) + " or a CCSDS OEM",
+                         source=path) from None
+    except csv.Error as exc:
+        raise InputError(f"not a readable CSV ({exc})", source=path) from None
     if not rows or [c.strip() for c in rows[0][:4]] != list(TRACK_COLUMNS):
         raise InputError("expected a header starting " + ",".join(TRACK_COLUMNS), source=path,
                          line=1)
@@ -58,6 +66,9 @@ def _track_from_csv(path: Path) -> Track:
             raise InputError(f"latitude/longitude/height out of range: {lat}, {lon}, {h}",
                              source=path, line=i)
         values.append((lat, lon, h))
+    if not values:
+        raise InputError("track file has a header and no points (expected rows of "
+                         + ",".join(TRACK_COLUMNS) + ")", source=path, line=len(rows) or 1)
     v = np.array(values)
     return Track.from_geodetic(Time(epochs, scale="utc"), v[:, 0], v[:, 1], v[:, 2],
                                source=str(path))

@@ -11,6 +11,7 @@ import numpy as np
 from kiseki.epochs import TimeFrame, parse_utc
 from kiseki.errors import InputError
 from kiseki.frames import EarthRotation
+from kiseki.io.guard import check_input_file
 
 STATE_COLUMNS = ("x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s")
 
@@ -45,12 +46,17 @@ def write_trajectory_csv(path: str | Path, earth: EarthRotation, t_s: np.ndarray
 
 def read_trajectory_csv(path: str | Path, time_frame: TimeFrame | None = None):
     """Read a trajectory CSV: returns ``(epochs Time, states (K, 6), extra columns dict)``."""
-    path = Path(path)
+    path = check_input_file(path)
     try:
-        with open(path, newline="", encoding="utf-8") as fh:
+        with open(path, newline="", encoding="utf-8-sig") as fh:
             rows = list(csv.reader(fh))
     except OSError as exc:
         raise InputError(f"cannot read file ({exc})", source=path) from exc
+    except UnicodeDecodeError as exc:
+        raise InputError(f"not UTF-8 text ({exc.reason} at byte {exc.start}); expected a "
+                         "trajectory CSV", source=path) from None
+    except csv.Error as exc:
+        raise InputError(f"not a readable CSV ({exc})", source=path) from None
     if not rows or tuple(rows[0][:7]) != ("epoch_utc",) + STATE_COLUMNS:
         raise InputError("expected a header starting epoch_utc," + ",".join(STATE_COLUMNS),
                          source=path, line=1)
@@ -67,6 +73,9 @@ def read_trajectory_csv(path: str | Path, time_frame: TimeFrame | None = None):
             values = [float(v) for v in row[1:]]
         except ValueError as exc:
             raise InputError(f"not a number ({exc})", source=path, line=i) from exc
+        if not np.all(np.isfinite(values[:6])):
+            raise InputError("a position or velocity is not a finite number (NaN or inf)",
+                             source=path, line=i)
         states.append(values[:6])
         for c, v in zip(header[7:], values[6:], strict=True):
             extra[c].append(v)

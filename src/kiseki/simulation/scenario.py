@@ -21,7 +21,7 @@ from kiseki.estimation.model import FilterConfig
 from kiseki.estimation.parameters import KNOWN, Parameter, ParameterRegistry, default_parameter
 from kiseki.frames import EarthRotation, enu_basis, geodetic_to_itrs
 from kiseki.io.fields import Fields, load_toml, loads_toml
-from kiseki.io.inputs import parse_sensors, parse_vehicle
+from kiseki.io.inputs import SENSOR_KEYS, VEHICLE_KEYS, parse_sensors, parse_vehicle
 from kiseki.sensors import Sensor, Track
 from kiseki.vehicle import Vehicle
 
@@ -208,8 +208,39 @@ def parse_filter(f: Fields) -> tuple[FilterConfig, dict[str, Parameter]]:
     return config, settings
 
 
+def scenario_schema() -> dict:
+    """Every key a scenario TOML may hold (see ``scenarios/hayabusa.toml``), for
+    :meth:`Fields.check_tree`: a typo (``rate_hz``, ``[studdy]``) is refused, not ignored."""
+    value = None
+    aircraft = dict.fromkeys(("start_latitude_deg", "start_longitude_deg", "height_m",
+                              "heading_deg", "speed_m_s", "log_rate_hz", "at_s"), value)
+    parameter = dict.fromkeys(("walk", "walk_start_height_m", "prior_sigma", "prior_mean"),
+                              value)
+    return {
+        "name": value, "description": value,
+        "entry": dict.fromkeys(("epoch_utc", "latitude_deg", "longitude_deg", "height_m",
+                                "speed_m_s", "flight_path_angle_deg", "heading_deg"), value),
+        "vehicle": {**dict.fromkeys(VEHICLE_KEYS, value),
+                    "predicted_cd": {"time_s": value, "cd": value}},
+        "dynamics": {"j2": value},
+        "atmosphere": dict.fromkeys(("perturbation_per_sqrt_km",
+                                     "perturbation_start_height_m"), value),
+        "observation": dict.fromkeys(("start_height_m", "end_height_m",
+                                      "minimum_elevation_deg", "blooming_seconds",
+                                      "blooming_factor"), value),
+        "initial_error": dict.fromkeys(("sigma_position_m", "sigma_velocity_m_s"), value),
+        "study": dict.fromkeys(("runs", "seed", "rates_hz", "site_counts", "formulations",
+                                "estimators"), value),
+        "filter": {**dict.fromkeys(("estimate", "gate_probability", "max_step_s",
+                                    "acceleration_noise_m2_s3", "j2"), value),
+                   **{n: parameter for n in KNOWN}},
+        "sensor": [{**dict.fromkeys(SENSOR_KEYS, value), "aircraft": aircraft}],
+    }
+
+
 def parse_scenario(doc: dict, source: str) -> Scenario:
     f = Fields(doc, source)
+    f.check_tree(scenario_schema())
     e = f.sub("entry")
     epoch = parse_utc(e.string("epoch_utc"), source=source, field="entry.epoch_utc")
     check_iers_coverage(epoch, source=source)
@@ -239,9 +270,9 @@ def parse_scenario(doc: dict, source: str) -> Scenario:
     ie = f.sub("initial_error")
     st = f.sub("study", required=False)
     sensors = parse_sensors(f)
-    counts = tuple(int(c) for c in st.numbers("site_counts", default=[len(sensors)]))
+    counts = tuple(st.integers("site_counts", default=[len(sensors)]))
     for c in counts:
-        if not 1 <= c <= len(sensors) or c != int(c):
+        if not 1 <= c <= len(sensors):
             raise st.error("site_counts", f"each count must be 1 to {len(sensors)}, got {c}")
     rates = tuple(st.numbers("rates_hz", default=[1.0]))
     if any(r <= 0 for r in rates):
