@@ -148,7 +148,7 @@ def read_epochs_exactly(path: Path) -> Time:
     at 12 km/s, more than the differences between the filters measured here.
     """
     with open(path, newline="", encoding="utf-8") as fh:
-        rows = [r for r in csv.reader(fh)][1:]
+        rows = [r for r in csv.reader(fh) if r and not r[0].startswith("#")][1:]
     t = [parse_utc(r[0], source=str(path), field="epoch_utc") for r in rows if r]
     return Time([x.jd1 for x in t], [x.jd2 for x in t], format="jd", scale="utc")
 

@@ -181,6 +181,7 @@ class _OemReader(KvnReader):
         if not states:
             raise self.error("segment has no ephemeris lines after META_STOP",
                              line=stop_line, field="META_STOP")
+        self._check_span(meta, epochs, epoch_lines)
         covariances: np.ndarray | None = None
         cov_epochs: Time | None = None
         if i < len(lines) and lines[i].keyword == "COVARIANCE_START":
@@ -204,6 +205,22 @@ class _OemReader(KvnReader):
             source=self.source,
         )
         return segment, i
+
+    def _check_span(self, meta: dict[str, str], epochs: list[CalendarEpoch],
+                    lines: list[int]) -> None:
+        """The ephemeris covers START_TIME to STOP_TIME, as the metadata declares (ODM
+        502.0-B-3 section 5.2.3): data ending early is a file cut short."""
+        ts = meta["TIME_SYSTEM"]
+        for key, ok, edge, line in (("STOP_TIME", lambda e, s: e >= s, epochs[-1], lines[-1]),
+                                    ("START_TIME", lambda e, s: e <= s, epochs[0], lines[0])):
+            if key not in meta:
+                continue
+            declared = parse_epoch(meta[key], ts, source=self.source, line=line).key
+            if not ok(edge.key, declared):
+                raise self.error(
+                    f"the ephemeris {'ends' if key == 'STOP_TIME' else 'starts'} at "
+                    f"{edge.text}, but {key} is {meta[key]}: the file is cut short or its "
+                    "metadata is wrong", line=line, field=key)
 
     def _metadata(self, lines: list[KvnLine], i: int
                   ) -> tuple[dict[str, str], int, int]:

@@ -1,9 +1,15 @@
 """Trajectory CSV: ``epoch_utc, x_m, y_m, z_m, vx_m_s, vy_m_s, vz_m_s`` (GCRS) first, then
-extra columns (covariance diagonal, geodetic position, parameters)."""
+extra columns (covariance diagonal, geodetic position, parameters).
+
+kiseki's own files open with one comment line giving their row count
+(``# kiseki trajectory CSV, 327 rows``); the reader skips comment lines and refuses a file
+whose rows disagree with its count (a copy cut short), so a truncated file never passes as
+a shorter trajectory. Files without the line (anyone else's) are read as they are."""
 
 from __future__ import annotations
 
 import csv
+import re
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +20,9 @@ from kiseki.frames import EarthRotation
 from kiseki.io.guard import check_input_file
 
 STATE_COLUMNS = ("x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s")
+#: The first line of kiseki's trajectory CSV files: the row count that follows.
+COUNT_LINE = "# kiseki trajectory CSV, {} rows"
+_COUNT_RE = re.compile(r"#\s*kiseki trajectory CSV, (\d+) rows\s*$")
 
 
 def write_trajectory_csv(path: str | Path, earth: EarthRotation, t_s: np.ndarray,
@@ -37,6 +46,7 @@ def write_trajectory_csv(path: str | Path, earth: EarthRotation, t_s: np.ndarray
     cols["height_m"] = h
     cols.update(extra or {})
     with open(path, "w", newline="", encoding="utf-8") as fh:
+        fh.write(COUNT_LINE.format(t_s.size) + "\n")
         w = csv.writer(fh)
         w.writerow(("epoch_utc",) + STATE_COLUMNS + tuple(cols))
         for k in range(t_s.size):
@@ -57,12 +67,21 @@ def read_trajectory_csv(path: str | Path, time_frame: TimeFrame | None = None):
                          "trajectory CSV", source=path) from None
     except csv.Error as exc:
         raise InputError(f"not a readable CSV ({exc})", source=path) from None
+    count = None
+    if rows and rows[0] and rows[0][0].startswith("#"):
+        found = _COUNT_RE.match(",".join(rows[0]))
+        count = int(found.group(1)) if found else None
+    # Comment lines are blanked, not removed, so that line numbers stay the file's.
+    rows = [[] if r and r[0].startswith("#") else r for r in rows]
+    first = next((i for i, r in enumerate(rows) if r), len(rows))
+    header_line = first + 1
+    rows = rows[first:]
     if not rows or tuple(rows[0][:7]) != ("epoch_utc",) + STATE_COLUMNS:
         raise InputError("expected a header starting epoch_utc," + ",".join(STATE_COLUMNS),
-                         source=path, line=1)
+                         source=path, line=header_line)
     header = rows[0]
     epochs, states, extra = [], [], {c: [] for c in header[7:]}
-    for i, row in enumerate(rows[1:], start=2):
+    for i, row in enumerate(rows[1:], start=header_line + 1):
         if not row:
             continue
         if len(row) != len(header):
@@ -79,6 +98,10 @@ def read_trajectory_csv(path: str | Path, time_frame: TimeFrame | None = None):
         states.append(values[:6])
         for c, v in zip(header[7:], values[6:], strict=True):
             extra[c].append(v)
+    if count is not None and len(states) != count:
+        raise InputError(f"holds {len(states)} rows where its first line promises {count}: "
+                         "the file is cut short (copied or written incompletely)",
+                         source=path, line=header_line + len(rows))
     from astropy.time import Time
 
     return (Time(epochs, scale="utc"), np.array(states),
