@@ -16,6 +16,8 @@ from typing import Protocol
 
 import numpy as np
 
+from kiseki.errors import InputError
+
 #: Default largest RK4 step, s.
 DEFAULT_MAX_STEP_S = 0.25
 
@@ -75,8 +77,22 @@ def _eye(n: int) -> np.ndarray:
     return _EYES[n]
 
 
+#: The most RK4 steps one propagation takes (about four minutes with the transition matrix
+#: on the 2-core VM): more is a mistyped epoch or step size, refused rather than run for
+#: hours (issue 10).
+MAX_SUBSTEPS = 2_000_000
+
+
 def _substeps(duration_s: float, max_step_s: float) -> tuple[int, float]:
-    n = max(1, int(np.ceil(abs(duration_s) / max_step_s - 1e-9)))
+    if not (np.isfinite(duration_s) and np.isfinite(max_step_s) and max_step_s > 0):
+        raise InputError(f"cannot propagate {duration_s} s in steps of {max_step_s} s "
+                         "(finite numbers expected); check the epochs and max_step_s")
+    steps = abs(duration_s) / max_step_s
+    if steps > MAX_SUBSTEPS:
+        raise InputError(f"propagating {duration_s:.6g} s in steps of at most {max_step_s:g} s "
+                         f"takes {steps:.3g} RK4 steps (the limit is {MAX_SUBSTEPS:.0e}: hours "
+                         "of computing); check the epochs and max_step_s")
+    n = max(1, int(np.ceil(steps - 1e-9)))
     return n, duration_s / n
 
 

@@ -52,15 +52,15 @@ def check_replaceable(out: str | os.PathLike[str], force: bool = False) -> Path:
 
     It must not be a file; an existing folder must be empty, kiseki's products, or
     ``force`` given. Its parent is created if missing and must be writable."""
-    path = Path(out)
     if str(out).strip() == "":
         raise InputError("must name a folder", field="--out")
+    path = Path(os.path.abspath(out))  # "." and "x/.." named by what they are
     if path.exists() and not path.is_dir():
         raise InputError(f"'{out}' exists and is not a folder", field="--out")
     if path.is_dir() and not force and not is_products_folder(path) and any(path.iterdir()):
         raise InputError(f"'{out}' holds files kiseki did not write; it would be replaced "
                          "as a whole: choose another folder or give --force", field="--out")
-    parent = path.absolute().parent
+    parent = path.parent
     try:
         parent.mkdir(parents=True, exist_ok=True)
         probe = parent / f"{_TMP_TAG}probe-{os.getpid()}-{secrets.token_hex(4)}"
