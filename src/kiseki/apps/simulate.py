@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from kiseki.errors import InputError
 from kiseki.io.simulation_products import write_simulation
 from kiseki.io.staging import staged_folder
 from kiseki.io.summary import run_header, write_json
@@ -11,6 +12,9 @@ from kiseki.simulation.workload import check_study
 
 def run(args) -> int:
     scenario = load_scenario(args.scenario)
+    if args.sites is not None and args.sites > len(scenario.sensors):
+        raise InputError(f"scenario '{scenario.name}' has {len(scenario.sensors)} sensor(s), "
+                         f"asked for {args.sites}", field="--sites")
     check_study(scenario, 1, [args.rate or scenario.rates_hz[0]],
                 [args.sites or len(scenario.sensors)], 1, what="the simulation")
     command = getattr(args, "command_line", None)
