@@ -110,7 +110,8 @@ def _initial_underground(sim, est, work):
         m = re.search(r"position_m = \[([^\]]*)\]", text)
         r = np.array([float(v) for v in m.group(1).split(",")])
         r *= (np.linalg.norm(r) - 190e3) / np.linalg.norm(r)  # ~70 km below the surface
-        return text.replace(m.group(0), "position_m = [" + ", ".join(map(repr, r)) + "]")
+        return text.replace(m.group(0), "position_m = [" + ", ".join(
+            repr(float(v)) for v in r) + "]")
     i = _initial_with(sim, work, edit)
     return estimate_args(sim, work / "out", sim / "measurements.tdm", initial=i)
 

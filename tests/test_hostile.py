@@ -111,6 +111,8 @@ def test_listed_cases_that_must_be_refused(products, tmp_path, capsys):
         "scenario max_stp_s": "did you mean 'max_step_s'",
         "scenario site_counts 1.7": "expected a list of integers",
         "sensor sigma 1e-6": "1 mas",
+        "initial covariance 1e-20": "below 1 mm",
+        "initial 70 km underground": "below the WGS84 ellipsoid",
         "TDM segment a year late": "at least",
         "track file garbage": "track file",
         "track file header only": "no points",

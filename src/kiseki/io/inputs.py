@@ -137,7 +137,35 @@ def parse_initial(t: Fields) -> InitialState:
         cov = np.diag([sp**2] * 3 + [sv**2] * 3)
     if np.linalg.norm(x[:3]) < 6.0e6:
         raise t.error("position_m", "position is inside the Earth (expected GCRS metres)")
+    r = float(np.linalg.norm(x[:3]))
+    below = _ellipsoid_radius_m(x[2] / r) - r
+    if below > MAX_BELOW_ELLIPSOID_M:
+        raise t.error("position_m", f"position is {below / 1e3:.0f} km below the WGS84 "
+                                    "ellipsoid (expected a GCRS state above the ground)")
+    sigma = np.sqrt(np.diag(cov))
+    if np.any(sigma < MIN_INITIAL_SIGMA):
+        name = "covariance" if t.has("covariance") else (
+            "sigma_position_m" if np.any(sigma[:3] < MIN_INITIAL_SIGMA) else
+            "sigma_velocity_m_s")
+        raise t.error(name, f"a 1-sigma of {float(sigma.min()):.3g} (m or m/s) is below 1 mm "
+                            "(1 mm/s): no entry state is known that well, and the filter's "
+                            "arithmetic cannot carry it; give the real uncertainty")
     return InitialState(epoch, x, cov)
+
+
+#: An initial position more than this below the WGS84 ellipsoid is refused (m; the lowest
+#: dry land is 430 m below sea level).
+MAX_BELOW_ELLIPSOID_M = 1000.0
+#: The smallest initial 1-sigma accepted, in m and m/s.
+MIN_INITIAL_SIGMA = 1e-3
+_WGS84_A_M, _WGS84_B_M = 6378137.0, 6356752.314245
+
+
+def _ellipsoid_radius_m(sin_latitude: float) -> float:
+    """Geocentric radius of the WGS84 ellipsoid at a geocentric latitude (m); GCRS z is
+    within half a degree of the Earth's axis, well inside what a 1 km bound needs."""
+    s2 = sin_latitude**2
+    return _WGS84_A_M * _WGS84_B_M / np.sqrt(_WGS84_B_M**2 * (1 - s2) + _WGS84_A_M**2 * s2)
 
 
 def read_initial(path: str | Path) -> InitialState:
