@@ -247,9 +247,10 @@ _NUMBER = re.compile(r"-?\d+\.?\d*(?:[eE][-+]?\d+)?")
 
 def mutate(data: bytes, seed: int) -> bytes:
     """One seeded mutation of a file: truncation, a number replaced by an extreme, a line
-    deleted, duplicated or swapped, or bytes that are not UTF-8 inserted."""
+    deleted, duplicated or swapped, or bytes that are not UTF-8 inserted. The kind of damage
+    is ``seed % 6`` (so six seeds try each on a file); where it strikes is drawn."""
     rng = np.random.default_rng([seed, len(data)])
-    op = int(rng.integers(6))
+    op = seed % 6
     lines = data.split(b"\n")
     if op == 0:
         return data[:int(rng.integers(0, max(1, len(data))))]
@@ -325,8 +326,8 @@ _TRACK = "epoch_utc,latitude_deg,longitude_deg,height_m\n" + "".join(
 
 KINDS = ("tdm", "jsonl", "ecsv", "sensors", "initial", "vehicle", "scenario", "track",
          "reference", "estimate-oem")
-#: Mutations per reader (seeds 0 .. N-1): enough to try each kind of damage on most.
-MUTATIONS_PER_KIND = 4
+#: Mutations per reader (seeds 0 .. N-1): each kind of damage once.
+MUTATIONS_PER_KIND = 6
 
 FUZZ: dict[str, Builder] = {f"fuzz {k} {s}": _mutated(k, s) for k in KINDS
                             for s in range(MUTATIONS_PER_KIND)}
