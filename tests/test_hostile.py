@@ -17,6 +17,7 @@ from hostile_inputs import CATALOGUE, FUZZ  # noqa: E402
 
 from kiseki.cli import main  # noqa: E402
 from kiseki.io.staging import MARKER  # noqa: E402
+from kiseki.io.trajectory_csv import read_trajectory_csv  # noqa: E402
 
 #: Seconds a case may take in process before it counts as a hang: the slowest passing case
 #: (an estimate or a simulation) takes about 2 s on the 2-core VM; 30 s leaves room for a
@@ -137,3 +138,9 @@ def test_mistyped_epochs_are_dropped_with_a_warning(products, tmp_path, capsys):
         summary = json.loads((out / "summary.json").read_text())
         assert summary["measurements"] == 167  # one point of 168 dropped
         assert summary["last_measurement_utc"].startswith("2010-06-13T13:52")
+        # The trajectory ends where the truth does, not underground (the issue saw -34.7 km):
+        # measured 3.3 m (TDM) and 1.4 m (JSON lines) in height against a final position
+        # 1-sigma of about 27 m, so 100 m allows more than 3 sigma.
+        _, _, est_cols = read_trajectory_csv(out / "trajectory.csv")
+        _, _, true_cols = read_trajectory_csv(sim / "truth.csv")
+        assert abs(est_cols["height_m"][-1] - true_cols["height_m"][-1]) < 100.0
