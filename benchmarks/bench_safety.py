@@ -1,8 +1,8 @@
 """Safety figures of issue 10, measured with real processes.
 
-1. SIGKILL at a random moment during each of N runs of ``kiseki estimate`` into a folder
-   that holds older products: afterwards the folder must be exactly the old products or
-   exactly the complete new ones.
+1. SIGKILL during each of N runs of ``kiseki estimate`` into a folder that holds older
+   products (half at a random moment, half while the products are being written):
+   afterwards the folder must be exactly the old products or exactly the complete new ones.
 2. Every hostile case of ``tests/hostile_inputs.py`` (the issue's list and the seeded
    mutations) as a process: exit code, whether a traceback was printed, wall time.
 3. The constants the refusals rest on: the RK4 step with its transition matrix
@@ -71,7 +71,23 @@ def folder_state(out: Path, old_files: set[str], new_files: set[str]) -> str:
     return kind
 
 
+def _wait_for_writing(parent: Path, name: str, proc: subprocess.Popen, limit_s: float) -> bool:
+    """Wait until the run's temporary folder holds a product file (the run is writing)."""
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < limit_s and proc.poll() is None:
+        for tmp in parent.glob(f".{name}.kiseki-*"):
+            try:
+                if any(tmp.iterdir()):
+                    return True
+            except FileNotFoundError:
+                pass
+        time.sleep(0.001)
+    return False
+
+
 def kills(work: Path, n: int, rng: np.random.Generator) -> None:
+    """Half the kills at a uniformly random moment of the run, half while it writes (the
+    first product file has appeared in its temporary folder; then 0 to 50 ms later)."""
     sim = work / "sim"
     assert kiseki(["simulate", "hayabusa", "--out", sim]).returncode == 0
     out = work / "est"
@@ -86,16 +102,25 @@ def kills(work: Path, n: int, rng: np.random.Generator) -> None:
             subprocess.run(["rm", "-rf", str(out)], check=True)
         assert kiseki(estimate_args(sim, out, "ekf")).returncode == 0
         old_files = {p.name for p in out.iterdir()}
-        delay = float(rng.uniform(0.0, 1.1 * full_s))
         proc = subprocess.Popen([*KISEKI, *map(str, estimate_args(sim, out,
                                                                   "iterated_smoother"))],
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        time.sleep(delay)
+        t_start = time.perf_counter()
+        if k % 2:
+            mode = "while writing"
+            if _wait_for_writing(work, out.name, proc, 5 * full_s):
+                time.sleep(float(rng.uniform(0.0, 0.05)))
+            else:
+                mode = "(writing not seen)"
+        else:
+            mode = "at random"
+            time.sleep(float(rng.uniform(0.0, 1.1 * full_s)))
+        at = time.perf_counter() - t_start
         proc.send_signal(signal.SIGKILL)
         proc.wait()
         state = folder_state(out, old_files, new_files)
         counts[state] = counts.get(state, 0) + 1
-        print(f"  kill {k + 1:2d} at {delay:5.2f} s: {state}")
+        print(f"  kill {k + 1:2d} {mode:18s} at {at:6.3f} s: {state}")
     print(f"SIGKILL during {n} runs (a full run takes {full_s:.2f} s): "
           + ", ".join(f"{v} {s}" for s, v in sorted(counts.items())))
     bad = {s: v for s, v in counts.items() if s not in ("old", "new")}

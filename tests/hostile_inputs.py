@@ -117,10 +117,12 @@ def _initial_underground(sim, est, work):
 
 
 def _track_file(sim: Path, work: Path, content: bytes) -> Path:
+    """The simulation's sensors with the first one given as a track file of ``content``."""
     (work / "track.csv").write_bytes(content)
     path = work / "sensors.toml"
-    path.write_text('[[sensor]]\nid = "COOBER_PEDY"\ntrack = "track.csv"\n'
-                    "sigma_arcsec = 72.0\n")
+    path.write_text(re.sub(r'(id = "COOBER_PEDY"\n)latitude_deg.*\nlongitude_deg.*\n'
+                           r"height_m.*\n", r'\1track = "track.csv"\n',
+                           (sim / "sensors.toml").read_text()))
     return path
 
 
@@ -305,10 +307,7 @@ def _mutated(kind: str, seed: int) -> Builder:
             return ["simulate", str(put(src, "scenario.toml")), "--out", str(out)]
         if kind == "track":
             (work / "t0.csv").write_text(_TRACK)
-            put(work / "t0.csv", "track.csv")
-            s = work / "sensors.toml"
-            s.write_text('[[sensor]]\nid = "COOBER_PEDY"\ntrack = "track.csv"\n'
-                         "sigma_arcsec = 72.0\n")
+            s = _track_file(sim, work, mutate(_TRACK.encode(), seed))
             return estimate_args(sim, out, sim / "measurements.tdm", sensors=s)
         if kind == "reference":
             return ["compare", str(est / "trajectory.oem"), "--reference",
