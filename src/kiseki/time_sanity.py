@@ -27,9 +27,9 @@ ISOLATION_CADENCES = 20.0
 ISOLATION_MIN_S = 60.0
 #: Epochs within this of a declared START_TIME / STOP_TIME count as inside (s).
 SPAN_TOLERANCE_S = 1e-6
-#: The RK4 step with its transition matrix takes at least this long on one state (s;
-#: measured 117 us on the 2-core VM, ``benchmarks/bench_safety.py``), so a count of
-#: integration steps gives a lower bound on the run's time.
+#: The RK4 step with its transition matrix takes about this long on one state (s; measured
+#: 71 to 117 us on the 2-core VM as its load varied, ``benchmarks/bench_safety.py``), so a
+#: count of integration steps gives the order of the run's time.
 RK4_STM_STEP_S = 1e-4
 #: Integration steps the data can justify: this many per measurement epoch...
 STEPS_PER_EPOCH = 1000

@@ -7,8 +7,9 @@ three site counts at 1 and 20 Hz, 3516 epoch-configurations per run):
 - memory: 1000 runs take 4.5 GB in one batch and 2.3 GB in chunks of 100
   (:func:`kiseki.simulation.study.run_study`), i.e. about ``754 * chunk + 526 * runs`` bytes
   per epoch, configuration and estimator;
-- time: an RK4 step on a batch costs at least 3 us per run (310 us for 100 runs on the
-  2-core VM, ``benchmarks/bench_safety.py``), so the step count bounds the time from below.
+- time: an RK4 step on a batch costs at least 3 us per run (measured 3.1 to 4.9 us per run
+  for 100 runs on the 2-core VM, ``benchmarks/bench_safety.py``), so the step count bounds
+  the time from below.
 """
 
 from __future__ import annotations
