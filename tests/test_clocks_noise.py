@@ -236,4 +236,7 @@ def test_the_two_clock_options_are_checked(tmp_path, capsys):
                  "--reference-clock", "NOPE", *files]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert "no camera 'NOPE' among" in err[-1] and "--reference-clock" in err[-1]
-    assert not (tmp_path / "b" / "summary.json").exists()
+    # A failed run leaves only a summary that says so (io/staging.py), never an estimate.
+    assert not (tmp_path / "b" / "trajectory.csv").exists()
+    summary = tmp_path / "b" / "summary.json"
+    assert not summary.exists() or '"failed"' in summary.read_text()

@@ -8,7 +8,6 @@ negative and NaN variances on this short arc; kiseki's smoother must not.
 """
 
 import dataclasses
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -257,7 +256,9 @@ def _run(argv, capsys) -> tuple[int, str]:
 
 
 def test_cli_tiny_sigma_and_no_gate_is_located(two_cameras, tmp_path, capsys):
-    """sigma 1e-6 arcsec with ``--gate-probability 1``: an OverflowError traceback before."""
+    """sigma 1e-6 arcsec with ``--gate-probability 1``: an OverflowError traceback before;
+    now the sensors file is refused up front (below the 1 mas floor), naming its field.
+    The located numerical errors themselves are tested on the filter above."""
     sim = two_cameras
     tiny = tmp_path / "sensors.toml"
     tiny.write_text((sim / "sensors.toml").read_text().replace("sigma_arcsec = 72.0",
@@ -269,9 +270,7 @@ def test_cli_tiny_sigma_and_no_gate_is_located(two_cameras, tmp_path, capsys):
     assert code == 2
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in err
-    assert lines[0].startswith("kiseki: error: at 2010-06-13T13:51:")
-    assert "UTC, sensors COOBER_PEDY, TARCOOLA: " in lines[0]
-    assert "check the initial state" in lines[0]
+    assert f"{tiny}, field 'sensor[0].sigma_arcsec'" in lines[0]
 
 
 def test_cli_start_underground_names_the_file(two_cameras, tmp_path, capsys):
@@ -287,13 +286,13 @@ def test_cli_start_underground_names_the_file(two_cameras, tmp_path, capsys):
                       "--vehicle", sim / "vehicle.toml", "--out", tmp_path / "est",
                       "--no-plots", sim / "measurements.tdm"], capsys)
     assert code == 2 and len(err.strip().splitlines()) == 1
-    assert f"{bad}, field 'position_m': the initial state is 7" in err
+    assert f"{bad}, field 'position_m': " in err  # refused when the file is read
     assert "km below the WGS84 ellipsoid" in err
 
 
 def test_cli_tiny_initial_covariance_has_no_traceback(two_cameras, tmp_path, capsys):
-    """An initial covariance of 1e-20: a LinAlgError traceback before; now the gate
-    rejects the data (exit 2, the majority-rejected message) with healthy products."""
+    """An initial covariance of 1e-20: a LinAlgError traceback before; now the file is
+    refused when read (no entry state is known to better than 1 mm), naming the field."""
     sim = two_cameras
     text = (sim / "initial.toml").read_text()
     small = tmp_path / "initial.toml"
@@ -302,8 +301,7 @@ def test_cli_tiny_initial_covariance_has_no_traceback(two_cameras, tmp_path, cap
                       "--vehicle", sim / "vehicle.toml", "--out", tmp_path / "est",
                       "--no-plots", sim / "measurements.tdm"], capsys)
     assert code == 2 and "Traceback" not in err
-    assert "rejected by the innovation gate" in err.strip().splitlines()[-1]
-    assert Path(tmp_path / "est" / "trajectory.oem").exists()
+    assert f"{small}, field 'covariance'" in err.strip().splitlines()[-1]
 
 
 def test_sigma_points_of_a_covariance_singular_by_rounding():

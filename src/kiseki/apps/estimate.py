@@ -22,6 +22,7 @@ from kiseki.io.estimate_products import write_estimate
 from kiseki.io.formats import read_measurement_files
 from kiseki.io.inputs import read_initial, read_sensors, read_vehicle
 from kiseki.io.reference import read_dfn_solution
+from kiseki.io.staging import staged_folder
 from kiseki.products.estimate import clock_offsets, derive, rejected_cameras
 
 #: Fields of the initial-state file that ``solve`` may find at fault.
@@ -142,19 +143,22 @@ def run(args, command: str | None = None) -> int:
     config = FilterConfig(parameters=ParameterRegistry.of(*names),
                           gate_probability=args.gate_probability)
     estimator = "ekf" if args.no_smoother else args.estimator
-    try:
-        est = solve_series(series, sensors, initial, vehicle, config, estimator,
-                           args.clock_offsets, args.reference_clock, args.clock_sigma)
-    except InputError as exc:  # a field of the initial state: name its file
-        if args.initial and exc.field in INITIAL_FIELDS:
-            raise exc.located(source=args.initial) from None
-        raise
-    obs = est.observations
-    warn_clocks(est)
-    warn_rejected_sensors(est)
-    # Derive and write.
-    prod = derive(est, solutions, command)
-    written = write_estimate(prod, args.out, plots=not args.no_plots)
+    # Solve, derive and write into a folder that replaces --out only when complete.
+    with staged_folder(args.out, command, getattr(args, "force", False)) as folder:
+        try:
+            est = solve_series(series, sensors, initial, vehicle, config, estimator,
+                               args.clock_offsets, args.reference_clock, args.clock_sigma)
+        except InputError as exc:  # a field of the initial state: name its file
+            if args.initial and exc.field in INITIAL_FIELDS:
+                raise exc.located(source=args.initial) from None
+            raise
+        obs = est.observations
+        warn_clocks(est)
+        warn_rejected_sensors(est)
+        prod = derive(est, solutions, command)
+        written = write_estimate(prod, folder, plots=not args.no_plots)
+        if getattr(args, "land", False):  # chain the landing prediction on the final state
+            land_estimate(est, args, Path(folder) / "landing")
     for name, c in prod.solutions.items():
         line = f"against {name}: RMS position difference " \
                f"{c.get('rms_position_difference_m', float('nan')):.0f} m"
@@ -167,8 +171,6 @@ def run(args, command: str | None = None) -> int:
     print(f"{count} measurements from {len(obs.sensors)} sensor(s) at {obs.t_s.size} epochs, "
           f"{rejected} rejected; {time.perf_counter() - t0:.2f} s; wrote {len(written)} files "
           f"to {args.out}/")
-    if getattr(args, "land", False):  # chain the landing prediction on the final state
-        land_estimate(est, args, Path(args.out) / "landing")
     if not prod.summary["usable"] and prod.summary["status"] == "complete":
         print("kiseki: error: fewer than two cameras kept any point, so the estimate from the "
               "data cannot be trusted (the products are written for inspection)",

@@ -2,13 +2,27 @@
 
 from __future__ import annotations
 
+from kiseki.errors import InputError
 from kiseki.io.simulation_products import write_simulation
+from kiseki.io.staging import staged_folder
+from kiseki.io.summary import run_header, write_json
 from kiseki.simulation.scenario import load_scenario
+from kiseki.simulation.workload import check_study
 
 
 def run(args) -> int:
     scenario = load_scenario(args.scenario)
-    written = write_simulation(scenario, args.out, run=args.run, rate_hz=args.rate,
-                               sites=args.sites)
+    if args.sites is not None and args.sites > len(scenario.sensors):
+        raise InputError(f"scenario '{scenario.name}' has {len(scenario.sensors)} sensor(s), "
+                         f"asked for {args.sites}", field="--sites")
+    check_study(scenario, 1, [args.rate or scenario.rates_hz[0]],
+                [args.sites or len(scenario.sensors)], 1, what="the simulation")
+    command = getattr(args, "command_line", None)
+    with staged_folder(args.out, command, getattr(args, "force", False)) as folder:
+        written = write_simulation(scenario, folder, run=args.run, rate_hz=args.rate,
+                                   sites=args.sites)
+        written.append(write_json(folder / "summary.json", {
+            **run_header(command), "scenario": scenario.name, "run": args.run,
+            "files": [p.name for p in written]}))
     print(f"wrote {', '.join(p.name for p in written)} to {args.out}/")
     return 0

@@ -7,25 +7,45 @@ import sys
 from pathlib import Path
 
 from kiseki.errors import InputError
+from kiseki.io.staging import staged_folder
 from kiseki.io.study_products import write_study
+from kiseki.io.summary import run_header
 from kiseki.simulation.scenario import load_scenario
 from kiseki.simulation.study import run_study
+from kiseki.simulation.workload import check_study
+
+#: Largest density random walk accepted (per sqrt(km)): e per sqrt(km) already makes the
+#: density a thousand times off over a 50 km arc.
+MAX_DENSITY_PERTURBATION = 1.0
 
 
 def run(args, progress_factory=None) -> int:
     scenario = load_scenario(args.scenario)
     if args.density_perturbation is not None:
-        if not args.density_perturbation >= 0:
-            raise InputError("must be >= 0", field="--density-perturbation")
+        if not 0 <= args.density_perturbation <= MAX_DENSITY_PERTURBATION:
+            raise InputError(f"must be 0 to {MAX_DENSITY_PERTURBATION:g} per sqrt(km) (the "
+                             "scenarios use 0.02), got "
+                             f"{args.density_perturbation}", field="--density-perturbation")
         scenario = dataclasses.replace(scenario, perturbation=dataclasses.replace(
             scenario.perturbation, sigma_per_sqrt_km=args.density_perturbation))
+    for n in args.sites or ():
+        if n > len(scenario.sensors):
+            raise InputError(f"scenario '{scenario.name}' has {len(scenario.sensors)} "
+                             f"sensor(s), asked for {n}", field="--sites")
+    check_study(scenario, args.runs or scenario.runs, args.rates or scenario.rates_hz,
+                args.sites or scenario.site_counts,
+                len(args.estimators or scenario.estimators), args.chunk_runs)
     out = Path(args.out or f"{scenario.name}-study")
     print(f"kiseki study {scenario.name}: {args.runs or scenario.runs} runs per configuration",
           file=sys.stderr)
-    result = run_study(scenario, runs=args.runs, rates_hz=args.rates, site_counts=args.sites,
-                       estimators=args.estimators, progress_factory=progress_factory,
-                       chunk_runs=args.chunk_runs, scheduler=args.scheduler)
-    written = write_study(result, out, plots=not args.no_plots)
+    command = getattr(args, "command_line", None)
+    with staged_folder(out, command, getattr(args, "force", False)) as folder:
+        result = run_study(scenario, runs=args.runs, rates_hz=args.rates,
+                           site_counts=args.sites, estimators=args.estimators,
+                           progress_factory=progress_factory, chunk_runs=args.chunk_runs,
+                           scheduler=args.scheduler)
+        written = write_study(result, folder, plots=not args.no_plots,
+                              header=run_header(command))
     for c in result.configurations:
         for e in c.estimators.values():
             s = e.summary()["final_window"]

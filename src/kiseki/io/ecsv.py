@@ -22,6 +22,7 @@ from astropy.table import Table
 from astropy.time import Time
 
 from kiseki.errors import InputError
+from kiseki.io.guard import check_input_file
 
 #: Table meta keys of the station position.
 STATION_KEYS = ("obs_latitude", "obs_longitude", "obs_elevation")
@@ -30,6 +31,7 @@ STATION_KEYS = ("obs_latitude", "obs_longitude", "obs_elevation")
 def decode_text(path: Path) -> str:
     """A text file as UTF-8 (with or without BOM), else Windows ANSI (cp1252), else
     latin-1: the encodings GFE allows (section 3)."""
+    check_input_file(path)
     try:
         raw = path.read_bytes()
     except FileNotFoundError as exc:

@@ -11,9 +11,11 @@ import numpy as np
 
 from kiseki.errors import InputError
 from kiseki.io.gfe import read_fireball_ecsv
+from kiseki.io.guard import check_input_file
 from kiseki.io.jsonl import read_jsonl
-from kiseki.io.tdm import read_tdm
+from kiseki.io.tdm import read_tdm, tdm_declared_span
 from kiseki.observations import AngleSeries
+from kiseki.time_sanity import within_declared_span
 
 #: Bytes read to recognise a file.
 HEAD_CHARS = 400
@@ -23,6 +25,7 @@ def recognise(path: str | Path) -> str:
     """``"tdm"``, ``"oem"``, ``"ecsv"``, ``"jsonl"``, ``"spk"``, ``"binary"`` or ``"csv"``
     (anything else that is text) for the file at ``path``."""
     path = Path(path)
+    check_input_file(path)
     if path.suffix.lower() in (".bsp", ".spk"):
         return "spk"
     try:
@@ -46,13 +49,13 @@ def recognise(path: str | Path) -> str:
 
 
 def tdm_series(path) -> list[AngleSeries]:
-    """A TDM file's segments as :class:`AngleSeries` (one per segment)."""
-    return [AngleSeries(seg.participant,
-                        "AZ" if seg.angle_2_deg is None else seg.angle_type, seg.epochs,
-                        seg.angle_1_deg,
-                        seg.angle_2_deg, None, np.asarray(seg.lines), seg.source,
-                        frame="EME2000" if seg.reference_frame == "EME2000" else "GCRS")
-            for seg in read_tdm(path)]
+    """A TDM file's segments as :class:`AngleSeries` (one per segment), without the points
+    outside a segment's START_TIME / STOP_TIME (a warning names them)."""
+    return [within_declared_span(AngleSeries(
+        seg.participant, "AZ" if seg.angle_2_deg is None else seg.angle_type, seg.epochs,
+        seg.angle_1_deg, seg.angle_2_deg, None, np.asarray(seg.lines), seg.source,
+        frame="EME2000" if seg.reference_frame == "EME2000" else "GCRS"),
+        *tdm_declared_span(seg)) for seg in read_tdm(path)]
 
 
 #: Measurement readers by format.
