@@ -273,7 +273,8 @@ class Measurements:
         """Predicted values ``(..., S, M)`` and their Jacobian with respect to the state
         ``(..., S, M, n)`` for states ``(..., n)`` seen from sites ``(S, 3)`` (with local
         axes ``(S, 3, 3)`` where a kind needs them)."""
-        pred, jr = self._values(self._position(x) - site_m, axes, True)
+        rho = self._position(x) - site_m
+        pred, jr = radec_and_jacobian(rho) if not self.kinds else self._values(rho, axes, True)
         n = x.shape[-1]
         jac = np.zeros(jr.shape[:-1] + (n,))
         jac[..., 0:3] = jr

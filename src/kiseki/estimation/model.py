@@ -125,6 +125,13 @@ class Model:
         return self.for_sensors([s.id for s in observations.sensors], observations.kinds)
 
     @cached_property
+    def columns(self) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """The measurement model's ``(component_mask (S, M), dims (S,))``, or ``(None,
+        None)`` when every column is a camera (or the model is not kiseki's)."""
+        meas = self.measurement
+        return getattr(meas, "component_mask", None), getattr(meas, "dims", None)
+
+    @cached_property
     def gate_thresholds(self) -> np.ndarray | float:
         """Per sensor column ``(S,)`` (or one value for all-camera models): the NIS gate."""
         dims = getattr(self.measurement, "dims", None)
@@ -246,17 +253,23 @@ def gated_update(model: Model, t_s: float, x: np.ndarray, y: np.ndarray, pzz: np
     k = m * s_count
     d = _DIAG[k]
     pd = pzz[..., d, d].reshape(pzz.shape[:-2] + (s_count, m)) + rdiag
-    nis_s = _sensor_nis(y, pzz, pd, d)
+    if m == 2:  # cameras: the closed form of the 2x2 block, inline (the hot path)
+        b00, b11 = pd[..., 0], pd[..., 1]
+        b01 = pzz[..., d[0::2], d[1::2]]
+        nis_s = (b11 * y[..., 0] ** 2 - 2.0 * b01 * y[..., 0] * y[..., 1]
+                 + b00 * y[..., 1] ** 2) / (b00 * b11 - b01 * b01)
+    else:
+        nis_s = _sensor_nis(y, pzz, pd, d)
     gated = valid & (nis_s > model.gate_thresholds)
     use = valid & ~gated
     status = np.where(valid, np.where(gated, GATED, ACCEPTED), ABSENT).astype(np.int8)
-    comp = getattr(model.measurement, "component_mask", None)
+    comp, dims = model.columns
     if comp is None:
         m2 = np.repeat(use, m, axis=-1).astype(float)  # (..., S M)
         dof = m * use.sum(axis=-1)
     else:
         m2 = (use[..., None] & comp).reshape(use.shape[:-1] + (k,)).astype(float)
-        dof = (use * model.measurement.dims).sum(axis=-1)
+        dof = (use * dims).sum(axis=-1)
     yv = y.reshape(y.shape[:-2] + (k,)) * m2
     rflat = rdiag.reshape(rdiag.shape[:-2] + (k,))
     s_mat = pzz * (m2[..., :, None] * m2[..., None, :])

@@ -67,9 +67,8 @@ def filter_step(predict, update, model: Model, state: GaussianState, t_s: float,
     except _FAILURES as exc:
         raise _step_error("the prediction to this epoch failed", exc, t_s, valid, model,
                           state.x) from None
-    kw = {} if axes is None else {"axes": axes}
     try:
-        return pr, update(model, pr, site_m, values, sigma, valid, **kw)
+        return pr, update(model, pr, site_m, values, sigma, valid, axes=axes)
     except _FAILURES as exc:
         raise _step_error("the measurement update failed", exc, t_s, valid, model,
                           pr.state.x) from None
