@@ -24,9 +24,6 @@ from astropy.time import Time
 from kiseki.errors import InputError
 from kiseki.io.guard import check_input_file
 
-#: Table meta keys of the station position.
-STATION_KEYS = ("obs_latitude", "obs_longitude", "obs_elevation")
-
 
 def decode_text(path: Path) -> str:
     """A text file as UTF-8 (with or without BOM), else Windows ANSI (cp1252), else
