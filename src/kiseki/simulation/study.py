@@ -33,6 +33,9 @@ from kiseki.simulation.simulate import (
 
 #: The window of the last seconds of the arc over which headline figures are taken.
 FINAL_WINDOW_S = 30.0
+#: Runs per chunk when none is asked for: a study's working memory then stops growing with
+#: its runs (1,000 runs of the default study peaked at 6.9 GB in one batch).
+DEFAULT_CHUNK_RUNS = 100
 #: Site counts of one rate run stacked in one batch while it holds at most this many runs.
 STACK_RUNS = 256
 #: A run has diverged when its final position error exceeds this many reported 1-sigma.
@@ -451,9 +454,9 @@ def run_study(scenario: Scenario, runs: int | None = None, rates_hz=None, site_c
               scheduler: str | None = None) -> StudyResult:
     """Run every configuration of a scenario.
 
-    Runs are one batch by default. ``chunk_runs`` splits them into batches of that many
-    (results keep only covariance diagonals and final covariances, so chunks lower the peak
-    memory: 1000 runs of the Hayabusa study take 4.5 GB in one batch, 2.3 GB in chunks of
+    Runs go in batches of ``chunk_runs`` (default :data:`DEFAULT_CHUNK_RUNS`; results keep
+    only covariance diagonals and final covariances, so chunks bound the peak memory: 1000
+    runs of the Hayabusa study took 6.9 GB in one batch, about 2.4 GB in chunks of
     100); ``scheduler`` (a ``dask.distributed`` address, the ``cluster`` extra) sends the
     chunks to a Dask cluster. Every run draws from its own seeded streams, so the
     results do not depend on how the runs were split or where they ran.
@@ -465,8 +468,8 @@ def run_study(scenario: Scenario, runs: int | None = None, rates_hz=None, site_c
     runs = scenario.runs if runs is None else runs
     rates = tuple(scenario.rates_hz if rates_hz is None else rates_hz)
     counts = tuple(scenario.site_counts if site_counts is None else site_counts)
-    if chunk_runs is None:
-        chunk_runs = runs if scheduler is None else max(1, min(50, runs))
+    if chunk_runs is None:  # bounded memory by default; results do not depend on it
+        chunk_runs = min(runs, DEFAULT_CHUNK_RUNS) if scheduler is None else max(1, min(50, runs))
     if chunk_runs < 1:
         raise InputError("must be at least 1", field="--chunk-runs")
     chunks = [np.arange(a, min(a + chunk_runs, runs)) for a in range(0, runs, chunk_runs)]

@@ -20,6 +20,7 @@ from kiseki.errors import InputError
 from kiseki.io.guard import available_memory_bytes, gigabytes
 from kiseki.simulation.scenario import Scenario
 from kiseki.simulation.simulate import TRUTH_STEP_S, observation_window
+from kiseki.simulation.study import DEFAULT_CHUNK_RUNS
 
 #: Bytes per epoch, configuration and estimator for each run in a batch (see above).
 BATCH_BYTES_PER_RUN_EPOCH = 754.0
@@ -39,7 +40,7 @@ def study_cost(scenario: Scenario, runs: int, rates_hz, site_counts, estimators:
                chunk_runs: int | None = None) -> tuple[float, float]:
     """``(peak memory in bytes, lower bound of the time in s)`` of a study."""
     t0, t1 = observation_window(scenario, scenario.earth())
-    chunk = runs if chunk_runs is None else min(chunk_runs, runs)
+    chunk = min(runs, DEFAULT_CHUNK_RUNS if chunk_runs is None else chunk_runs)
     forms = max(1, len(scenario.formulations))
     epoch_configs = 0.0
     steps = 0.0
