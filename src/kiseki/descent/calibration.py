@@ -47,18 +47,9 @@ def calibrate(start, body, profile: Profile | None = None, *, runs: int = 20,
     lat, lon, _ = itrs_to_geodetic(land.r_itrs_m)
     w, v = np.linalg.eigh(start.covariance)
     s = v * np.sqrt(np.clip(w, 0.0, None))
-    maha, miss = np.empty(runs), np.empty(runs)
-    for r in range(runs):
-        err = s @ rng.standard_normal(6)
-        est = replace(start, mean=truth[r, :6] + err)
-        p = predict_landing(est, body, profile, samples=samples, method=method,
-                            seed=[seed, 3, r], ground_height_m=ground_height_m,
-                            fall_line_masses_kg=np.array([getattr(body, "mass_kg", 1.0)]),
-                            grid_cells=3)
-        la, lo = np.degrees(lat[r]), np.degrees(lon[r])
-        maha[r] = p.mahalanobis(la, lo)
-        miss[r] = np.linalg.norm(p.to_en_m(la, lo) - p.mean_en_m)
-    return Calibration(maha, {k: float(np.mean(maha <= k)) for k in (1, 2, 3)}, miss)
+    estimates = [replace(start, mean=truth[r, :6] + s @ rng.standard_normal(6))
+                 for r in range(runs)]
+    return _score(estimates, lat, lon, body, profile, samples, method, seed, ground_height_m)
 
 
 def calibrate_against_truths(truth_itrs: np.ndarray, estimates, body,
@@ -84,8 +75,16 @@ def calibrate_against_truths(truth_itrs: np.ndarray, estimates, body,
     x0, fp = _flight(setup, estimates[0], body, theta)
     land = fly(x0, fp, setup.profile, body.drag, ground_height_m=ground_height_m)
     lat, lon, _ = itrs_to_geodetic(land.r_itrs_m)
+    return _score(estimates, lat, lon, body, profile, samples, method, seed, ground_height_m)
+
+
+def _score(estimates, lat, lon, body, profile, samples, method, seed, ground_height_m
+           ) -> Calibration:
+    """Each run's prediction (one batch of samples each) scored by its truth's landing
+    point ``lat``/``lon`` (rad): Mahalanobis distance and miss (m)."""
+    runs = len(estimates)
     maha, miss = np.empty(runs), np.empty(runs)
-    for r, est in enumerate(estimates):  # one batched prediction per run
+    for r, est in enumerate(estimates):
         p = predict_landing(est, body, profile, samples=samples, method=method,
                             seed=[seed, 3, r], ground_height_m=ground_height_m,
                             fall_line_masses_kg=np.array([getattr(body, "mass_kg", 1.0)]),

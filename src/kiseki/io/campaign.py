@@ -34,7 +34,6 @@ Paths are relative to the campaign file. Every fault names the file and field.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -54,6 +53,7 @@ from kiseki.io.inputs import (
     read_sensors,
     read_vehicle,
 )
+from kiseki.io.jsonl import json_objects
 from kiseki.sensors import Sensor
 from kiseki.vehicle import Vehicle
 
@@ -229,19 +229,7 @@ def read_message_lines(paths) -> list[dict]:
     out = []
     for p in paths:
         p = Path(p)
-        try:
-            text = p.read_text(encoding="utf-8-sig")
-        except (OSError, UnicodeDecodeError) as exc:
-            raise InputError(f"cannot read file ({exc})", source=p) from exc
-        for i, line in enumerate(text.splitlines(), start=1):
-            if not line.strip():
-                continue
-            try:
-                rec = json.loads(line)
-            except json.JSONDecodeError as exc:
-                raise InputError(f"not JSON ({exc.msg})", source=p, line=i) from exc
-            if not isinstance(rec, dict):
-                raise InputError("expected a JSON object", source=p, line=i)
+        for i, rec in json_objects(p):
             for key in ("sensor", "epoch"):
                 if not isinstance(rec.get(key), str):
                     raise InputError("missing (expected a string)", source=p, line=i,

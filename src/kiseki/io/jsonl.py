@@ -23,15 +23,14 @@ from kiseki.io.guard import check_input_file
 from kiseki.observations import AngleSeries
 
 
-def read_jsonl(path: str | Path) -> list[AngleSeries]:
-    """Read angle lines, grouped into one series per (sensor, convention)."""
-    path = check_input_file(path)
+def json_objects(path: str | Path):
+    """``(line number, object)`` for each non-blank line of a JSON-lines file (UTF-8, a BOM
+    allowed); a line that is not a JSON object is an error naming it."""
+    path = check_input_file(Path(path))
     try:
         text = path.read_text(encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"cannot read file ({exc})", source=path) from exc
-    groups: dict[tuple[str, str], list] = {}
-    conventions: dict[str, tuple[str, int]] = {}
     for i, line in enumerate(text.splitlines(), start=1):
         if not line.strip():
             continue
@@ -41,6 +40,15 @@ def read_jsonl(path: str | Path) -> list[AngleSeries]:
             raise InputError(f"not JSON ({exc.msg})", source=path, line=i) from exc
         if not isinstance(rec, dict):
             raise InputError("expected a JSON object", source=path, line=i)
+        yield i, rec
+
+
+def read_jsonl(path: str | Path) -> list[AngleSeries]:
+    """Read angle lines, grouped into one series per (sensor, convention)."""
+    path = Path(path)
+    groups: dict[tuple[str, str], list] = {}
+    conventions: dict[str, tuple[str, int]] = {}
+    for i, rec in json_objects(path):
         for key in ("epoch", "sensor"):
             if key not in rec:
                 raise InputError("missing", source=path, line=i, field=key)
