@@ -33,3 +33,28 @@ def test_epoch_outside_bundled_tables_is_a_clear_error():
         check_iers_coverage(parse_utc("2045-01-01T00:00:00"))
     with pytest.raises(InputError, match="astropy-iers-data"):
         EarthRotation.at(parse_utc("1950-01-01T00:00:00"))
+
+
+def test_the_cli_options_match_the_registries():
+    """``kiseki.apps.options`` keeps the CLI light (no astropy or scipy before a command
+    runs); its copies of the estimator names, landing methods and shapes are the real ones."""
+    from kiseki.apps.options import ESTIMATOR_NAMES, LANDING_METHODS, METEORITE_SHAPES
+    from kiseki.descent.drag import DRAG_TABLES
+    from kiseki.descent.predict import METHODS
+    from kiseki.estimation.registry import ESTIMATORS
+
+    assert ESTIMATOR_NAMES == tuple(ESTIMATORS)
+    assert LANDING_METHODS == METHODS
+    assert set(METEORITE_SHAPES) <= set(DRAG_TABLES)
+
+
+def test_help_does_not_import_astropy():
+    """``kiseki --help`` answers without astropy (0.15 s instead of 1 s)."""
+    import subprocess
+    import sys
+
+    code = ("import sys, kiseki.cli; kiseki.cli.build_parser(); "
+            "print('astropy' in sys.modules, 'scipy' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert out == ["False", "False"]

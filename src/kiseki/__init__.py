@@ -7,32 +7,70 @@ The public API, bottom to top (see ``docs/architecture.md``)::
     ParameterRegistry, FilterConfig, Model, run_ekf          estimation
     read_measurements, estimate, Tracker                     files in; solve; stream
     load_scenario, simulate_truth, run_study                 scenarios and studies
+
+Names load on first use (PEP 562), so ``import kiseki`` and ``kiseki --help`` stay quick; every
+module that uses astropy imports :mod:`kiseki._offline` first, so nothing is ever downloaded.
 """
 
-from kiseki import _offline  # noqa: F401  (astropy offline before anything else)
-from kiseki._version import __version__  # noqa: E402
-from kiseki.atmosphere import DensityPerturbation, exponential_density
-from kiseki.dynamics import ReentryDynamics
-from kiseki.epochs import TimeFrame, parse_utc
-from kiseki.errors import InputError
-from kiseki.estimation.consistency import mean_chi2_band, nees
-from kiseki.estimation.ekf import predict, run_ekf, update
-from kiseki.estimation.model import FilterConfig, GaussianState, Model
-from kiseki.estimation.parameters import Parameter, ParameterRegistry
-from kiseki.estimation.registry import ESTIMATORS
-from kiseki.estimation.sequential import FilterResult
-from kiseki.estimation.solve import Estimate, estimate, solve
-from kiseki.estimation.tracker import Tracker, TrackerUpdate
-from kiseki.frames import EarthRotation
-from kiseki.ingest import ingest
-from kiseki.io.formats import read_measurement_files as read_measurements
-from kiseki.io.inputs import InitialState, read_initial, read_sensors, read_vehicle
-from kiseki.observations import AngleSeries, ObservationSet
-from kiseki.propagate import descend_to_height
-from kiseki.sensors import Sensor
-from kiseki.simulation.scenario import Scenario, load_scenario
-from kiseki.simulation.study import run_study
-from kiseki.vehicle import Vehicle
+from importlib import import_module
+
+from kiseki._version import __version__
+
+#: Public name -> (module, name there).
+_EXPORTS = {
+    "AngleSeries": ("kiseki.observations", "AngleSeries"),
+    "DensityPerturbation": ("kiseki.atmosphere", "DensityPerturbation"),
+    "ESTIMATORS": ("kiseki.estimation.registry", "ESTIMATORS"),
+    "EarthRotation": ("kiseki.frames", "EarthRotation"),
+    "Estimate": ("kiseki.estimation.solve", "Estimate"),
+    "FilterConfig": ("kiseki.estimation.model", "FilterConfig"),
+    "FilterResult": ("kiseki.estimation.sequential", "FilterResult"),
+    "GaussianState": ("kiseki.estimation.model", "GaussianState"),
+    "InitialState": ("kiseki.io.inputs", "InitialState"),
+    "InputError": ("kiseki.errors", "InputError"),
+    "Model": ("kiseki.estimation.model", "Model"),
+    "ObservationSet": ("kiseki.observations", "ObservationSet"),
+    "Parameter": ("kiseki.estimation.parameters", "Parameter"),
+    "ParameterRegistry": ("kiseki.estimation.parameters", "ParameterRegistry"),
+    "ReentryDynamics": ("kiseki.dynamics", "ReentryDynamics"),
+    "Scenario": ("kiseki.simulation.scenario", "Scenario"),
+    "Sensor": ("kiseki.sensors", "Sensor"),
+    "TimeFrame": ("kiseki.epochs", "TimeFrame"),
+    "Tracker": ("kiseki.estimation.tracker", "Tracker"),
+    "TrackerUpdate": ("kiseki.estimation.tracker", "TrackerUpdate"),
+    "Vehicle": ("kiseki.vehicle", "Vehicle"),
+    "descend_to_height": ("kiseki.propagate", "descend_to_height"),
+    "estimate": ("kiseki.estimation.solve", "estimate"),
+    "exponential_density": ("kiseki.atmosphere", "exponential_density"),
+    "ingest": ("kiseki.ingest", "ingest"),
+    "load_scenario": ("kiseki.simulation.scenario", "load_scenario"),
+    "mean_chi2_band": ("kiseki.estimation.consistency", "mean_chi2_band"),
+    "nees": ("kiseki.estimation.consistency", "nees"),
+    "parse_utc": ("kiseki.epochs", "parse_utc"),
+    "predict": ("kiseki.estimation.ekf", "predict"),
+    "read_initial": ("kiseki.io.inputs", "read_initial"),
+    "read_measurements": ("kiseki.io.formats", "read_measurement_files"),
+    "read_sensors": ("kiseki.io.inputs", "read_sensors"),
+    "read_vehicle": ("kiseki.io.inputs", "read_vehicle"),
+    "run_ekf": ("kiseki.estimation.ekf", "run_ekf"),
+    "run_study": ("kiseki.simulation.study", "run_study"),
+    "solve": ("kiseki.estimation.solve", "solve"),
+    "update": ("kiseki.estimation.ekf", "update"),
+}
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        module, attr = _EXPORTS[name]
+        value = getattr(import_module(module), attr)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'kiseki' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))
+
 
 __all__ = [
     "ESTIMATORS",

@@ -1,5 +1,7 @@
 """The ``kiseki`` command: arguments, checks and exit codes. Each command is an app in
-:mod:`kiseki.apps` (read -> ingest -> solve -> derive -> write).
+:mod:`kiseki.apps` (read -> ingest -> solve -> derive -> write), loaded from
+:data:`COMMANDS` only when it runs, so that ``kiseki --help`` and argument errors answer
+without importing astropy and scipy.
 
 Bad input prints one line naming the file and field and exits with code 2 (no traceback).
 """
@@ -7,6 +9,7 @@ Bad input prints one line naming the file and field and exits with code 2 (no tr
 from __future__ import annotations
 
 import argparse
+import importlib
 import math
 import signal
 import sys
@@ -15,16 +18,13 @@ import warnings
 import erfa
 import numpy as np
 
-from kiseki.apps import compare as compare_app
-from kiseki.apps import estimate as estimate_app
-from kiseki.apps import land as land_app
-from kiseki.apps import replay as replay_app
-from kiseki.apps import serve as serve_app
-from kiseki.apps import simulate as simulate_app
-from kiseki.apps import study as study_app
+from kiseki.apps.options import ESTIMATOR_NAMES, add_landing_arguments
 from kiseki.errors import InputError
-from kiseki.estimation.registry import ESTIMATORS
 from kiseki.io.staging import check_replaceable
+
+#: Each command's app module (its ``run(args)``), imported when the command runs.
+COMMANDS = {name: f"kiseki.apps.{name}" for name in
+            ("study", "simulate", "estimate", "compare", "land", "serve", "replay")}
 
 EXIT_INPUT = 2
 #: Run indices seed numpy's generators as 64-bit integers.
@@ -51,32 +51,37 @@ def _progress_factory():
     return factory
 
 
+def _app(name: str):
+    """The app module of a command (the command-table load: see the module docstring)."""
+    return importlib.import_module(COMMANDS[name])
+
+
 def _cmd_study(args) -> int:
-    return study_app.run(args, _progress_factory())
+    return _app("study").run(args, _progress_factory())
 
 
 def _cmd_simulate(args) -> int:
-    return simulate_app.run(args)
+    return _app("simulate").run(args)
 
 
 def _cmd_estimate(args) -> int:
-    return estimate_app.run(args, command=args.command_line)
+    return _app("estimate").run(args, command=args.command_line)
 
 
 def _cmd_compare(args) -> int:
-    return compare_app.run(args)
+    return _app("compare").run(args)
 
 
 def _cmd_land(args) -> int:
-    return land_app.run(args)
+    return _app("land").run(args)
 
 
 def _cmd_serve(args) -> int:
-    return serve_app.run(args)
+    return _app("serve").run(args)
 
 
 def _cmd_replay(args) -> int:
-    return replay_app.run(args)
+    return _app("replay").run(args)
 
 
 def _add_force(s: argparse.ArgumentParser) -> None:
@@ -147,7 +152,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--reference-clock", metavar="CAMERA",
                    help="the camera whose clock is the time reference (default: the best "
                         "camera among those whose clocks agree)")
-    s.add_argument("--estimator", default="iterated_smoother", choices=list(ESTIMATORS),
+    s.add_argument("--estimator", default="iterated_smoother", choices=list(ESTIMATOR_NAMES),
                    help="the estimator (default: iterated_smoother, the post-flight "
                         "reconstruction; ekf is the real-time estimate)")
     s.add_argument("--no-smoother", action="store_true",
@@ -160,7 +165,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--land", action="store_true",
                    help="predict the landing from the final state into OUT/landing/ (the "
                         "options of kiseki land; the body defaults to --vehicle as a capsule)")
-    land_app.add_landing_arguments(s)
+    add_landing_arguments(s)
     _add_force(s)
     s.set_defaults(func=_cmd_estimate)
 
@@ -179,7 +184,7 @@ def build_parser() -> argparse.ArgumentParser:
                                   "CCSDS OEM with covariance, or a DFN darkflight .cfg")
     s.add_argument("--out", required=True, help="output folder")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG map")
-    land_app.add_landing_arguments(s)
+    add_landing_arguments(s)
     s.set_defaults(func=_cmd_land)
 
     s = sub.add_parser("serve", help="live service: stations stream to it, the map watches")

@@ -16,7 +16,7 @@ import numpy as np
 from astropy.time import Time, TimeDelta
 from astropy.utils import iers
 
-from kiseki import _offline  # noqa: F401  (configures astropy before any Time is used)
+from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.errors import InputError
 
 

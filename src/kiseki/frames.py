@@ -23,6 +23,7 @@ import numpy as np
 from astropy.time import Time
 from astropy.utils import iers
 
+from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.epochs import TimeFrame, check_iers_coverage
 
 #: WGS84 semi-major axis, m.

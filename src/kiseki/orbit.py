@@ -42,6 +42,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 from astropy.time import Time
 
+from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.dynamics import MU_EARTH_M3_S2
 from kiseki.frames import EarthRotation
 

@@ -20,6 +20,7 @@ import numpy as np
 from astropy.time import Time
 from scipy.interpolate import CubicHermiteSpline, CubicSpline
 
+from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.epochs import TimeFrame
 from kiseki.errors import InputError
 from kiseki.frames import EarthRotation, enu_basis, geodetic_to_itrs, itrs_to_geodetic

@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 from astropy.time import Time
 
+from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.dynamics import ReentryDynamics
 from kiseki.frames import EarthRotation, enu_basis, geodetic_to_itrs
 from kiseki.geoid import geoid_height_m

@@ -16,6 +16,7 @@ import warnings
 import numpy as np
 from astropy.time import Time
 
+from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.errors import InputError
 from kiseki.observations import AngleSeries
 from kiseki.propagate import DEFAULT_MAX_STEP_S

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 from astropy.time import Time, TimeDelta
 
+from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.descent.bodies import Capsule, Meteorite
 from kiseki.descent.flight import FlightParameters, fly
 from kiseki.descent.profile import Profile

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from astropy.time import Time, TimeDelta
 
+from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.errors import InputError
 from kiseki.frames import EarthRotation, enu_basis, geodetic_to_itrs
 

@@ -36,6 +36,7 @@ import numpy as np
 from astropy import units as u
 from scipy.optimize import least_squares
 
+from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.errors import InputError
 from kiseki.estimation.initial import along_track, camera_directions, straight_line_fit
 from kiseki.ingest import ingest

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from astropy.time import Time
 
+from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.epochs import check_iers_coverage, parse_utc
 from kiseki.errors import InputError, NumericalError
 from kiseki.estimation.ekf import predict, update

@@ -21,6 +21,7 @@ import numpy as np
 from astropy.table import Table
 from astropy.time import Time
 
+from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.errors import InputError
 from kiseki.io.guard import check_input_file
 

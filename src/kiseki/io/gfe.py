@@ -60,6 +60,7 @@ from pathlib import Path
 import numpy as np
 from astropy.time import Time, TimeDelta
 
+from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki._version import __version__
 from kiseki.errors import InputError
 from kiseki.frames import EarthRotation

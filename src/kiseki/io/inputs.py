@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 from astropy.time import Time
 
+from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.epochs import parse_utc
 from kiseki.errors import InputError
 from kiseki.io.fields import Fields, load_toml

@@ -34,6 +34,7 @@ from typing import TypeVar
 import numpy as np
 from astropy.time import Time, TimeDelta
 
+from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki import epochs as _epochs  # noqa: F401  (configures astropy offline first)
 from kiseki.errors import InputError
 from kiseki.io.guard import check_input_file

@@ -16,6 +16,7 @@ from xml.sax.saxutils import escape
 import numpy as np
 from astropy.time import TimeDelta
 
+from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.descent.predict import LandingPrediction, en_to_latlon
 
 

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 from astropy.time import Time
 
+from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.descent.start import CartesianStart, EndPoint
 from kiseki.errors import InputError
 from kiseki.io.darkflight_cfg import read_darkflight_cfg

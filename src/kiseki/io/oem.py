@@ -19,6 +19,7 @@ from os import PathLike
 import numpy as np
 from astropy.time import Time
 
+from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.io.kvn import (
     TIME_SYSTEM_SCALES,
     CalendarEpoch,

@@ -17,6 +17,7 @@ import numpy as np
 from astropy.time import Time, TimeDelta
 from scipy.interpolate import CubicHermiteSpline
 
+from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.epochs import parse_utc
 from kiseki.errors import InputError
 from kiseki.frames import frame_bias_matrix

@@ -24,6 +24,7 @@ from os import PathLike
 import numpy as np
 from astropy.time import Time
 
+from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki import epochs as _epochs  # noqa: F401  (configures astropy offline first)
 from kiseki.errors import InputError
 from kiseki.io.kvn import (

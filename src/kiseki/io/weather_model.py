@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 from astropy.time import Time
 
+from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.descent.profile import Profile, moist_air_density
 from kiseki.descent.standard_atmosphere import G0_M_S2, R0_GEOPOTENTIAL_M, R_DRY_AIR_J_KG_K
 from kiseki.errors import InputError

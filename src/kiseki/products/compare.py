@@ -9,6 +9,7 @@ import numpy as np
 from astropy.time import Time
 from scipy.interpolate import CubicHermiteSpline
 
+from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.io.reference import ReferenceTrajectory
 
 

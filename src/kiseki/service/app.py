@@ -46,6 +46,7 @@ from starlette.routing import Mount, Route, WebSocketRoute
 from starlette.staticfiles import StaticFiles
 from starlette.websockets import WebSocket, WebSocketDisconnect
 
+from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.descent.predict import predict_landing
 from kiseki.descent.start import CartesianStart
 from kiseki.io.campaign import Campaign

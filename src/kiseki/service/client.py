@@ -21,6 +21,7 @@ from urllib.parse import urlsplit
 import numpy as np
 from astropy.time import Time
 
+from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.epochs import parse_utc
 from kiseki.errors import InputError
 

@@ -27,6 +27,7 @@ from datetime import datetime
 
 from astropy.utils import iers
 
+from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.epochs import check_iers_coverage, parse_utc
 from kiseki.errors import InputError
 

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 from astropy.time import Time
 
+from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.atmosphere import DensityPerturbation
 from kiseki.epochs import check_iers_coverage, parse_utc
 from kiseki.errors import InputError
