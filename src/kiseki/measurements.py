@@ -135,6 +135,9 @@ class RaDecModel:
     def variance(self, predicted: np.ndarray, sigma_rad) -> np.ndarray:
         return radec_covariance(predicted[..., 1], sigma_rad)
 
+    #: A 1-sigma in radians to the display unit.
+    sigma_scale: float = ARCSEC_PER_RAD
+
     def display_scale(self, predicted: np.ndarray) -> np.ndarray:
         """Factors from residual radians to the display unit ``(..., 2)``."""
         out = np.empty(predicted.shape[:-1] + (2,))
@@ -180,6 +183,9 @@ class BearingModel:
     def variance(self, predicted: np.ndarray, sigma_rad) -> np.ndarray:
         return (np.asarray(sigma_rad, dtype=float) ** 2)[..., None] * np.ones(
             predicted.shape[-1:])
+
+    #: A 1-sigma in radians to the display unit.
+    sigma_scale: float = float(np.degrees(1.0))
 
     def display_scale(self, predicted: np.ndarray) -> np.ndarray:
         return np.full(predicted.shape[:-1] + (1,), np.degrees(1.0))
@@ -326,6 +332,15 @@ class Measurements:
         for model, idx in self._groups():
             out[..., idx, :model.dim] = model.display_scale(predicted[..., idx, :model.dim])
         return out
+
+    def sigma_scales(self, sensors: int) -> np.ndarray:
+        """Each column's factor from a 1-sigma in radians to its display unit ``(S,)``."""
+        models = self.models or (MODELS["radec"],) * sensors
+        return np.array([m.sigma_scale for m in models])
+
+    def units(self, sensors: int) -> tuple[str, ...]:
+        """Each column's display unit (``"arcsec"``, ``"deg"``)."""
+        return tuple(m.unit for m in (self.models or (MODELS["radec"],) * sensors))
 
     def mean(self, values: np.ndarray, weights: np.ndarray) -> np.ndarray:
         """Weighted mean over sigma points: ``values`` ``(..., L, S, M)``, ``weights``

@@ -6,7 +6,7 @@ the summary. :mod:`kiseki.io.estimate_products` writes them.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -86,13 +86,14 @@ def residual_statistics(est: Estimate, postfit_display: np.ndarray | None = None
     out = {}
     kinds = obs.sensor_kinds
     meas = est.model.for_observations(obs).measurement
-    models = meas.models or (None,) * len(obs.sensors)
+    units = meas.units(len(obs.sensors))
+    dims = meas.dims if meas.dims is not None else np.full(len(obs.sensors), 2)
+    scales = meas.sigma_scales(len(obs.sensors))
     for j, s in enumerate(obs.sensors):
         ok = obs.valid[:, j] & (res.status[:, j] != GATED)
-        dim = 2 if models[j] is None else models[j].dim
-        unit = "arcsec" if models[j] is None else models[j].unit
-        vals = postfit_display[ok, j, :dim]
-        sig = _sigma_display(obs.sigma_rad[obs.valid[:, j], j], unit)
+        unit = units[j]
+        vals = postfit_display[ok, j, :dims[j]]
+        sig = obs.sigma_rad[obs.valid[:, j], j] * scales[j]
         rms = float(np.sqrt(np.mean(vals**2))) if ok.any() else None
         mean_sigma = float(np.mean(sig))
         out[s.id] = {
@@ -109,15 +110,12 @@ def residual_statistics(est: Estimate, postfit_display: np.ndarray | None = None
     return out
 
 
-def _sigma_display(sigma_rad, unit: str) -> np.ndarray:
-    return np.degrees(sigma_rad) * (3600.0 if unit == "arcsec" else 1.0)
-
-
 def _display_scale(est: Estimate) -> np.ndarray:
+    """Residual radians -> display units ``(K, S, M)`` at the observed values (entries
+    without a measurement get a placeholder; every product masks them)."""
     obs = est.observations
     meas = est.model.for_observations(obs).measurement
-    pred = meas.predict(est.x, obs.site_m, obs.site_axes)
-    return meas.display_scale(np.where(obs.valid[..., None], obs.values_rad, pred))
+    return meas.display_scale(np.where(obs.valid[..., None], obs.values_rad, 0.0))
 
 
 def _radec_deg(u) -> tuple[float, float]:
@@ -332,9 +330,7 @@ def derive(est: Estimate, solutions: dict | None = None, command: str | None = N
     post = postfit_residuals(est) * scale
     present = np.where(obs.valid[..., None], scale, np.nan)
     meas = model.for_observations(obs).measurement
-    unit_scale = np.array([3600.0 if (mm is None or mm.unit == "arcsec") else 1.0
-                           for mm in (meas.models or (None,) * len(obs.sensors))])
-    noise = np.degrees(obs.sigma_rad) * unit_scale
+    noise = obs.sigma_rad * meas.sigma_scales(len(obs.sensors))
     stats = residual_statistics(est, post)
     comparisons = {name: compare_with_solution(est, ref)
                    for name, ref in (solutions or {}).items()}
@@ -346,9 +342,9 @@ def derive(est: Estimate, solutions: dict | None = None, command: str | None = N
     fireball = fireball_orbit(est)
     if fireball is not None:
         summary["fireball"] = fireball
-    return EstimateProducts(**{**products.__dict__, "summary": summary, "fireball": fireball,
-                               "light_curves": light_curves(est, res.t_s, h),
-                               "report": report_text(summary) if fireball else ""})
+    return replace(products, summary=summary, fireball=fireball,
+                   light_curves=light_curves(est, res.t_s, h),
+                   report=report_text(summary) if fireball else "")
 
 
 def estimate_summary(prod: EstimateProducts, command: str | None = None) -> dict:
