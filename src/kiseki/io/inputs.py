@@ -15,6 +15,7 @@ from astropy.time import Time
 from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.epochs import parse_utc
 from kiseki.errors import InputError
+from kiseki.frames import itrs_to_geodetic
 from kiseki.io.fields import Fields, load_toml
 from kiseki.io.tracks import read_track
 from kiseki.sensors import Sensor, geodetic_of_track
@@ -138,8 +139,9 @@ def parse_initial(t: Fields) -> InitialState:
         cov = np.diag([sp**2] * 3 + [sv**2] * 3)
     if np.linalg.norm(x[:3]) < 6.0e6:
         raise t.error("position_m", "position is inside the Earth (expected GCRS metres)")
-    r = float(np.linalg.norm(x[:3]))
-    below = _ellipsoid_radius_m(x[2] / r) - r
+    # Height of the GCRS vector read as Earth-fixed: the GCRS and Earth axes are within
+    # half a degree, tens of metres of height at most, well inside the 1 km bound.
+    below = -float(itrs_to_geodetic(x[:3])[2])
     if below > MAX_BELOW_ELLIPSOID_M:
         raise t.error("position_m", f"position is {below / 1e3:.0f} km below the WGS84 "
                                     "ellipsoid (expected a GCRS state above the ground)")
@@ -159,14 +161,6 @@ def parse_initial(t: Fields) -> InitialState:
 MAX_BELOW_ELLIPSOID_M = 1000.0
 #: The smallest initial 1-sigma accepted, in m and m/s.
 MIN_INITIAL_SIGMA = 1e-3
-_WGS84_A_M, _WGS84_B_M = 6378137.0, 6356752.314245
-
-
-def _ellipsoid_radius_m(sin_latitude: float) -> float:
-    """Geocentric radius of the WGS84 ellipsoid at a geocentric latitude (m); GCRS z is
-    within half a degree of the Earth's axis, well inside what a 1 km bound needs."""
-    s2 = sin_latitude**2
-    return _WGS84_A_M * _WGS84_B_M / np.sqrt(_WGS84_B_M**2 * (1 - s2) + _WGS84_A_M**2 * s2)
 
 
 def read_initial(path: str | Path) -> InitialState:
