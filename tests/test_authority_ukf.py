@@ -45,23 +45,13 @@ def test_ukf_with_scaled_sigma_points_equals_the_kalman_filter(linear_case, para
 
 
 @dataclass(frozen=True)
-class SquareAndLinear:
-    """One sensor seeing ``[x_0^2, x_1]`` with noise ``sigma`` (for the UT closed form)."""
-
-    dim: int = 2
-    position_only: bool = True
+class SquareAndLinear(linear.LinearPair):
+    """One sensor seeing ``[x_0^2, x_1]`` with noise ``sigma`` (for the UT closed form);
+    residual, variance and mean as the linear model's. For the UKF only: the inherited
+    ``evaluate`` (the linear Jacobian) is not this model's."""
 
     def predict(self, x, site, axes=None):
         return np.stack([x[..., 0] ** 2, x[..., 1]], axis=-1)[..., None, :]
-
-    def residual(self, observed, predicted):
-        return observed - predicted
-
-    def variance(self, predicted, sigma):
-        return np.broadcast_to(np.asarray(sigma)[..., None] ** 2, predicted.shape).copy()
-
-    def mean(self, values, weights):
-        return np.einsum("l,...lsi->...si", weights, values)
 
 
 def _quadratic_update(params, m, var):
