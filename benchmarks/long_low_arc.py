@@ -30,6 +30,7 @@ import kiseki
 from kiseki.cli import main as kiseki_main
 from kiseki.estimation.health import CONDITION_FLOOR, smallest_correlation_eigenvalue
 from kiseki.io.simulation_products import write_simulation
+from kiseki.io.trajectory_csv import read_trajectory_csv
 from kiseki.simulation.scenario import load_scenario
 
 LOW_END_M = 2000.0
@@ -80,7 +81,7 @@ def one(scenario, folder: Path, rate_hz: float, run: int) -> str:
     if code != 0:
         return f"{rate_hz:6g} Hz run {run}: compare exit {code}: {last}"
     c = json.loads((cmp_dir / "comparison.json").read_text())
-    truth = np.loadtxt(sim / "truth.csv", delimiter=",", skiprows=1, usecols=(1, 2, 3))
+    truth = read_trajectory_csv(sim / "truth.csv")[1][:, 0:3]  # kiseki's own reader
     if truth.shape[0] != est.x.shape[0]:
         return f"{rate_hz:6g} Hz run {run}: truth and estimate epochs differ"
     err = est.x[:, 0:3] - truth
