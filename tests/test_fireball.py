@@ -173,6 +173,7 @@ def test_dtf_also_turns_gravity_and_emulated_we_land_on_dtfrag(tmp_path, monkeyp
         return rate, jac
 
     monkeypatch.setattr(ReentryDynamics, "_evaluate", with_dtf_gravity)
+    monkeypatch.setenv("KISEKI_COMPILED", "0")  # the patched dynamics are Python's
     est = estimate(None, None, None, _dtf_frame_files(tmp_path))
     frag = compare_with_solution(est, read_dfn_solution(DATA / "solutions" /
                                                         "DTFrag_all_timesteps.ecsv"))

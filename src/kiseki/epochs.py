@@ -14,9 +14,8 @@ from dataclasses import dataclass
 import erfa
 import numpy as np
 from astropy.time import Time, TimeDelta
-from astropy.utils import iers
 
-from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
+from kiseki import _offline  # astropy offline before it is used; its EOP table
 from kiseki.errors import InputError
 
 
@@ -76,7 +75,7 @@ def check_iers_coverage(t: Time, *, source: str | None = None) -> None:
     kiseki never downloads tables; ``astropy-iers-data`` ships them. Update that package to
     process epochs after its release date.
     """
-    table = iers.earth_orientation_table.get()
+    table = _offline.earth_orientation_table()
     lo, hi = float(table["MJD"][0].value), float(table["MJD"][-1].value)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", erfa.ErfaWarning)

@@ -21,9 +21,8 @@ from dataclasses import dataclass
 import erfa
 import numpy as np
 from astropy.time import Time
-from astropy.utils import iers
 
-from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
+from kiseki import _offline  # astropy offline before it is used; its EOP table
 from kiseki.epochs import TimeFrame, check_iers_coverage
 
 #: WGS84 semi-major axis, m.
@@ -154,7 +153,7 @@ class EarthRotation:
         tt = reference.tt
         ut1 = reference.ut1
         q = erfa.c2i06a(tt.jd1, tt.jd2)
-        xp, yp = iers.earth_orientation_table.get().pm_xy(reference)
+        xp, yp = _offline.earth_orientation_table().pm_xy(reference)
         sp = erfa.sp00(tt.jd1, tt.jd2)
         w = erfa.pom00(xp.to_value("rad"), yp.to_value("rad"), sp)
         era0 = float(erfa.era00(ut1.jd1, ut1.jd2))

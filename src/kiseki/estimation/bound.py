@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from kiseki.errors import NumericalError
+from kiseki.estimation import compiled
 from kiseki.estimation.model import Model
 from kiseki.estimation.smoother import rts
 from kiseki.observations import ObservationSet
@@ -96,6 +98,9 @@ def posterior_crlb(model: Model, truth: np.ndarray, observations: ObservationSet
     and its transition matrices shared."""
     obs = observations
     model = model.for_observations(obs)
+    kern = compiled.kernel_for(model, len(obs.sensors))
+    if kern is not None:
+        return _crlb_compiled(kern, truth, obs, p0, t0_s, groups)
     k_count = obs.t_s.size
     unique = truth
     truth = np.concatenate([truth] * groups) if groups > 1 else truth
@@ -132,6 +137,36 @@ def posterior_crlb(model: Model, truth: np.ndarray, observations: ObservationSet
         pk = np.linalg.solve(info, eye)
         p_f[:, k] = 0.5 * (pk + np.swapaxes(pk, -1, -2))
         x_prev, t_prev = unique[:, k], float(obs.t_s[k])
+    _, p_s = rts(p_f, p_pred, cross)
+    return BoundResult(np.asarray(obs.t_s, dtype=float), p_f, p_s)
+
+
+def _crlb_compiled(kern, truth: np.ndarray, obs: ObservationSet, p0: np.ndarray,
+                   t0_s: float | None, groups: int) -> BoundResult:
+    """:func:`posterior_crlb` one run at a time through the compiled recursion."""
+    truth = np.concatenate([truth] * groups) if groups > 1 else truth
+    runs, k_count, n = truth.shape
+    valid = np.broadcast_to(obs.valid, (runs,) + obs.valid.shape[-2:])
+    sigma = np.broadcast_to(obs.sigma_rad, (runs,) + obs.sigma_rad.shape[-2:])
+    p0 = np.broadcast_to(p0, (runs, n, n))
+    out = [np.empty((runs, k_count, n, n)) for _ in range(3)]
+    t_s = np.ascontiguousarray(obs.t_s, dtype=float)
+    site = np.ascontiguousarray(obs.site_m, dtype=float)
+    axes = (np.zeros((1, len(obs.sensors), 3, 3)) if obs.site_axes is None else
+            np.ascontiguousarray(obs.site_axes, dtype=float))
+    t0 = float(obs.t_s[0] if t0_s is None else t0_s)
+    for r in range(runs):
+        k = compiled._crlb(np.ascontiguousarray(truth[r], dtype=float), t0, t_s,
+                           np.ascontiguousarray(p0[r], dtype=float), site,
+                           np.ascontiguousarray(sigma[r], dtype=float),
+                           np.ascontiguousarray(valid[r], dtype=bool), axes, kern.dyn_f,
+                           kern.dyn_i, kern.atmosphere, kern.walk_per_s, kern.walk_per_km,
+                           kern.kind, kern.dims, kern.clock, *(o[r] for o in out))
+        if k < k_count:
+            raise NumericalError("the bound's propagation of the true trajectory failed "
+                                 "(check the scenario's epochs and max_step_s)",
+                                 t_s=float(t_s[k]))
+    p_f, p_pred, cross = out
     _, p_s = rts(p_f, p_pred, cross)
     return BoundResult(np.asarray(obs.t_s, dtype=float), p_f, p_s)
 

@@ -7,14 +7,23 @@ ones (batched over leading axes: Monte Carlo runs). :func:`run_ekf` folds them o
 Prediction: RK4 of the mean with its transition matrix ``Phi``, ``P = Phi P Phi^T + Q``.
 Update: the gated, stacked update of :func:`~kiseki.estimation.model.gated_update` with
 ``H`` from the measurement model; the covariance in Joseph form, symmetrised.
+
+A single run's steps and whole passes go through the compiled kernels of
+:mod:`kiseki.estimation.compiled` where they apply (same numbers to rounding); the code
+here is the reference path, used for batches of states and wherever the kernels do not.
 """
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
+from kiseki.errors import NumericalError
+from kiseki.estimation import compiled
+from kiseki.estimation.health import located
 from kiseki.estimation.model import GaussianState, Model, Prediction, Update, gated_update
-from kiseki.estimation.sequential import run_filter
+from kiseki.estimation.sequential import FilterResult, _held, filter_step, run_filter
 from kiseki.observations import ObservationSet
 from kiseki.propagate import propagate_stm
 
@@ -29,6 +38,16 @@ def predict(model: Model, state: GaussianState, t_s: float,
     dt = float(t_s - state.t_s)
     if dt == 0.0:
         return Prediction(GaussianState(float(t_s), state.x, state.p), state.p)
+    kern = compiled.kernel_for(model, None) if np.ndim(state.x) == 1 else None
+    if kern is not None:
+        x0 = np.ascontiguousarray(state.x, dtype=float)
+        has = about is not None
+        x, p, cross, ok = compiled._predict(
+            x0, np.ascontiguousarray(state.p, dtype=float), dt,
+            np.ascontiguousarray(about, dtype=float) if has else x0, has, kern.dyn_f,
+            kern.dyn_i, kern.atmosphere, kern.walk_per_s, kern.walk_per_km)
+        if ok:
+            return Prediction(GaussianState(float(t_s), x, p), cross)
     at = state.x if about is None else about
     f, phi = propagate_stm(model.dynamics, at, dt, model.config.max_step_s)
     x = f if about is None else f + (phi @ (state.x - at)[..., None])[..., 0]
@@ -49,6 +68,11 @@ def update(model: Model, prediction: Prediction, site_m: np.ndarray, observed: n
     """
     st = prediction.state
     x, p = st.x, st.p
+    kern = compiled.kernel_for(model, np.shape(site_m)[0]) if np.ndim(x) == 1 else None
+    if kern is not None:
+        up = _update_compiled(kern, st, site_m, observed, sigma_rad, valid, about, axes)
+        if up is not None:
+            return up
     meas = model.measurement
     pred, jac = meas.evaluate(x if about is None else about, site_m, axes)  # (..., S, M, [n])
     y = np.where(valid[..., None], meas.residual(np.where(valid[..., None], observed, pred),
@@ -74,6 +98,27 @@ def update(model: Model, prediction: Prediction, site_m: np.ndarray, observed: n
     return _with_covariance(g.update, p_new)
 
 
+def _f64(a) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=float)
+
+
+def _update_compiled(kern, st: GaussianState, site_m, observed, sigma_rad, valid, about,
+                     axes) -> Update | None:
+    """The compiled update of one state, or ``None`` where the pure path must run it."""
+    x = _f64(st.x)
+    s_count = np.shape(site_m)[0]
+    has = about is not None
+    ax = np.zeros((s_count, 3, 3)) if axes is None else _f64(axes)
+    xn, pn, inn, sig, nis_s, status, nis, dof, ok = compiled._update(
+        x, _f64(st.p), _f64(site_m), _f64(observed), _f64(sigma_rad),
+        np.ascontiguousarray(valid, dtype=bool), ax, _f64(about) if has else x, has,
+        kern.kind, kern.dims, kern.clock, kern.gate)
+    if not ok:
+        return None
+    return Update(GaussianState(st.t_s, xn, pn), inn, sig, nis_s, status, np.float64(nis),
+                  np.int64(dof))
+
+
 def _with_covariance(up: Update, p: np.ndarray) -> Update:
     st = up.state
     return Update(GaussianState(st.t_s, st.x, p), up.innovation, up.innovation_sigma,
@@ -90,9 +135,118 @@ def _eye(n: int) -> np.ndarray:
 
 
 def run_ekf(model: Model, observations: ObservationSet, initial: GaussianState,
-            progress=None):
+            progress=None, about: tuple[np.ndarray, np.ndarray] | None = None
+            ) -> FilterResult:
     """Filter a whole :class:`ObservationSet` from ``initial`` (at or before the first epoch).
 
-    Returns a :class:`~kiseki.estimation.sequential.FilterResult`.
+    ``about`` ``(x_before, trajectory)``: linearise the dynamics and the measurements about
+    this trajectory ``(..., K, n)`` (and ``x_before`` ``(..., n)`` for the step from the
+    initial epoch) instead of the running estimate: the iterated smoother's passes.
+
+    Returns a :class:`~kiseki.estimation.sequential.FilterResult`. Each run goes through the
+    compiled arc kernel where it applies, else through
+    :func:`~kiseki.estimation.sequential.run_filter` with :func:`predict` and :func:`update`.
     """
-    return run_filter(predict, update, model, observations, initial, progress)
+    obs = observations
+    model = model.for_observations(obs)
+    kern = compiled.kernel_for(model, len(obs.sensors))
+    if kern is not None:
+        return _run_compiled(kern, model, obs, initial, progress, about)
+    if about is None:
+        return run_filter(predict, update, model, obs, initial, progress)
+    pred, upd = _linearised_about(initial, obs, about)
+    return run_filter(pred, upd, model, obs, initial, progress)
+
+
+def _linearised_about(initial: GaussianState, obs: ObservationSet, about):
+    """``predict``/``update`` linearised about a trajectory, looked up by epoch."""
+    before, trajectory = about
+    ref = {float(t): trajectory[..., k, :] for k, t in enumerate(obs.t_s)}
+    ref.setdefault(float(initial.t_s), before)
+
+    def pred(m, state, t_s):
+        return predict(m, state, t_s, about=ref.get(float(state.t_s)))
+
+    def upd(m, pr, site, z, sigma, valid, axes=None):
+        return update(m, pr, site, z, sigma, valid, about=ref[float(pr.state.t_s)], axes=axes)
+
+    return pred, upd
+
+
+def _run_compiled(kern, model: Model, obs: ObservationSet, initial: GaussianState, progress,
+                  about) -> FilterResult:
+    """Every run of the batch through the compiled arc kernel (see
+    :mod:`kiseki.estimation.compiled`); an epoch the kernel stops at runs through the pure
+    step, which raises its located error or computes it."""
+    t0 = time.perf_counter()
+    k_count = obs.t_s.size
+    batch = initial.x.shape[:-1]
+    n = initial.x.shape[-1]
+    s_count = len(obs.sensors)
+    m = obs.values_rad.shape[-1]
+    shapes = {"x_pred": (n,), "p_pred": (n, n), "cross": (n, n), "x": (n,), "p": (n, n),
+              "innovation": (s_count, m), "innovation_sigma": (s_count, m),
+              "nis_sensor": (s_count,), "status": (s_count,), "nis": (), "dof": ()}
+    types = {"status": np.int8, "dof": np.int64}
+    out = {name: np.empty(batch + (k_count,) + shape, dtype=types.get(name, float))
+           for name, shape in shapes.items()}
+    values_b = np.broadcast_to(obs.values_rad, batch + obs.values_rad.shape[-3:])
+    sigma_b = np.broadcast_to(obs.sigma_rad, batch + obs.sigma_rad.shape[-2:])
+    valid_b = np.broadcast_to(obs.valid, batch + obs.valid.shape[-2:])
+    x_b = np.broadcast_to(initial.x, batch + (n,))
+    p_b = np.broadcast_to(initial.p, batch + (n, n))
+    t_s = _f64(obs.t_s)
+    site = _f64(obs.site_m)
+    axes = np.zeros((1, s_count, 3, 3)) if obs.site_axes is None else _f64(obs.site_axes)
+    has = about is not None
+    if has:
+        before_b = np.broadcast_to(about[0], batch + (n,))
+        traj_b = np.broadcast_to(about[1], batch + (k_count, n))
+    runs = list(np.ndindex(batch))
+    for done, r in enumerate(runs):
+        views = [out[name][r] for name in shapes]
+        x0, p0, t_start = _f64(x_b[r]), _f64(p_b[r]), float(initial.t_s)
+        ab0 = _f64(before_b[r]) if has else x0
+        ab = _f64(traj_b[r]) if has else np.zeros((1, n))
+        values, sigma = _f64(values_b[r]), _f64(sigma_b[r])
+        valid = np.ascontiguousarray(valid_b[r], dtype=bool)
+        k = 0
+        while k < k_count:
+            k = compiled._arc(k, t_start, x0, p0, t_s, site, values, sigma, valid, axes, ab0,
+                              ab, has, kern.dyn_f, kern.dyn_i, kern.atmosphere,
+                              kern.walk_per_s, kern.walk_per_km, kern.kind, kern.dims,
+                              kern.clock, kern.gate, *views)
+            if k == k_count:
+                break
+            # The kernel stopped at epoch k: the pure step runs it (and raises if it fails).
+            state = (GaussianState(t_start, x0, p0) if k == 0 else
+                     GaussianState(float(t_s[k - 1]), views[3][k - 1], views[4][k - 1]))
+            pred, upd = (predict, update) if not has else _pure_about(ab0, ab, k)
+            try:
+                pr, up = filter_step(pred, upd, model, state, float(t_s[k]), site[k],
+                                     values[k], sigma[k], valid[k],
+                                     None if obs.site_axes is None else axes[k])
+            except NumericalError as exc:
+                raise located(exc, obs.earth.time_frame, [s.id for s in obs.sensors]) from None
+            for view, value in zip(views, (pr.state.x, pr.state.p, pr.cross, up.state.x,
+                                           up.state.p, up.innovation, up.innovation_sigma,
+                                           up.nis_sensor, up.status, up.nis, up.dof),
+                                   strict=True):
+                view[k] = value
+            x0, p0, t_start = _f64(up.state.x), _f64(up.state.p), float(t_s[k])
+            k += 1
+        if progress is not None:
+            progress(int((done + 1) * k_count / len(runs)), k_count)
+    return FilterResult(t_s=np.asarray(obs.t_s, dtype=float), seconds=time.perf_counter() - t0,
+                        **_held(out))
+
+
+def _pure_about(before: np.ndarray, trajectory: np.ndarray, k: int):
+    """The pure ``predict``/``update`` pair of epoch ``k`` linearised about a trajectory."""
+    def pred(m, state, t_s):
+        return predict(m, state, t_s, about=before if k == 0 else trajectory[k - 1])
+
+    def upd(m, pr, site, z, sigma, valid, axes=None):
+        return update(m, pr, site, z, sigma, valid, about=trajectory[k], axes=axes)
+
+    return pred, upd

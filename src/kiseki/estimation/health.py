@@ -23,6 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from kiseki.errors import NumericalError
+from kiseki.estimation import compiled
 
 #: Smallest eigenvalue kept in a correlation matrix: 1e-6 of a 1-sigma in any direction.
 #: 1e4 times float64 rounding (about 1e-16 of the unit diagonal) and far below what any
@@ -63,6 +64,10 @@ def hold_to_floor(p: np.ndarray, floor: float = CONDITION_FLOOR, scaled: bool = 
     for :func:`check_estimate` to report. ``scaled``: ``p`` is already a correlation matrix.
     """
     p = np.asarray(p, dtype=float)
+    if compiled.enabled() and p.ndim >= 2 and p.size:  # the same test, one matrix at a time
+        flat = np.ascontiguousarray(p.reshape((-1,) + p.shape[-2:]))
+        if not np.any(compiled._below_floor(flat, floor)):
+            return p
     if scaled:
         d, r = None, p
     else:

@@ -34,9 +34,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from kiseki.errors import NumericalError
-from kiseki.estimation.ekf import predict, run_ekf, update
-from kiseki.estimation.health import correlation, hold_to_floor
-from kiseki.estimation.sequential import FilterResult, run_filter
+from kiseki.estimation import compiled
+from kiseki.estimation.ekf import run_ekf
+from kiseki.estimation.health import CONDITION_FLOOR, correlation, hold_to_floor
+from kiseki.estimation.sequential import FilterResult
 
 
 @dataclass(frozen=True)
@@ -79,6 +80,17 @@ def rts(p: np.ndarray, p_pred: np.ndarray, cross: np.ndarray, x: np.ndarray | No
     x_s = None if x is None else np.array(x, copy=True)
     if k_count < 2:
         return x_s, p_s
+    if compiled.enabled():  # the same recursion, one run at a time, compiled
+        n = p.shape[-1]
+        has = x is not None
+        dummy = np.zeros((k_count, n))
+        c64 = np.ascontiguousarray
+        for r in np.ndindex(p.shape[:-3]):
+            compiled._rts(c64(p[r], dtype=float), c64(p_pred[r], dtype=float),
+                          c64(cross[r], dtype=float), c64(x[r], dtype=float) if has else dummy,
+                          c64(x_pred[r], dtype=float) if has else dummy, has, CONDITION_FLOOR,
+                          x_s[r] if has else dummy, p_s[r])
+        return x_s, hold_to_floor(p_s)
     pp = p_pred[..., 1:, :, :]
     c = cross[..., 1:, :, :]
     g = smoother_gains(pp, c)  # G_k for k = 0 .. K-2
@@ -159,19 +171,8 @@ def iterated_smooth(model, observations, initial, first: FilterResult | None = N
     done = 0
     while done < max_iterations and not np.all(converged):
         done += 1
-        ref = {float(t): smoothed.x[..., k, :] for k, t in enumerate(result.t_s)}
-        if not same:
-            ref[float(initial.t_s)] = x_init
-
-        def pred(m, state, t_s, ref=ref):
-            return predict(m, state, t_s, about=ref.get(float(state.t_s)))
-
-        def upd(m, pr, site, z, sigma, valid, axes=None, ref=ref):
-            return update(m, pr, site, z, sigma, valid, about=ref[float(pr.state.t_s)],
-                          axes=axes)
-
         try:
-            new_result = run_filter(pred, upd, model, observations, initial)
+            new_result = run_ekf(model, observations, initial, about=(x_init, smoothed.x))
         except NumericalError:
             break  # a pass that fails numerically: keep the last one, "not converged"
         new = rts_smooth(new_result)

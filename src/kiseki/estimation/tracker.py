@@ -76,7 +76,7 @@ class TrackerUpdate:
     rejected by the gate), ``innovation`` ``(S, M)`` rad, ``nis_sensor`` ``(S,)``."""
 
     t_s: float
-    epoch_utc: str
+    time_frame: object = field(repr=False)
     x: np.ndarray
     p: np.ndarray
     sensors: tuple[str, ...]
@@ -84,6 +84,12 @@ class TrackerUpdate:
     innovation: np.ndarray
     innovation_sigma: np.ndarray
     nis_sensor: np.ndarray
+
+    @property
+    def epoch_utc(self) -> str:
+        """ISO 8601 UTC (us) of the epoch (formatted when asked: astropy's conversion costs
+        more than the filter step)."""
+        return self.time_frame.utc_strings(self.t_s, precision=6)[0]
 
 
 @dataclass
@@ -328,20 +334,27 @@ class Tracker:
         self._sigma.append(sigma)
         self._valid.append(valid)
         self._done_t = t
-        tu = TrackerUpdate(t, self.earth.time_frame.utc_strings(t, precision=6)[0],
+        tu = TrackerUpdate(t, self.earth.time_frame,
                            up.state.x, up.state.p, tuple(s.id for s in self.sensors),
                            up.status, up.innovation, up.innovation_sigma, up.nis_sensor)
         self.updates.append(tu)
         return tu
 
     def __post_init__(self) -> None:
+        self._fixed_itrs: dict[int, np.ndarray] | None = None  # fixed sites' ITRS positions
         self._values: list[np.ndarray] = []
         self._sigma: list[np.ndarray] = []
         self._valid: list[np.ndarray] = []
 
     def _geometry(self, t_s: float) -> tuple[np.ndarray, np.ndarray | None]:
         ts = np.array([t_s])
-        site = np.stack([s.states_gcrs(self.earth, ts)[0][0] for s in self.sensors])
+        if self._fixed_itrs is None:
+            self._fixed_itrs = {j: s.itrs_states(self.earth, ts)[0][0]
+                                for j, s in enumerate(self.sensors) if not s.moving}
+        r_itrs = np.stack([self._fixed_itrs[j] if j in self._fixed_itrs else
+                           s.itrs_states(self.earth, ts)[0][0]
+                           for j, s in enumerate(self.sensors)])
+        site = r_itrs @ self.earth.gcrs_to_itrs(ts)[0]  # rows rotated ITRS -> GCRS
         if all(k == "radec" for k in self.kinds.values()):
             return site, None
         axes = np.stack([s.enu_axes_gcrs(self.earth, ts)[0] for s in self.sensors])

@@ -25,9 +25,7 @@ import math
 from dataclasses import dataclass
 from datetime import datetime
 
-from astropy.utils import iers
-
-from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
+from kiseki import _offline  # astropy offline before it is used; its EOP table
 from kiseki.epochs import check_iers_coverage, parse_utc
 from kiseki.errors import InputError
 
@@ -171,7 +169,7 @@ def parse_message(text: str | bytes | dict) -> Message:
 
 @functools.cache
 def _iers_mjd_range() -> tuple[float, float]:
-    table = iers.earth_orientation_table.get()
+    table = _offline.earth_orientation_table()
     return float(table["MJD"][0].value), float(table["MJD"][-1].value)
 
 
