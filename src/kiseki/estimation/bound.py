@@ -155,13 +155,15 @@ def _crlb_compiled(kern, truth: np.ndarray, obs: ObservationSet, p0: np.ndarray,
     axes = (np.zeros((1, len(obs.sensors), 3, 3)) if obs.site_axes is None else
             np.ascontiguousarray(obs.site_axes, dtype=float))
     t0 = float(obs.t_s[0] if t0_s is None else t0_s)
-    for r in range(runs):
-        k = compiled._crlb(np.ascontiguousarray(truth[r], dtype=float), t0, t_s,
-                           np.ascontiguousarray(p0[r], dtype=float), site,
-                           np.ascontiguousarray(sigma[r], dtype=float),
-                           np.ascontiguousarray(valid[r], dtype=bool), axes, kern.dyn_f,
-                           kern.dyn_i, kern.atmosphere, kern.walk_per_s, kern.walk_per_km,
-                           kern.kind, kern.dims, kern.clock, *(o[r] for o in out))
+    def one(r: int) -> int:
+        return compiled._crlb(np.ascontiguousarray(truth[r], dtype=float), t0, t_s,
+                              np.ascontiguousarray(p0[r], dtype=float), site,
+                              np.ascontiguousarray(sigma[r], dtype=float),
+                              np.ascontiguousarray(valid[r], dtype=bool), axes, kern.dyn_f,
+                              kern.dyn_i, kern.atmosphere, kern.walk_per_s, kern.walk_per_km,
+                              kern.kind, kern.dims, kern.clock, *(o[r] for o in out))
+
+    for k in compiled.each_run(runs, one):
         if k < k_count:
             raise NumericalError("the bound's propagation of the true trajectory failed "
                                  "(check the scenario's epochs and max_step_s)",
@@ -169,6 +171,52 @@ def _crlb_compiled(kern, truth: np.ndarray, obs: ObservationSet, p0: np.ndarray,
     p_f, p_pred, cross = out
     _, p_s = rts(p_f, p_pred, cross)
     return BoundResult(np.asarray(obs.t_s, dtype=float), p_f, p_s)
+
+
+def bound_summary(model: Model, truth: np.ndarray, observations: ObservationSet,
+                  p0: np.ndarray, t0_s: float | None = None, groups: int = 1) -> BoundSummary:
+    """:meth:`BoundResult.summary` of :func:`posterior_crlb` without keeping the bound's
+    covariances: with the compiled kernels each run's bound is smoothed and reduced to its
+    traces on its own, so memory grows with the traces only (a Monte Carlo study's need)."""
+    obs = observations
+    model = model.for_observations(obs)
+    kern = compiled.kernel_for(model, len(obs.sensors))
+    if kern is None:
+        return posterior_crlb(model, truth, obs, p0, t0_s, groups).summary()
+    truth = np.concatenate([truth] * groups) if groups > 1 else truth
+    runs, k_count, n = truth.shape
+    valid = np.broadcast_to(obs.valid, (runs,) + obs.valid.shape[-2:])
+    sigma = np.broadcast_to(obs.sigma_rad, (runs,) + obs.sigma_rad.shape[-2:])
+    p0 = np.broadcast_to(p0, (runs, n, n))
+    t_s = np.ascontiguousarray(obs.t_s, dtype=float)
+    site = np.ascontiguousarray(obs.site_m, dtype=float)
+    axes = (np.zeros((1, len(obs.sensors), 3, 3)) if obs.site_axes is None else
+            np.ascontiguousarray(obs.site_axes, dtype=float))
+    t0 = float(obs.t_s[0] if t0_s is None else t0_s)
+    trace_f = np.empty((runs, k_count, 2))
+    trace_s = np.empty((runs, k_count, 2))
+
+    def one(r: int) -> int:
+        p_f, p_pred, cross = (np.empty((k_count, n, n)) for _ in range(3))
+        k = compiled._crlb(np.ascontiguousarray(truth[r], dtype=float), t0, t_s,
+                           np.ascontiguousarray(p0[r], dtype=float), site,
+                           np.ascontiguousarray(sigma[r], dtype=float),
+                           np.ascontiguousarray(valid[r], dtype=bool), axes, kern.dyn_f,
+                           kern.dyn_i, kern.atmosphere, kern.walk_per_s, kern.walk_per_km,
+                           kern.kind, kern.dims, kern.clock, p_f, p_pred, cross)
+        if k == k_count:
+            _, p_s = rts(p_f, p_pred, cross, threads=False)
+            for out, p in ((trace_f, p_f), (trace_s, p_s)):
+                out[r, :, 0] = np.trace(p[:, 0:3, 0:3], axis1=-2, axis2=-1)
+                out[r, :, 1] = np.trace(p[:, 3:6, 3:6], axis1=-2, axis2=-1)
+        return k
+
+    for k in compiled.each_run(runs, one):
+        if k < k_count:
+            raise NumericalError("the bound's propagation of the true trajectory failed "
+                                 "(check the scenario's epochs and max_step_s)",
+                                 t_s=float(t_s[k]))
+    return BoundSummary(np.asarray(obs.t_s, dtype=float), trace_f, trace_s)
 
 
 def batch_fisher_bound(model: Model, truth: np.ndarray, observations: ObservationSet,

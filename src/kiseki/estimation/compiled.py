@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -57,6 +58,29 @@ _DYN_F_SIZE = 20
 def enabled() -> bool:
     """True when numba is installed and ``KISEKI_COMPILED`` is not ``0``."""
     return numba is not None and os.environ.get("KISEKI_COMPILED", "1") != "0"
+
+
+def cores() -> int:
+    """The cores this process may use (``KISEKI_THREADS`` caps it)."""
+    try:
+        usable = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        usable = os.cpu_count() or 1
+    cap = os.environ.get("KISEKI_THREADS", "")
+    return max(1, min(usable, int(cap))) if cap.isdigit() and int(cap) > 0 else usable
+
+
+def each_run(count: int, work):
+    """``work(r)`` for every run ``r < count``, on threads over the usable cores (the kernels
+    release the GIL; runs are independent, so the results do not depend on the split).
+    Yields each run's result in run order as it is ready (an exception is raised here)."""
+    workers = min(count, cores())
+    if workers <= 1:
+        for r in range(count):
+            yield work(r)
+        return
+    with ThreadPoolExecutor(workers) as pool:
+        yield from pool.map(work, range(count))
 
 
 @dataclass(frozen=True)
@@ -141,7 +165,50 @@ def _build(model, kinds, sensors: int) -> Kernel:
 def _jit(fn):
     if numba is None:
         return fn
-    return numba.njit(cache=True, error_model="numpy", fastmath=False)(fn)
+    return numba.njit(cache=True, nogil=True, error_model="numpy")(fn)
+
+
+@_jit
+def _mm(a, b):
+    """``a @ b`` for small matrices (loops beat a BLAS call at this size)."""
+    m, q = a.shape
+    n = b.shape[1]
+    out = np.zeros((m, n))
+    for i in range(m):
+        for k in range(q):
+            aik = a[i, k]
+            if aik != 0.0:
+                for j in range(n):
+                    out[i, j] += aik * b[k, j]
+    return out
+
+
+@_jit
+def _mt(a, b):
+    """``a @ b.T`` for small matrices."""
+    m, q = a.shape
+    n = b.shape[0]
+    out = np.empty((m, n))
+    for i in range(m):
+        for j in range(n):
+            t = 0.0
+            for k in range(q):
+                t += a[i, k] * b[j, k]
+            out[i, j] = t
+    return out
+
+
+@_jit
+def _mv(a, v):
+    """``a @ v``."""
+    m, q = a.shape
+    out = np.empty(m)
+    for i in range(m):
+        t = 0.0
+        for k in range(q):
+            t += a[i, k] * v[k]
+        out[i] = t
+    return out
 
 
 @_jit
@@ -318,9 +385,9 @@ def _rk4_transition(x, dt, f, di, atm):
     _rates(x + dt * k3, f, di, atm, False, k4, a)
     x_new = x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
     ah = a * dt
-    ah2 = ah @ ah
+    ah2 = _mm(ah, ah)
     eye = np.eye(n)
-    phi = (ah + eye) + ah2 @ (ah2 * (1.0 / 24.0) + ah * (1.0 / 6.0) + 0.5 * eye)
+    phi = (ah + eye) + _mm(ah2, ah2 * (1.0 / 24.0) + ah * (1.0 / 6.0) + 0.5 * eye)
     return x_new, phi
 
 
@@ -346,7 +413,7 @@ def _propagate_stm(x, dt, f, di, atm):
     xf, phi = _rk4_transition(x, h, f, di, atm)
     for _ in range(steps - 1):
         xf, step = _rk4_transition(xf, h, f, di, atm)
-        phi = step @ phi
+        phi = _mm(step, phi)
     return xf, phi, True
 
 
@@ -388,9 +455,9 @@ def _predict(x, p, dt, about, has_about, f, di, atm, per_s, per_km):
     xf, phi, ok = _propagate_stm(at, dt, f, di, atm)
     if not ok:
         return x.copy(), p.copy(), p.copy(), False
-    xn = xf + phi @ (x - at) if has_about else xf
-    cross = p @ phi.T
-    pn = phi @ cross
+    xn = xf + _mv(phi, x - at) if has_about else xf
+    cross = _mt(p, phi)
+    pn = _mm(phi, cross)
     _add_noise(pn, at, xf, dt, f, per_s, per_km)
     return xn, pn, cross, _finite(xn, pn)
 
@@ -614,7 +681,7 @@ def _update(xp, pp, site, observed, sigma, valid, axes, about, has_about, kind, 
                 t += gain[i, r] * hmat[r, j] * mask[r]
             ikh[i, j] -= t
     gn = gain * noise
-    pj = ikh @ pp @ ikh.T + gn @ gain.T
+    pj = _mt(_mm(ikh, pp), ikh) + _mt(gn, gain)
     for i in range(n):
         for j in range(n):
             p_new[i, j] = 0.5 * (pj[i, j] + pj[j, i])
@@ -679,6 +746,7 @@ def _crlb(truth, t0, t_s, p0, site, sigma, valid, axes, f, di, atm, per_s, per_k
     k_count, n = truth.shape
     m = 2 if np.any(dims == 2) else 1
     info = _spd_inverse(p0)
+    p_post = p0.copy()
     x_prev = truth[0]
     t_prev = t0
     for k in range(k_count):
@@ -689,13 +757,12 @@ def _crlb(truth, t0, t_s, p0, site, sigma, valid, axes, f, di, atm, per_s, per_k
                 return k
             q = np.zeros((n, n))
             _add_noise(q, x_prev, truth[k], dt, f, per_s, per_km)
-            p_prev = _spd_inverse(info)
-            cross = p_prev @ phi.T
-            pp = phi @ cross + q
+            cross = _mt(p_post, phi)
+            pp = _mm(phi, cross) + q
             o_cross[k] = cross
-            info = _spd_inverse(pp)
+            info = _spd_inverse(pp)  # (Q + F J^-1 F^T)^-1
         else:
-            pp = _spd_inverse(info)
+            pp = p_post.copy()
             o_cross[k] = pp
         o_pp[k] = pp
         ax = axes[min(k, axes.shape[0] - 1)]
@@ -712,7 +779,8 @@ def _crlb(truth, t0, t_s, p0, site, sigma, valid, axes, f, di, atm, per_s, per_k
                             for j in range(n):
                                 info[i, j] += hi * hmat[row, j]
         pk = _spd_inverse(info)
-        o_pf[k] = 0.5 * (pk + pk.T)
+        p_post = 0.5 * (pk + pk.T)
+        o_pf[k] = p_post
         x_prev = truth[k]
         t_prev = t_s[k]
     return k_count
@@ -798,9 +866,9 @@ def _rts(p, p_pred, cross, x, x_pred, has_mean, floor, o_x, o_p):
         else:  # a diverged pass: NaN gains (the checks report it)
             gt = np.full((n, n), np.nan)
         g = np.ascontiguousarray(gt.T)
-        gc = g @ np.ascontiguousarray(c.T)
-        joint = p[k] - gc - gc.T + g @ pp @ gt
+        gc = _mt(g, c)
+        joint = p[k] - gc - gc.T + _mm(_mm(g, pp), gt)
         if has_mean:
-            o_x[k] = x[k] + g @ (o_x[k + 1] - x_pred[k + 1])
-        ps = joint + g @ o_p[k + 1] @ gt
+            o_x[k] = x[k] + _mv(g, o_x[k + 1] - x_pred[k + 1])
+        ps = joint + _mm(_mm(g, o_p[k + 1]), gt)
         o_p[k] = 0.5 * (ps + ps.T)

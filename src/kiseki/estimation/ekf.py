@@ -203,7 +203,9 @@ def _run_compiled(kern, model: Model, obs: ObservationSet, initial: GaussianStat
         before_b = np.broadcast_to(about[0], batch + (n,))
         traj_b = np.broadcast_to(about[1], batch + (k_count, n))
     runs = list(np.ndindex(batch))
-    for done, r in enumerate(runs):
+
+    def one(i: int) -> None:
+        r = runs[i]
         views = [out[name][r] for name in shapes]
         x0, p0, t_start = _f64(x_b[r]), _f64(p_b[r]), float(initial.t_s)
         ab0 = _f64(before_b[r]) if has else x0
@@ -235,6 +237,8 @@ def _run_compiled(kern, model: Model, obs: ObservationSet, initial: GaussianStat
                 view[k] = value
             x0, p0, t_start = _f64(up.state.x), _f64(up.state.p), float(t_s[k])
             k += 1
+
+    for done, _ in enumerate(compiled.each_run(len(runs), one)):
         if progress is not None:
             progress(int((done + 1) * k_count / len(runs)), k_count)
     return FilterResult(t_s=np.asarray(obs.t_s, dtype=float), seconds=time.perf_counter() - t0,

@@ -69,7 +69,8 @@ def smoother_gains(p_pred: np.ndarray, cross: np.ndarray) -> np.ndarray:
 
 
 def rts(p: np.ndarray, p_pred: np.ndarray, cross: np.ndarray, x: np.ndarray | None = None,
-        x_pred: np.ndarray | None = None) -> tuple[np.ndarray | None, np.ndarray]:
+        x_pred: np.ndarray | None = None, threads: bool = True
+        ) -> tuple[np.ndarray | None, np.ndarray]:
     """The backward recursion on arrays ``(..., K, n[, n])``; means are optional.
 
     Gains and the Joseph form of the module docstring; the smoothed covariances are held to
@@ -85,11 +86,21 @@ def rts(p: np.ndarray, p_pred: np.ndarray, cross: np.ndarray, x: np.ndarray | No
         has = x is not None
         dummy = np.zeros((k_count, n))
         c64 = np.ascontiguousarray
-        for r in np.ndindex(p.shape[:-3]):
+        runs = list(np.ndindex(p.shape[:-3]))
+
+        def one(i: int) -> None:
+            r = runs[i]
             compiled._rts(c64(p[r], dtype=float), c64(p_pred[r], dtype=float),
                           c64(cross[r], dtype=float), c64(x[r], dtype=float) if has else dummy,
                           c64(x_pred[r], dtype=float) if has else dummy, has, CONDITION_FLOOR,
                           x_s[r] if has else dummy, p_s[r])
+
+        if threads:
+            for _ in compiled.each_run(len(runs), one):
+                pass
+        else:  # the caller already runs on threads
+            for i in range(len(runs)):
+                one(i)
         return x_s, hold_to_floor(p_s)
     pp = p_pred[..., 1:, :, :]
     c = cross[..., 1:, :, :]

@@ -17,7 +17,7 @@ from functools import cached_property
 import numpy as np
 
 from kiseki.errors import InputError
-from kiseki.estimation.bound import BoundSummary, posterior_crlb
+from kiseki.estimation.bound import BoundSummary, bound_summary
 from kiseki.estimation.consistency import divergence_flags, mean_chi2_band, nees
 from kiseki.estimation.model import GATED, Model
 from kiseki.estimation.registry import ESTIMATORS, get_estimators, run_estimators
@@ -62,9 +62,10 @@ class EstimatorResult:
     measurements: int
     status: np.ndarray | None = field(repr=False, default=None)  # (runs, K, S)
     nis_sensor: np.ndarray | None = field(repr=False, default=None)
-    innovation: np.ndarray | None = field(repr=False, default=None)  # (runs, K, S, M)
+    #: Innovations of run 0 only, the run the plots show (memory): (1, K, S, M)
+    innovation: np.ndarray | None = field(repr=False, default=None)
     innovation_sigma: np.ndarray | None = field(repr=False, default=None)
-    #: rad -> each kind's display unit (arcsec on the sky for cameras) (runs, K, S, M)
+    #: rad -> each kind's display unit (arcsec on the sky for cameras) (1, K, S, M)
     display_scale: np.ndarray | None = field(repr=False, default=None)
     divergence: np.ndarray | None = field(repr=False, default=None)  # (runs, K) flags
     truth_log_density_scale: np.ndarray | None = field(repr=False, default=None)
@@ -343,10 +344,11 @@ def run_configurations(scenario: Scenario, truth: Truth, epochs: np.ndarray, rat
         parts.append((np.full(s_true.shape, scenario.vehicle.cd) if pname == "cd"
                       else s_true)[..., None])
     aug = np.concatenate(parts, axis=-1)  # the bound along the truth, in the filter's layout
-    bound = posterior_crlb(model, aug, stacked, start.p, groups=groups)
+    bound = bound_summary(model, aug, stacked, start.p, groups=groups)
     band = mean_chi2_band(6, runs)
     share = (time.perf_counter() - t0) / groups
-    display = model.measurement.display_scale(obs.values_rad)
+    first = truth.runs[0] == 0  # the run the plots show: innovations are kept for it only
+    display = model.measurement.display_scale(obs.values_rad[:1])
     configs = []
     for g, sites in enumerate(counts):
         sl = slice(g * runs, (g + 1) * runs)
@@ -361,17 +363,18 @@ def run_configurations(scenario: Scenario, truth: Truth, epochs: np.ndarray, rat
             extra = {}
             if r.filtered is not None:
                 fr = _runs_slice(r.filtered, sl, sites)
+                one = slice(0, 1 if first else 0)
                 extra = {"status": fr.status, "nis_sensor": fr.nis_sensor,
-                         "innovation": fr.innovation, "innovation_sigma": fr.innovation_sigma,
-                         "display_scale": display[..., :sites, :],
+                         "innovation": fr.innovation[one].copy(),
+                         "innovation_sigma": fr.innovation_sigma[one].copy(),
+                         "display_scale": display[one, ..., :sites, :].copy(),
                          "divergence": divergence_flags(fr)}
             results[name] = EstimatorResult(
                 name=name, x=x, variance=np.diagonal(p, axis1=-2, axis2=-1).copy(),
                 p_final=p[:, -1].copy(), position_error_m=err[..., 0:3],
                 velocity_error_m_s=err[..., 3:6], nees=nees(err, p[..., :6, :6]),
                 seconds=r.seconds / groups, **common, **extra)
-        own = dataclasses.replace(bound, p_filter=bound.p_filter[sl],
-                                  p_smooth=bound.p_smooth[sl]).summary()
+        own = BoundSummary(bound.t_s, bound.trace_filter[sl], bound.trace_smooth[sl])
         configs.append(ConfigurationResult(
             sites=sites, sensor_ids=tuple(s.id for s in obs.sensors[:sites]), rate_hz=rate_hz,
             runs=runs, t_s=epochs - epochs[0], estimators=results, bound=own,
