@@ -18,7 +18,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from astropy.time import Time
-from scipy.interpolate import CubicHermiteSpline, CubicSpline
 
 from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.epochs import TimeFrame
@@ -58,6 +57,9 @@ class Track:
 
     def interpolator(self, time_frame: TimeFrame):
         """``t_s -> (r_itrs (K, 3), v_itrs (K, 3))`` on the reference epoch of ``time_frame``."""
+        # scipy.interpolate costs 0.3 s to import; only moving platforms need it
+        from scipy.interpolate import CubicHermiteSpline, CubicSpline
+
         t = time_frame.from_time(self.epochs)
         if self.v_itrs_m_s is not None:
             spline = CubicHermiteSpline(t, self.r_itrs_m, self.v_itrs_m_s, axis=0)

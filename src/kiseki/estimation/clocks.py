@@ -34,7 +34,6 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 from astropy import units as u
-from scipy.optimize import least_squares
 
 from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.errors import InputError
@@ -209,6 +208,8 @@ def _joint_fit(t, j, ell, scale, offsets0, fixed: int, centre: float):
     tt = t - offsets0[j]
     c0 = np.polyfit(tt - centre, ell, DEGREE)
     q0 = np.concatenate([c0, offsets0[cams]])
+    from scipy.optimize import least_squares  # 0.2 s to import: when used
+
     fit = least_squares(resid, q0, loss="soft_l1", f_scale=2.0, x_scale="jac")
     c, off = unpack(fit.x)
     # Sigmas: the Gauss-Newton covariance with the robust weights, scaled by the

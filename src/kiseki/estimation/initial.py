@@ -22,7 +22,6 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from kiseki.errors import InputError
 from kiseki.observations import ObservationSet
@@ -102,6 +101,8 @@ def straight_line_fit(obs: ObservationSet) -> tuple[np.ndarray, np.ndarray, np.n
 
     q0 = np.concatenate([p0, [np.arctan2(u0[1], u0[0]), np.arcsin(np.clip(u0[2], -1, 1))]])
     # Robust (soft L1 beyond 300 m): a few wild points must not drag the line away.
+    from scipy.optimize import least_squares  # 0.2 s to import: when used
+
     fit = least_squares(lambda q: _miss(*unpack(q), sites, d), q0, x_scale="jac",
                         loss="soft_l1", f_scale=300.0)
     point, u = unpack(fit.x)

@@ -27,6 +27,7 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from datetime import date, timedelta
 from decimal import Decimal
+from functools import lru_cache
 from os import PathLike
 from pathlib import Path
 from typing import TypeVar
@@ -193,35 +194,38 @@ def parse_epoch(
 
     A second of 60 (leap second) is accepted only in UTC at 23:59 of a day that has one.
     """
+    out = _parsed_epoch(text, time_system)
+    if isinstance(out, str):
+        raise InputError(f"epoch '{text}' {out} (expected YYYY-MM-DDThh:mm:ss[.fff] or "
+                         "YYYY-DDDThh:mm:ss[.fff])", source=source, line=line, field=field)
+    return out
+
+
+@lru_cache(maxsize=8192)
+def _parsed_epoch(text: str, time_system: str) -> CalendarEpoch | str:
+    """The parsed epoch, or what is wrong with it (cached: a TDM gives every epoch on two
+    lines, ANGLE_1 and ANGLE_2)."""
     m = _EPOCH_RE.match(text)
-
-    def bad(why: str) -> InputError:
-        return InputError(
-            f"epoch '{text}' {why} (expected YYYY-MM-DDThh:mm:ss[.fff] or "
-            "YYYY-DDDThh:mm:ss[.fff])",
-            source=source, line=line, field=field,
-        )
-
     if m is None:
-        raise bad("is not a CCSDS epoch")
+        return "is not a CCSDS epoch"
     year = int(m["year"])
     if m["doy"] is not None:
         doy = int(m["doy"])
         if not 1 <= doy <= (366 if calendar.isleap(year) else 365):
-            raise bad(f"has day of year {doy} outside {year}")
+            return f"has day of year {doy} outside {year}"
         d = date(year, 1, 1) + timedelta(days=doy - 1)
         month, day = d.month, d.day
     else:
         month, day = int(m["month"]), int(m["day"])
         if not 1 <= month <= 12:
-            raise bad(f"has month {month}")
+            return f"has month {month}"
         if not 1 <= day <= calendar.monthrange(year, month)[1]:
-            raise bad(f"has day {day}, not in {year}-{month:02d}")
+            return f"has day {day}, not in {year}-{month:02d}"
         doy = date(year, month, day).timetuple().tm_yday
     hour, minute = int(m["hour"]), int(m["minute"])
     second = Decimal(m["second"])
     if hour > 23 or minute > 59:
-        raise bad("has an hour above 23 or a minute above 59")
+        return "has an hour above 23 or a minute above 59"
     if second >= 60:
         leap_ok = (
             second < 61
@@ -230,7 +234,7 @@ def parse_epoch(
             and _is_leap_second_day(year, month, day)
         )
         if not leap_ok:
-            raise bad("has seconds of 60 or more where there is no UTC leap second")
+            return "has seconds of 60 or more where there is no UTC leap second"
     isot = f"{year:04d}-{month:02d}-{day:02d}T{hour:02d}:{minute:02d}:{m['second']}"
     return CalendarEpoch((year, doy, hour, minute, second), isot, text)
 

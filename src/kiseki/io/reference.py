@@ -15,7 +15,6 @@ from pathlib import Path
 
 import numpy as np
 from astropy.time import Time, TimeDelta
-from scipy.interpolate import CubicHermiteSpline
 
 from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.epochs import parse_utc
@@ -46,6 +45,8 @@ class ReferenceTrajectory:
             raise InputError(
                 f"the reference ({self.epochs[0].utc.isot} to {self.epochs[-1].utc.isot} UTC) "
                 "does not cover the estimate's epochs", source=self.source)
+        from scipy.interpolate import CubicHermiteSpline  # 0.3 s to import: when used
+
         pos = CubicHermiteSpline(t, self.states[:, 0:3], self.states[:, 3:6], axis=0)
         # Velocities: Hermite on velocity with the position spline's second derivative.
         acc = pos.derivative(2)(t)

@@ -13,7 +13,6 @@ from pathlib import Path
 
 import astropy.units as u
 import numpy as np
-from astropy.coordinates import GCRS, ITRS, CartesianDifferential, CartesianRepresentation
 from astropy.time import Time
 
 from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
@@ -94,6 +93,9 @@ def _track_from_oem(path: Path) -> Track:
 
 def inertial_to_itrs(epochs: Time, r_m: np.ndarray, v_m_s: np.ndarray):
     """GCRS positions and velocities ``(N, 3)`` to ITRS (astropy, IAU 2006/2000A)."""
+    # astropy.coordinates costs 0.15 s to import; only inertial tracks need it
+    from astropy.coordinates import GCRS, ITRS, CartesianDifferential, CartesianRepresentation
+
     rep = CartesianRepresentation(r_m.T * u.m, differentials=CartesianDifferential(
         v_m_s.T * u.m / u.s))
     c = GCRS(rep, obstime=epochs).transform_to(ITRS(obstime=epochs))

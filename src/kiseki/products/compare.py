@@ -7,7 +7,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from astropy.time import Time
-from scipy.interpolate import CubicHermiteSpline
 
 from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.io.reference import ReferenceTrajectory
@@ -75,6 +74,8 @@ def compare_with_solution(est, solution: dict) -> dict:
         return {"common_epochs": 0}
     ts = t_sol[common]
     x = est.x
+    from scipy.interpolate import CubicHermiteSpline  # 0.3 s to import: when used
+
     pos = CubicHermiteSpline(t_est, x[:, 0:3], x[:, 3:6], axis=0)
     r_g = pos(ts)
     v_g = pos.derivative()(ts)
