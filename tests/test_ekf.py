@@ -11,9 +11,11 @@ from kiseki.estimation.ekf import predict, run_ekf, update
 from kiseki.estimation.model import ABSENT, ACCEPTED, GATED
 from kiseki.simulation.simulate import simulate_case
 
+pytestmark = pytest.mark.usefixtures("kernel_path")
+
 
 @pytest.fixture(scope="module")
-def twin(hayabusa):
+def twin(hayabusa, kernel_path):
     """30 runs, 3 sites, 1 Hz."""
     c = simulate_case(hayabusa, 1.0, np.arange(30))
     model, obs, init, truth = c.model, c.observations, c.initial, c.truth

@@ -31,6 +31,8 @@ from kiseki.estimation.ukf import SigmaPoints
 from kiseki.io.simulation_products import write_simulation
 from kiseki.simulation.simulate import simulate_case
 
+pytestmark = pytest.mark.usefixtures("kernel_path")
+
 #: Rounding of a covariance rebuilt from its eigenbasis, relative to the floor it was held to.
 FLOOR_ROUNDING = 0.01
 
@@ -46,7 +48,7 @@ def textbook_rts(p, p_pred, cross):
 
 
 @pytest.fixture(scope="module")
-def low_arc(hayabusa):
+def low_arc(hayabusa, kernel_path):
     """The Hayabusa track from 25 km (800 m/s, 45 deg down) to 2 km, one run, 0.25 Hz."""
     entry = dataclasses.replace(hayabusa.entry, latitude_deg=-31.7, longitude_deg=136.5,
                                 height_m=25e3, speed_m_s=800.0, flight_path_angle_deg=-45.0)

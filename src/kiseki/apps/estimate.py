@@ -12,6 +12,7 @@ import numpy as np
 
 from kiseki.apps.land import check_landing_args, land_estimate
 from kiseki.errors import InputError
+from kiseki.estimation import compiled
 from kiseki.estimation.clocks import synchronise
 from kiseki.estimation.model import GATED, FilterConfig
 from kiseki.estimation.noise import NoiseEstimate, solve_with_unknown_noise, unknown_noise_columns
@@ -131,6 +132,8 @@ def run(args, command: str | None = None) -> int:
     t0 = time.perf_counter()
     if getattr(args, "land", False):
         check_landing_args(args)
+    if compiled.cold():
+        print(compiled.COLD_NOTICE, file=sys.stderr)
     # Read: every input file, before any computing.
     sensors = read_sensors(args.sensors) if args.sensors else ()
     initial = read_initial(args.initial) if args.initial else None

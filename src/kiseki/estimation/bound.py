@@ -15,11 +15,11 @@ recursion to the same matrices. Every valid measurement counts (the bound knows 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import dataclasses
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from kiseki.errors import NumericalError
 from kiseki.estimation import compiled
 from kiseki.estimation.model import Model
 from kiseki.estimation.smoother import rts
@@ -34,6 +34,9 @@ class BoundResult:
     t_s: np.ndarray
     p_filter: np.ndarray
     p_smooth: np.ndarray
+    #: The predicted bound and the cross covariances the smoothed one came from.
+    p_pred: np.ndarray | None = field(default=None, repr=False)
+    cross: np.ndarray | None = field(default=None, repr=False)
 
     @staticmethod
     def _rms(p: np.ndarray, sl: slice) -> np.ndarray:
@@ -99,8 +102,24 @@ def posterior_crlb(model: Model, truth: np.ndarray, observations: ObservationSet
     obs = observations
     model = model.for_observations(obs)
     kern = compiled.kernel_for(model, len(obs.sensors))
-    if kern is not None:
-        return _crlb_compiled(kern, truth, obs, p0, t0_s, groups)
+    if kern is None:
+        return _posterior_crlb(model, truth, obs, p0, t0_s, groups)
+    runs, k_count, n = truth.shape[0] * groups, truth.shape[1], truth.shape[2]
+    out = [np.empty((runs, k_count, n, n)) for _ in range(3)]
+
+    def keep(r, *arrays):
+        for o, a in zip(out, arrays, strict=True):
+            o[r] = a
+
+    _compiled_runs(kern, model, truth, obs, p0, t0_s, groups, keep)
+    p_f, p_pred, cross = out
+    _, p_s = rts(p_f, p_pred, cross)
+    return BoundResult(np.asarray(obs.t_s, dtype=float), p_f, p_s, p_pred, cross)
+
+
+def _posterior_crlb(model: Model, truth: np.ndarray, obs: ObservationSet, p0: np.ndarray,
+                    t0_s: float | None, groups: int) -> BoundResult:
+    """The pure recursion of :func:`posterior_crlb`, batched over runs."""
     k_count = obs.t_s.size
     unique = truth
     truth = np.concatenate([truth] * groups) if groups > 1 else truth
@@ -138,39 +157,41 @@ def posterior_crlb(model: Model, truth: np.ndarray, observations: ObservationSet
         p_f[:, k] = 0.5 * (pk + np.swapaxes(pk, -1, -2))
         x_prev, t_prev = unique[:, k], float(obs.t_s[k])
     _, p_s = rts(p_f, p_pred, cross)
-    return BoundResult(np.asarray(obs.t_s, dtype=float), p_f, p_s)
+    return BoundResult(np.asarray(obs.t_s, dtype=float), p_f, p_s, p_pred, cross)
 
 
-def _crlb_compiled(kern, truth: np.ndarray, obs: ObservationSet, p0: np.ndarray,
-                   t0_s: float | None, groups: int) -> BoundResult:
-    """:func:`posterior_crlb` one run at a time through the compiled recursion."""
+def _compiled_runs(kern, model: Model, truth: np.ndarray, obs: ObservationSet, p0: np.ndarray,
+                   t0_s: float | None, groups: int, keep) -> None:
+    """The bound of every run (``groups`` copies of the truth) through the compiled
+    recursion, one run at a time on threads: ``keep(r, p_f, p_pred, cross)`` receives each.
+    A run the kernel cannot finish is computed by the pure recursion (which raises its own
+    error if it fails too)."""
     truth = np.concatenate([truth] * groups) if groups > 1 else truth
     runs, k_count, n = truth.shape
     valid = np.broadcast_to(obs.valid, (runs,) + obs.valid.shape[-2:])
     sigma = np.broadcast_to(obs.sigma_rad, (runs,) + obs.sigma_rad.shape[-2:])
     p0 = np.broadcast_to(p0, (runs, n, n))
-    out = [np.empty((runs, k_count, n, n)) for _ in range(3)]
-    t_s = np.ascontiguousarray(obs.t_s, dtype=float)
-    site = np.ascontiguousarray(obs.site_m, dtype=float)
+    t_s, site = compiled.arg(obs.t_s), compiled.arg(obs.site_m)
     axes = (np.zeros((1, len(obs.sensors), 3, 3)) if obs.site_axes is None else
-            np.ascontiguousarray(obs.site_axes, dtype=float))
+            compiled.arg(obs.site_axes))
     t0 = float(obs.t_s[0] if t0_s is None else t0_s)
-    def one(r: int) -> int:
-        return compiled._crlb(np.ascontiguousarray(truth[r], dtype=float), t0, t_s,
-                              np.ascontiguousarray(p0[r], dtype=float), site,
-                              np.ascontiguousarray(sigma[r], dtype=float),
-                              np.ascontiguousarray(valid[r], dtype=bool), axes, kern.dyn_f,
-                              kern.dyn_i, kern.atmosphere, kern.walk_per_s, kern.walk_per_km,
-                              kern.kind, kern.dims, kern.clock, *(o[r] for o in out))
 
-    for k in compiled.each_run(runs, one):
-        if k < k_count:
-            raise NumericalError("the bound's propagation of the true trajectory failed "
-                                 "(check the scenario's epochs and max_step_s)",
-                                 t_s=float(t_s[k]))
-    p_f, p_pred, cross = out
-    _, p_s = rts(p_f, p_pred, cross)
-    return BoundResult(np.asarray(obs.t_s, dtype=float), p_f, p_s)
+    def one(r: int) -> None:
+        p_f, p_pred, cross = (np.empty((k_count, n, n)) for _ in range(3))
+        k = compiled._crlb(compiled.arg(truth[r]), t0, t_s, compiled.arg(p0[r]), site,
+                           compiled.arg(sigma[r]), compiled.arg(valid[r], bool), axes,
+                           kern.dyn_f, kern.dyn_i, kern.atmosphere, kern.walk_per_s,
+                           kern.walk_per_km, kern.kind, kern.dims, kern.clock, p_f, p_pred,
+                           cross)
+        if k < k_count:  # the pure recursion on this run alone
+            one_run = dataclasses.replace(obs, valid=valid[r:r + 1], sigma_rad=sigma[r:r + 1])
+            with compiled.switched_off():
+                pure = _posterior_crlb(model, truth[r:r + 1], one_run, p0[r], t0_s, 1)
+            p_f, p_pred, cross = pure.p_filter[0], pure.p_pred[0], pure.cross[0]
+        keep(r, p_f, p_pred, cross)
+
+    for _ in compiled.each_run(runs, one):
+        pass
 
 
 def bound_summary(model: Model, truth: np.ndarray, observations: ObservationSet,
@@ -183,40 +204,17 @@ def bound_summary(model: Model, truth: np.ndarray, observations: ObservationSet,
     kern = compiled.kernel_for(model, len(obs.sensors))
     if kern is None:
         return posterior_crlb(model, truth, obs, p0, t0_s, groups).summary()
-    truth = np.concatenate([truth] * groups) if groups > 1 else truth
-    runs, k_count, n = truth.shape
-    valid = np.broadcast_to(obs.valid, (runs,) + obs.valid.shape[-2:])
-    sigma = np.broadcast_to(obs.sigma_rad, (runs,) + obs.sigma_rad.shape[-2:])
-    p0 = np.broadcast_to(p0, (runs, n, n))
-    t_s = np.ascontiguousarray(obs.t_s, dtype=float)
-    site = np.ascontiguousarray(obs.site_m, dtype=float)
-    axes = (np.zeros((1, len(obs.sensors), 3, 3)) if obs.site_axes is None else
-            np.ascontiguousarray(obs.site_axes, dtype=float))
-    t0 = float(obs.t_s[0] if t0_s is None else t0_s)
-    trace_f = np.empty((runs, k_count, 2))
-    trace_s = np.empty((runs, k_count, 2))
+    runs, k_count = truth.shape[0] * groups, truth.shape[1]
+    traces = {"f": np.empty((runs, k_count, 2)), "s": np.empty((runs, k_count, 2))}
 
-    def one(r: int) -> int:
-        p_f, p_pred, cross = (np.empty((k_count, n, n)) for _ in range(3))
-        k = compiled._crlb(np.ascontiguousarray(truth[r], dtype=float), t0, t_s,
-                           np.ascontiguousarray(p0[r], dtype=float), site,
-                           np.ascontiguousarray(sigma[r], dtype=float),
-                           np.ascontiguousarray(valid[r], dtype=bool), axes, kern.dyn_f,
-                           kern.dyn_i, kern.atmosphere, kern.walk_per_s, kern.walk_per_km,
-                           kern.kind, kern.dims, kern.clock, p_f, p_pred, cross)
-        if k == k_count:
-            _, p_s = rts(p_f, p_pred, cross, threads=False)
-            for out, p in ((trace_f, p_f), (trace_s, p_s)):
-                out[r, :, 0] = np.trace(p[:, 0:3, 0:3], axis1=-2, axis2=-1)
-                out[r, :, 1] = np.trace(p[:, 3:6, 3:6], axis1=-2, axis2=-1)
-        return k
+    def keep(r, p_f, p_pred, cross):
+        _, p_s = rts(p_f, p_pred, cross, threads=False)
+        for key, p in (("f", p_f), ("s", p_s)):
+            traces[key][r, :, 0] = np.trace(p[:, 0:3, 0:3], axis1=-2, axis2=-1)
+            traces[key][r, :, 1] = np.trace(p[:, 3:6, 3:6], axis1=-2, axis2=-1)
 
-    for k in compiled.each_run(runs, one):
-        if k < k_count:
-            raise NumericalError("the bound's propagation of the true trajectory failed "
-                                 "(check the scenario's epochs and max_step_s)",
-                                 t_s=float(t_s[k]))
-    return BoundSummary(np.asarray(obs.t_s, dtype=float), trace_f, trace_s)
+    _compiled_runs(kern, model, truth, obs, p0, t0_s, groups, keep)
+    return BoundSummary(np.asarray(obs.t_s, dtype=float), traces["f"], traces["s"])
 
 
 def batch_fisher_bound(model: Model, truth: np.ndarray, observations: ObservationSet,

@@ -30,7 +30,9 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -57,7 +59,28 @@ _DYN_F_SIZE = 20
 
 def enabled() -> bool:
     """True when numba is installed and ``KISEKI_COMPILED`` is not ``0``."""
-    return numba is not None and os.environ.get("KISEKI_COMPILED", "1") != "0"
+    return (numba is not None and not getattr(_THREAD, "off", 0)
+            and os.environ.get("KISEKI_COMPILED", "1") != "0")
+
+
+def arg(a, dtype=float) -> np.ndarray:
+    """``a`` as the kernels take arrays: C-contiguous and writable (a read-only array, such
+    as a broadcast view, is another type to numba and would compile every kernel again)."""
+    out = np.ascontiguousarray(a, dtype=dtype)
+    return out if out.flags.writeable else out.copy()
+
+
+@contextmanager
+def switched_off():
+    """Within this block this thread's calls take the pure path (a fallback for one run)."""
+    _THREAD.off = getattr(_THREAD, "off", 0) + 1
+    try:
+        yield
+    finally:
+        _THREAD.off -= 1
+
+
+_THREAD = threading.local()
 
 
 def cores() -> int:
@@ -504,12 +527,9 @@ def _cholesky_solve(a, b):
 
 @_jit
 def _spd_inverse(a):
-    """The inverse of a symmetric positive definite matrix by Cholesky (LU where it is not:
-    the pure path's ``np.linalg.inv``)."""
-    inv, ok = _cholesky_solve(a, np.eye(a.shape[0]))
-    if not ok:
-        return np.linalg.inv(a)
-    return inv
+    """The inverse of a symmetric positive definite matrix by Cholesky; ``ok`` False where
+    it is not one."""
+    return _cholesky_solve(a, np.eye(a.shape[0]))
 
 
 @_jit
@@ -745,7 +765,9 @@ def _crlb(truth, t0, t_s, p0, site, sigma, valid, axes, f, di, atm, per_s, per_k
     returns the first epoch whose propagation failed, or ``K``."""
     k_count, n = truth.shape
     m = 2 if np.any(dims == 2) else 1
-    info = _spd_inverse(p0)
+    info, ok = _spd_inverse(p0)
+    if not ok:
+        return 0
     p_post = p0.copy()
     x_prev = truth[0]
     t_prev = t0
@@ -760,7 +782,9 @@ def _crlb(truth, t0, t_s, p0, site, sigma, valid, axes, f, di, atm, per_s, per_k
             cross = _mt(p_post, phi)
             pp = _mm(phi, cross) + q
             o_cross[k] = cross
-            info = _spd_inverse(pp)  # (Q + F J^-1 F^T)^-1
+            info, ok = _spd_inverse(pp)  # (Q + F J^-1 F^T)^-1
+            if not ok:
+                return k
         else:
             pp = p_post.copy()
             o_cross[k] = pp
@@ -778,7 +802,9 @@ def _crlb(truth, t0, t_s, p0, site, sigma, valid, axes, f, di, atm, per_s, per_k
                         if hi != 0.0:
                             for j in range(n):
                                 info[i, j] += hi * hmat[row, j]
-        pk = _spd_inverse(info)
+        pk, ok = _spd_inverse(info)
+        if not ok:
+            return k
         p_post = 0.5 * (pk + pk.T)
         o_pf[k] = p_post
         x_prev = truth[k]
@@ -830,7 +856,8 @@ def _below_floor(p, floor):
 def _rts(p, p_pred, cross, x, x_pred, has_mean, floor, o_x, o_p):
     """The RTS backward recursion of one run (``smoother.rts``): gains on the correlation
     matrix of ``P_{k+1|k}`` held to ``floor`` where it is below it, Joseph-form covariance.
-    ``o_p`` must hold ``p`` on entry (``o_x`` ``x`` when ``has_mean``)."""
+    ``o_p`` must hold ``p`` on entry (``o_x`` ``x`` when ``has_mean``). Returns -1, or the
+    epoch whose (floored) correlation matrix did not factor (the pure path runs that run)."""
     k_count, n = p.shape[0], p.shape[1]
     d = np.empty(n)
     r = np.empty((n, n))
@@ -859,7 +886,9 @@ def _rts(p, p_pred, cross, x, x_pred, has_mean, floor, o_x, o_p):
             for i in range(n):
                 for j in range(n):
                     rhs[i, j] = c[j, i] / d[i]
-            gt = np.ascontiguousarray(np.linalg.solve(r, rhs))
+            gt, ok = _cholesky_solve(r, rhs)
+            if not ok:
+                return k
             for i in range(n):
                 for j in range(n):
                     gt[i, j] /= d[i]
@@ -872,3 +901,21 @@ def _rts(p, p_pred, cross, x, x_pred, has_mean, floor, o_x, o_p):
             o_x[k] = x[k] + _mv(g, o_x[k + 1] - x_pred[k + 1])
         ps = joint + _mm(_mm(g, o_p[k + 1]), gt)
         o_p[k] = 0.5 * (ps + ps.T)
+    return -1
+
+
+def cold() -> bool:
+    """True when the kernels have not been compiled into numba's cache on this machine yet
+    (the first run after an install or an update): the commands say so, since it takes
+    about 20 s. Reads numba's cache index of the arc kernel; unknown means not cold."""
+    if not enabled():
+        return False
+    try:
+        return not os.path.exists(_arc._cache._cache_file._index_path)
+    except (AttributeError, OSError):
+        return False
+
+
+#: What the commands print when :func:`cold` is True.
+COLD_NOTICE = ("kiseki: compiling the filter kernels for this machine (once after an install "
+               "or an update, about 20 s)")

@@ -40,11 +40,10 @@ def predict(model: Model, state: GaussianState, t_s: float,
         return Prediction(GaussianState(float(t_s), state.x, state.p), state.p)
     kern = compiled.kernel_for(model, None) if np.ndim(state.x) == 1 else None
     if kern is not None:
-        x0 = np.ascontiguousarray(state.x, dtype=float)
+        x0 = compiled.arg(state.x)
         has = about is not None
         x, p, cross, ok = compiled._predict(
-            x0, np.ascontiguousarray(state.p, dtype=float), dt,
-            np.ascontiguousarray(about, dtype=float) if has else x0, has, kern.dyn_f,
+            x0, compiled.arg(state.p), dt, compiled.arg(about) if has else x0, has, kern.dyn_f,
             kern.dyn_i, kern.atmosphere, kern.walk_per_s, kern.walk_per_km)
         if ok:
             return Prediction(GaussianState(float(t_s), x, p), cross)
@@ -98,9 +97,7 @@ def update(model: Model, prediction: Prediction, site_m: np.ndarray, observed: n
     return _with_covariance(g.update, p_new)
 
 
-def _f64(a) -> np.ndarray:
-    return np.ascontiguousarray(a, dtype=float)
-
+_f64 = compiled.arg
 
 def _update_compiled(kern, st: GaussianState, site_m, observed, sigma_rad, valid, about,
                      axes) -> Update | None:
@@ -111,7 +108,7 @@ def _update_compiled(kern, st: GaussianState, site_m, observed, sigma_rad, valid
     ax = np.zeros((s_count, 3, 3)) if axes is None else _f64(axes)
     xn, pn, inn, sig, nis_s, status, nis, dof, ok = compiled._update(
         x, _f64(st.p), _f64(site_m), _f64(observed), _f64(sigma_rad),
-        np.ascontiguousarray(valid, dtype=bool), ax, _f64(about) if has else x, has,
+        compiled.arg(valid, bool), ax, _f64(about) if has else x, has,
         kern.kind, kern.dims, kern.clock, kern.gate)
     if not ok:
         return None
@@ -211,7 +208,7 @@ def _run_compiled(kern, model: Model, obs: ObservationSet, initial: GaussianStat
         ab0 = _f64(before_b[r]) if has else x0
         ab = _f64(traj_b[r]) if has else np.zeros((1, n))
         values, sigma = _f64(values_b[r]), _f64(sigma_b[r])
-        valid = np.ascontiguousarray(valid_b[r], dtype=bool)
+        valid = compiled.arg(valid_b[r], bool)
         k = 0
         while k < k_count:
             k = compiled._arc(k, t_start, x0, p0, t_s, site, values, sigma, valid, axes, ab0,

@@ -65,7 +65,7 @@ def hold_to_floor(p: np.ndarray, floor: float = CONDITION_FLOOR, scaled: bool = 
     """
     p = np.asarray(p, dtype=float)
     if compiled.enabled() and p.ndim >= 2 and p.size:  # the same test, one matrix at a time
-        flat = np.ascontiguousarray(p.reshape((-1,) + p.shape[-2:]))
+        flat = compiled.arg(p.reshape((-1,) + p.shape[-2:]))
         if not np.any(compiled._below_floor(flat, floor)):
             return p
     if scaled:

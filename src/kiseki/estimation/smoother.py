@@ -85,15 +85,21 @@ def rts(p: np.ndarray, p_pred: np.ndarray, cross: np.ndarray, x: np.ndarray | No
         n = p.shape[-1]
         has = x is not None
         dummy = np.zeros((k_count, n))
-        c64 = np.ascontiguousarray
         runs = list(np.ndindex(p.shape[:-3]))
 
         def one(i: int) -> None:
             r = runs[i]
-            compiled._rts(c64(p[r], dtype=float), c64(p_pred[r], dtype=float),
-                          c64(cross[r], dtype=float), c64(x[r], dtype=float) if has else dummy,
-                          c64(x_pred[r], dtype=float) if has else dummy, has, CONDITION_FLOOR,
-                          x_s[r] if has else dummy, p_s[r])
+            failed = compiled._rts(
+                compiled.arg(p[r]), compiled.arg(p_pred[r]), compiled.arg(cross[r]),
+                compiled.arg(x[r]) if has else dummy, compiled.arg(x_pred[r]) if has else dummy,
+                has, CONDITION_FLOOR, x_s[r] if has else dummy, p_s[r])
+            if failed >= 0:  # a gain the kernel could not solve: this run on the pure path
+                with compiled.switched_off():
+                    xr, pr = rts(p[r], p_pred[r], cross[r], x[r] if has else None,
+                                 x_pred[r] if has else None)
+                p_s[r] = pr
+                if has:
+                    x_s[r] = xr
 
         if threads:
             for _ in compiled.each_run(len(runs), one):
