@@ -81,6 +81,16 @@ def test_batched_runs_equal_the_pure_batch(hayabusa, monkeypatch):
     _compare_pass(a, b)
 
 
+def test_threads_do_not_change_a_batch(hayabusa, monkeypatch):
+    """Runs go to threads over the cores: the same numbers, bit for bit, on one thread."""
+    c = simulate_case(hayabusa, 1.0, np.arange(4))
+    a = run_ekf(c.model, c.observations, c.initial)
+    monkeypatch.setenv("KISEKI_THREADS", "1")
+    assert compiled.cores() == 1
+    b = run_ekf(c.model, c.observations, c.initial)
+    assert np.array_equal(a.x, b.x) and np.array_equal(a.p, b.p)
+
+
 def _variant(case, **config) -> tuple[Model, object]:
     """The case's model with other settings and (optionally) another vehicle."""
     vehicle = config.pop("vehicle", case.model.dynamics.vehicle)

@@ -58,3 +58,37 @@ def test_help_does_not_import_astropy():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.split()
     assert out == ["False", "False"]
+
+
+_EOP = ("import sys; from astropy.time import Time; from kiseki import _offline; "
+        "t = _offline.earth_orientation_table(); "
+        "print(type(t).__name__, repr(t.ut1_utc(Time('2010-06-13T13:51:00', scale='utc')).value))")
+
+
+def _eop(cache_dir) -> str:
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, KISEKI_CACHE_DIR=str(cache_dir))
+    done = subprocess.run([sys.executable, "-c", _EOP], capture_output=True, text=True, env=env,
+                          check=True)
+    return done.stdout.strip()
+
+
+def test_the_parsed_earth_orientation_table_is_cached_and_a_bad_cache_remade(tmp_path):
+    """The parsed IERS table is kept in kiseki's cache (0.4 s of parsing per process saved);
+    the cached one gives the same UT1-UTC as astropy's own; a damaged cache file is parsed
+    again and re-written; an unwritable cache folder only means parsing each time."""
+    expected = repr(iers.earth_orientation_table.get().ut1_utc(
+        Time("2010-06-13T13:51:00", scale="utc")).value)
+    first = _eop(tmp_path)
+    files = list(tmp_path.glob("eop-*.pickle"))
+    assert len(files) == 1 and first.endswith(expected)
+    assert _eop(tmp_path) == first  # read from the cache
+    files[0].write_bytes(b"not a pickle")
+    assert _eop(tmp_path) == first
+    assert files[0].stat().st_size > 1_000_000  # re-written
+    blocked = tmp_path / "file-not-folder"
+    blocked.write_text("x")
+    assert _eop(blocked / "cache") == first
