@@ -240,3 +240,18 @@ def test_the_two_clock_options_are_checked(tmp_path, capsys):
     assert not (tmp_path / "b" / "trajectory.csv").exists()
     summary = tmp_path / "b" / "summary.json"
     assert not summary.exists() or '"failed"' in summary.read_text()
+
+
+def test_the_api_takes_series_the_way_the_command_does(event):
+    """``kiseki.estimate`` on series read in memory runs the clock search and the noise
+    estimate as ``kiseki estimate`` does: the same trajectory, offsets and sigmas."""
+    import kiseki
+
+    est, _ = event
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        api = kiseki.estimate(_series())
+    assert api.clock_search is not None and api.noise is not None
+    assert api.clock_search.applied_s == est.clock_search.applied_s
+    assert api.noise.sigma_arcsec == est.noise.sigma_arcsec
+    np.testing.assert_array_equal(api.x, est.x)

@@ -5,7 +5,6 @@ from __future__ import annotations
 import sys
 import time
 import warnings
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -13,12 +12,9 @@ import numpy as np
 from kiseki.apps.land import check_landing_args, land_estimate
 from kiseki.errors import InputError
 from kiseki.estimation import compiled
-from kiseki.estimation.clocks import synchronise
 from kiseki.estimation.model import GATED, FilterConfig
-from kiseki.estimation.noise import NoiseEstimate, solve_with_unknown_noise, unknown_noise_columns
-from kiseki.estimation.parameters import CLOCK, ParameterRegistry
-from kiseki.estimation.solve import Estimate, solve
-from kiseki.ingest import ingest
+from kiseki.estimation.parameters import ParameterRegistry
+from kiseki.estimation.solve import Estimate, solve_series
 from kiseki.io.estimate_products import write_estimate
 from kiseki.io.formats import read_measurement_files
 from kiseki.io.inputs import read_initial, read_sensors, read_vehicle
@@ -32,12 +28,6 @@ INITIAL_FIELDS = ("epoch_utc", "position_m")
 REJECTED_SHARE_WARNING = 0.1
 #: A clock offset beyond this (s) gets a warning.
 CLOCK_WARNING_S = 0.1
-#: Prior 1-sigma of each clock offset the filter refines after the search (s): ten times
-#: the search's own scatter on the simulated five-network event (2 ms), so the filter
-#: judges, not the prior (``--clock-sigma``).
-DEFAULT_CLOCK_SIGMA_S = 0.02
-
-
 def warn_rejected_sensors(est: Estimate) -> None:
     """A warning per sensor with more than a tenth of its points rejected by the gate."""
     obs, res = est.observations, est.result
@@ -55,47 +45,6 @@ def warn_rejected_sensors(est: Estimate) -> None:
             warnings.warn(f"sensor '{s.id}' ({files}): {r} of {n} points rejected by the "
                           "innovation gate; check its station position, its clock, the angle "
                           "convention, and the initial state", stacklevel=2)
-
-
-def solve_series(series, sensors=(), initial=None, vehicle=None,
-                 config: FilterConfig | None = None, estimator: str = "iterated_smoother",
-                 clock_offsets: bool = False, reference_clock: str | None = None,
-                 clock_sigma_s: float | None = None) -> Estimate:
-    """Series as read -> an :class:`Estimate`, as ``kiseki estimate`` makes it (no files).
-
-    Without an initial state (or with ``reference_clock``) the cameras' clocks are searched
-    first (:func:`~kiseki.estimation.clocks.synchronise`); offsets beyond 0.25 s are applied,
-    and then (or with ``clock_offsets`` / ``clock_sigma_s``) the filter refines every
-    camera's offset but the reference's with a prior of ``clock_sigma_s`` (default 20 ms).
-    Cameras without per-point errors (and no sigma in ``sensors``) get their sigma from
-    their residuals (:mod:`kiseki.estimation.noise`)."""
-    search = None
-    if initial is None or reference_clock is not None:
-        obs, excluded, used, search = synchronise(series, sensors, initial, reference_clock)
-    else:
-        obs, excluded, used = ingest(series, sensors, initial)
-    if vehicle is None and config is None:
-        config = FilterConfig(parameters=ParameterRegistry.of("log_beta"))
-    config = FilterConfig() if config is None else config
-    refine = search is not None and bool(search.applied_s or clock_offsets
-                                         or clock_sigma_s is not None)
-    if refine:
-        sigma = DEFAULT_CLOCK_SIGMA_S if clock_sigma_s is None else clock_sigma_s
-        names = [CLOCK + s for s in search.sensors if s != search.reference]
-        extra = ParameterRegistry.of(*names, **{n: {"prior_sigma": sigma} for n in names})
-        config = replace(config, parameters=ParameterRegistry(
-            config.parameters.parameters + extra.parameters))
-    columns = unknown_noise_columns(obs, used, [s.id for s in sensors or ()])
-    est, noise = solve_with_unknown_noise(
-        obs, columns, lambda o: solve(o, initial, vehicle, config, estimator=estimator,
-                                      clock_offsets=clock_offsets and not refine))
-    noise = NoiseEstimate(
-        {s.id: float(np.degrees(np.median(obs.sigma_rad[obs.valid[:, j], j])) * 3600.0)
-         for j, s in enumerate(obs.sensors)} | noise.sigma_arcsec,
-        {s.id: ("file" if any(a.sensor_id == s.id and a.sigma_arcsec is not None
-                              for a in used) else "sensors file") for s in obs.sensors}
-        | noise.source, noise.solves)
-    return replace(est, excluded=excluded, series=used, clock_search=search, noise=noise)
 
 
 def estimate_files(sensors, initial, vehicle, paths, config: FilterConfig | None = None,

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.special import chdtri
 
 
 def chi2_quantile(probability, dof):
     """The chi-square(``dof``) quantile at ``probability`` (``chdtri`` inverts the survival
-    function; scipy.stats' ``chi2.ppf`` gives the same to 1e-12 and costs 0.6 s to import)."""
+    function; scipy.stats' ``chi2.ppf`` gives the same to 1e-12 and costs 0.6 s to import;
+    scipy.special itself 0.1 s, so it is imported on first use)."""
+    from scipy.special import chdtri
+
     return chdtri(dof, 1.0 - np.asarray(probability, dtype=float))
 
 

@@ -13,9 +13,9 @@ from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
 
 import numpy as np
-from scipy.special import chdtri
 
 from kiseki.dynamics import ReentryDynamics
+from kiseki.estimation.consistency import chi2_quantile
 from kiseki.estimation.parameters import CLOCK, ParameterRegistry
 from kiseki.frames import EarthRotation
 from kiseki.measurements import Measurements
@@ -65,8 +65,7 @@ class FilterConfig:
 
 @lru_cache(maxsize=64)
 def _gate_threshold(probability: float, dof: int) -> float:
-    # chdtri(dof, q) inverts the chi-square survival function: the quantile at 1 - q.
-    return float("inf") if probability >= 1.0 else float(chdtri(dof, 1.0 - probability))
+    return float("inf") if probability >= 1.0 else float(chi2_quantile(probability, dof))
 
 
 @dataclass(frozen=True)

@@ -14,9 +14,12 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from kiseki.errors import InputError, NumericalError
+from kiseki.estimation.clocks import synchronise
 from kiseki.estimation.health import check_estimate
 from kiseki.estimation.initial import initial_state_from_lines
 from kiseki.estimation.model import FilterConfig, Model
+from kiseki.estimation.noise import NoiseEstimate, solve_with_unknown_noise, unknown_noise_columns
+from kiseki.estimation.parameters import CLOCK, ParameterRegistry
 from kiseki.estimation.registry import EstimatorRun, get_estimators, run_estimators
 from kiseki.estimation.sequential import FilterResult
 from kiseki.estimation.smoother import SmootherResult
@@ -33,6 +36,10 @@ MAX_LEAD_S = 6 * 3600.0
 MIN_START_HEIGHT_M = -1000.0
 #: The estimator ``kiseki estimate`` and :func:`solve` use by default.
 DEFAULT_ESTIMATOR = "iterated_smoother"
+#: Prior 1-sigma of each clock offset the filter refines after the search (s): ten times
+#: the search's own scatter on the simulated five-network event (2 ms), so the filter
+#: judges, not the prior (``--clock-sigma``).
+DEFAULT_CLOCK_SIGMA_S = 0.02
 
 
 @dataclass(frozen=True)
@@ -170,15 +177,59 @@ def feed(tracker: Tracker, obs: ObservationSet, progress=None) -> FilterResult:
 
 def estimate(measurements, sensors=(), initial: InitialState | None = None,
              vehicle: Vehicle | None = None, config: FilterConfig | None = None,
-             estimator: str = DEFAULT_ESTIMATOR, clock_offsets: bool = False) -> Estimate:
+             estimator: str = DEFAULT_ESTIMATOR, clock_offsets: bool = False,
+             reference_clock: str | None = None, clock_sigma_s: float | None = None
+             ) -> Estimate:
     """The trajectory behind measurements in memory: a list of
     :class:`~kiseki.observations.AngleSeries` (as :func:`kiseki.read_measurements` gives
     them, or made by hand) or a ready :class:`~kiseki.observations.ObservationSet`.
 
-    ``sensors`` are those the series do not carry themselves (ECSV files carry their
-    station). See :func:`solve` for the rest. Touches no files."""
+    Series go the way ``kiseki estimate`` takes them (:func:`solve_series`: the clock search
+    without an initial state, sigmas from the residuals for cameras that give none); a ready
+    ObservationSet goes straight to :func:`solve`. ``sensors`` are those the series do not
+    carry themselves (ECSV files carry their station). Touches no files."""
     if isinstance(measurements, ObservationSet):
         return solve(measurements, initial, vehicle, config, estimator, clock_offsets)
-    obs, excluded, used = ingest(list(measurements), sensors, initial)
-    est = solve(obs, initial, vehicle, config, estimator, clock_offsets)
-    return replace(est, excluded=excluded, series=used)
+    return solve_series(list(measurements), sensors, initial, vehicle, config, estimator,
+                        clock_offsets, reference_clock, clock_sigma_s)
+
+
+def solve_series(series, sensors=(), initial=None, vehicle=None,
+                 config: FilterConfig | None = None, estimator: str = DEFAULT_ESTIMATOR,
+                 clock_offsets: bool = False, reference_clock: str | None = None,
+                 clock_sigma_s: float | None = None) -> Estimate:
+    """Series as read -> an :class:`Estimate`, as ``kiseki estimate`` makes it (no files).
+
+    Without an initial state (or with ``reference_clock``) the cameras' clocks are searched
+    first (:func:`~kiseki.estimation.clocks.synchronise`); offsets beyond 0.25 s are applied,
+    and then (or with ``clock_offsets`` / ``clock_sigma_s``) the filter refines every
+    camera's offset but the reference's with a prior of ``clock_sigma_s`` (default 20 ms).
+    Cameras without per-point errors (and no sigma in ``sensors``) get their sigma from
+    their residuals (:mod:`kiseki.estimation.noise`)."""
+    search = None
+    if initial is None or reference_clock is not None:
+        obs, excluded, used, search = synchronise(series, sensors, initial, reference_clock)
+    else:
+        obs, excluded, used = ingest(series, sensors, initial)
+    if vehicle is None and config is None:
+        config = FilterConfig(parameters=ParameterRegistry.of("log_beta"))
+    config = FilterConfig() if config is None else config
+    refine = search is not None and bool(search.applied_s or clock_offsets
+                                         or clock_sigma_s is not None)
+    if refine:
+        sigma = DEFAULT_CLOCK_SIGMA_S if clock_sigma_s is None else clock_sigma_s
+        names = [CLOCK + s for s in search.sensors if s != search.reference]
+        extra = ParameterRegistry.of(*names, **{n: {"prior_sigma": sigma} for n in names})
+        config = replace(config, parameters=ParameterRegistry(
+            config.parameters.parameters + extra.parameters))
+    columns = unknown_noise_columns(obs, used, [s.id for s in sensors or ()])
+    est, noise = solve_with_unknown_noise(
+        obs, columns, lambda o: solve(o, initial, vehicle, config, estimator=estimator,
+                                      clock_offsets=clock_offsets and not refine))
+    noise = NoiseEstimate(
+        {s.id: float(np.degrees(np.median(obs.sigma_rad[obs.valid[:, j], j])) * 3600.0)
+         for j, s in enumerate(obs.sensors)} | noise.sigma_arcsec,
+        {s.id: ("file" if any(a.sensor_id == s.id and a.sigma_arcsec is not None
+                              for a in used) else "sensors file") for s in obs.sensors}
+        | noise.source, noise.solves)
+    return replace(est, excluded=excluded, series=used, clock_search=search, noise=noise)
