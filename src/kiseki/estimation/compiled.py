@@ -705,12 +705,7 @@ def _update(xp, pp, site, observed, sigma, valid, axes, about, has_about, kind, 
     for i in range(n):
         for j in range(n):
             p_new[i, j] = 0.5 * (pj[i, j] + pj[j, i])
-    for i in range(n):
-        if not math.isfinite(x_new[i]):
-            ok = False
-        for j in range(n):
-            if not math.isfinite(p_new[i, j]):
-                ok = False
+    ok = _finite(x_new, p_new)
     for s in range(s_count):
         for c in range(m):
             pd[s, c] = math.sqrt(pd[s, c])

@@ -23,7 +23,14 @@ from kiseki.errors import NumericalError
 from kiseki.estimation import compiled
 from kiseki.estimation.health import located
 from kiseki.estimation.model import GaussianState, Model, Prediction, Update, gated_update
-from kiseki.estimation.sequential import FilterResult, _held, filter_step, run_filter
+from kiseki.estimation.sequential import (
+    FilterResult,
+    _held,
+    filter_step,
+    keep_step,
+    result_arrays,
+    run_filter,
+)
 from kiseki.observations import ObservationSet
 from kiseki.propagate import propagate_stm
 
@@ -180,13 +187,7 @@ def _run_compiled(kern, model: Model, obs: ObservationSet, initial: GaussianStat
     batch = initial.x.shape[:-1]
     n = initial.x.shape[-1]
     s_count = len(obs.sensors)
-    m = obs.values_rad.shape[-1]
-    shapes = {"x_pred": (n,), "p_pred": (n, n), "cross": (n, n), "x": (n,), "p": (n, n),
-              "innovation": (s_count, m), "innovation_sigma": (s_count, m),
-              "nis_sensor": (s_count,), "status": (s_count,), "nis": (), "dof": ()}
-    types = {"status": np.int8, "dof": np.int64}
-    out = {name: np.empty(batch + (k_count,) + shape, dtype=types.get(name, float))
-           for name, shape in shapes.items()}
+    out = result_arrays(batch, k_count, n, s_count, obs.values_rad.shape[-1])
     values_b = np.broadcast_to(obs.values_rad, batch + obs.values_rad.shape[-3:])
     sigma_b = np.broadcast_to(obs.sigma_rad, batch + obs.sigma_rad.shape[-2:])
     valid_b = np.broadcast_to(obs.valid, batch + obs.valid.shape[-2:])
@@ -203,7 +204,7 @@ def _run_compiled(kern, model: Model, obs: ObservationSet, initial: GaussianStat
 
     def one(i: int) -> None:
         r = runs[i]
-        views = [out[name][r] for name in shapes]
+        views = [a[r] for a in out.values()]  # the kernel's output order
         x0, p0, t_start = _f64(x_b[r]), _f64(p_b[r]), float(initial.t_s)
         ab0 = _f64(before_b[r]) if has else x0
         ab = _f64(traj_b[r]) if has else np.zeros((1, n))
@@ -220,18 +221,15 @@ def _run_compiled(kern, model: Model, obs: ObservationSet, initial: GaussianStat
             # The kernel stopped at epoch k: the pure step runs it (and raises if it fails).
             state = (GaussianState(t_start, x0, p0) if k == 0 else
                      GaussianState(float(t_s[k - 1]), views[3][k - 1], views[4][k - 1]))
-            pred, upd = (predict, update) if not has else _pure_about(ab0, ab, k)
+            pred, upd = ((predict, update) if not has else
+                         _linearised_about(initial, obs, (ab0, ab)))
             try:
                 pr, up = filter_step(pred, upd, model, state, float(t_s[k]), site[k],
                                      values[k], sigma[k], valid[k],
                                      None if obs.site_axes is None else axes[k])
             except NumericalError as exc:
                 raise located(exc, obs.earth.time_frame, [s.id for s in obs.sensors]) from None
-            for view, value in zip(views, (pr.state.x, pr.state.p, pr.cross, up.state.x,
-                                           up.state.p, up.innovation, up.innovation_sigma,
-                                           up.nis_sensor, up.status, up.nis, up.dof),
-                                   strict=True):
-                view[k] = value
+            keep_step(out, r + (k,), pr, up)
             x0, p0, t_start = _f64(up.state.x), _f64(up.state.p), float(t_s[k])
             k += 1
 
@@ -241,13 +239,3 @@ def _run_compiled(kern, model: Model, obs: ObservationSet, initial: GaussianStat
     return FilterResult(t_s=np.asarray(obs.t_s, dtype=float), seconds=time.perf_counter() - t0,
                         **_held(out))
 
-
-def _pure_about(before: np.ndarray, trajectory: np.ndarray, k: int):
-    """The pure ``predict``/``update`` pair of epoch ``k`` linearised about a trajectory."""
-    def pred(m, state, t_s):
-        return predict(m, state, t_s, about=before if k == 0 else trajectory[k - 1])
-
-    def upd(m, pr, site, z, sigma, valid, axes=None):
-        return update(m, pr, site, z, sigma, valid, about=trajectory[k], axes=axes)
-
-    return pred, upd

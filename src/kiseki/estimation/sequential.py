@@ -117,6 +117,23 @@ _KEPT = (("x_pred", lambda pr, up: pr.state.x), ("p_pred", lambda pr, up: pr.sta
          ("nis", lambda pr, up: up.nis), ("dof", lambda pr, up: up.dof))
 
 
+def result_arrays(batch: tuple, k_count: int, n: int, s_count: int, m: int) -> dict:
+    """Empty per-epoch arrays of a :class:`FilterResult`, ``batch + (K,) + ...``, in the
+    order of ``_KEPT`` (the compiled arc kernel writes them in this order too)."""
+    shapes = {"x_pred": (n,), "p_pred": (n, n), "cross": (n, n), "x": (n,), "p": (n, n),
+              "innovation": (s_count, m), "innovation_sigma": (s_count, m),
+              "nis_sensor": (s_count,), "status": (s_count,), "nis": (), "dof": ()}
+    types = {"status": np.int8, "dof": np.int64}
+    return {name: np.empty(batch + (k_count,) + shapes[name], dtype=types.get(name, float))
+            for name, _ in _KEPT}
+
+
+def keep_step(out: dict, index: tuple, prediction, update) -> None:
+    """Store one epoch's ``(prediction, update)`` at ``index`` (batch index + epoch)."""
+    for name, get in _KEPT:
+        out[name][index] = get(prediction, update)
+
+
 def result_from_steps(t_s, steps, seconds: float = 0.0) -> FilterResult:
     """A :class:`FilterResult` from ``(prediction, update)`` pairs, one per epoch
     (single run: no batch axis)."""
@@ -138,14 +155,8 @@ def run_filter(predict, update, model: Model, observations: ObservationSet,
     k_count = obs.t_s.size
     batch = initial.x.shape[:-1]
     n = initial.x.shape[-1]
-    s_count = len(obs.sensors)
-    m = obs.values_rad.shape[-1]
-    shapes = {"x_pred": (n,), "p_pred": (n, n), "cross": (n, n), "x": (n,), "p": (n, n),
-              "innovation": (s_count, m), "innovation_sigma": (s_count, m),
-              "nis_sensor": (s_count,), "status": (s_count,), "nis": (), "dof": ()}
-    types = {"status": np.int8, "dof": int}
-    out = {name: np.empty(batch + (k_count,) + shape, dtype=types.get(name, float))
-           for name, shape in shapes.items()}
+    out = result_arrays(batch, k_count, n, len(obs.sensors), obs.values_rad.shape[-1])
+    every = (slice(None),) * len(batch)
     values_b = np.broadcast_to(obs.values_rad, batch + obs.values_rad.shape[-3:])
     sigma_b = np.broadcast_to(obs.sigma_rad, batch + obs.sigma_rad.shape[-2:])
     valid_b = np.broadcast_to(obs.valid, batch + obs.valid.shape[-2:])
@@ -159,17 +170,7 @@ def run_filter(predict, update, model: Model, observations: ObservationSet,
         except NumericalError as exc:
             raise located(exc, obs.earth.time_frame, [s.id for s in obs.sensors]) from None
         state = up.state
-        out["x_pred"][..., k, :] = pr.state.x
-        out["p_pred"][..., k, :, :] = pr.state.p
-        out["cross"][..., k, :, :] = pr.cross
-        out["x"][..., k, :] = state.x
-        out["p"][..., k, :, :] = state.p
-        out["innovation"][..., k, :, :] = up.innovation
-        out["innovation_sigma"][..., k, :, :] = up.innovation_sigma
-        out["nis_sensor"][..., k, :] = up.nis_sensor
-        out["status"][..., k, :] = up.status
-        out["nis"][..., k] = up.nis
-        out["dof"][..., k] = up.dof
+        keep_step(out, every + (k,), pr, up)
         if progress is not None:
             progress(k + 1, k_count)
     return FilterResult(t_s=np.asarray(obs.t_s, dtype=float), seconds=time.perf_counter() - t0,
