@@ -186,9 +186,17 @@ def _build(model, kinds, sensors: int) -> Kernel:
 # functions that nothing calls (kernel_for returns None).
 
 def _jit(fn):
+    """numba's ``njit`` with its on-disk cache. Where numba finds no writable cache folder
+    (a read-only install without a home folder) the kernels would compile again in every
+    process (20 s): then they are left unused and the pure path runs."""
+    global numba
     if numba is None:
         return fn
-    return numba.njit(cache=True, nogil=True, error_model="numpy")(fn)
+    try:
+        return numba.njit(cache=True, nogil=True, error_model="numpy")(fn)
+    except RuntimeError:  # "cannot cache function ...: no locator available"
+        numba = None
+        return fn
 
 
 @_jit
