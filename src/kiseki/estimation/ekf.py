@@ -104,19 +104,17 @@ def update(model: Model, prediction: Prediction, site_m: np.ndarray, observed: n
     return _with_covariance(g.update, p_new)
 
 
-_f64 = compiled.arg
-
 def _update_compiled(kern, st: GaussianState, site_m, observed, sigma_rad, valid, about,
                      axes) -> Update | None:
     """The compiled update of one state, or ``None`` where the pure path must run it."""
-    x = _f64(st.x)
+    x = compiled.arg(st.x)
     s_count = np.shape(site_m)[0]
     has = about is not None
-    ax = np.zeros((s_count, 3, 3)) if axes is None else _f64(axes)
+    ax = np.zeros((s_count, 3, 3)) if axes is None else compiled.arg(axes)
+    arg = compiled.arg
     xn, pn, inn, sig, nis_s, status, nis, dof, ok = compiled._update(
-        x, _f64(st.p), _f64(site_m), _f64(observed), _f64(sigma_rad),
-        compiled.arg(valid, bool), ax, _f64(about) if has else x, has,
-        kern.kind, kern.dims, kern.clock, kern.gate)
+        x, arg(st.p), arg(site_m), arg(observed), arg(sigma_rad), arg(valid, bool), ax,
+        arg(about) if has else x, has, kern.kind, kern.dims, kern.clock, kern.gate)
     if not ok:
         return None
     return Update(GaussianState(st.t_s, xn, pn), inn, sig, nis_s, status, np.float64(nis),
@@ -193,9 +191,9 @@ def _run_compiled(kern, model: Model, obs: ObservationSet, initial: GaussianStat
     valid_b = np.broadcast_to(obs.valid, batch + obs.valid.shape[-2:])
     x_b = np.broadcast_to(initial.x, batch + (n,))
     p_b = np.broadcast_to(initial.p, batch + (n, n))
-    t_s = _f64(obs.t_s)
-    site = _f64(obs.site_m)
-    axes = np.zeros((1, s_count, 3, 3)) if obs.site_axes is None else _f64(obs.site_axes)
+    t_s = compiled.arg(obs.t_s)
+    site = compiled.arg(obs.site_m)
+    axes = np.zeros((1, s_count, 3, 3)) if obs.site_axes is None else compiled.arg(obs.site_axes)
     has = about is not None
     if has:
         before_b = np.broadcast_to(about[0], batch + (n,))
@@ -205,10 +203,10 @@ def _run_compiled(kern, model: Model, obs: ObservationSet, initial: GaussianStat
     def one(i: int) -> None:
         r = runs[i]
         views = [a[r] for a in out.values()]  # the kernel's output order
-        x0, p0, t_start = _f64(x_b[r]), _f64(p_b[r]), float(initial.t_s)
-        ab0 = _f64(before_b[r]) if has else x0
-        ab = _f64(traj_b[r]) if has else np.zeros((1, n))
-        values, sigma = _f64(values_b[r]), _f64(sigma_b[r])
+        x0, p0, t_start = compiled.arg(x_b[r]), compiled.arg(p_b[r]), float(initial.t_s)
+        ab0 = compiled.arg(before_b[r]) if has else x0
+        ab = compiled.arg(traj_b[r]) if has else np.zeros((1, n))
+        values, sigma = compiled.arg(values_b[r]), compiled.arg(sigma_b[r])
         valid = compiled.arg(valid_b[r], bool)
         k = 0
         while k < k_count:
@@ -230,7 +228,7 @@ def _run_compiled(kern, model: Model, obs: ObservationSet, initial: GaussianStat
             except NumericalError as exc:
                 raise located(exc, obs.earth.time_frame, [s.id for s in obs.sensors]) from None
             keep_step(out, r + (k,), pr, up)
-            x0, p0, t_start = _f64(up.state.x), _f64(up.state.p), float(t_s[k])
+            x0, p0, t_start = compiled.arg(up.state.x), compiled.arg(up.state.p), float(t_s[k])
             k += 1
 
     for done, _ in enumerate(compiled.each_run(len(runs), one)):
