@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import os
 import re
-import resource
 import statistics
 import subprocess
 import sys
@@ -85,7 +84,7 @@ def single_filter(repeats: int) -> None:
           f"ms = {p_pure / pure:.2f} x)")
 
 
-def _cli(args: list[str], env_extra: dict) -> tuple[float, str, int]:
+def _cli(args: list[str], env_extra: dict) -> tuple[float, str]:
     env = dict(os.environ, **env_extra)
     t = time.perf_counter()
     done = subprocess.run([sys.executable, "-m", "kiseki", *args], capture_output=True,
@@ -93,7 +92,7 @@ def _cli(args: list[str], env_extra: dict) -> tuple[float, str, int]:
     wall = time.perf_counter() - t
     if done.returncode not in (0,):
         raise SystemExit(f"kiseki {' '.join(args)} failed: {done.stderr[-500:]}")
-    return wall, done.stdout + done.stderr, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    return wall, done.stdout + done.stderr
 
 
 def ten_cameras(repeats: int, tmp: Path) -> None:
@@ -106,7 +105,7 @@ def ten_cameras(repeats: int, tmp: Path) -> None:
     _cli([*args, str(tmp / "warm")], {"KISEKI_COMPILED": "1"})
     for i in range(repeats):
         for flag in ("1", "0"):
-            wall, text, _ = _cli([*args, str(tmp / f"est{flag}{i}")], {"KISEKI_COMPILED": flag})
+            wall, text = _cli([*args, str(tmp / f"est{flag}{i}")], {"KISEKI_COMPILED": flag})
             own = float(re.search(r"; ([0-9.]+) s; wrote", text).group(1))
             out[flag][0].append(wall)
             out[flag][1].append(own)
@@ -116,9 +115,9 @@ def ten_cameras(repeats: int, tmp: Path) -> None:
               f"the command's own {statistics.median(owns):.2f} s")
 
 
-def studies(repeats: int, tmp: Path, pure_1000: bool, runs_big: int) -> None:
+def studies(repeats: int, tmp: Path, pure_1000: bool, quick: bool) -> None:
     sc = load_scenario("hayabusa")
-    runs = 3 if runs_big < 1000 else sc.runs
+    runs, runs_big = (3, 20) if quick else (sc.runs, 1000)
     fast, pure = paired(lambda: run_study(sc, runs=runs), repeats)
     print(f"  default study ({runs} runs x {len(sc.rates_hz) * len(sc.site_counts)} "
           f"configurations, bound included, no plots): {fast:.2f} s compiled, {pure:.2f} s pure")
@@ -200,7 +199,7 @@ def main() -> None:
             print("2. ten cameras at 30 Hz: kiseki estimate (EKF + iterated smoother, no plots)")
             ten_cameras(3, Path(tmp))
         print("3. studies")
-        studies(1 if args.quick else 3, Path(tmp), args.pure_1000, 20 if args.quick else 1000)
+        studies(1 if args.quick else 3, Path(tmp), args.pure_1000, args.quick)
     print("4. consistency (EKF; the bound is the Cramer-Rao bound, the filter's own sigma "
           "agrees with it to 0.1 %)")
     runs, sets = (40, 2) if args.quick else (1000, 10)

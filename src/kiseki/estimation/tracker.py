@@ -30,7 +30,7 @@ import numpy as np
 from astropy.time import Time
 
 from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
-from kiseki.epochs import check_iers_coverage, parse_utc
+from kiseki.epochs import TimeFrame, check_iers_coverage, parse_utc
 from kiseki.errors import InputError, NumericalError
 from kiseki.estimation.ekf import predict, update
 from kiseki.estimation.health import located
@@ -76,7 +76,7 @@ class TrackerUpdate:
     rejected by the gate), ``innovation`` ``(S, M)`` rad, ``nis_sensor`` ``(S,)``."""
 
     t_s: float
-    time_frame: object = field(repr=False)
+    time_frame: TimeFrame = field(repr=False)
     x: np.ndarray
     p: np.ndarray
     sensors: tuple[str, ...]
