@@ -1,10 +1,10 @@
-"""Every figure of the video-rate issue (14), compiled kernels against the pure path on
-paired runs (alternating, so that a busy moment of the machine hits both alike).
+"""Every figure of the video-rate issue (14): medians of repeated runs, warm kernels.
 
-    python benchmarks/bench_video_rate.py            # all figures, about 8 minutes on 2 cores
+    python benchmarks/bench_video_rate.py            # all figures, about 6 minutes on 2 cores
     python benchmarks/bench_video_rate.py --quick    # a smoke run (used by the tests)
-    python benchmarks/bench_video_rate.py --pure-1000   # also the 1,000-run study without
-                                                        # the kernels (about 140 s more)
+
+To compare two versions of kiseki, run this script in each (or time whole commands
+alternately, A B A B, with ``hyperfine``).
 
 1. One EKF, Hayabusa 3 sites 20 Hz: measurement updates (one camera's RA/Dec pair) per
    second, propagation included; the iterated smoother's pass (the EKF relinearised about the
@@ -35,10 +35,10 @@ from pathlib import Path
 import numpy as np
 from bench_filter import machine
 
-from kiseki.estimation import compiled
 from kiseki.estimation.consistency import mean_chi2_band
 from kiseki.estimation.ekf import run_ekf
 from kiseki.estimation.smoother import iterated_smooth, rts_smooth
+from kiseki.numerics import cores
 from kiseki.simulation.scenario import load_scenario
 from kiseki.simulation.simulate import simulate_case
 from kiseki.simulation.study import run_study
@@ -47,29 +47,23 @@ HERE = Path(__file__).resolve().parent
 TEN = HERE / "scenarios" / "hayabusa-10x30.toml"
 
 
-def paired(fn, repeats: int) -> tuple[float, float]:
-    """Median seconds of ``fn()`` with the kernels and without, alternating."""
-    fast, pure = [], []
-    fn()  # warm: the kernels load from numba's cache
+def timed(fn, repeats: int) -> float:
+    """Median seconds of ``fn()`` after one warm-up call (the kernels load from the cache)."""
+    fn()
+    times = []
     for _ in range(repeats):
         t = time.perf_counter()
         fn()
-        fast.append(time.perf_counter() - t)
-        with compiled.switched_off():
-            t = time.perf_counter()
-            fn()
-            pure.append(time.perf_counter() - t)
-    return statistics.median(fast), statistics.median(pure)
+        times.append(time.perf_counter() - t)
+    return statistics.median(times)
 
 
 def single_filter(repeats: int) -> None:
     c = simulate_case(load_scenario("hayabusa"), 20.0, np.arange(1), rate_index=1, single=True)
     pairs = int(np.count_nonzero(c.observations.valid))
-    fast, pure = paired(lambda: run_ekf(c.model, c.observations, c.initial), repeats)
-    for label, s in (("compiled", fast), ("pure", pure)):
-        print(f"  {label:8s}: {pairs} updates in {s * 1e3:7.1f} ms = {pairs / s:>9,.0f} "
-              f"updates/s ({s / pairs * 1e6:.2f} us per pair)")
-    print(f"  speed-up {pure / fast:.1f}x")
+    fast = timed(lambda: run_ekf(c.model, c.observations, c.initial), repeats)
+    print(f"  {pairs} updates in {fast * 1e3:7.1f} ms = {pairs / fast:>9,.0f} "
+          f"updates/s ({fast / pairs * 1e6:.2f} us per pair)")
     first = run_ekf(c.model, c.observations, c.initial)
     smooth = rts_smooth(first)
     it = iterated_smooth(c.model, c.observations, c.initial, first=first, max_iterations=1)
@@ -78,14 +72,13 @@ def single_filter(repeats: int) -> None:
     def one_pass():
         rts_smooth(run_ekf(c.model, c.observations, c.initial, about=(before, smooth.x)))
 
-    p_fast, p_pure = paired(one_pass, repeats)
+    p_fast = timed(one_pass, repeats)
     print(f"  iterated smoother, one pass (EKF about the last trajectory + RTS): "
-          f"{p_fast * 1e3:.1f} ms = {p_fast / fast:.2f} x the filter (pure: {p_pure * 1e3:.0f} "
-          f"ms = {p_pure / pure:.2f} x)")
+          f"{p_fast * 1e3:.1f} ms = {p_fast / fast:.2f} x the filter")
 
 
-def _cli(args: list[str], env_extra: dict) -> tuple[float, str]:
-    env = dict(os.environ, **env_extra)
+def _cli(args: list[str]) -> tuple[float, str]:
+    env = dict(os.environ)
     t = time.perf_counter()
     done = subprocess.run([sys.executable, "-m", "kiseki", *args], capture_output=True,
                           text=True, env=env, check=False)
@@ -97,44 +90,38 @@ def _cli(args: list[str], env_extra: dict) -> tuple[float, str]:
 
 def ten_cameras(repeats: int, tmp: Path) -> None:
     sim = tmp / "sim10"
-    _cli(["simulate", str(TEN), "--out", str(sim)], {})
+    _cli(["simulate", str(TEN), "--out", str(sim)])
     args = ["estimate", str(sim / "measurements.tdm"), "--sensors", str(sim / "sensors.toml"),
             "--initial", str(sim / "initial.toml"), "--vehicle", str(sim / "vehicle.toml"),
             "--no-plots", "--force", "--out"]
-    out = {"1": ([], []), "0": ([], [])}
-    _cli([*args, str(tmp / "warm")], {"KISEKI_COMPILED": "1"})
+    walls, owns = [], []
+    _cli([*args, str(tmp / "warm")])
     for i in range(repeats):
-        for flag in ("1", "0"):
-            wall, text = _cli([*args, str(tmp / f"est{flag}{i}")], {"KISEKI_COMPILED": flag})
-            own = float(re.search(r"; ([0-9.]+) s; wrote", text).group(1))
-            out[flag][0].append(wall)
-            out[flag][1].append(own)
-    for flag, label in (("1", "compiled"), ("0", "pure")):
-        walls, owns = out[flag]
-        print(f"  {label:8s}: process {statistics.median(walls):.2f} s (median of {repeats}), "
-              f"the command's own {statistics.median(owns):.2f} s")
+        wall, text = _cli([*args, str(tmp / f"est{i}")])
+        walls.append(wall)
+        owns.append(float(re.search(r"; ([0-9.]+) s; wrote", text).group(1)))
+    print(f"  process {statistics.median(walls):.2f} s (median of {repeats}), "
+          f"the command's own {statistics.median(owns):.2f} s")
 
 
-def studies(repeats: int, tmp: Path, pure_1000: bool, quick: bool) -> None:
+def studies(repeats: int, tmp: Path, quick: bool) -> None:
     sc = load_scenario("hayabusa")
     runs, runs_big = (3, 20) if quick else (sc.runs, 1000)
-    fast, pure = paired(lambda: run_study(sc, runs=runs), repeats)
+    fast = timed(lambda: run_study(sc, runs=runs), repeats)
     print(f"  default study ({runs} runs x {len(sc.rates_hz) * len(sc.site_counts)} "
-          f"configurations, bound included, no plots): {fast:.2f} s compiled, {pure:.2f} s pure")
-    for flag in ("1", "0") if pure_1000 else ("1",):
-        # A fresh child per figure, so that the peak memory is this study's alone.
-        code = ("import resource, subprocess, sys, time; t = time.perf_counter(); "
-                "r = subprocess.run(sys.argv[1:], capture_output=True); "
-                "print(time.perf_counter() - t, "
-                "resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, r.returncode)")
-        cmd = [sys.executable, "-c", code, sys.executable, "-m", "kiseki", "study", "hayabusa",
-               "--runs", str(runs_big), "--no-plots", "--force", "--out", str(tmp / "big")]
-        env = dict(os.environ, KISEKI_COMPILED=flag)
-        wall, rss_kb, rc = subprocess.run(cmd, capture_output=True, text=True, env=env,
-                                          check=True).stdout.split()
-        print(f"  {runs_big}-run study from the CLI ({'compiled' if flag == '1' else 'pure'}): "
-              f"{float(wall):.1f} s, peak {int(rss_kb) / 1e6:.2f} GB (exit {rc})")
-    walls = [_cli(["--help"], {})[0] for _ in range(5)]
+          f"configurations, bound included, no plots): {fast:.2f} s")
+    # A fresh child, so that the peak memory is this study's alone.
+    code = ("import resource, subprocess, sys, time; t = time.perf_counter(); "
+            "r = subprocess.run(sys.argv[1:], capture_output=True); "
+            "print(time.perf_counter() - t, "
+            "resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, r.returncode)")
+    cmd = [sys.executable, "-c", code, sys.executable, "-m", "kiseki", "study", "hayabusa",
+           "--runs", str(runs_big), "--no-plots", "--force", "--out", str(tmp / "big")]
+    wall, rss_kb, rc = subprocess.run(cmd, capture_output=True, text=True,
+                                      check=True).stdout.split()
+    print(f"  {runs_big}-run study from the CLI: {float(wall):.1f} s, peak "
+          f"{int(rss_kb) / 1e6:.2f} GB (exit {rc})")
+    walls = [_cli(["--help"])[0] for _ in range(5)]
     print(f"  kiseki --help: {statistics.median(walls):.2f} s (median of 5)")
 
 
@@ -185,12 +172,8 @@ def consistency(label: str, scenario, rate: float, sites: int, runs: int, sets: 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="small settings (a smoke run)")
-    ap.add_argument("--pure-1000", action="store_true",
-                    help="also the 1,000-run study without the kernels")
     args = ap.parse_args()
-    if not compiled.enabled():
-        raise SystemExit("numba is not installed (pip install kiseki[fast]) or KISEKI_COMPILED=0")
-    print(f"machine: {machine()}; kernels on {compiled.cores()} thread(s)")
+    print(f"machine: {machine()}; kernels on {cores()} thread(s)")
     repeats = 1 if args.quick else 5
     print("1. single EKF, Hayabusa 3 sites 20 Hz")
     single_filter(repeats)
@@ -199,7 +182,7 @@ def main() -> None:
             print("2. ten cameras at 30 Hz: kiseki estimate (EKF + iterated smoother, no plots)")
             ten_cameras(3, Path(tmp))
         print("3. studies")
-        studies(1 if args.quick else 3, Path(tmp), args.pure_1000, args.quick)
+        studies(1 if args.quick else 3, Path(tmp), args.quick)
     print("4. consistency (EKF; the bound is the Cramer-Rao bound, the filter's own sigma "
           "agrees with it to 0.1 %)")
     runs, sets = (40, 2) if args.quick else (1000, 10)

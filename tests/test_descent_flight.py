@@ -154,12 +154,3 @@ def test_end_point_direction():
     assert abs(v @ n) < 1e-12
 
 
-def test_fast_geodetic_against_the_frames_module():
-    from kiseki.descent.flight import _geodetic_low
-    rng = np.random.default_rng(0)
-    lat = rng.uniform(-1.5, 1.5, 500)
-    lon = rng.uniform(-3, 3, 500)
-    h = rng.uniform(-1000.0, 100e3, 500)
-    la, lo, hh = _geodetic_low(geodetic_to_itrs(lat, lon, h))
-    # Measured below 0.1 mm in height and 1e-11 rad; 1 mm bound.
-    assert np.max(np.abs(hh - h)) < 1e-3 and np.max(np.abs(la - lat)) < 1e-9

@@ -5,8 +5,6 @@ from pathlib import Path
 
 import pytest
 
-from kiseki.estimation import compiled
-
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -28,8 +26,7 @@ def test_ci_runs_the_readme_test_command():
 @pytest.mark.parametrize("script, needles", [
     ("bench_filter.py", ("updates/s", "default study")),
     ("bench_estimators.py", ("smoother", "per measurement", "batch least squares")),
-    pytest.param("bench_video_rate.py", ("updates/s", "one pass", "arc mean NEES"),
-                 marks=pytest.mark.skipif(not compiled.enabled(), reason="numba not installed")),
+    ("bench_video_rate.py", ("updates/s", "one pass", "arc mean NEES")),
 ])
 def test_benchmark_smoke(capsys, script, needles):
     import runpy

@@ -11,11 +11,9 @@ from kiseki.estimation.ekf import predict, run_ekf, update
 from kiseki.estimation.model import ABSENT, ACCEPTED, GATED
 from kiseki.simulation.simulate import simulate_case
 
-pytestmark = pytest.mark.usefixtures("kernel_path")
-
 
 @pytest.fixture(scope="module")
-def twin(hayabusa, kernel_path):
+def twin(hayabusa):
     """30 runs, 3 sites, 1 Hz."""
     c = simulate_case(hayabusa, 1.0, np.arange(30))
     model, obs, init, truth = c.model, c.observations, c.initial, c.truth
@@ -91,22 +89,3 @@ def test_predict_and_update_do_not_change_inputs(twin):
     assert np.all(np.linalg.eigvalsh(p) > 0)
 
 
-def test_without_numba_everything_takes_the_pure_path():
-    """The fast extra is optional: with numba missing the kernels are plain functions that
-    nothing calls, and a filter pass runs (in a fresh process, as an install without it)."""
-    import subprocess
-    import sys
-
-    code = ("import sys; sys.modules['numba'] = None\n"
-            "import numpy as np\n"
-            "from kiseki.estimation import compiled\n"
-            "from kiseki.estimation.ekf import run_ekf\n"
-            "from kiseki.simulation.scenario import load_scenario\n"
-            "from kiseki.simulation.simulate import simulate_case\n"
-            "c = simulate_case(load_scenario('hayabusa'), 1.0, [0], single=True)\n"
-            "assert compiled.kernel_for(c.model, 3) is None and not compiled.cold()\n"
-            "r = run_ekf(c.model, c.observations, c.initial)\n"
-            "print(int(np.count_nonzero(r.status == 0)))\n")
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          check=True)
-    assert int(done.stdout) > 100

@@ -1,18 +1,19 @@
-"""A linear Gaussian case where EKF, UKF, smoother, batch and bound must agree with the
-closed form (Kalman filter, batch weighted least squares, Fisher information)."""
+"""A linear Gaussian case with closed forms (Kalman filter, batch weighted least squares,
+Fisher information): it checks the textbook oracles of ``oracles.py`` (which the kernels are
+tested against on kiseki's own models, ``test_kernels.py``) and every estimator that takes
+another model: the UKF, the RTS kernel on any pass, the batch fit."""
 
 from dataclasses import dataclass
 
 import numpy as np
+import oracles
 import pytest
 from scipy.linalg import expm
 
 from kiseki.estimation.batch import run_batch
-from kiseki.estimation.bound import batch_fisher_bound, posterior_crlb
-from kiseki.estimation.ekf import run_ekf
 from kiseki.estimation.model import FilterConfig, GaussianState, Model
 from kiseki.estimation.parameters import ParameterRegistry
-from kiseki.estimation.smoother import rts_smooth
+from kiseki.estimation.smoother import rts, rts_smooth
 from kiseki.estimation.ukf import run_ukf
 from kiseki.observations import ObservationSet
 from kiseki.sensors import Sensor
@@ -35,6 +36,14 @@ class LinearDynamics:
 
     def height_m(self, x):
         return np.zeros(np.shape(x)[:-1])
+
+
+@dataclass(frozen=True)
+class LinearModel(Model):
+    """kiseki's Model with the linear dynamics: propagation by the matrix exponential."""
+
+    def propagate(self, x, duration_s):
+        return x @ expm(A * duration_s).T
 
 
 @dataclass(frozen=True)
@@ -77,8 +86,8 @@ def case():
                          np.full((t.size, 2), sigma), np.ones((t.size, 2), bool))
     p0 = np.diag([100.0**2] * 3 + [10.0**2] * 3)
     x0 = x_true0 + np.sqrt(np.diag(p0)) * rng.standard_normal(6)
-    model = Model(LinearDynamics(), FilterConfig(parameters=ParameterRegistry(),
-                                                 gate_probability=1.0), LinearPair())
+    model = LinearModel(LinearDynamics(), FilterConfig(parameters=ParameterRegistry(),
+                                                       gate_probability=1.0), LinearPair())
     return model, obs, GaussianState(0.0, x0, p0), states
 
 
@@ -120,28 +129,44 @@ def _closed_form_batch(obs, x0, p0):
             np.array([f @ p_hat @ f.T for f in phis]))
 
 
-def test_ekf_and_ukf_equal_the_kalman_filter(case):
+def _oracle_model(obs):
+    meas = LinearPair()
+
+    def step(x, dt):
+        f = expm(A * dt)
+        return f @ x, f
+
+    def measure(x, k):
+        return meas.evaluate(x, obs.site_m[k])
+
+    return step, (lambda a, b, dt: np.zeros((6, 6))), measure, meas.residual, meas.variance
+
+
+def _oracle_pass(obs, init):
+    step, noise, measure, residual, variance = _oracle_model(obs)
+    return oracles.ekf(step, noise, measure, residual, variance, 0.0, init.x, init.p, obs.t_s,
+                       obs.values_rad, obs.sigma_rad, obs.valid, np.array([2, 2]), 1.0)
+
+
+def test_oracle_ekf_and_ukf_equal_the_kalman_filter(case):
     model, obs, init, _ = case
     x_ref, p_ref = _closed_form_kf(obs, init.x, init.p)
-    for run in (run_ekf, run_ukf):
-        res = run(model, obs, init)
+    ref = _oracle_pass(obs, init)
+    for res in (ref, run_ukf(model, obs, init)):
         np.testing.assert_allclose(res.x, x_ref, rtol=1e-8, atol=1e-7)
         np.testing.assert_allclose(res.p, p_ref, rtol=1e-7, atol=1e-9)
 
 
-def test_smoother_and_batch_equal_weighted_least_squares(case):
+def test_smoothers_and_batch_equal_weighted_least_squares(case):
     model, obs, init, _ = case
     x_ref, p_ref = _closed_form_batch(obs, init.x, init.p)
-    for run in (run_ekf, run_ukf):
-        sm = rts_smooth(run(model, obs, init))
-        np.testing.assert_allclose(sm.x, x_ref, rtol=1e-8, atol=1e-6)
-        np.testing.assert_allclose(sm.p, p_ref, rtol=1e-6, atol=1e-9)
-    from kiseki.estimation.smoother import iterated_smooth
-
-    it = iterated_smooth(model, obs, init)  # linear: already converged after one pass
-    assert it.iterations == 1 and np.all(it.converged) and np.all(it.last_change_sigma < 1e-9)
-    np.testing.assert_allclose(it.smoothed.x, x_ref, rtol=1e-8, atol=1e-6)
-    np.testing.assert_allclose(it.smoothed.p, p_ref, rtol=1e-6, atol=1e-9)
+    ref = _oracle_pass(obs, init)
+    xs, ps = oracles.rts(ref.x, ref.p, ref.x_pred, ref.p_pred, ref.cross)
+    kx, kp = rts(ref.p, ref.p_pred, ref.cross, ref.x, ref.x_pred)  # the kernel on any pass
+    sm = rts_smooth(run_ukf(model, obs, init))
+    for x, p in ((xs, ps), (kx, kp), (sm.x, sm.p)):
+        np.testing.assert_allclose(x, x_ref, rtol=1e-8, atol=1e-6)
+        np.testing.assert_allclose(p, p_ref, rtol=1e-6, atol=1e-9)
     b = run_batch(model, obs, init)
     assert np.all(b.converged)
     np.testing.assert_allclose(b.x, x_ref, rtol=1e-8, atol=1e-5)
@@ -149,13 +174,14 @@ def test_smoother_and_batch_equal_weighted_least_squares(case):
 
 
 def test_bound_two_ways_without_process_noise(case):
-    model, obs, init, states = case
-    truth = states[None]
-    recursive = posterior_crlb(model, truth, obs, init.p)
-    batch = batch_fisher_bound(model, truth, obs, init.p)
-    np.testing.assert_allclose(recursive.p_filter[:, -1], batch[:, -1], rtol=1e-6)
-    # The smoothed bound is the batch bound at every epoch; the filtered one at the last.
-    np.testing.assert_allclose(recursive.p_smooth, batch, rtol=1e-6, atol=1e-12)
-    # For a linear model the filter covariance is the bound.
-    res = run_ekf(model, obs, init)
-    np.testing.assert_allclose(res.p, recursive.p_filter[0], rtol=1e-6, atol=1e-12)
+    """The recursive bound equals the batch Fisher bound at the last epoch, and for a linear
+    model the filter covariance is the bound."""
+    _, obs, init, states = case
+    step, noise, measure, _, variance = _oracle_model(obs)
+    dims = np.array([2, 2])
+    recursive = oracles.pcrlb(step, noise, measure, variance, 0.0, states, init.p, obs.t_s,
+                              obs.sigma_rad, obs.valid, dims)
+    batch = oracles.batch_fisher_bound(step, measure, variance, states, init.p, obs.t_s,
+                                       obs.sigma_rad, obs.valid, dims)
+    np.testing.assert_allclose(recursive[-1], batch[-1], rtol=1e-6)
+    np.testing.assert_allclose(_oracle_pass(obs, init).p, recursive, rtol=1e-6, atol=1e-12)

@@ -164,16 +164,13 @@ def test_dtf_also_turns_gravity_and_emulated_we_land_on_dtfrag(tmp_path, monkeyp
     (miss_true, miss_dtf), error = _dtf_gravity_error()
     assert miss_dtf < 0.1 < 5.0 < miss_true
     assert 8.0 < np.linalg.norm(error) < 10.0
-    plain = ReentryDynamics._evaluate
+    plain = ReentryDynamics.__post_init__
 
-    def with_dtf_gravity(self, x, jacobian):
-        rate, jac = plain(self, x, jacobian)
-        rate = np.array(rate)
-        rate[..., 3:6] += error
-        return rate, jac
+    def with_dtf_gravity(self):  # DTF's gravity error as a constant extra acceleration
+        object.__setattr__(self, "bias_acceleration_m_s2", tuple(float(e) for e in error))
+        plain(self)
 
-    monkeypatch.setattr(ReentryDynamics, "_evaluate", with_dtf_gravity)
-    monkeypatch.setenv("KISEKI_COMPILED", "0")  # the patched dynamics are Python's
+    monkeypatch.setattr(ReentryDynamics, "__post_init__", with_dtf_gravity)
     est = estimate(None, None, None, _dtf_frame_files(tmp_path))
     frag = compare_with_solution(est, read_dfn_solution(DATA / "solutions" /
                                                         "DTFrag_all_timesteps.ecsv"))

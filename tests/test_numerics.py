@@ -31,8 +31,6 @@ from kiseki.estimation.ukf import SigmaPoints
 from kiseki.io.simulation_products import write_simulation
 from kiseki.simulation.simulate import simulate_case
 
-pytestmark = pytest.mark.usefixtures("kernel_path")
-
 #: Rounding of a covariance rebuilt from its eigenbasis, relative to the floor it was held to.
 FLOOR_ROUNDING = 0.01
 
@@ -48,7 +46,7 @@ def textbook_rts(p, p_pred, cross):
 
 
 @pytest.fixture(scope="module")
-def low_arc(hayabusa, kernel_path):
+def low_arc(hayabusa):
     """The Hayabusa track from 25 km (800 m/s, 45 deg down) to 2 km, one run, 0.25 Hz."""
     entry = dataclasses.replace(hayabusa.entry, latitude_deg=-31.7, longitude_deg=136.5,
                                 height_m=25e3, speed_m_s=800.0, flight_path_angle_deg=-45.0)
@@ -328,6 +326,8 @@ def test_sigma_points_of_a_covariance_singular_by_rounding():
     # The points carry the covariance to its floor share of sigma_i sigma_j (1e-12).
     assert np.max(np.abs(cov - p) / np.outer(s, s)) < 1e-10
     healthy = p + np.diag(scale**2)
-    assert np.array_equal(sp.points(np.zeros(7), healthy),
-                          np.concatenate([np.linalg.cholesky(7.0 * healthy).T,
-                                          -np.linalg.cholesky(7.0 * healthy).T]))
+    # A healthy covariance is not floored: LAPACK's factor to rounding.
+    np.testing.assert_allclose(sp.points(np.zeros(7), healthy),
+                               np.concatenate([np.linalg.cholesky(7.0 * healthy).T,
+                                               -np.linalg.cholesky(7.0 * healthy).T]),
+                               rtol=1e-12, atol=1e-9)

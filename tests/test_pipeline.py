@@ -13,8 +13,6 @@ from kiseki.io.simulation_products import write_simulation
 from kiseki.io.tdm import TdmSegment, read_tdm, write_tdm
 from kiseki.measurements import radec_to_azel
 
-pytestmark = pytest.mark.usefixtures("kernel_path")
-
 twenty_mas_rad = np.radians(0.02 / 3600.0)
 
 

@@ -22,8 +22,6 @@ from kiseki.observations import ObservationSet
 from kiseki.sensors import Sensor
 from kiseki.simulation.simulate import run_rng, simulate_case
 
-pytestmark = pytest.mark.usefixtures("kernel_path")
-
 #: Relative agreement asked of the tracker against the batch filter (issue: 1e-9).
 RELATIVE = 1e-9
 

@@ -3,7 +3,8 @@
 Plain array functions at the bottom, one small object on top:
 
 * :func:`geodetic_to_itrs`, :func:`itrs_to_geodetic`, :func:`enu_basis`: WGS84 geometry on
-  ``(..., 3)`` arrays (metres, radians).
+  ``(..., 3)`` arrays (metres, radians); :func:`geodetic_parts` is the one kernel of
+  Cartesian-to-geodetic (the dynamics' height, the descent, the products).
 * :class:`EarthRotation`: the IAU 2006/2000A celestial-to-terrestrial rotation over one arc.
 
 The full rotation is ``[ITRS] = W R3(ERA) Q [GCRS]`` (IERS Conventions 2010, eq. 5.1, CIO
@@ -16,6 +17,7 @@ proves the result within 1 m of astropy over +-10 minutes.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import erfa
@@ -24,6 +26,7 @@ from astropy.time import Time
 
 from kiseki import _offline  # astropy offline before it is used; its EOP table
 from kiseki.epochs import TimeFrame, check_iers_coverage
+from kiseki.numerics import flat, jit
 
 #: WGS84 semi-major axis, m.
 WGS84_A_M = 6378137.0
@@ -32,6 +35,7 @@ WGS84_F = 1.0 / 298.257223563
 WGS84_B_M = WGS84_A_M * (1.0 - WGS84_F)
 WGS84_E2 = WGS84_F * (2.0 - WGS84_F)
 _EP2 = WGS84_E2 / (1.0 - WGS84_E2)
+_A_OVER_B = WGS84_A_M / WGS84_B_M
 
 #: Rate of the Earth rotation angle, rad per SI second of UT1 (IERS Conventions eq. 5.15).
 ERA_RATE_RAD_S = 2.0 * np.pi * 1.00273781191135448 / 86400.0
@@ -57,26 +61,51 @@ def geodetic_to_itrs(lat_rad, lon_rad, height_m) -> np.ndarray:
     )
 
 
-def itrs_to_geodetic(r_itrs_m) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """ITRS position ``(..., 3)`` (m) to WGS84 latitude, longitude (rad) and height (m).
+@jit
+def geodetic_parts(x, y, z):
+    """Ellipsoidal height ``h`` (m), ``sin`` and ``cos`` of the geodetic latitude, and the
+    distance ``p`` from the axis of a point in Earth-centred axes whose z axis is the
+    ellipsoid's (ITRS, or CIRS for the dynamics: the ellipsoid is symmetric about the pole).
 
-    Bowring's method with two refinements: below 1 mm against ERFA ``gc2gd`` from -10 km to
-    2000 km height (``tests/test_frames.py``).
-    """
-    r = np.asarray(r_itrs_m, dtype=float)
-    x, y, z = r[..., 0], r[..., 1], r[..., 2]
-    p = np.hypot(x, y)
-    lon = np.arctan2(y, x)
-    # Bowring's parametric latitude start, then two fixed-point refinements.
-    beta = np.arctan2(z * WGS84_A_M, p * WGS84_B_M)
+    Bowring (1976): the parametric latitude ``tan(beta) = a z / (b p)``, then
+    ``tan(lat) = (z + e'^2 b sin^3 beta) / (p - e^2 a cos^3 beta)``, once more from
+    ``tan(beta) = (b / a) tan(lat)``, and ``h = p cos(lat) + z sin(lat) - a sqrt(1 - e^2
+    sin^2 lat)``: height within 1e-8 m and latitude within 1e-12 rad of ERFA ``gc2gd`` from
+    -10 to 2000 km (``tests/test_frames.py``, ``tests/test_authority_height.py``)."""
+    p = math.sqrt(x * x + y * y)
+    t = z * _A_OVER_B / p
+    sl = cl = 0.0
     for _ in range(2):
-        sb, cb = np.sin(beta), np.cos(beta)
-        lat = np.arctan2(z + _EP2 * WGS84_B_M * sb**3, p - WGS84_E2 * WGS84_A_M * cb**3)
-        beta = np.arctan2((1.0 - WGS84_F) * np.sin(lat), np.cos(lat))
-    sl, cl = np.sin(lat), np.cos(lat)
-    n = WGS84_A_M / np.sqrt(1.0 - WGS84_E2 * sl * sl)
-    h = p * cl + z * sl - WGS84_A_M * WGS84_A_M / n
-    return lat, lon, h
+        cb = 1.0 / math.sqrt(1.0 + t * t)
+        sb = t * cb
+        num = z + _EP2 * WGS84_B_M * sb * sb * sb
+        den = p - WGS84_E2 * WGS84_A_M * cb * cb * cb
+        inv = 1.0 / math.sqrt(num * num + den * den)
+        sl, cl = num * inv, den * inv
+        t = sl / (cl * _A_OVER_B)
+    h = p * cl + z * sl - WGS84_A_M * math.sqrt(1.0 - WGS84_E2 * sl * sl)
+    return h, sl, cl, p
+
+
+@jit
+def _geodetic_many(r, out):
+    for i in range(r.shape[0]):
+        h, sl, cl, _ = geodetic_parts(r[i, 0], r[i, 1], r[i, 2])
+        out[i, 0] = math.atan2(sl, cl)
+        out[i, 1] = math.atan2(r[i, 1], r[i, 0])
+        out[i, 2] = h
+
+
+def itrs_to_geodetic(r_itrs_m) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """ITRS position ``(..., 3)`` (m) to WGS84 latitude, longitude (rad) and height (m)
+    (:func:`geodetic_parts`)."""
+    r = np.asarray(r_itrs_m, dtype=float)
+    out = np.empty(r.shape)
+    rf = flat(r, 1)
+    of = np.empty(rf.shape)
+    _geodetic_many(rf, of)
+    out = of.reshape(r.shape)
+    return out[..., 0], out[..., 1], out[..., 2]
 
 
 def geodetic_up(lat_rad, lon_rad) -> np.ndarray:

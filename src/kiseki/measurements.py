@@ -12,11 +12,174 @@ and elevation convert to RA/Dec through the site's local WGS84 east-north-up fra
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
 from kiseki.frames import EarthRotation, enu_basis
+from kiseki.numerics import flat, jit, wrap
+
+#: Kind codes of the kernels.
+RADEC, BEARING = 0, 1
+
+
+@jit
+def radec_parts(rho0, rho1, rho2, jr):
+    """Topocentric ``alpha, delta`` (rad, RA in ``[0, 2 pi)``) of the line of sight
+    ``rho`` (eq. 12: ``alpha = atan2(rho_2, rho_1)``, ``delta = atan2(rho_3, |rho_12|)``),
+    and ``d[alpha, delta] / d rho`` into ``jr`` ``(2, 3)``:
+    ``d alpha = (-rho_2, rho_1, 0) / p^2``,
+    ``d delta = (-rho_1 rho_3, -rho_2 rho_3, p^2) / (p |rho|^2)``, ``p = |rho_12|``."""
+    p2 = rho0 * rho0 + rho1 * rho1
+    pr = math.sqrt(p2)
+    inv_p2 = 1.0 / p2
+    r2 = p2 + rho2 * rho2
+    kk = -rho2 / (pr * r2)
+    jr[0, 0] = -rho1 * inv_p2
+    jr[0, 1] = rho0 * inv_p2
+    jr[0, 2] = 0.0
+    jr[1, 0] = rho0 * kk
+    jr[1, 1] = rho1 * kk
+    jr[1, 2] = pr / r2
+    return math.atan2(rho1, rho0) % (2.0 * math.pi), math.atan2(rho2, pr)
+
+
+@jit
+def bearing_parts(rho0, rho1, rho2, axes, jr):
+    """Azimuth (east of north, ``[0, 2 pi)``) of the line of sight ``rho`` from a site whose
+    local east, north, up axes are the rows of ``axes`` (3, 3), and its derivative into
+    ``jr[0]``: ``az = atan2(e, n)`` with ``e = E . rho``, ``n = N . rho``;
+    ``d az / d rho = (n E - e N) / (e^2 + n^2)``."""
+    e = axes[0, 0] * rho0 + axes[0, 1] * rho1 + axes[0, 2] * rho2
+    no = axes[1, 0] * rho0 + axes[1, 1] * rho1 + axes[1, 2] * rho2
+    h2 = e * e + no * no
+    for j in range(3):
+        jr[0, j] = (no * axes[0, j] - e * axes[1, j]) / h2
+        jr[1, j] = 0.0
+    return math.atan2(e, no) % (2.0 * math.pi)
+
+
+@jit
+def measure(lin, site, axes, kind, dims, clock, m, jacobian):
+    """Predicted values ``(S, m)`` of every sensor column at the state ``lin`` ``(n,)`` and,
+    when ``jacobian``, their Jacobian ``(S m, n)`` (rows of padded entries zero); and
+    whether the values depend on position alone.
+
+    ``site`` ``(S, 3)`` the sites in GCRS, ``axes`` ``(S or 1, 3, 3)`` their local axes
+    (bearings), ``kind``/``dims``/``clock`` per column: the kind code, its number of values
+    and the state index of its clock offset ``dt`` (-1: none). A camera whose clock runs
+    ``dt`` behind saw, at its time stamp, the object where it was ``dt`` later: to first
+    order ``r + v dt`` (so ``d/d dt = H_r v`` and ``d/dv = H_r dt``)."""
+    n = lin.shape[0]
+    s_count = site.shape[0]
+    pred = np.zeros((s_count, m))
+    hmat = np.zeros((s_count * m if jacobian else 1, n))
+    position_only = True
+    jr = np.zeros((2, 3))
+    for s in range(s_count):
+        ci = clock[s]
+        dtc = lin[ci] if ci >= 0 else 0.0
+        if ci >= 0:
+            position_only = False
+        rho0 = lin[0] + lin[3] * dtc - site[s, 0]
+        rho1 = lin[1] + lin[4] * dtc - site[s, 1]
+        rho2 = lin[2] + lin[5] * dtc - site[s, 2]
+        if kind[s] == RADEC:
+            pred[s, 0], pred[s, 1] = radec_parts(rho0, rho1, rho2, jr)
+        else:
+            pred[s, 0] = bearing_parts(rho0, rho1, rho2, axes[min(s, axes.shape[0] - 1)], jr)
+        if not jacobian:
+            continue
+        for c in range(dims[s]):
+            row = s * m + c
+            for j in range(3):
+                hmat[row, j] = jr[c, j]
+            if ci >= 0:
+                for j in range(3):
+                    hmat[row, 3 + j] = jr[c, j] * dtc
+                hmat[row, ci] = jr[c, 0] * lin[3] + jr[c, 1] * lin[4] + jr[c, 2] * lin[5]
+    return pred, hmat, position_only
+
+
+@jit
+def variance(pred, sigma, kind):
+    """Noise variances ``(S, M)`` (1 in padded entries). A camera's noise is isotropic on
+    the sky: one ``sigma`` for Dec and for ``RA cos(Dec)``, so ``var(RA) = (sigma /
+    cos Dec)^2``; a bearing has ``sigma^2``."""
+    s_count, m = pred.shape
+    rdiag = np.ones((s_count, m))
+    for s in range(s_count):
+        s2 = sigma[s] * sigma[s]
+        if kind[s] == RADEC:
+            cd = math.cos(pred[s, 1])
+            rdiag[s, 0] = s2 / (cd * cd)
+            rdiag[s, 1] = s2
+        else:
+            rdiag[s, 0] = s2
+    return rdiag
+
+
+@jit
+def residual(observed, pred, kind):
+    """``observed - predicted`` ``(S, M)``: RA and azimuth wrapped to ``(-pi, pi]``."""
+    out = observed - pred
+    for s in range(out.shape[0]):
+        out[s, 0] = wrap(out[s, 0])
+    return out
+
+
+@jit
+def _measure_many(x, site, axes, kind, dims, clock, m, jacobian, pred, jac):
+    for b in range(x.shape[0]):
+        p, h, _ = measure(x[b], site[min(b, site.shape[0] - 1)],
+                          axes[min(b, axes.shape[0] - 1)], kind, dims, clock, m, jacobian)
+        pred[b] = p
+        if jacobian:
+            jac[b] = h
+
+
+@jit
+def _variance_many(pred, sigma, kind, out):
+    for b in range(pred.shape[0]):
+        out[b] = variance(pred[b], sigma[min(b, sigma.shape[0] - 1)], kind)
+
+
+@jit
+def _residual_many(observed, pred, kind, out):
+    for b in range(pred.shape[0]):
+        out[b] = residual(observed[min(b, observed.shape[0] - 1)],
+                          pred[min(b, pred.shape[0] - 1)], kind)
+
+
+@jit
+def _wrap_many(a, out):
+    for i in range(a.shape[0]):
+        out[i] = wrap(a[i])
+
+
+def wrap_angle(a):
+    """Wrap angle differences to ``(-pi, pi]`` (RA residuals across 0/360 deg)."""
+    a = np.asarray(a, dtype=float)
+    af = flat(a, 0)
+    out = np.empty_like(af)
+    _wrap_many(af, out)
+    return out.reshape(a.shape)
+
+
+def _lead(*arrays_tails):
+    """The broadcast leading shape of ``(array, tail_ndim)`` pairs."""
+    return np.broadcast_shapes(*(np.shape(a)[:np.ndim(a) - t] for a, t in arrays_tails))
+
+
+def radec_and_jacobian(rho_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Topocentric ``[alpha, delta]`` (rad) of line-of-sight vectors ``(..., 3)``, eq. (12),
+    and ``d[alpha, delta] / d rho`` ``(..., 2, 3)`` (equal to ``d/dr`` of the capsule)."""
+    rho = np.asarray(rho_m, dtype=float)
+    x = np.concatenate([rho, np.zeros(rho.shape)], axis=-1)
+    pred, jac = Measurements().evaluate(x, np.zeros((1, 3)))
+    return pred[..., 0, :], jac[..., 0, :, 0:3]
 
 
 def radec(rho_m: np.ndarray) -> np.ndarray:
@@ -24,57 +187,42 @@ def radec(rho_m: np.ndarray) -> np.ndarray:
 
     RA is in ``[0, 2 pi)``.
     """
-    x, y, z = rho_m[..., 0], rho_m[..., 1], rho_m[..., 2]
-    out = np.empty(rho_m.shape[:-1] + (2,))
-    out[..., 0] = np.mod(np.arctan2(y, x), 2.0 * np.pi)
-    out[..., 1] = np.arctan2(z, np.sqrt(x * x + y * y))
-    return out
+    rho = np.asarray(rho_m, dtype=float)
+    x = np.concatenate([rho, np.zeros(rho.shape)], axis=-1)
+    return Measurements().predict(x, np.zeros((1, 3)))[..., 0, :]
 
 
 def radec_jacobian(rho_m: np.ndarray) -> np.ndarray:
-    """``d[alpha, delta] / d rho``, shape ``(..., 2, 3)`` (equal to ``d/dr`` of the capsule)."""
+    """``d[alpha, delta] / d rho``, shape ``(..., 2, 3)``."""
     return radec_and_jacobian(rho_m)[1]
-
-
-def radec_and_jacobian(rho_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`radec` and :func:`radec_jacobian` together, sharing the work."""
-    x, y, z = rho_m[..., 0], rho_m[..., 1], rho_m[..., 2]
-    p2 = x * x + y * y
-    p = np.sqrt(p2)
-    inv_p2 = 1.0 / p2
-    r2 = p2 + z * z
-    k = -z / (p * r2)
-    ang = np.empty(rho_m.shape[:-1] + (2,))
-    ang[..., 0] = np.mod(np.arctan2(y, x), 2.0 * np.pi)
-    ang[..., 1] = np.arctan2(z, p)
-    jac = np.zeros(rho_m.shape[:-1] + (2, 3))
-    jac[..., 0, 0] = -y * inv_p2
-    jac[..., 0, 1] = x * inv_p2
-    jac[..., 1, 0] = x * k
-    jac[..., 1, 1] = y * k
-    jac[..., 1, 2] = p / r2
-    return ang, jac
-
-
-def wrap_angle(a):
-    """Wrap angle differences to ``(-pi, pi]`` (RA residuals across 0/360 deg)."""
-    return np.pi - np.mod(np.pi - np.asarray(a, dtype=float), 2.0 * np.pi)
 
 
 def radec_residual(observed: np.ndarray, predicted: np.ndarray) -> np.ndarray:
     """``observed - predicted`` for ``[..., alpha, delta]`` with RA wrapped."""
-    d = observed - predicted
-    return np.stack([wrap_angle(d[..., 0]), d[..., 1]], axis=-1)
+    return Measurements().residual(np.asarray(observed)[..., None, :],
+                                   np.asarray(predicted)[..., None, :])[..., 0, :]
 
 
 def radec_covariance(dec_rad, sigma_rad) -> np.ndarray:
-    """Diagonal ``[var(alpha), var(delta)]`` for isotropic on-sky noise ``sigma``: ``(..., 2)``."""
-    s2 = np.asarray(sigma_rad, dtype=float) ** 2
-    c = np.cos(dec_rad)
-    out = np.empty(np.broadcast_shapes(np.shape(s2), np.shape(c)) + (2,))
-    out[..., 0] = s2 / (c * c)
-    out[..., 1] = s2
-    return out
+    """Diagonal ``[var(alpha), var(delta)]`` for isotropic on-sky noise ``sigma``:
+    ``(..., 2)`` (:func:`variance`)."""
+    dec = np.asarray(dec_rad, dtype=float)
+    sigma = np.asarray(sigma_rad, dtype=float)
+    shape = np.broadcast_shapes(dec.shape, sigma.shape)
+    pred = np.zeros(shape + (1, 2))
+    pred[..., 0, 1] = dec
+    return Measurements().variance(pred, np.broadcast_to(sigma, shape)[..., None])[..., 0, :]
+
+
+def bearing_and_jacobian(rho_m: np.ndarray, axes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Azimuth (east of north) of line-of-sight vectors ``(..., 3)`` from a site whose local
+    east, north, up axes are the rows of ``axes`` ``(..., 3, 3)`` (:func:`bearing_parts`),
+    and its derivative with respect to ``rho``: ``(..., 1)``, ``(..., 1, 3)``."""
+    rho = np.asarray(rho_m, dtype=float)
+    x = np.concatenate([rho, np.zeros(rho.shape)], axis=-1)
+    pred, jac = Measurements(kinds=("bearing",)).evaluate(
+        x, np.zeros((1, 3)), np.asarray(axes, dtype=float)[..., None, :, :])
+    return pred[..., 0, :], jac[..., 0, :, 0:3]
 
 
 def azel_to_direction_itrs(az_rad, el_rad, lat_rad, lon_rad) -> np.ndarray:
@@ -114,27 +262,18 @@ ARCSEC_PER_RAD = np.degrees(1.0) * 3600.0
 
 @dataclass(frozen=True)
 class RaDecModel:
-    """A camera: topocentric ``[alpha, delta]`` in GCRS axes, eqs. (11)-(12).
+    """A camera: topocentric ``[alpha, delta]`` in GCRS axes, eqs. (11)-(12)
+    (:func:`radec_parts`).
 
     Noise is isotropic on the sky; residuals are shown in arcsec on the sky (RA scaled by
     cos Dec)."""
 
     kind: str = "radec"
+    code: int = RADEC
     dim: int = 2
     components: tuple[str, ...] = ("ra_cos_dec", "dec")
     unit: str = "arcsec"
     wrapped: tuple[bool, ...] = (True, False)
-    needs_axes: bool = False
-
-    def values(self, rho_m: np.ndarray, axes=None) -> np.ndarray:
-        return radec(rho_m)
-
-    def values_and_jacobian(self, rho_m: np.ndarray, axes=None):
-        return radec_and_jacobian(rho_m)
-
-    def variance(self, predicted: np.ndarray, sigma_rad) -> np.ndarray:
-        return radec_covariance(predicted[..., 1], sigma_rad)
-
     #: A 1-sigma in radians to the display unit.
     sigma_scale: float = ARCSEC_PER_RAD
 
@@ -146,44 +285,18 @@ class RaDecModel:
         return out
 
 
-def bearing_and_jacobian(rho_m: np.ndarray, axes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Azimuth (east of north, ``[0, 2 pi)``) of line-of-sight vectors ``(..., 3)`` from a
-    site whose local east, north, up axes are the rows of ``axes`` ``(..., 3, 3)``, and its
-    derivative with respect to ``rho``: ``(..., 1)``, ``(..., 1, 3)``.
-
-    ``az = atan2(e, n)`` with ``e = E . rho``, ``n = N . rho``; ``d az / d rho =
-    (n E - e N) / (e^2 + n^2)``."""
-    east, north = axes[..., 0, :], axes[..., 1, :]
-    e = np.sum(east * rho_m, axis=-1)
-    n = np.sum(north * rho_m, axis=-1)
-    h2 = e * e + n * n
-    az = np.mod(np.arctan2(e, n), 2.0 * np.pi)[..., None]
-    jac = ((n[..., None] * east - e[..., None] * north) / h2[..., None])[..., None, :]
-    return az, jac
-
-
 @dataclass(frozen=True)
 class BearingModel:
     """A direction-finding station: the azimuth of a radio beacon (east of north, in the
-    station's WGS84 horizon frame), one value with its own sigma; shown in degrees."""
+    station's WGS84 horizon frame, :func:`bearing_parts`), one value with its own sigma;
+    shown in degrees."""
 
     kind: str = "bearing"
+    code: int = BEARING
     dim: int = 1
     components: tuple[str, ...] = ("azimuth",)
     unit: str = "deg"
     wrapped: tuple[bool, ...] = (True,)
-    needs_axes: bool = True
-
-    def values(self, rho_m: np.ndarray, axes=None) -> np.ndarray:
-        return bearing_and_jacobian(rho_m, axes)[0]
-
-    def values_and_jacobian(self, rho_m: np.ndarray, axes=None):
-        return bearing_and_jacobian(rho_m, axes)
-
-    def variance(self, predicted: np.ndarray, sigma_rad) -> np.ndarray:
-        return (np.asarray(sigma_rad, dtype=float) ** 2)[..., None] * np.ones(
-            predicted.shape[-1:])
-
     #: A 1-sigma in radians to the display unit.
     sigma_scale: float = float(np.degrees(1.0))
 
@@ -204,16 +317,14 @@ def model_for_kind(kind: str):
 class Measurements:
     """The measurement model the estimators use: one kind per sensor column.
 
-    Every estimator asks it for predicted values and their Jacobian with respect to the
-    whole state, residuals, noise variances and (for sigma points) a mean, as arrays
-    ``(..., S, M)`` padded to the widest kind ``M`` (``component_mask`` says which entries
-    are real; a padded entry predicts 0 with variance 1 and never enters a gain). Another
-    model with these methods plugs in unchanged (the tests use a linear one).
+    Predicted values and their Jacobian with respect to the whole state, residuals and noise
+    variances come from the kernels :func:`measure`, :func:`residual` and :func:`variance`,
+    as arrays ``(..., S, M)`` padded to the widest kind ``M`` (``component_mask`` says which
+    entries are real; a padded entry predicts 0 with variance 1 and never enters a gain).
 
     ``kinds`` gives each column's kind (empty: every column a camera, any number of them).
     ``clock_index`` gives, per sensor, the state index of its clock offset ``dt`` (s) or
-    ``None``: a camera whose clock runs ``dt`` behind saw, at its time stamp ``t``, the
-    object where it was at ``t + dt``; to first order ``r(t + dt) = r + v dt``.
+    ``None`` (see :func:`measure`).
     """
 
     kinds: tuple[str, ...] = ()
@@ -245,83 +356,77 @@ class Measurements:
         """True when the values depend on position alone (no clock offsets)."""
         return not any(i is not None for i in self.clock_index)
 
-    def _position(self, x: np.ndarray) -> np.ndarray:
-        """Positions seen by each sensor ``(..., S or 1, 3)``."""
-        r = x[..., None, 0:3]
-        if not any(i is not None for i in self.clock_index):
-            return r
-        dt = np.stack([x[..., i] if i is not None else np.zeros(x.shape[:-1])
-                       for i in self.clock_index], axis=-1)  # (..., S)
-        return r + x[..., None, 3:6] * dt[..., None]
+    def columns(self, sensors: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The kernels' per-column constants for ``sensors`` columns: kind codes, values per
+        column and clock-offset state indices (-1: none), each ``(S,)`` int64."""
+        return self._columns.get(sensors) or self._make_columns(sensors)
 
-    def _groups(self):
-        """``(model, column indices)`` per kind present."""
-        kinds = np.array(self.kinds)
-        return [(MODELS[k], np.flatnonzero(kinds == k)) for k in dict.fromkeys(self.kinds)]
+    @cached_property
+    def _columns(self) -> dict:
+        return {}
 
-    def _values(self, rho: np.ndarray, axes, jacobian: bool):
-        if not self.kinds:
-            return radec_and_jacobian(rho) if jacobian else (radec(rho), None)
-        m_dim = self.dim
-        rho = np.broadcast_to(rho, np.broadcast_shapes(rho.shape, (len(self.kinds), 3)))
-        val = np.zeros(rho.shape[:-1] + (m_dim,))
-        jac = np.zeros(rho.shape[:-1] + (m_dim, 3)) if jacobian else None
-        for model, idx in self._groups():
-            ax = None if axes is None else axes[..., idx, :, :]
-            v, j = model.values_and_jacobian(rho[..., idx, :], ax)
-            val[..., idx, :model.dim] = v
-            if jacobian:
-                jac[..., idx, :model.dim, :] = j
-        return val, jac
+    def _make_columns(self, sensors: int):
+        models = self.models or (MODELS["radec"],) * sensors
+        clock = self.clock_index or (None,) * sensors
+        out = (np.array([m.code for m in models], dtype=np.int64),
+               np.array([m.dim for m in models], dtype=np.int64),
+               np.array([-1 if i is None else int(i) for i in clock], dtype=np.int64))
+        self._columns[sensors] = out
+        return out
+
+    def _run(self, x, site_m, axes, jacobian: bool):
+        x = np.asarray(x, dtype=float)
+        site = np.asarray(site_m, dtype=float)
+        s_count, n, m = site.shape[-2], x.shape[-1], self.dim
+        if axes is None:
+            lead = _lead((x, 1), (site, 2))
+            axes_f = np.zeros((1, 1, 3, 3))
+        else:
+            lead = _lead((x, 1), (site, 2), (axes, 3))
+            axes_f = flat(np.broadcast_to(axes, lead + np.shape(axes)[-3:]), 3)
+        xf = flat(np.broadcast_to(x, lead + (n,)), 1)
+        site_f = (flat(site, 2) if site.ndim == 2 else
+                  flat(np.broadcast_to(site, lead + site.shape[-2:]), 2))
+        count = xf.shape[0]
+        pred = np.empty((count, s_count, m))
+        jac = np.empty((count if jacobian else 1, s_count * m if jacobian else 1, n))
+        kind, dims, clock = self.columns(s_count)
+        _measure_many(xf, site_f, axes_f, kind, dims, clock, m, jacobian, pred, jac)
+        pred = pred.reshape(lead + (s_count, m))
+        return pred, jac.reshape(lead + (s_count, m, n)) if jacobian else None
 
     def evaluate(self, x: np.ndarray, site_m: np.ndarray, axes: np.ndarray | None = None
                  ) -> tuple[np.ndarray, np.ndarray]:
         """Predicted values ``(..., S, M)`` and their Jacobian with respect to the state
-        ``(..., S, M, n)`` for states ``(..., n)`` seen from sites ``(S, 3)`` (with local
-        axes ``(S, 3, 3)`` where a kind needs them)."""
-        rho = self._position(x) - site_m
-        pred, jr = radec_and_jacobian(rho) if not self.kinds else self._values(rho, axes, True)
-        n = x.shape[-1]
-        jac = np.zeros(jr.shape[:-1] + (n,))
-        jac[..., 0:3] = jr
-        for s, i in enumerate(self.clock_index):
-            if i is not None:
-                dt = x[..., i][..., None, None]
-                jac[..., s, :, 3:6] = jr[..., s, :, :] * dt
-                jac[..., s, :, i] = np.einsum("...ij,...j->...i", jr[..., s, :, :],
-                                              x[..., 3:6])
-        return pred, jac
+        ``(..., S, M, n)`` for states ``(..., n)`` seen from sites ``(..., S, 3)`` (with
+        local axes ``(..., S, 3, 3)`` where a kind needs them)."""
+        return self._run(x, site_m, axes, True)
 
     def predict(self, x: np.ndarray, site_m: np.ndarray, axes: np.ndarray | None = None
                 ) -> np.ndarray:
-        return self._values(self._position(x) - site_m, axes, False)[0]
-
-    def _wrapped(self) -> np.ndarray:
-        """``(S, M)`` or ``(M,)``: which entries are angles wrapped on the circle."""
-        if not self.kinds:
-            return np.array([True, False])
-        out = np.zeros((len(self.kinds), self.dim), dtype=bool)
-        for s, m in enumerate(self.models):
-            out[s, :m.dim] = m.wrapped
-        return out
+        return self._run(x, site_m, axes, False)[0]
 
     def residual(self, observed: np.ndarray, predicted: np.ndarray) -> np.ndarray:
         """``observed - predicted`` ``(..., S, M)``, angles wrapped to ``(-pi, pi]``."""
-        if not self.kinds:
-            return radec_residual(observed, predicted)
-        d = observed - predicted
-        return np.where(self._wrapped(), wrap_angle(d), d)
+        observed = np.asarray(observed, dtype=float)
+        predicted = np.asarray(predicted, dtype=float)
+        shape = np.broadcast_shapes(observed.shape, predicted.shape)
+        s_count = shape[-2]
+        out = np.empty((int(np.prod(shape[:-2], dtype=np.int64)),) + shape[-2:])
+        _residual_many(flat(np.broadcast_to(observed, shape), 2),
+                       flat(np.broadcast_to(predicted, shape), 2), self.columns(s_count)[0],
+                       out)
+        return out.reshape(shape)
 
     def variance(self, predicted: np.ndarray, sigma_rad: np.ndarray) -> np.ndarray:
         """Noise variances ``(..., S, M)`` (1 in padded entries)."""
-        if not self.kinds:
-            return radec_covariance(predicted[..., 1], sigma_rad)
-        out = np.ones(predicted.shape)
-        sig = np.broadcast_to(sigma_rad, predicted.shape[:-1])
-        for model, idx in self._groups():
-            out[..., idx, :model.dim] = model.variance(predicted[..., idx, :model.dim],
-                                                       sig[..., idx])
-        return out
+        predicted = np.asarray(predicted, dtype=float)
+        s_count = predicted.shape[-2]
+        sig = np.broadcast_to(np.asarray(sigma_rad, dtype=float), predicted.shape[:-1])
+        pf = flat(predicted, 2)
+        out = np.empty(pf.shape)
+        _variance_many(pf, flat(sig, 1), self.columns(s_count)[0], out)
+        return out.reshape(predicted.shape)
 
     def display_scale(self, predicted: np.ndarray) -> np.ndarray:
         """Factors from residual radians to each kind's display unit ``(..., S, M)`` (arcsec
@@ -333,6 +438,11 @@ class Measurements:
             out[..., idx, :model.dim] = model.display_scale(predicted[..., idx, :model.dim])
         return out
 
+    def _groups(self):
+        """``(model, column indices)`` per kind present."""
+        kinds = np.array(self.kinds)
+        return [(MODELS[k], np.flatnonzero(kinds == k)) for k in dict.fromkeys(self.kinds)]
+
     def sigma_scales(self, sensors: int) -> np.ndarray:
         """Each column's factor from a 1-sigma in radians to its display unit ``(S,)``."""
         models = self.models or (MODELS["radec"],) * sensors
@@ -341,6 +451,15 @@ class Measurements:
     def units(self, sensors: int) -> tuple[str, ...]:
         """Each column's display unit (``"arcsec"``, ``"deg"``)."""
         return tuple(m.unit for m in (self.models or (MODELS["radec"],) * sensors))
+
+    def _wrapped(self) -> np.ndarray:
+        """``(S, M)`` or ``(M,)``: which entries are angles wrapped on the circle."""
+        if not self.kinds:
+            return np.array([True, False])
+        out = np.zeros((len(self.kinds), self.dim), dtype=bool)
+        for s, m in enumerate(self.models):
+            out[s, :m.dim] = m.wrapped
+        return out
 
     def mean(self, values: np.ndarray, weights: np.ndarray) -> np.ndarray:
         """Weighted mean over sigma points: ``values`` ``(..., L, S, M)``, ``weights``

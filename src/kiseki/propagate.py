@@ -2,50 +2,53 @@
 
 The state takes classical RK4 steps; each step's transition matrix is ``exp(A_mid dt)`` with
 the Jacobian near the step midpoint (see :func:`rk4_transition`): second-order accurate, not
-the exact derivative of the RK4 map (within 0.2 % of it, tested).
+the exact derivative of the RK4 map (within 0.2 % of it, tested against the variational
+equations integrated by ``scipy.integrate.solve_ivp``).
 Step error and convergence order are checked in ``tests/test_propagate.py``; at the default
 0.25 s step it is centimetres over a Hayabusa arc, far below any filter uncertainty.
 
-Everything is vectorised over leading axes of ``x`` ``(..., n)``.
+The kernels (:func:`rk4_step`, :func:`rk4_transition`, :func:`propagate_state`,
+:func:`transition`, :func:`descend`) are the one implementation; the filters call them
+directly, and :func:`propagate`, :func:`propagate_stm` and :func:`descend_to_height` are their
+forms for a :class:`~kiseki.dynamics.ReentryDynamics` and states ``(..., n)`` (batches go to
+threads over the cores).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
-from typing import Protocol
 
 import numpy as np
 
+from kiseki.dynamics import ReentryDynamics, height, rates
 from kiseki.errors import InputError
+from kiseki.numerics import cores, each_run, flat, jit, mm
 
 #: Default largest RK4 step, s.
 DEFAULT_MAX_STEP_S = 0.25
+#: The most RK4 steps one propagation takes (about four minutes with the transition matrix
+#: on the 2-core VM): more is a mistyped epoch or step size, refused rather than run for
+#: hours (issue 10).
+MAX_SUBSTEPS = 2_000_000
 
 
-class Dynamics(Protocol):
-    """What a propagator needs of a dynamics model (:class:`~kiseki.dynamics.ReentryDynamics`)."""
-
-    @property
-    def size(self) -> int: ...
-
-    def rates(self, x: np.ndarray) -> np.ndarray: ...
-
-    def rates_and_jacobian(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
-
-    def height_m(self, x: np.ndarray) -> np.ndarray: ...
-
-
-def rk4_step(dyn: Dynamics, x: np.ndarray, dt: float) -> np.ndarray:
-    """One classical RK4 step of length ``dt`` (s)."""
-    k1 = dyn.rates(x)
-    k2 = dyn.rates(x + 0.5 * dt * k1)
-    k3 = dyn.rates(x + 0.5 * dt * k2)
-    k4 = dyn.rates(x + dt * k3)
+@jit
+def rk4_step(x, dt, f, di, atm, walk):
+    """One classical RK4 step of length ``dt`` (s) of the state ``x`` ``(n,)``."""
+    n = x.shape[0]
+    k1, k2, k3, k4 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    none = np.empty((1, 1))
+    rates(x, f, di, atm, walk, False, k1, none)
+    rates(x + (0.5 * dt) * k1, f, di, atm, walk, False, k2, none)
+    rates(x + (0.5 * dt) * k2, f, di, atm, walk, False, k3, none)
+    rates(x + dt * k3, f, di, atm, walk, False, k4, none)
     return x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
-def rk4_transition(dyn: Dynamics, x: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """One RK4 step of the state ``(..., n)`` and the transition matrix of the step.
+@jit
+def rk4_transition(x, dt, f, di, atm, walk):
+    """One RK4 step of the state ``(n,)`` and the transition matrix of the step.
 
     The state takes the classical RK4 step. The transition matrix of the step is
     ``exp(A_mid dt)`` (4th-order series), ``A_mid`` being the Jacobian at the second RK4
@@ -53,67 +56,164 @@ def rk4_transition(dyn: Dynamics, x: np.ndarray, dt: float) -> tuple[np.ndarray,
     local error is third order in ``dt`` (first Magnus term). The Jacobian costs one
     evaluation per step instead of four.
     """
-    k1 = dyn.rates(x)
-    k2, a = dyn.rates_and_jacobian(x + (0.5 * dt) * k1)
-    k3 = dyn.rates(x + (0.5 * dt) * k2)
-    k4 = dyn.rates(x + dt * k3)
+    n = x.shape[0]
+    k1, k2, k3, k4 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    a = np.empty((n, n))
+    rates(x, f, di, atm, walk, False, k1, a)
+    rates(x + (0.5 * dt) * k1, f, di, atm, walk, True, k2, a)
+    rates(x + (0.5 * dt) * k2, f, di, atm, walk, False, k3, a)
+    rates(x + dt * k3, f, di, atm, walk, False, k4, a)
     x_new = x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
     ah = a * dt
-    ah2 = ah @ ah
-    eye = _eye(x.shape[-1])
-    phi = (ah + eye) + ah2 @ (ah2 * (1.0 / 24.0) + ah * (1.0 / 6.0) + 0.5 * eye)
+    ah2 = mm(ah, ah)
+    eye = np.eye(n)
+    phi = (ah + eye) + mm(ah2, ah2 * (1.0 / 24.0) + ah * (1.0 / 6.0) + 0.5 * eye)
     return x_new, phi
 
 
-_EYES: dict[int, np.ndarray] = {}
-
-
-def _eye(n: int) -> np.ndarray:
-    """A cached read-only identity matrix."""
-    if n not in _EYES:
-        e = np.eye(n)
-        e.flags.writeable = False
-        _EYES[n] = e
-    return _EYES[n]
-
-
-#: The most RK4 steps one propagation takes (about four minutes with the transition matrix
-#: on the 2-core VM): more is a mistyped epoch or step size, refused rather than run for
-#: hours (issue 10).
-MAX_SUBSTEPS = 2_000_000
-
-
-def _substeps(duration_s: float, max_step_s: float) -> tuple[int, float]:
-    if not (np.isfinite(duration_s) and np.isfinite(max_step_s) and max_step_s > 0):
-        raise InputError(f"cannot propagate {duration_s} s in steps of {max_step_s} s "
-                         "(finite numbers expected); check the epochs and max_step_s")
+@jit
+def substeps(duration_s, max_step_s):
+    """``(steps, step)`` of a propagation over ``duration_s`` in equal steps of at most
+    ``max_step_s``; ``steps`` 0 where it is refused (not finite, or more than
+    :data:`MAX_SUBSTEPS`)."""
+    if not (math.isfinite(duration_s) and math.isfinite(max_step_s) and max_step_s > 0):
+        return 0, 0.0
     steps = abs(duration_s) / max_step_s
     if steps > MAX_SUBSTEPS:
-        raise InputError(f"propagating {duration_s:.6g} s in steps of at most {max_step_s:g} s "
-                         f"takes {steps:.3g} RK4 steps (the limit is {MAX_SUBSTEPS:.0e}: hours "
-                         "of computing); check the epochs and max_step_s")
-    n = max(1, int(np.ceil(steps - 1e-9)))
-    return n, duration_s / n
+        return 0, 0.0
+    k = max(1, int(math.ceil(steps - 1e-9)))
+    return k, duration_s / k
 
 
-def propagate(dyn: Dynamics, x: np.ndarray, duration_s: float,
+@jit
+def propagate_state(x, dt, max_step_s, f, di, atm, walk):
+    """State after ``dt`` (``ok`` False where :func:`substeps` refuses it)."""
+    steps, h = substeps(dt, max_step_s)
+    if steps == 0:
+        return x.copy(), False
+    xf = x.copy()
+    for _ in range(steps):
+        xf = rk4_step(xf, h, f, di, atm, walk)
+    return xf, True
+
+
+@jit
+def transition(x, dt, max_step_s, f, di, atm, walk):
+    """State and transition matrix ``dx(t+T)/dx(t)`` after ``dt``; ``ok`` False where
+    :func:`substeps` refuses it."""
+    steps, h = substeps(dt, max_step_s)
+    if steps == 0:
+        return x.copy(), np.eye(x.shape[0]), False
+    xf, phi = rk4_transition(x, h, f, di, atm, walk)
+    for _ in range(steps - 1):
+        xf, step = rk4_transition(xf, h, f, di, atm, walk)
+        phi = mm(step, phi)
+    return xf, phi, True
+
+
+@jit
+def descend(x0, height_m, step_s, max_duration_s, f, di, atm, walk):
+    """Time (s, NaN when not reached within ``max_duration_s``) and state at which the
+    trajectory from ``x0`` first descends through ``height_m``: RK4 steps of ``step_s``,
+    the bracketing step refined by bisection on RK4 sub-steps to 1 us."""
+    if height(x0, f) <= height_m:
+        return 0.0, x0.copy()
+    bisections = int(math.ceil(math.log2(step_s / 1e-6)))
+    x = x0.copy()
+    t = 0.0
+    while t < max_duration_s:
+        x_new = rk4_step(x, step_s, f, di, atm, walk)
+        if height(x_new, f) <= height_m:
+            lo, hi = 0.0, step_s
+            for _ in range(bisections):
+                mid = 0.5 * (lo + hi)
+                if height(rk4_step(x, mid, f, di, atm, walk), f) <= height_m:
+                    hi = mid
+                else:
+                    lo = mid
+            return t + hi, rk4_step(x, hi, f, di, atm, walk)
+        x = x_new
+        t += step_s
+    return math.nan, np.full(x0.shape[0], math.nan)
+
+
+@jit
+def _propagate_many(x, dt, max_step_s, f, di, atm, walks, out):
+    for b in range(x.shape[0]):
+        out[b], _ = propagate_state(x[b], dt, max_step_s, f, di, atm,
+                                    walks[min(b, walks.shape[0] - 1)])
+
+
+@jit
+def _transition_many(x, dt, max_step_s, f, di, atm, walks, out_x, out_phi):
+    for b in range(x.shape[0]):
+        out_x[b], out_phi[b], _ = transition(x[b], dt, max_step_s, f, di, atm,
+                                             walks[min(b, walks.shape[0] - 1)])
+
+
+@jit
+def _descend_many(x, height_m, step_s, max_duration_s, f, di, atm, walks, out_t, out_x):
+    for b in range(x.shape[0]):
+        out_t[b], out_x[b] = descend(x[b], height_m, step_s, max_duration_s, f, di, atm,
+                                     walks[min(b, walks.shape[0] - 1)])
+
+
+def check_steps(duration_s, max_step_s: float) -> None:
+    """Raise the located :class:`~kiseki.errors.InputError` where a propagation over
+    ``duration_s`` (any shape) would be refused by :func:`substeps`."""
+    for d in np.ravel(np.asarray(duration_s, dtype=float)):
+        if substeps(float(d), float(max_step_s))[0] == 0:
+            steps = abs(d) / max_step_s if max_step_s > 0 else math.inf
+            if not (np.isfinite(d) and np.isfinite(max_step_s) and max_step_s > 0):
+                raise InputError(f"cannot propagate {d} s in steps of {max_step_s} s "
+                                 "(finite numbers expected); check the epochs and max_step_s")
+            raise InputError(f"propagating {d:.6g} s in steps of at most {max_step_s:g} s "
+                             f"takes {steps:.3g} RK4 steps (the limit is {MAX_SUBSTEPS:.0e}: "
+                             "hours of computing); check the epochs and max_step_s")
+
+
+def _chunks(count: int, work) -> None:
+    """``work(start, stop)`` over ``count`` items in one chunk per usable core."""
+    parts = min(count, cores()) if count >= 8 else 1
+    edges = np.linspace(0, count, parts + 1).astype(int)
+    for _ in each_run(parts, lambda i: work(edges[i], edges[i + 1])):
+        pass
+
+
+def propagate(dyn: ReentryDynamics, x: np.ndarray, duration_s: float,
               max_step_s: float = DEFAULT_MAX_STEP_S) -> np.ndarray:
     """State after ``duration_s`` (may be negative): RK4, equal steps of at most ``max_step_s``."""
-    n, h = _substeps(duration_s, max_step_s)
-    for _ in range(n):
-        x = rk4_step(dyn, x, h)
-    return x
+    check_steps(duration_s, max_step_s)
+    x = np.asarray(x, dtype=float)
+    xf = flat(x, 1)
+    walks = dyn.walks_for(x.shape[:-1])
+    out = np.empty(xf.shape)
+
+    def work(a, b):
+        _propagate_many(xf[a:b], float(duration_s), float(max_step_s), dyn.f, dyn.di, dyn.atm,
+                        walks if walks.shape[0] == 1 else walks[a:b], out[a:b])
+
+    _chunks(xf.shape[0], work)
+    return out.reshape(x.shape)
 
 
-def propagate_stm(dyn: Dynamics, x: np.ndarray, duration_s: float,
+def propagate_stm(dyn: ReentryDynamics, x: np.ndarray, duration_s: float,
                   max_step_s: float = DEFAULT_MAX_STEP_S) -> tuple[np.ndarray, np.ndarray]:
     """State and transition matrix ``dx(t+T)/dx(t)`` after ``duration_s``."""
-    n, h = _substeps(duration_s, max_step_s)
-    x, phi = rk4_transition(dyn, np.asarray(x, dtype=float), h)
-    for _ in range(n - 1):
-        x, step = rk4_transition(dyn, x, h)
-        phi = step @ phi
-    return x, phi
+    check_steps(duration_s, max_step_s)
+    x = np.asarray(x, dtype=float)
+    xf = flat(x, 1)
+    n = x.shape[-1]
+    walks = dyn.walks_for(x.shape[:-1])
+    out_x, out_phi = np.empty(xf.shape), np.empty(xf.shape + (n,))
+
+    def work(a, b):
+        _transition_many(xf[a:b], float(duration_s), float(max_step_s), dyn.f, dyn.di,
+                         dyn.atm, walks if walks.shape[0] == 1 else walks[a:b], out_x[a:b],
+                         out_phi[a:b])
+
+    _chunks(xf.shape[0], work)
+    return out_x.reshape(x.shape), out_phi.reshape(x.shape + (n,))
 
 
 @dataclass(frozen=True)
@@ -132,47 +232,20 @@ class Crossing:
     x: np.ndarray
 
 
-def descend_to_height(dyn: Dynamics, x0: np.ndarray, height_m: float, *,
+def descend_to_height(dyn: ReentryDynamics, x0: np.ndarray, height_m: float, *,
                       step_s: float = DEFAULT_MAX_STEP_S, max_duration_s: float = 3600.0
                       ) -> Crossing:
-    """Propagate until each trajectory first descends through ``height_m`` (an event).
-
-    The step that brackets the crossing is refined by bisection on RK4 sub-steps to 1 us.
-    Use ``height_m = 0`` for ground impact on the ellipsoid.
-    """
+    """Propagate until each trajectory first descends through ``height_m`` (an event,
+    :func:`descend`). Use ``height_m = 0`` for ground impact on the ellipsoid."""
     x = np.asarray(x0, dtype=float)
-    batch = x.shape[:-1]
-    t_hit = np.full(batch, np.nan)
-    x_hit = np.full(x.shape, np.nan)
-    t = 0.0
-    done = dyn.height_m(x) <= height_m
-    t_hit[done] = 0.0
-    x_hit[done] = x[done]
-    while not np.all(done) and t < max_duration_s:
-        x_new = rk4_step(dyn, x, step_s)
-        crossed = (dyn.height_m(x_new) <= height_m) & ~done
-        if np.any(crossed):
-            lo = np.zeros(np.count_nonzero(crossed))
-            hi = np.full_like(lo, step_s)
-            xs = x[crossed]
-            for _ in range(int(np.ceil(np.log2(step_s / 1e-6)))):
-                mid = 0.5 * (lo + hi)
-                below = dyn.height_m(_rk4_vardt(dyn, xs, mid)) <= height_m
-                hi = np.where(below, mid, hi)
-                lo = np.where(below, lo, mid)
-            t_hit[crossed] = t + hi
-            x_hit[crossed] = _rk4_vardt(dyn, xs, hi)
-            done = done | crossed
-        x = x_new
-        t += step_s
-    return Crossing(t_hit, x_hit)
+    xf = flat(x, 1)
+    walks = dyn.walks_for(x.shape[:-1])
+    t_hit, x_hit = np.empty(xf.shape[0]), np.empty(xf.shape)
 
+    def work(a, b):
+        _descend_many(xf[a:b], float(height_m), float(step_s), float(max_duration_s), dyn.f,
+                      dyn.di, dyn.atm, walks if walks.shape[0] == 1 else walks[a:b],
+                      t_hit[a:b], x_hit[a:b])
 
-def _rk4_vardt(dyn: Dynamics, x: np.ndarray, dt: np.ndarray) -> np.ndarray:
-    """RK4 step with a per-trajectory step length ``dt`` ``(...)``."""
-    h = dt[..., None]
-    k1 = dyn.rates(x)
-    k2 = dyn.rates(x + 0.5 * h * k1)
-    k3 = dyn.rates(x + 0.5 * h * k2)
-    k4 = dyn.rates(x + h * k3)
-    return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    _chunks(xf.shape[0], work)
+    return Crossing(t_hit.reshape(x.shape[:-1]), x_hit.reshape(x.shape))

@@ -9,9 +9,10 @@ from pathlib import Path
 
 import numpy as np
 
+from kiseki import numerics
 from kiseki.apps.land import check_landing_args, land_estimate
 from kiseki.errors import InputError
-from kiseki.estimation import compiled
+from kiseki.estimation import ekf
 from kiseki.estimation.model import GATED, FilterConfig
 from kiseki.estimation.parameters import ParameterRegistry
 from kiseki.estimation.solve import Estimate, solve_series
@@ -81,8 +82,8 @@ def run(args, command: str | None = None) -> int:
     t0 = time.perf_counter()
     if getattr(args, "land", False):
         check_landing_args(args)
-    if compiled.cold():
-        print(compiled.COLD_NOTICE, file=sys.stderr)
+    if numerics.cold(ekf.arc):
+        print(numerics.COLD_NOTICE, file=sys.stderr)
     # Read: every input file, before any computing.
     sensors = read_sensors(args.sensors) if args.sensors else ()
     initial = read_initial(args.initial) if args.initial else None

@@ -6,8 +6,9 @@ import dataclasses
 import sys
 from pathlib import Path
 
+from kiseki import numerics
 from kiseki.errors import InputError
-from kiseki.estimation import compiled
+from kiseki.estimation import ekf
 from kiseki.io.staging import staged_folder
 from kiseki.io.study_products import write_study
 from kiseki.io.summary import run_header
@@ -39,8 +40,8 @@ def run(args, progress_factory=None) -> int:
     out = Path(args.out or f"{scenario.name}-study")
     print(f"kiseki study {scenario.name}: {args.runs or scenario.runs} runs per configuration",
           file=sys.stderr)
-    if compiled.cold():
-        print(compiled.COLD_NOTICE, file=sys.stderr)
+    if numerics.cold(ekf.arc):
+        print(numerics.COLD_NOTICE, file=sys.stderr)
     command = getattr(args, "command_line", None)
     with staged_folder(out, command, getattr(args, "force", False)) as folder:
         result = run_study(scenario, runs=args.runs, rates_hz=args.rates,

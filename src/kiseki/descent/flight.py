@@ -29,14 +29,9 @@ import numpy as np
 
 from kiseki.descent.drag import DragTable
 from kiseki.descent.profile import Profile
-from kiseki.dynamics import J2_EARTH, MU_EARTH_M3_S2, R_EARTH_M
-from kiseki.frames import (
-    _EP2,
-    ERA_RATE_RAD_S,
-    WGS84_A_M,
-    WGS84_B_M,
-    WGS84_E2,
-)
+from kiseki.dynamics import gravity
+from kiseki.frames import ERA_RATE_RAD_S, enu_basis, itrs_to_geodetic
+from kiseki.numerics import flat, jit
 
 #: Sea-level density for the canopy terminal speed, kg/m^3 (US76).
 RHO_SEA_LEVEL_KG_M3 = 1.225
@@ -83,40 +78,30 @@ class Landing:
     track_itrs_m: np.ndarray
 
 
+@jit
+def _gravity_many(r, out):
+    for i in range(r.shape[0]):
+        out[i, 0], out[i, 1], out[i, 2] = gravity(r[i, 0], r[i, 1], r[i, 2], 0.0, 0.0, 1.0,
+                                                  True)
+
+
 def gravity_itrs(r: np.ndarray) -> np.ndarray:
-    """Point mass + J2 gravitational acceleration (m/s^2) at ITRS positions ``(..., 3)``."""
-    x, y, z = r[..., 0], r[..., 1], r[..., 2]
-    r2 = x * x + y * y + z * z
-    rn = np.sqrt(r2)
-    k = -MU_EARTH_M3_S2 / (r2 * rn)
-    j = 1.5 * J2_EARTH * R_EARTH_M**2 / r2
-    zz = 5.0 * z * z / r2
-    return np.stack([k * x * (1.0 + j * (1.0 - zz)), k * y * (1.0 + j * (1.0 - zz)),
-                     k * z * (1.0 + j * (3.0 - zz))], axis=-1)
+    """Point mass + J2 gravitational acceleration (m/s^2) at ITRS positions ``(..., 3)``
+    (:func:`kiseki.dynamics.gravity` about the ITRS z axis)."""
+    r = np.asarray(r, dtype=float)
+    rf = flat(r, 1)
+    out = np.empty(rf.shape)
+    _gravity_many(rf, out)
+    return out.reshape(r.shape)
 
 
 def _enu_to_itrs(lat, lon, east, north, up):
-    sl, cl, so, co = np.sin(lat), np.cos(lat), np.sin(lon), np.cos(lon)
-    return np.stack([-so * east - sl * co * north + cl * co * up,
-                     co * east - sl * so * north + cl * so * up,
-                     cl * north + sl * up], axis=-1)
-
-
-def _geodetic_low(r):
-    """WGS84 latitude, longitude (rad), height (m): Bowring's formula with one refinement,
-    below 1 mm from -1 to 100 km height (``tests/test_descent_flight.py``)."""
-    x, y, z = r[..., 0], r[..., 1], r[..., 2]
-    p = np.hypot(x, y)
-    beta = np.arctan2(z * WGS84_A_M, p * WGS84_B_M)
-    sb, cb = np.sin(beta), np.cos(beta)
-    lat = np.arctan2(z + _EP2 * WGS84_B_M * sb**3, p - WGS84_E2 * WGS84_A_M * cb**3)
-    sl, cl = np.sin(lat), np.cos(lat)
-    n = WGS84_A_M / np.sqrt(1.0 - WGS84_E2 * sl * sl)
-    return lat, np.arctan2(y, x), p * cl + z * sl - WGS84_A_M * WGS84_A_M / n
+    enu = np.stack(np.broadcast_arrays(east, north, up), axis=-1)
+    return np.einsum("...i,...ij->...j", enu, enu_basis(lat, lon))
 
 
 def _wind(profile: Profile, r, offsets):
-    lat, lon, h = _geodetic_low(r)
+    lat, lon, h = itrs_to_geodetic(r)
     air = profile.at(h, offsets)
     wind = _enu_to_itrs(lat, lon, air.wind_east_m_s, air.wind_north_m_s, 0.0)
     return lat, lon, h, air, wind
@@ -161,7 +146,7 @@ def _crossing(x0, x1, dt, level):
     lo, hi = np.zeros(dt.shape), np.ones(dt.shape)
     for _ in range(_BISECTIONS):
         mid = 0.5 * (lo + hi)
-        below = _geodetic_low(_hermite(x0, x1, mid, dt))[2] <= level
+        below = itrs_to_geodetic(_hermite(x0, x1, mid, dt))[2] <= level
         hi = np.where(below, mid, hi)
         lo = np.where(below, lo, mid)
     return hi
@@ -178,7 +163,7 @@ def fly(x0_itrs: np.ndarray, params: FlightParameters, profile: Profile, drag: D
     land_t = np.full(n, np.nan)
     canopy_h = (np.full(n, np.nan) if params.canopy_height_m is None
                 else np.asarray(params.canopy_height_m, dtype=float))
-    h = _geodetic_low(x[:, :3])[2]
+    h = itrs_to_geodetic(x[:, :3])[2]
     mode = np.where(h <= canopy_h, 1, 0)  # 0 ballistic, 1 under canopy
     done = h <= ground_height_m
     land_r[done], land_t[done] = x[done, :3], 0.0
@@ -201,7 +186,7 @@ def fly(x0_itrs: np.ndarray, params: FlightParameters, profile: Profile, drag: D
             k3, _ = ballistic_rates(xb + 0.5 * d * k2, profile, drag, pb)
             k4, _ = ballistic_rates(xb + d * k3, profile, drag, pb)
             xn = xb + d / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-            hn = _geodetic_low(xn[:, :3])[2]
+            hn = itrs_to_geodetic(xn[:, :3])[2]
             level = np.where(np.isfinite(canopy_h[ib]), np.maximum(canopy_h[ib], ground),
                              ground)
             hit = hn <= level
@@ -232,7 +217,7 @@ def fly(x0_itrs: np.ndarray, params: FlightParameters, profile: Profile, drag: D
             k4 = canopy_velocity(r + d * k3, profile, pc)
             rn = r + d / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
             vn = canopy_velocity(rn, profile, pc)
-            hn = _geodetic_low(rn)[2]
+            hn = itrs_to_geodetic(rn)[2]
             hit = hn <= ground
             x[ic, 3:] = k1
             if np.any(hit):

@@ -22,10 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from kiseki.atmosphere import exponential_density, interpolate_walk
+from kiseki.atmosphere import interpolate_walk, pack_walk
 from kiseki.estimation.model import GaussianState, Model
 from kiseki.observations import ObservationSet
-from kiseki.propagate import propagate
 
 
 @dataclass(frozen=True)
@@ -146,21 +145,17 @@ class _Problem:
         base = self.model.dynamics
         changes = {"cd_index": 6 if cd is not None else None, "log_density_scale_index": None}
         if nodes is not None:
-            grid = self.node_heights
-
-            def density(h):
-                rho, drho = exponential_density(h)
-                f = np.exp(interpolate_walk(nodes, grid, h))
-                return rho * f, drho * f
-
-            changes["density"] = density
-        dyn = dataclasses.replace(base, **changes) if hasattr(base, "density") else base
+            changes["walk"] = pack_walk(nodes, self.node_heights)
+        plain = (cd is None and nodes is None
+                 and getattr(base, "log_density_scale_index", None) is None)
+        model = self.model if plain else dataclasses.replace(
+            self.model, dynamics=dataclasses.replace(base, **changes))
         x = x6 if cd is None else np.concatenate([x6, cd[:, None]], axis=-1)
         out = np.empty((x.shape[0], self.obs.t_s.size, 6))
         t = t0
         for k, tk in enumerate(self.obs.t_s):
             if tk != t:
-                x = propagate(dyn, x, float(tk - t), self.model.config.max_step_s)
+                x = model.propagate(x, float(tk - t))
                 t = float(tk)
             out[:, k] = x[:, :6]
         return out

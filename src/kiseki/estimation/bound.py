@@ -11,20 +11,24 @@ accounts for the density fluctuations the estimators must track. It is computed 
 Monte Carlo truth trajectory and averaged over runs (the bound matrices, so that
 ``sqrt(mean trace)`` compares with an RMS error). The smoothed bound applies the RTS
 recursion to the same matrices. Every valid measurement counts (the bound knows no gate).
+
+The recursion is the kernel :func:`crlb`, one truth at a time (runs on threads).
 """
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from kiseki.estimation import compiled
-from kiseki.estimation.model import Model
+from kiseki.dynamics import height
+from kiseki.errors import NumericalError
+from kiseki.estimation.model import Model, add_noise
 from kiseki.estimation.smoother import rts
+from kiseki.measurements import measure, variance
+from kiseki.numerics import arg, each_run, jit, mm, mt, spd_inverse
 from kiseki.observations import ObservationSet
-from kiseki.propagate import propagate_stm
+from kiseki.propagate import check_steps, transition
 
 
 @dataclass(frozen=True)
@@ -76,18 +80,60 @@ class BoundSummary:
         return np.sqrt(np.mean(t[..., 1], axis=0))
 
 
-def _measurement_information(model: Model, x: np.ndarray, site: np.ndarray,
-                             sigma: np.ndarray, valid: np.ndarray,
-                             axes: np.ndarray | None = None) -> np.ndarray:
-    """``H^T R^-1 H`` ``(..., n, n)`` of all valid sensors at the true states (padded
-    entries have zero rows of ``H``)."""
-    pred, jac = model.measurement.evaluate(x, site, axes)  # (..., S, M), (..., S, M, n)
-    w = np.where(valid[..., None], 1.0 / model.measurement.variance(pred, sigma), 0.0)
-    return np.einsum("...sai,...sa,...saj->...ij", jac, w, jac)
-
-
-def _axes(obs: ObservationSet, k: int) -> np.ndarray | None:
-    return None if obs.site_axes is None else obs.site_axes[k]
+@jit
+def crlb(truth, t0, t_s, p0, site, sigma, valid, axes, f, di, atm, walk, max_step_s, qa,
+         per_s, per_km, kind, dims, clock, o_pf, o_pp, o_cross):
+    """The PCRLB recursion along one true trajectory ``(K, n)`` into ``o_pf`` (filtered),
+    ``o_pp`` (predicted) and ``o_cross`` ``(K, n, n)``: ``J_k = (Q_k + F_k J_{k-1}^-1
+    F_k^T)^-1 + H_k^T R_k^-1 H_k`` with ``F``, ``H`` on the truth. Returns ``K``, or the
+    first epoch whose propagation or information matrix failed."""
+    k_count, n = truth.shape
+    m = 2 if np.any(dims == 2) else 1
+    info, ok = spd_inverse(p0)
+    if not ok:
+        return 0
+    p_post = p0.copy()
+    x_prev = truth[0]
+    t_prev = t0
+    for k in range(k_count):
+        dt = t_s[k] - t_prev
+        if dt != 0.0:
+            _, phi, ok = transition(x_prev, dt, max_step_s, f, di, atm, walk)
+            if not ok:
+                return k
+            q = np.zeros((n, n))
+            add_noise(q, height(x_prev, f), height(truth[k], f), dt, per_s, per_km, qa)
+            cross = mt(p_post, phi)
+            pp = mm(phi, cross) + q
+            o_cross[k] = cross
+            info, ok = spd_inverse(pp)  # (Q + F J^-1 F^T)^-1
+            if not ok:
+                return k
+        else:
+            pp = p_post.copy()
+            o_cross[k] = pp
+        o_pp[k] = pp
+        pred, hmat, _ = measure(truth[k], site[k], axes[min(k, axes.shape[0] - 1)], kind,
+                                dims, clock, m, True)
+        rdiag = variance(pred, sigma[k], kind)
+        for s in range(site.shape[1]):
+            if valid[k, s]:
+                for c in range(dims[s]):
+                    row = s * m + c
+                    w = 1.0 / rdiag[s, c]
+                    for i in range(n):
+                        hi = hmat[row, i] * w
+                        if hi != 0.0:
+                            for j in range(n):
+                                info[i, j] += hi * hmat[row, j]
+        pk, ok = spd_inverse(info)
+        if not ok:
+            return k
+        p_post = 0.5 * (pk + pk.T)
+        o_pf[k] = p_post
+        x_prev = truth[k]
+        t_prev = t_s[k]
+    return k_count
 
 
 def posterior_crlb(model: Model, truth: np.ndarray, observations: ObservationSet,
@@ -97,13 +143,9 @@ def posterior_crlb(model: Model, truth: np.ndarray, observations: ObservationSet
     ``(n, n)`` or ``(runs, n, n)`` at ``t0_s`` (default: the first epoch).
 
     ``groups``: the observations hold ``groups`` sensor selections of the same runs, one
-    after the other along the run axis (``groups * runs``); the truth is propagated once
-    and its transition matrices shared."""
+    after the other along the run axis (``groups * runs``)."""
     obs = observations
     model = model.for_observations(obs)
-    kern = compiled.kernel_for(model, len(obs.sensors))
-    if kern is None:
-        return _posterior_crlb(model, truth, obs, p0, t0_s, groups)
     runs, k_count, n = truth.shape[0] * groups, truth.shape[1], truth.shape[2]
     out = [np.empty((runs, k_count, n, n)) for _ in range(3)]
 
@@ -111,99 +153,54 @@ def posterior_crlb(model: Model, truth: np.ndarray, observations: ObservationSet
         for o, a in zip(out, arrays, strict=True):
             o[r] = a
 
-    _compiled_runs(kern, model, truth, obs, p0, t0_s, groups, keep)
+    _runs(model, truth, obs, p0, t0_s, groups, keep)
     p_f, p_pred, cross = out
     _, p_s = rts(p_f, p_pred, cross)
     return BoundResult(np.asarray(obs.t_s, dtype=float), p_f, p_s, p_pred, cross)
 
 
-def _posterior_crlb(model: Model, truth: np.ndarray, obs: ObservationSet, p0: np.ndarray,
-                    t0_s: float | None, groups: int) -> BoundResult:
-    """The pure recursion of :func:`posterior_crlb`, batched over runs."""
-    k_count = obs.t_s.size
-    unique = truth
-    truth = np.concatenate([truth] * groups) if groups > 1 else truth
-    runs = truth.shape[0]
-    n = truth.shape[-1]
-    valid = np.broadcast_to(obs.valid, (runs,) + obs.valid.shape[-2:])
-    sigma = np.broadcast_to(obs.sigma_rad, (runs,) + obs.sigma_rad.shape[-2:])
-    p_f = np.empty((runs, k_count, n, n))
-    p_pred = np.empty_like(p_f)
-    cross = np.empty_like(p_f)
-    eye = np.eye(n)
-    t_prev = float(obs.t_s[0] if t0_s is None else t0_s)
-    info = np.broadcast_to(np.linalg.inv(p0), (runs, n, n)).copy()
-    x_prev = unique[:, 0]
-    for k in range(k_count):
-        dt = float(obs.t_s[k] - t_prev)
-        if dt != 0.0:
-            _, f = propagate_stm(model.dynamics, x_prev, dt, model.config.max_step_s)
-            q = np.zeros(f.shape)
-            model.add_process_noise(q, x_prev, unique[:, k], dt)
-            if groups > 1:
-                f, q = np.concatenate([f] * groups), np.concatenate([q] * groups)
-            p_prev = np.linalg.inv(info)
-            pp = f @ p_prev @ np.swapaxes(f, -1, -2) + q
-            cross[:, k] = p_prev @ np.swapaxes(f, -1, -2)
-            info = np.linalg.inv(pp)  # (Q + F J^-1 F^T)^-1
-        else:
-            pp = np.linalg.inv(info)
-            cross[:, k] = pp
-        p_pred[:, k] = pp
-        info = info.copy()
-        info += _measurement_information(model, truth[:, k], obs.site_m[k], sigma[:, k],
-                                         valid[:, k], _axes(obs, k))
-        pk = np.linalg.solve(info, eye)
-        p_f[:, k] = 0.5 * (pk + np.swapaxes(pk, -1, -2))
-        x_prev, t_prev = unique[:, k], float(obs.t_s[k])
-    _, p_s = rts(p_f, p_pred, cross)
-    return BoundResult(np.asarray(obs.t_s, dtype=float), p_f, p_s, p_pred, cross)
-
-
-def _compiled_runs(kern, model: Model, truth: np.ndarray, obs: ObservationSet, p0: np.ndarray,
-                   t0_s: float | None, groups: int, keep) -> None:
-    """The bound of every run (``groups`` copies of the truth) through the compiled
-    recursion, one run at a time on threads: ``keep(r, p_f, p_pred, cross)`` receives each.
-    A run the kernel cannot finish is computed by the pure recursion (which raises its own
-    error if it fails too)."""
+def _runs(model: Model, truth: np.ndarray, obs: ObservationSet, p0: np.ndarray,
+          t0_s: float | None, groups: int, keep) -> None:
+    """The bound of every run (``groups`` copies of the truth) through :func:`crlb`, one run
+    at a time on threads: ``keep(r, p_f, p_pred, cross)`` receives each."""
     truth = np.concatenate([truth] * groups) if groups > 1 else truth
     runs, k_count, n = truth.shape
     valid = np.broadcast_to(obs.valid, (runs,) + obs.valid.shape[-2:])
     sigma = np.broadcast_to(obs.sigma_rad, (runs,) + obs.sigma_rad.shape[-2:])
     p0 = np.broadcast_to(p0, (runs, n, n))
-    t_s, site = compiled.arg(obs.t_s), compiled.arg(obs.site_m)
-    axes = (np.zeros((1, len(obs.sensors), 3, 3)) if obs.site_axes is None else
-            compiled.arg(obs.site_axes))
+    t_s, site = arg(obs.t_s), arg(obs.site_m)
+    axes = np.zeros((1, len(obs.sensors), 3, 3)) if obs.site_axes is None else arg(obs.site_axes)
     t0 = float(obs.t_s[0] if t0_s is None else t0_s)
+    nc, dyn = model.noise, model.dynamics
+    if k_count:
+        check_steps(np.max(np.abs(np.diff(np.concatenate([[t0], obs.t_s])))), nc.max_step_s)
+    kind, dims, clock, _ = model.columns_for(len(obs.sensors))
+    walks = dyn.walks_for((runs,))
 
     def one(r: int) -> None:
         p_f, p_pred, cross = (np.empty((k_count, n, n)) for _ in range(3))
-        k = compiled._crlb(compiled.arg(truth[r]), t0, t_s, compiled.arg(p0[r]), site,
-                           compiled.arg(sigma[r]), compiled.arg(valid[r], bool), axes,
-                           kern.dyn_f, kern.dyn_i, kern.atmosphere, kern.walk_per_s,
-                           kern.walk_per_km, kern.kind, kern.dims, kern.clock, p_f, p_pred,
-                           cross)
-        if k < k_count:  # the pure recursion on this run alone
-            one_run = dataclasses.replace(obs, valid=valid[r:r + 1], sigma_rad=sigma[r:r + 1])
-            with compiled.switched_off():
-                pure = _posterior_crlb(model, truth[r:r + 1], one_run, p0[r], t0_s, 1)
-            p_f, p_pred, cross = pure.p_filter[0], pure.p_pred[0], pure.cross[0]
+        k = crlb(arg(truth[r]), t0, t_s, arg(p0[r]), site, arg(sigma[r]),
+                 arg(valid[r], bool), axes, dyn.f, dyn.di, dyn.atm,
+                 walks[min(r, walks.shape[0] - 1)], nc.max_step_s,
+                 nc.acceleration_noise_m2_s3, nc.walk_per_s, nc.walk_per_km, kind, dims, clock,
+                 p_f, p_pred, cross)
+        if k < k_count:
+            raise NumericalError(f"the Cramer-Rao bound of run {r} failed (an information "
+                                 "matrix that is not positive definite, or a propagation "
+                                 "that left the finite range)", t_s=float(t_s[k]))
         keep(r, p_f, p_pred, cross)
 
-    for _ in compiled.each_run(runs, one):
+    for _ in each_run(runs, one):
         pass
 
 
 def bound_summary(model: Model, truth: np.ndarray, observations: ObservationSet,
                   p0: np.ndarray, t0_s: float | None = None, groups: int = 1) -> BoundSummary:
     """:meth:`BoundResult.summary` of :func:`posterior_crlb` without keeping the bound's
-    covariances: with the compiled kernels each run's bound is smoothed and reduced to its
-    traces on its own, so memory grows with the traces only (a Monte Carlo study's need)."""
+    covariances: each run's bound is smoothed and reduced to its traces on its own, so
+    memory grows with the traces only (a Monte Carlo study's need)."""
     obs = observations
     model = model.for_observations(obs)
-    kern = compiled.kernel_for(model, len(obs.sensors))
-    if kern is None:
-        return posterior_crlb(model, truth, obs, p0, t0_s, groups).summary()
     runs, k_count = truth.shape[0] * groups, truth.shape[1]
     traces = {"f": np.empty((runs, k_count, 2)), "s": np.empty((runs, k_count, 2))}
 
@@ -213,31 +210,5 @@ def bound_summary(model: Model, truth: np.ndarray, observations: ObservationSet,
             traces[key][r, :, 0] = np.trace(p[:, 0:3, 0:3], axis1=-2, axis2=-1)
             traces[key][r, :, 1] = np.trace(p[:, 3:6, 3:6], axis1=-2, axis2=-1)
 
-    _compiled_runs(kern, model, truth, obs, p0, t0_s, groups, keep)
+    _runs(model, truth, obs, p0, t0_s, groups, keep)
     return BoundSummary(np.asarray(obs.t_s, dtype=float), traces["f"], traces["s"])
-
-
-def batch_fisher_bound(model: Model, truth: np.ndarray, observations: ObservationSet,
-                       p0: np.ndarray) -> np.ndarray:
-    """Without process noise: the bound at every epoch from the batch Fisher information of
-    the first epoch's state, ``P_k = Phi_k (P0^-1 + sum Phi_j^T H_j^T R^-1 H_j Phi_j)^-1
-    Phi_k^T``. A check of :func:`posterior_crlb` (they must agree)."""
-    obs = observations
-    model = model.for_observations(obs)
-    runs, k_count, n = truth.shape
-    valid = np.broadcast_to(obs.valid, (runs,) + obs.valid.shape[-2:])
-    sigma = np.broadcast_to(obs.sigma_rad, (runs,) + obs.sigma_rad.shape[-2:])
-    phi = np.broadcast_to(np.eye(n), (runs, n, n)).copy()
-    phis = np.empty((runs, k_count, n, n))
-    info = np.broadcast_to(np.linalg.inv(p0), (runs, n, n)).copy()
-    for k in range(k_count):
-        if k:
-            _, f = propagate_stm(model.dynamics, truth[:, k - 1],
-                                 float(obs.t_s[k] - obs.t_s[k - 1]), model.config.max_step_s)
-            phi = f @ phi
-        phis[:, k] = phi
-        m = _measurement_information(model, truth[:, k], obs.site_m[k], sigma[:, k],
-                                     valid[:, k], _axes(obs, k))
-        info += np.swapaxes(phi, -1, -2) @ m @ phi
-    p0_post = np.linalg.inv(info)
-    return phis @ p0_post[:, None] @ np.swapaxes(phis, -1, -2)

@@ -1,16 +1,18 @@
 """Extended Kalman filter on [r, v (, parameters)] with angle measurements.
 
-Functional core: :func:`predict` and :func:`update` take immutable states and return new
-ones (batched over leading axes: Monte Carlo runs). :func:`run_ekf` folds them over an
-:class:`~kiseki.observations.ObservationSet` (see :mod:`kiseki.estimation.sequential`).
+Prediction (:func:`predict_kernel`): RK4 of the mean with its transition matrix ``Phi``
+(:func:`~kiseki.propagate.transition`), ``P = Phi P Phi^T + Q``. Update
+(:func:`update_kernel`): the gated, stacked update of
+:func:`~kiseki.estimation.model.gate_and_gain` with ``H`` from the measurement model
+(:func:`~kiseki.measurements.measure`); the covariance in Joseph form, symmetrised. The arc
+kernel :func:`arc` folds them over an :class:`~kiseki.observations.ObservationSet`; it is what
+:func:`run_ekf` runs for every run of a batch (on threads), the iterated smoother's passes
+included. :func:`predict` and :func:`update` are one step for one state (the streaming
+:class:`~kiseki.estimation.tracker.Tracker`).
 
-Prediction: RK4 of the mean with its transition matrix ``Phi``, ``P = Phi P Phi^T + Q``.
-Update: the gated, stacked update of :func:`~kiseki.estimation.model.gated_update` with
-``H`` from the measurement model; the covariance in Joseph form, symmetrised.
-
-A single run's steps and whole passes go through the compiled kernels of
-:mod:`kiseki.estimation.compiled` where they apply (same numbers to rounding); the code
-here is the reference path, used for batches of states and wherever the kernels do not.
+Functional core: the kernels never change their inputs and never raise: they return a status
+(:data:`OK`, :data:`DIVERGED`, :data:`SINGULAR`), and the Python callers raise the located
+:class:`~kiseki.errors.NumericalError` naming the epoch and the sensors.
 """
 
 from __future__ import annotations
@@ -19,121 +21,222 @@ import time
 
 import numpy as np
 
-from kiseki.errors import NumericalError
-from kiseki.estimation import compiled
+from kiseki.dynamics import height
 from kiseki.estimation.health import located
-from kiseki.estimation.model import GaussianState, Model, Prediction, Update, gated_update
-from kiseki.estimation.sequential import (
-    FilterResult,
-    _held,
-    filter_step,
-    keep_step,
-    result_arrays,
-    run_filter,
+from kiseki.estimation.model import (
+    GaussianState,
+    Model,
+    Prediction,
+    Update,
+    add_noise,
+    gate_and_gain,
 )
+from kiseki.estimation.sequential import FilterResult, _held, result_arrays, step_error
+from kiseki.measurements import measure, variance
+from kiseki.numerics import arg, each_run, finite, jit, mm, mt, mv, wrap
 from kiseki.observations import ObservationSet
-from kiseki.propagate import propagate_stm
+from kiseki.propagate import check_steps, transition
+
+#: Kernel statuses: the step went through; the state left the finite range; the innovation
+#: covariance is not positive definite.
+OK, DIVERGED, SINGULAR = 0, 1, 2
+
+
+@jit
+def predict_kernel(x, p, dt, about, has_about, f, di, atm, walk, max_step_s, qa, per_s,
+                   per_km):
+    """Mean, covariance and cross covariance ``P Phi^T`` after ``dt``; ``about`` (when
+    ``has_about``) is the point the dynamics are linearised at (the iterated smoother's
+    previous trajectory): ``x = f(about) + Phi (x - about)``. Returns a status too."""
+    if dt == 0.0:
+        return x.copy(), p.copy(), p.copy(), OK
+    at = about if has_about else x
+    xf, phi, ok = transition(at, dt, max_step_s, f, di, atm, walk)
+    if not ok:
+        return x.copy(), p.copy(), p.copy(), DIVERGED
+    xn = xf + mv(phi, x - at) if has_about else xf
+    cross = mt(p, phi)
+    pn = mm(phi, cross)
+    add_noise(pn, height(at, f), height(xf, f), dt, per_s, per_km, qa)
+    return xn, pn, cross, OK if finite(xn, pn) else DIVERGED
+
+
+@jit
+def update_kernel(xp, pp, site, observed, sigma, valid, axes, about, has_about, kind, dims,
+                  clock, gate):
+    """The gated Joseph-form update at one epoch: ``observed`` ``(S, M)``, ``sigma``,
+    ``valid`` ``(S,)``; linearised about ``about`` when ``has_about``
+    (``h(x) ~ h(about) + H (x - about)``), else about the prediction. Returns the posterior
+    mean and covariance, the innovations ``(S, M)`` (angles wrapped) and their 1-sigma, each
+    sensor's NIS and status, the NIS over the accepted values, its dof, and a status."""
+    n = xp.shape[0]
+    s_count, m = observed.shape
+    k_rows = s_count * m
+    lin = about if has_about else xp
+    pred, hmat, position_only = measure(lin, site, axes, kind, dims, clock, m, True)
+    y = np.zeros((s_count, m))
+    rdiag = variance(pred, sigma, kind)
+    for s in range(s_count):
+        if valid[s]:
+            for c in range(m):
+                d = observed[s, c] - pred[s, c]
+                y[s, c] = wrap(d) if c == 0 else d
+            if has_about:  # the innovation of the mean, through the linearised model
+                for c in range(m):
+                    row = s * m + c
+                    t = 0.0
+                    for j in range(n):
+                        t += hmat[row, j] * (xp[j] - about[j])
+                    y[s, c] -= t
+    cols = 3 if position_only else n  # H is zero past the position: a third of the work
+    hp = np.zeros((k_rows, n))
+    for i in range(k_rows):
+        for j in range(n):
+            t = 0.0
+            for k in range(cols):
+                t += hmat[i, k] * pp[k, j]
+            hp[i, j] = t
+    pzz = np.zeros((k_rows, k_rows))
+    for i in range(k_rows):
+        for j in range(k_rows):
+            t = 0.0
+            for k in range(cols):
+                t += hp[i, k] * hmat[j, k]
+            pzz[i, j] = t
+    gain, yv, mask, _, sig, nis_s, status, nis, dof, ok = gate_and_gain(
+        y, pzz, hp, rdiag, valid, gate, dims)
+    if not ok:
+        return xp.copy(), pp.copy(), y, sig, nis_s, status, nis, dof, SINGULAR
+    x_new = xp + mv(gain, yv)
+    # Joseph form: (I - K H) P (I - K H)^T + K R K^T, symmetrised.
+    ikh = np.eye(n)
+    for i in range(n):
+        for j in range(cols):
+            t = 0.0
+            for r in range(k_rows):
+                t += gain[i, r] * hmat[r, j] * mask[r]
+            ikh[i, j] -= t
+    gn = gain.copy()
+    for r in range(k_rows):
+        w = rdiag[r // m, r % m] * mask[r]
+        for i in range(n):
+            gn[i, r] *= w
+    pj = mt(mm(ikh, pp), ikh) + mt(gn, gain)
+    p_new = 0.5 * (pj + pj.T)
+    return (x_new, p_new, y, sig, nis_s, status, nis, dof,
+            OK if finite(x_new, p_new) else DIVERGED)
+
+
+@jit
+def arc(t0, x0, p0, t_s, site, values, sigma, valid, axes, about0, about, has_about, f, di,
+        atm, walk, max_step_s, qa, per_s, per_km, kind, dims, clock, gate, o_xp, o_pp,
+        o_cross, o_x, o_p, o_inn, o_sig, o_nis_s, o_status, o_nis, o_dof):
+    """Every epoch of a single run from ``x0``, ``p0`` at ``t0``, into the output arrays
+    ``(K, ...)``. ``about`` ``(K, n)`` (with ``about0`` before the first epoch) is the
+    trajectory the iterated smoother linearises about; ``axes`` has one entry per epoch or
+    a single one. Returns ``(K, OK, 0)``, or the epoch that failed, its status and the stage
+    (0 the prediction, 1 the update; the outputs before it are filled)."""
+    k_count = t_s.shape[0]
+    x, p, t = x0, p0, t0
+    for k in range(k_count):
+        ref = (about0 if k == 0 else about[k - 1]) if has_about else x0
+        xp, pp, cross, status = predict_kernel(x, p, t_s[k] - t, ref, has_about, f, di, atm,
+                                               walk, max_step_s, qa, per_s, per_km)
+        if status != OK:
+            return k, status, 0
+        ab = about[k] if has_about else xp
+        xn, pn, inn, sig, nis_s, st, nis, dof, status = update_kernel(
+            xp, pp, site[k], values[k], sigma[k], valid[k], axes[min(k, axes.shape[0] - 1)],
+            ab, has_about, kind, dims, clock, gate)
+        if status != OK:
+            return k, status, 1
+        o_xp[k] = xp
+        o_pp[k] = pp
+        o_cross[k] = cross
+        o_x[k] = xn
+        o_p[k] = pn
+        o_inn[k] = inn
+        o_sig[k] = sig
+        o_nis_s[k] = nis_s
+        o_status[k] = st
+        o_nis[k] = nis
+        o_dof[k] = dof
+        x, p, t = xn, pn, t_s[k]
+    return k_count, OK, 0
+
+
+def failure(status: int) -> Exception:
+    """The exception a failed kernel status stands for (what
+    :func:`~kiseki.estimation.sequential.step_error` reports)."""
+    if status == SINGULAR:
+        return np.linalg.LinAlgError("innovation covariance not positive definite")
+    return FloatingPointError("a number left the finite range")
 
 
 def predict(model: Model, state: GaussianState, t_s: float,
             about: np.ndarray | None = None) -> Prediction:
-    """Propagate mean and covariance to ``t_s``; add the random-walk process noise.
+    """Propagate mean and covariance of one state to ``t_s``; add the process noise.
 
-    ``about`` is the point the dynamics are linearised at (default: the mean itself); the
-    iterated smoother passes its previous trajectory: ``x = f(about) + Phi (x - about)``.
+    ``about`` is the point the dynamics are linearised at (default: the mean itself).
+    Raises ``FloatingPointError`` when the state leaves the finite range.
     """
     dt = float(t_s - state.t_s)
     if dt == 0.0:
         return Prediction(GaussianState(float(t_s), state.x, state.p), state.p)
-    kern = compiled.kernel_for(model, None) if np.ndim(state.x) == 1 else None
-    if kern is not None:
-        x0 = compiled.arg(state.x)
+    nc, dyn = model.noise, model.dynamics
+    check_steps(dt, nc.max_step_s)
+    batch = np.shape(state.x)[:-1]
+    out = [np.empty(np.shape(state.x)), np.empty(batch + np.shape(state.p)[-2:]),
+           np.empty(batch + np.shape(state.p)[-2:])]
+    for r in np.ndindex(batch):
+        x0 = arg(state.x[r])
         has = about is not None
-        x, p, cross, ok = compiled._predict(
-            x0, compiled.arg(state.p), dt, compiled.arg(about) if has else x0, has, kern.dyn_f,
-            kern.dyn_i, kern.atmosphere, kern.walk_per_s, kern.walk_per_km)
-        if ok:
-            return Prediction(GaussianState(float(t_s), x, p), cross)
-    at = state.x if about is None else about
-    f, phi = propagate_stm(model.dynamics, at, dt, model.config.max_step_s)
-    x = f if about is None else f + (phi @ (state.x - at)[..., None])[..., 0]
-    cross = state.p @ np.swapaxes(phi, -1, -2)
-    p = model.add_process_noise(phi @ cross, at, f, dt)
-    return Prediction(GaussianState(float(t_s), x, p), cross)
+        x, p, cross, status = predict_kernel(
+            x0, arg(np.broadcast_to(state.p, out[1].shape)[r]), dt,
+            arg(np.broadcast_to(about, out[0].shape)[r]) if has else x0, has, dyn.f, dyn.di,
+            dyn.atm, dyn.walk, nc.max_step_s, nc.acceleration_noise_m2_s3, nc.walk_per_s,
+            nc.walk_per_km)
+        if status != OK:
+            raise failure(status)
+        out[0][r], out[1][r], out[2][r] = x, p, cross
+    return Prediction(GaussianState(float(t_s), out[0], out[1]), out[2])
 
 
 def update(model: Model, prediction: Prediction, site_m: np.ndarray, observed: np.ndarray,
            sigma_rad: np.ndarray, valid: np.ndarray, about: np.ndarray | None = None,
            axes: np.ndarray | None = None) -> Update:
-    """Measurement update with the sensors' observations at the predicted epoch.
+    """Measurement update of one state with the sensors' observations at the predicted epoch.
 
-    ``site_m`` ``(S, 3)``, ``observed`` ``(..., S, M)``, ``sigma_rad`` ``(..., S)`` and
-    ``valid`` ``(..., S)``; ``axes`` ``(S, 3, 3)`` the sites' local axes where a kind needs
-    them. ``about`` is the point the measurement model is linearised at (default: the
-    predicted mean): ``h(x) ~ h(about) + H (x - about)``.
+    ``site_m`` ``(S, 3)``, ``observed`` ``(S, M)``, ``sigma_rad`` ``(S,)`` and ``valid``
+    ``(S,)``; ``axes`` ``(S, 3, 3)`` the sites' local axes where a kind needs them.
+    ``about`` is the point the measurement model is linearised at (default: the predicted
+    mean). Raises ``numpy.linalg.LinAlgError`` (innovation covariance not positive definite)
+    or ``FloatingPointError`` (a result not finite).
     """
     st = prediction.state
-    x, p = st.x, st.p
-    kern = compiled.kernel_for(model, np.shape(site_m)[0]) if np.ndim(x) == 1 else None
-    if kern is not None:
-        up = _update_compiled(kern, st, site_m, observed, sigma_rad, valid, about, axes)
-        if up is not None:
-            return up
-    meas = model.measurement
-    pred, jac = meas.evaluate(x if about is None else about, site_m, axes)  # (..., S, M, [n])
-    y = np.where(valid[..., None], meas.residual(np.where(valid[..., None], observed, pred),
-                                                 pred), 0.0)
-    rdiag = meas.variance(pred, sigma_rad)
-    s_count, m = pred.shape[-2:]
-    n = x.shape[-1]
-    h = jac.reshape(jac.shape[:-3] + (m * s_count, n))
-    if about is not None:  # the innovation of the mean, through the linearised model
-        y = y - np.where(valid[..., None], (jac @ (x - about)[..., None, :, None])[..., 0],
-                         0.0)
-    if meas.position_only:  # H is zero past the position: a third of the work
-        hp = h[..., 0:3] @ p[..., 0:3, :]
-        pzz = hp[..., 0:3] @ np.swapaxes(h[..., 0:3], -1, -2)
-    else:
-        hp = h @ p  # H P, (..., 2S, n)
-        pzz = hp @ np.swapaxes(h, -1, -2)
-    g = gated_update(model, st.t_s, x, y, pzz, np.swapaxes(hp, -1, -2), rdiag, valid)
-    ikh = _eye(n) - g.gain @ (h * g.mask[..., None])
-    p_new = ikh @ p @ np.swapaxes(ikh, -1, -2) + (g.gain * g.noise[..., None, :]) @ \
-        np.swapaxes(g.gain, -1, -2)
-    p_new = 0.5 * (p_new + np.swapaxes(p_new, -1, -2))
-    return _with_covariance(g.update, p_new)
-
-
-def _update_compiled(kern, st: GaussianState, site_m, observed, sigma_rad, valid, about,
-                     axes) -> Update | None:
-    """The compiled update of one state, or ``None`` where the pure path must run it."""
-    x = compiled.arg(st.x)
-    s_count = np.shape(site_m)[0]
-    has = about is not None
-    ax = np.zeros((s_count, 3, 3)) if axes is None else compiled.arg(axes)
-    arg = compiled.arg
-    xn, pn, inn, sig, nis_s, status, nis, dof, ok = compiled._update(
-        x, arg(st.p), arg(site_m), arg(observed), arg(sigma_rad), arg(valid, bool), ax,
-        arg(about) if has else x, has, kern.kind, kern.dims, kern.clock, kern.gate)
-    if not ok:
-        return None
-    return Update(GaussianState(st.t_s, xn, pn), inn, sig, nis_s, status, np.float64(nis),
-                  np.int64(dof))
-
-
-def _with_covariance(up: Update, p: np.ndarray) -> Update:
-    st = up.state
-    return Update(GaussianState(st.t_s, st.x, p), up.innovation, up.innovation_sigma,
-                  up.nis_sensor, up.status, up.nis, up.dof)
-
-
-_EYES: dict[int, np.ndarray] = {}
-
-
-def _eye(n: int) -> np.ndarray:
-    if n not in _EYES:
-        _EYES[n] = np.eye(n)
-    return _EYES[n]
+    s_count = np.shape(site_m)[-2]
+    kind, dims, clock, gate = model.columns_for(s_count)
+    ax = np.zeros((1, 3, 3)) if axes is None else arg(axes)
+    batch = np.shape(st.x)[:-1]
+    m = np.shape(observed)[-1]
+    parts = []
+    for r in np.ndindex(batch):
+        x = arg(st.x[r])
+        has = about is not None
+        part = update_kernel(
+            x, arg(np.broadcast_to(st.p, batch + st.p.shape[-2:])[r]), arg(site_m),
+            arg(np.broadcast_to(observed, batch + (s_count, m))[r]),
+            arg(np.broadcast_to(sigma_rad, batch + (s_count,))[r]),
+            arg(np.broadcast_to(valid, batch + (s_count,))[r], bool), ax,
+            arg(np.broadcast_to(about, np.shape(st.x))[r]) if has else x, has, kind, dims,
+            clock, gate)
+        if part[-1] != OK:
+            raise failure(part[-1])
+        parts.append(part[:-1])
+    xn, pn, inn, sig, nis_s, status, nis, dof = (
+        np.stack(a).reshape(batch + np.shape(a[0])) for a in zip(*parts, strict=True))
+    return Update(GaussianState(st.t_s, xn, pn), inn, sig, nis_s, status,
+                  nis.astype(np.float64), dof.astype(np.int64))
 
 
 def run_ekf(model: Model, observations: ObservationSet, initial: GaussianState,
@@ -145,55 +248,31 @@ def run_ekf(model: Model, observations: ObservationSet, initial: GaussianState,
     this trajectory ``(..., K, n)`` (and ``x_before`` ``(..., n)`` for the step from the
     initial epoch) instead of the running estimate: the iterated smoother's passes.
 
-    Returns a :class:`~kiseki.estimation.sequential.FilterResult`. Each run goes through the
-    compiled arc kernel where it applies, else through
-    :func:`~kiseki.estimation.sequential.run_filter` with :func:`predict` and :func:`update`.
+    Every run of the batch is one call of the arc kernel, on threads over the cores. A
+    run that fails raises the located :class:`~kiseki.errors.NumericalError`.
     """
+    t0 = time.perf_counter()
     obs = observations
     model = model.for_observations(obs)
-    kern = compiled.kernel_for(model, len(obs.sensors))
-    if kern is not None:
-        return _run_compiled(kern, model, obs, initial, progress, about)
-    if about is None:
-        return run_filter(predict, update, model, obs, initial, progress)
-    pred, upd = _linearised_about(initial, obs, about)
-    return run_filter(pred, upd, model, obs, initial, progress)
-
-
-def _linearised_about(initial: GaussianState, obs: ObservationSet, about):
-    """``predict``/``update`` linearised about a trajectory, looked up by epoch."""
-    before, trajectory = about
-    ref = {float(t): trajectory[..., k, :] for k, t in enumerate(obs.t_s)}
-    ref.setdefault(float(initial.t_s), before)
-
-    def pred(m, state, t_s):
-        return predict(m, state, t_s, about=ref.get(float(state.t_s)))
-
-    def upd(m, pr, site, z, sigma, valid, axes=None):
-        return update(m, pr, site, z, sigma, valid, about=ref[float(pr.state.t_s)], axes=axes)
-
-    return pred, upd
-
-
-def _run_compiled(kern, model: Model, obs: ObservationSet, initial: GaussianState, progress,
-                  about) -> FilterResult:
-    """Every run of the batch through the compiled arc kernel (see
-    :mod:`kiseki.estimation.compiled`); an epoch the kernel stops at runs through the pure
-    step, which raises its located error or computes it."""
-    t0 = time.perf_counter()
     k_count = obs.t_s.size
     batch = initial.x.shape[:-1]
     n = initial.x.shape[-1]
     s_count = len(obs.sensors)
+    nc, dyn = model.noise, model.dynamics
+    if k_count:
+        steps = np.diff(np.concatenate([[float(initial.t_s)], np.asarray(obs.t_s, float)]))
+        check_steps(np.max(np.abs(steps)) if np.all(np.isfinite(steps)) else np.nan,
+                    nc.max_step_s)
+    kind, dims, clock, gate = model.columns_for(s_count)
     out = result_arrays(batch, k_count, n, s_count, obs.values_rad.shape[-1])
     values_b = np.broadcast_to(obs.values_rad, batch + obs.values_rad.shape[-3:])
     sigma_b = np.broadcast_to(obs.sigma_rad, batch + obs.sigma_rad.shape[-2:])
     valid_b = np.broadcast_to(obs.valid, batch + obs.valid.shape[-2:])
     x_b = np.broadcast_to(initial.x, batch + (n,))
     p_b = np.broadcast_to(initial.p, batch + (n, n))
-    t_s = compiled.arg(obs.t_s)
-    site = compiled.arg(obs.site_m)
-    axes = np.zeros((1, s_count, 3, 3)) if obs.site_axes is None else compiled.arg(obs.site_axes)
+    t_s = arg(obs.t_s)
+    site = arg(obs.site_m)
+    axes = np.zeros((1, s_count, 3, 3)) if obs.site_axes is None else arg(obs.site_axes)
     has = about is not None
     if has:
         before_b = np.broadcast_to(about[0], batch + (n,))
@@ -203,37 +282,23 @@ def _run_compiled(kern, model: Model, obs: ObservationSet, initial: GaussianStat
     def one(i: int) -> None:
         r = runs[i]
         views = [a[r] for a in out.values()]  # the kernel's output order
-        x0, p0, t_start = compiled.arg(x_b[r]), compiled.arg(p_b[r]), float(initial.t_s)
-        ab0 = compiled.arg(before_b[r]) if has else x0
-        ab = compiled.arg(traj_b[r]) if has else np.zeros((1, n))
-        values, sigma = compiled.arg(values_b[r]), compiled.arg(sigma_b[r])
-        valid = compiled.arg(valid_b[r], bool)
-        k = 0
-        while k < k_count:
-            k = compiled._arc(k, t_start, x0, p0, t_s, site, values, sigma, valid, axes, ab0,
-                              ab, has, kern.dyn_f, kern.dyn_i, kern.atmosphere,
-                              kern.walk_per_s, kern.walk_per_km, kern.kind, kern.dims,
-                              kern.clock, kern.gate, *views)
-            if k == k_count:
-                break
-            # The kernel stopped at epoch k: the pure step runs it (and raises if it fails).
-            state = (GaussianState(t_start, x0, p0) if k == 0 else
-                     GaussianState(float(t_s[k - 1]), views[3][k - 1], views[4][k - 1]))
-            pred, upd = ((predict, update) if not has else
-                         _linearised_about(initial, obs, (ab0, ab)))
-            try:
-                pr, up = filter_step(pred, upd, model, state, float(t_s[k]), site[k],
-                                     values[k], sigma[k], valid[k],
-                                     None if obs.site_axes is None else axes[k])
-            except NumericalError as exc:
-                raise located(exc, obs.earth.time_frame, [s.id for s in obs.sensors]) from None
-            keep_step(out, r + (k,), pr, up)
-            x0, p0, t_start = compiled.arg(up.state.x), compiled.arg(up.state.p), float(t_s[k])
-            k += 1
+        x0 = arg(x_b[r])
+        k, status, stage = arc(float(initial.t_s), x0, arg(p_b[r]), t_s, site, arg(values_b[r]),
+                        arg(sigma_b[r]), arg(valid_b[r], bool), axes,
+                        arg(before_b[r]) if has else x0,
+                        arg(traj_b[r]) if has else np.zeros((1, n)), has, dyn.f, dyn.di,
+                        dyn.atm, dyn.walk, nc.max_step_s, nc.acceleration_noise_m2_s3,
+                        nc.walk_per_s, nc.walk_per_km, kind, dims, clock, gate, *views)
+        if k < k_count:
+            start = x0 if k == 0 else views[3][k - 1]
+            what = ("the prediction to this epoch failed" if stage == 0 else
+                    "the measurement update failed")
+            err = step_error(what, failure(status), float(t_s[k]), valid_b[r][k], model,
+                             start)
+            raise located(err, obs.earth.time_frame, [s.id for s in obs.sensors])
 
-    for done, _ in enumerate(compiled.each_run(len(runs), one)):
+    for done, _ in enumerate(each_run(len(runs), one)):
         if progress is not None:
             progress(int((done + 1) * k_count / len(runs)), k_count)
     return FilterResult(t_s=np.asarray(obs.t_s, dtype=float), seconds=time.perf_counter() - t0,
                         **_held(out))
-

@@ -10,8 +10,10 @@ RTS gain) divides by rounding noise.
 :func:`hold_to_floor` keeps the smallest eigenvalue of the *correlation* matrix (the
 covariance scaled to unit diagonal, so units drop out) at or above :data:`CONDITION_FLOOR`:
 no combination of the state is claimed known better than a millionth of its own 1-sigma.
-It works on a whole arc at once, and a well-conditioned batch costs one batched Cholesky
-factorisation and comes back as the same array, bit for bit.
+The test is the kernel :func:`below_floor` (Cholesky of ``R - floor I``, one matrix at a
+time); only matrices that fail it are changed (:func:`floored`, in their correlation
+eigenbasis), so a well-conditioned batch comes back as the same array, bit for bit. The RTS
+kernel applies the same two kernels to its gains.
 
 :func:`check_estimate` is the last line before products are written: finite means and
 finite, symmetric, positive-definite covariances at every epoch, or a
@@ -20,10 +22,12 @@ finite, symmetric, positive-definite covariances at every epoch, or a
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from kiseki.errors import NumericalError
-from kiseki.estimation import compiled
+from kiseki.numerics import cholesky, flat, jit
 
 #: Smallest eigenvalue kept in a correlation matrix: 1e-6 of a 1-sigma in any direction.
 #: 1e4 times float64 rounding (about 1e-16 of the unit diagonal) and far below what any
@@ -37,20 +41,90 @@ PD_TOLERANCE = 64 * np.finfo(float).eps
 SYMMETRY_TOLERANCE = 1e-9
 
 
+@jit
+def correlation_of(p, d, r):
+    """1-sigma scales into ``d`` ``(n,)`` (1 where a variance is not positive) and the
+    symmetrised correlation matrix into ``r`` ``(n, n)`` of the covariance ``p``; returns
+    whether ``p`` is finite."""
+    n = p.shape[0]
+    ok = True
+    for i in range(n):
+        v = p[i, i]
+        d[i] = math.sqrt(v) if v > 0.0 else 1.0
+    for i in range(n):
+        for j in range(n):
+            a, b = p[i, j], p[j, i]
+            if not (math.isfinite(a) and math.isfinite(b)):
+                ok = False
+            r[i, j] = 0.5 * (a / (d[i] * d[j]) + b / (d[j] * d[i]))
+    return ok
+
+
+@jit
+def _correlation_many(p, d, r):
+    for c in range(p.shape[0]):
+        correlation_of(p[c], d[c], r[c])
+
+
+@jit
+def below_floor(r, floor):
+    """Whether the correlation matrix ``r`` has an eigenvalue below ``floor``: the Cholesky
+    factorisation of ``R - floor I`` fails."""
+    return not cholesky(r, floor)[1]
+
+
+@jit
+def floored(r, floor):
+    """The correlation matrix ``r`` with its eigenvalues raised to ``floor`` (symmetrised)."""
+    w, v = np.linalg.eigh(r)
+    for i in range(w.shape[0]):
+        w[i] = max(w[i], floor)
+    out = (v * w) @ v.T
+    return 0.5 * (out + out.T)
+
+
+@jit
+def _hold_many(p, floor, scaled, out):
+    """:func:`hold_to_floor` over ``p`` ``(N, n, n)`` into ``out``; returns how many
+    changed."""
+    count, n = p.shape[0], p.shape[1]
+    d = np.empty(n)
+    r = np.empty((n, n))
+    changed = 0
+    for c in range(count):
+        out[c] = p[c]
+        if scaled:
+            ok = True
+            for i in range(n):
+                d[i] = 1.0
+                for j in range(n):
+                    r[i, j] = 0.5 * (p[c, i, j] + p[c, j, i])
+                    if not math.isfinite(p[c, i, j]):
+                        ok = False
+        else:
+            ok = correlation_of(p[c], d, r)
+            for i in range(n):
+                if not (p[c, i, i] > 0.0):
+                    ok = False
+        if not ok or not below_floor(r, floor):
+            continue  # healthy, or for check_estimate to report
+        rf = floored(r, floor)
+        for i in range(n):
+            for j in range(n):
+                out[c, i, j] = rf[i, j] * d[i] * d[j]
+        changed += 1
+    return changed
+
+
 def correlation(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """1-sigma scales ``d`` ``(..., n)`` (1 where a variance is not positive) and the
-    symmetrised correlation matrix ``(..., n, n)`` of covariances ``p`` ``(..., n, n)``."""
-    var = np.diagonal(p, axis1=-2, axis2=-1)
-    d = np.sqrt(np.where(var > 0.0, var, 1.0))
-    r = p / (d[..., :, None] * d[..., None, :])
-    return d, 0.5 * (r + np.swapaxes(r, -1, -2))
-
-
-def _floored(r: np.ndarray, floor: float) -> np.ndarray:
-    """Correlation matrices ``(..., n, n)`` with their eigenvalues raised to ``floor``."""
-    w, v = np.linalg.eigh(r)
-    out = (v * np.maximum(w, floor)[..., None, :]) @ np.swapaxes(v, -1, -2)
-    return 0.5 * (out + np.swapaxes(out, -1, -2))
+    symmetrised correlation matrix ``(..., n, n)`` of covariances ``p`` ``(..., n, n)``
+    (:func:`correlation_of`)."""
+    p = np.asarray(p, dtype=float)
+    pf = flat(p, 2)
+    d, r = np.empty(pf.shape[:-1]), np.empty(pf.shape)
+    _correlation_many(pf, d, r)
+    return d.reshape(p.shape[:-1]), r.reshape(p.shape)
 
 
 def hold_to_floor(p: np.ndarray, floor: float = CONDITION_FLOOR, scaled: bool = False
@@ -58,38 +132,19 @@ def hold_to_floor(p: np.ndarray, floor: float = CONDITION_FLOOR, scaled: bool = 
     """Covariances ``p`` ``(..., n, n)`` whose correlation eigenvalues are at least ``floor``.
 
     Only the matrices below the floor change (their small eigenvalues are raised in the
-    eigenbasis of the correlation matrix and the variances scaled back); when none is, the
-    test is one batched Cholesky factorisation of ``R - floor I`` and ``p`` itself is
-    returned. A matrix with a non-finite entry or a variance that is not positive is left
-    for :func:`check_estimate` to report. ``scaled``: ``p`` is already a correlation matrix.
+    eigenbasis of the correlation matrix and the variances scaled back); when none is,
+    ``p`` itself is returned. A matrix with a non-finite entry or a variance that is not
+    positive is left for :func:`check_estimate` to report. ``scaled``: ``p`` is already a
+    correlation matrix.
     """
     p = np.asarray(p, dtype=float)
-    if compiled.enabled() and p.ndim >= 2 and p.size:  # the same test, one matrix at a time
-        flat = compiled.arg(p.reshape((-1,) + p.shape[-2:]))
-        if not np.any(compiled._below_floor(flat, floor)):
-            return p
-    if scaled:
-        d, r = None, p
-    else:
-        d, r = correlation(p)
-    shift = r - floor * np.eye(p.shape[-1])
-    try:
-        np.linalg.cholesky(shift)
-        if np.all(np.isfinite(p)):  # numpy may factor a NaN without complaint
-            return p
-    except np.linalg.LinAlgError:
-        pass
-    var = np.diagonal(p, axis1=-2, axis2=-1)
-    usable = np.all(np.isfinite(p), axis=(-2, -1)) & (scaled or np.all(var > 0.0, axis=-1))
-    w_min = np.full(p.shape[:-2], np.inf)
-    w_min[usable] = np.linalg.eigvalsh(r[usable])[..., 0]
-    low = usable & (w_min < floor)
-    if not np.any(low):
+    if p.ndim < 2 or not p.size:
         return p
-    out = np.array(p, copy=True)
-    r_new = _floored(r[low], floor)
-    out[low] = r_new if d is None else r_new * (d[low][..., :, None] * d[low][..., None, :])
-    return out
+    pf = flat(p, 2)
+    out = np.empty(pf.shape)
+    if _hold_many(pf, floor, scaled, out) == 0:
+        return p
+    return out.reshape(p.shape)
 
 
 def smallest_correlation_eigenvalue(p: np.ndarray) -> np.ndarray:

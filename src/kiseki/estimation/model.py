@@ -1,14 +1,17 @@
 """What every estimator shares: settings, the model, Gaussian states, and the gated update.
 
 :class:`Model` bundles the dynamics (with the state layout of the parameter registry), the
-measurement model and the :class:`FilterConfig`. :func:`gated_update` is the one place where
-measurements are stacked, gated per sensor and turned into a gain: the EKF and the UKF
-differ only in how they obtain the predicted measurement moments.
+measurement model and the :class:`FilterConfig`, and packs the kernels' constants once
+(:attr:`Model.noise`, :meth:`Model.columns_for`). The kernel :func:`gate_and_gain` is the one
+place where measurements are stacked, gated per sensor and turned into a gain: the EKF and
+the UKF differ only in how they obtain the predicted measurement moments
+(:func:`gated_update` is its form for a batch). :func:`add_noise` is the process noise.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
 
@@ -19,14 +22,110 @@ from kiseki.estimation.consistency import chi2_quantile
 from kiseki.estimation.parameters import CLOCK, ParameterRegistry
 from kiseki.frames import EarthRotation
 from kiseki.measurements import Measurements
-from kiseki.propagate import DEFAULT_MAX_STEP_S
+from kiseki.numerics import cholesky_solve, flat, jit
+from kiseki.propagate import DEFAULT_MAX_STEP_S, propagate
 from kiseki.vehicle import Vehicle
 
 #: Measurement status codes, per sensor and epoch.
 ACCEPTED, ABSENT, GATED = 0, 1, 2
 STATUS_NAMES = {ACCEPTED: "accepted", ABSENT: "absent", GATED: "rejected by innovation gate"}
 
-_DIAG = {n: np.arange(n) for n in range(1, 64)}
+
+@jit
+def add_noise(p, h_from, h_to, dt, per_s, per_km, qa):
+    """Add a step's process noise to ``p`` (n, n) in place: the parameters' random walks
+    (``per_s`` per second, ``per_km`` per km of descent ``|h_from - h_to|``, variances
+    ``(n,)``, zero for ``r, v``) and, with ``qa > 0``, continuous white acceleration noise of
+    power spectral density ``qa`` on each axis (Bar-Shalom, Li & Kirubarajan 2001, eq.
+    6.2.2-12: ``Q = qa [[T^3/3, T^2/2], [T^2/2, T]]``)."""
+    n = p.shape[0]
+    descent_km = abs(h_from - h_to) / 1e3
+    a = abs(dt)
+    for i in range(6, n):
+        p[i, i] += per_s[i] * a + per_km[i] * descent_km
+    if qa > 0.0:
+        for i in range(3):
+            p[i, i] += qa * a ** 3 / 3.0
+            p[i, 3 + i] += qa * a ** 2 / 2.0
+            p[3 + i, i] += qa * a ** 2 / 2.0
+            p[3 + i, 3 + i] += qa * a
+
+
+@jit
+def gate_and_gain(y, pzz, hp, rdiag, valid, gate, dims):
+    """Gate each sensor on its own NIS, stack the accepted ones, and form the gain.
+
+    ``y`` ``(S, M)`` innovations (zero where not valid or padding; ``M <= 2``), ``pzz``
+    ``(S M, S M)`` predicted measurement covariance without noise, ``hp`` ``(S M, n)`` the
+    transposed state-measurement cross covariance (``H P`` for the EKF), ``rdiag`` ``(S, M)``
+    noise variances, ``gate`` ``(S,)`` each sensor's NIS threshold (the chi-square quantile
+    of its dimension ``dims``). A sensor's NIS is over its own block (closed form for one and
+    two values); rejected, absent and padded rows are removed exactly (zero rows and columns,
+    unit diagonal), and ``S^-1 [H P, y]`` is solved by Cholesky.
+
+    Returns ``gain (n, S M)``, the used innovation ``yv (S M)``, ``mask (S M)``, the masked
+    innovation covariance ``s_mat``, the innovation 1-sigma ``(S, M)``, ``nis_s (S,)``,
+    ``status (S,)`` (0 accepted, 1 absent, 2 gated), ``nis``, ``dof`` and ``ok`` (False
+    when ``s_mat`` is not positive definite)."""
+    s_count, m = y.shape
+    k_rows = s_count * m
+    n = hp.shape[1]
+    pd = np.empty((s_count, m))
+    nis_s = np.empty(s_count)
+    for s in range(s_count):
+        for c in range(m):
+            pd[s, c] = pzz[s * m + c, s * m + c] + rdiag[s, c]
+        if m == 1:
+            nis_s[s] = y[s, 0] ** 2 / pd[s, 0]
+        else:
+            b00, b11 = pd[s, 0], pd[s, 1]
+            b01 = pzz[s * m, s * m + 1]
+            nis_s[s] = (b11 * y[s, 0] ** 2 - 2.0 * b01 * y[s, 0] * y[s, 1]
+                        + b00 * y[s, 1] ** 2) / (b00 * b11 - b01 * b01)
+    status = np.empty(s_count, dtype=np.int8)
+    mask = np.zeros(k_rows)
+    dof = 0
+    for s in range(s_count):
+        if not valid[s]:
+            status[s] = ABSENT
+        elif nis_s[s] > gate[s]:
+            status[s] = GATED
+        else:
+            status[s] = ACCEPTED
+            dof += dims[s]
+            for c in range(dims[s]):
+                mask[s * m + c] = 1.0
+    s_mat = np.empty((k_rows, k_rows))
+    rhs = np.empty((k_rows, n + 1))
+    yv = np.empty(k_rows)
+    for i in range(k_rows):
+        yv[i] = y[i // m, i % m] * mask[i]
+        for j in range(k_rows):
+            s_mat[i, j] = pzz[i, j] * (mask[i] * mask[j])
+        s_mat[i, i] += rdiag[i // m, i % m] if mask[i] > 0.0 else 1.0
+        for j in range(n):
+            rhs[i, j] = hp[i, j] * mask[i]
+        rhs[i, n] = yv[i]
+    sol, ok = cholesky_solve(s_mat, rhs)
+    gain = np.zeros((n, k_rows))
+    nis = 0.0
+    if ok:
+        for i in range(k_rows):
+            nis += yv[i] * sol[i, n]
+            for j in range(n):
+                gain[j, i] = sol[i, j]
+    for s in range(s_count):
+        for c in range(m):
+            pd[s, c] = math.sqrt(pd[s, c])
+    return gain, yv, mask, s_mat, pd, nis_s, status, nis, dof, ok
+
+
+@jit
+def _gate_many(y, pzz, hp, rdiag, valid, gate, dims, gain, yv, mask, s_mat, pd, nis_s,
+               status, nis, dof, ok):
+    for b in range(y.shape[0]):
+        (gain[b], yv[b], mask[b], s_mat[b], pd[b], nis_s[b], status[b], nis[b], dof[b],
+         ok[b]) = gate_and_gain(y[b], pzz[b], hp[b], rdiag[b], valid[b], gate, dims)
 
 
 @dataclass(frozen=True)
@@ -75,6 +174,16 @@ class GaussianState:
     t_s: float
     x: np.ndarray
     p: np.ndarray
+
+
+@dataclass(frozen=True)
+class NoiseConstants:
+    """A model's propagation and process-noise constants as the kernels take them."""
+
+    max_step_s: float
+    acceleration_noise_m2_s3: float
+    walk_per_s: np.ndarray  # (n,) random-walk variance per second (0 for r, v)
+    walk_per_km: np.ndarray  # (n,) random-walk variance per km of descent
 
 
 @dataclass(frozen=True)
@@ -138,6 +247,32 @@ class Model:
             return self.config.gate_threshold(getattr(self.measurement, "dim", 2))
         return np.array([self.config.gate_threshold(d) for d in dims])
 
+    def columns_for(self, sensors: int) -> tuple[np.ndarray, ...]:
+        """The kernels' per-column constants for ``sensors`` columns: kind codes, values per
+        column, clock-offset state indices and NIS gates, each ``(S,)``."""
+        columns = getattr(self.measurement, "columns", None)  # a test's own model has none
+        if columns is None:
+            dim = self.measurement.dim
+            kind, dims, clock = (np.zeros(sensors, np.int64), np.full(sensors, dim, np.int64),
+                                 np.full(sensors, -1, np.int64))
+        else:
+            kind, dims, clock = columns(sensors)
+        gate = np.ascontiguousarray(np.broadcast_to(
+            np.asarray(self.gate_thresholds, dtype=float), (sensors,)))
+        return kind, dims, clock, gate
+
+    @cached_property
+    def noise(self) -> NoiseConstants:
+        """Propagation step and process noise, packed once for the kernels."""
+        n = self.size
+        per_s, per_km = np.zeros(n), np.zeros(n)
+        reg = self.config.parameters
+        if reg.parameters:
+            walk_s, walk_km = reg._walk_variances
+            per_s[6:], per_km[6:] = walk_s, walk_km
+        return NoiseConstants(float(self.config.max_step_s),
+                              float(self.config.acceleration_noise_m2_s3), per_s, per_km)
+
     def initial_state(self, t_s: float, x6: np.ndarray, p6: np.ndarray) -> GaussianState:
         """Augment a position-velocity mean ``(..., 6)`` and covariance ``(..., 6, 6)`` with
         the registry's parameter priors."""
@@ -157,23 +292,24 @@ class Model:
             p[..., idx, idx] = sigma**2
         return GaussianState(float(t_s), x, p)
 
+    def propagate(self, x: np.ndarray, duration_s: float) -> np.ndarray:
+        """States ``(..., n)`` after ``duration_s`` through the dynamics, in RK4 steps of at
+        most ``max_step_s`` (:func:`kiseki.propagate.propagate`): the sigma points' and the
+        batch fit's propagation."""
+        return propagate(self.dynamics, x, duration_s, self.config.max_step_s)
+
     def add_process_noise(self, p: np.ndarray, x_from: np.ndarray, x_to: np.ndarray,
                           dt: float) -> np.ndarray:
-        """``p`` plus the random-walk and acceleration noise of a step (changes ``p``)."""
-        reg = self.config.parameters
-        dyn = self.dynamics
-        if reg.parameters:
-            idx = _DIAG[reg.size][6:]
-            p[..., idx, idx] += reg.process_variance(dt, dyn.height_m(x_from)
-                                                     - dyn.height_m(x_to))
-        qa = self.config.acceleration_noise_m2_s3
-        if qa > 0.0:
-            a = abs(dt)
-            eye3 = np.eye(3)
-            p[..., 0:3, 0:3] += qa * a**3 / 3.0 * eye3
-            p[..., 0:3, 3:6] += qa * a**2 / 2.0 * eye3
-            p[..., 3:6, 0:3] += qa * a**2 / 2.0 * eye3
-            p[..., 3:6, 3:6] += qa * a * eye3
+        """``p`` ``(..., n, n)`` plus the random-walk and acceleration noise of a step from
+        states ``x_from`` to ``x_to`` (:func:`add_noise`; changes ``p``)."""
+        nc, dyn = self.noise, self.dynamics
+        h_from = np.broadcast_to(dyn.height_m(x_from), p.shape[:-2])
+        h_to = np.broadcast_to(dyn.height_m(x_to), p.shape[:-2])
+        for idx in np.ndindex(p.shape[:-2]):
+            block = np.array(p[idx])
+            add_noise(block, float(h_from[idx]), float(h_to[idx]), float(dt), nc.walk_per_s,
+                      nc.walk_per_km, nc.acceleration_noise_m2_s3)
+            p[idx] = block
         return p
 
 
@@ -218,67 +354,38 @@ class Gain:
     update: Update
 
 
-def _sensor_nis(y: np.ndarray, pzz: np.ndarray, pd: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """Each sensor's NIS ``(..., S)`` over its own ``M x M`` block of the innovation
-    covariance (closed form for ``M <= 2``). Padded entries have zero innovation, zero
-    cross terms and unit variance, so they add nothing."""
-    s_count, m = y.shape[-2:]
-    if m == 1:
-        return y[..., 0] ** 2 / pd[..., 0]
-    if m == 2:
-        b00, b11 = pd[..., 0], pd[..., 1]
-        b01 = pzz[..., d[0::2], d[1::2]]
-        return (b11 * y[..., 0] ** 2 - 2.0 * b01 * y[..., 0] * y[..., 1]
-                + b00 * y[..., 1] ** 2) / (b00 * b11 - b01 * b01)
-    blocks = np.stack([pzz[..., s * m:(s + 1) * m, s * m:(s + 1) * m]
-                       for s in range(s_count)], axis=-3).copy()
-    idx = np.arange(m)
-    blocks[..., idx, idx] = pd
-    return np.sum(y * np.linalg.solve(blocks, y[..., None])[..., 0], axis=-1)
-
-
 def gated_update(model: Model, t_s: float, x: np.ndarray, y: np.ndarray, pzz: np.ndarray,
                  pxz: np.ndarray, rdiag: np.ndarray, valid: np.ndarray) -> Gain:
-    """Gate each sensor on its own NIS, stack the accepted ones, and form the gain.
-
-    ``y`` ``(..., S, M)`` innovations (zero where ``valid`` is False or an entry is
-    padding), ``pzz`` ``(..., SM, SM)`` predicted measurement covariance without noise,
-    ``pxz`` ``(..., n, SM)`` state-measurement cross covariance, ``rdiag`` ``(..., S, M)``
-    noise variances. Each sensor is gated at the chi-square quantile of its own dimension.
-    Rejected, absent and padded rows are removed exactly (zero rows and columns).
-    The returned :class:`Update` carries the new mean; its covariance is the caller's.
-    """
+    """:func:`gate_and_gain` for states ``x`` ``(..., n)`` with ``y`` ``(..., S, M)``,
+    ``pzz`` ``(..., SM, SM)``, ``pxz`` ``(..., n, SM)``, ``rdiag`` ``(..., S, M)`` and
+    ``valid`` ``(..., S)``. The returned :class:`Update` carries the new mean; its
+    covariance is the caller's. Raises ``numpy.linalg.LinAlgError`` where an innovation
+    covariance is not positive definite."""
     s_count, m = y.shape[-2:]
-    k = m * s_count
-    d = _DIAG[k]
-    pd = pzz[..., d, d].reshape(pzz.shape[:-2] + (s_count, m)) + rdiag
-    if m == 2:  # cameras: the closed form of the 2x2 block, inline (the hot path)
-        b00, b11 = pd[..., 0], pd[..., 1]
-        b01 = pzz[..., d[0::2], d[1::2]]
-        nis_s = (b11 * y[..., 0] ** 2 - 2.0 * b01 * y[..., 0] * y[..., 1]
-                 + b00 * y[..., 1] ** 2) / (b00 * b11 - b01 * b01)
-    else:
-        nis_s = _sensor_nis(y, pzz, pd, d)
-    gated = valid & (nis_s > model.gate_thresholds)
-    use = valid & ~gated
-    status = np.where(valid, np.where(gated, GATED, ACCEPTED), ABSENT).astype(np.int8)
-    comp, dims = model.columns
-    if comp is None:
-        m2 = np.repeat(use, m, axis=-1).astype(float)  # (..., S M)
-        dof = m * use.sum(axis=-1)
-    else:
-        m2 = (use[..., None] & comp).reshape(use.shape[:-1] + (k,)).astype(float)
-        dof = (use * dims).sum(axis=-1)
-    yv = y.reshape(y.shape[:-2] + (k,)) * m2
-    rflat = rdiag.reshape(rdiag.shape[:-2] + (k,))
-    s_mat = pzz * (m2[..., :, None] * m2[..., None, :])
-    s_mat[..., d, d] += np.where(m2 > 0.0, rflat, 1.0)
-    pxz = pxz * m2[..., None, :]
-    n = x.shape[-1]
-    sol = np.linalg.solve(s_mat, np.concatenate([np.swapaxes(pxz, -1, -2), yv[..., None]],
-                                                axis=-1))
-    gain = np.swapaxes(sol[..., :n], -1, -2)  # (..., n, S M)
-    nis = (yv * sol[..., n]).sum(axis=-1)
+    k, n = s_count * m, x.shape[-1]
+    lead = x.shape[:-1]
+    count = int(np.prod(lead, dtype=np.int64))
+    kind, dims, _, gate = model.columns_for(s_count)
+    gain = np.empty((count, n, k))
+    yv, mask = np.empty((count, k)), np.empty((count, k))
+    s_mat = np.empty((count, k, k))
+    pd = np.empty((count, s_count, m))
+    nis_s = np.empty((count, s_count))
+    status = np.empty((count, s_count), dtype=np.int8)
+    nis, dof = np.empty(count), np.empty(count, dtype=np.int64)
+    ok = np.empty(count, dtype=np.bool_)
+    _gate_many(flat(y, 2), flat(pzz, 2), flat(np.swapaxes(pxz, -1, -2), 2), flat(rdiag, 2),
+               flat(valid, 1, bool), gate, dims, gain, yv, mask, s_mat, pd, nis_s, status, nis,
+               dof, ok)
+    if not np.all(ok):
+        raise np.linalg.LinAlgError("the innovation covariance is not positive definite")
+    gain = gain.reshape(lead + (n, k))
+    yv = yv.reshape(lead + (k,))
+    mask = mask.reshape(lead + (k,))
     x_new = x + (gain @ yv[..., None])[..., 0]
-    up = Update(GaussianState(t_s, x_new, None), y, np.sqrt(pd), nis_s, status, nis, dof)
-    return Gain(gain=gain, innovation=yv, mask=m2, noise=rflat * m2, s_mat=s_mat, update=up)
+    up = Update(GaussianState(t_s, x_new, None), y, pd.reshape(lead + (s_count, m)),
+                nis_s.reshape(lead + (s_count,)), status.reshape(lead + (s_count,)),
+                nis.reshape(lead), dof.reshape(lead))
+    noise = np.asarray(rdiag, dtype=float).reshape(lead + (k,)) * mask
+    return Gain(gain=gain, innovation=yv, mask=mask, noise=noise,
+                s_mat=s_mat.reshape(lead + (k, k)), update=up)

@@ -65,12 +65,12 @@ def filter_step(predict, update, model: Model, state: GaussianState, t_s: float,
     try:
         pr = predict(model, state, float(t_s))
     except _FAILURES as exc:
-        raise _step_error("the prediction to this epoch failed", exc, t_s, valid, model,
+        raise step_error("the prediction to this epoch failed", exc, t_s, valid, model,
                           state.x) from None
     try:
         return pr, update(model, pr, site_m, values, sigma, valid, axes=axes)
     except _FAILURES as exc:
-        raise _step_error("the measurement update failed", exc, t_s, valid, model,
+        raise step_error("the measurement update failed", exc, t_s, valid, model,
                           pr.state.x) from None
 
 
@@ -78,7 +78,7 @@ def filter_step(predict, update, model: Model, state: GaussianState, t_s: float,
 _FAILURES = (OverflowError, ZeroDivisionError, FloatingPointError, np.linalg.LinAlgError)
 
 
-def _step_error(what: str, exc: Exception, t_s: float, valid: np.ndarray, model: Model,
+def step_error(what: str, exc: Exception, t_s: float, valid: np.ndarray, model: Model,
                 x: np.ndarray) -> NumericalError:
     """The located error of a failed step: the sensor columns with a value here (in any
     run), and the height of the state ``x`` ``(..., n)`` the step started from."""

@@ -22,8 +22,10 @@ taken in the Joseph form of the backward step,
 the covariance of ``x_k - G_k x_{k+1}`` given the data to ``k`` plus the smoothed part: a sum
 of positive semi-definite terms for any ``G_k``, in which an error of ``G_k`` enters in second
 order (the textbook form takes it in first order, and with a gain solved against rounding
-noise compounds it backwards into variances of -1e47 m^2). The first term is computed for
-every epoch at once, so the backward loop is two small products per epoch.
+noise compounds it backwards into variances of -1e47 m^2).
+
+The recursion is the kernel :func:`rts_kernel`, one run at a time (runs of a batch on
+threads).
 """
 
 from __future__ import annotations
@@ -34,10 +36,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from kiseki.errors import NumericalError
-from kiseki.estimation import compiled
 from kiseki.estimation.ekf import run_ekf
-from kiseki.estimation.health import CONDITION_FLOOR, correlation, hold_to_floor
+from kiseki.estimation.health import (
+    CONDITION_FLOOR,
+    below_floor,
+    correlation_of,
+    floored,
+    hold_to_floor,
+)
 from kiseki.estimation.sequential import FilterResult
+from kiseki.numerics import arg, cholesky_solve, each_run, flat, jit, mm, mt, mv
 
 
 @dataclass(frozen=True)
@@ -50,22 +58,66 @@ class SmootherResult:
     seconds: float = 0.0
 
 
-def smoother_gains(p_pred: np.ndarray, cross: np.ndarray) -> np.ndarray:
-    """RTS gains ``G = C P_pred^-1`` ``(..., n, n)`` for any leading axes (epochs, runs).
+@jit
+def gain(pp, c, floor):
+    """The RTS gain ``G = C P_pred^-1`` ``(n, n)``, solved on the correlation matrix:
+    ``P_pred = D R D`` with ``D`` the 1-sigma diagonal, so ``G^T = D^-1 R^-1 D^-1 C^T``, with
+    ``R`` held to ``floor`` where it is below it (the solve never divides by rounding
+    noise). NaN where ``P_pred`` is not finite (a diverged pass: the checks report it);
+    ``ok`` False where even the floored ``R`` does not factor."""
+    n = pp.shape[0]
+    d = np.empty(n)
+    r = np.empty((n, n))
+    if not correlation_of(pp, d, r):
+        return np.full((n, n), np.nan), True
+    if below_floor(r, floor):
+        r = floored(r, floor)
+    rhs = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            rhs[i, j] = c[j, i] / d[i]
+    gt, ok = cholesky_solve(r, rhs)
+    g = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            g[j, i] = gt[i, j] / d[i]
+    return g, ok
 
-    ``P_pred = D R D`` with ``D`` the 1-sigma diagonal, so ``G^T = D^-1 R^-1 D^-1 C^T``; ``R``
-    is held to the conditioning floor where it is below it (elsewhere it is used as is), so
-    the solve never divides by rounding noise.
-    """
-    d, r = correlation(p_pred)
-    finite = np.all(np.isfinite(r), axis=(-2, -1))
-    if not np.all(finite):  # a diverged pass: NaN gains there (the checks report it), no raise
-        r = np.where(finite[..., None, None], r, np.eye(r.shape[-1]))
-    r = hold_to_floor(r, scaled=True)
-    gt = np.linalg.solve(r, np.swapaxes(cross, -1, -2) / d[..., :, None]) / d[..., :, None]
-    if not np.all(finite):
-        gt = np.where(finite[..., None, None], gt, np.nan)
-    return np.swapaxes(gt, -1, -2)
+
+@jit
+def rts_kernel(p, p_pred, cross, x, x_pred, has_mean, floor, o_x, o_p):
+    """The RTS backward recursion of one run ``(K, n[, n])`` into ``o_x``/``o_p`` (which
+    must hold ``x``/``p`` on entry): ``x_k|K = x_k|k + G_k (x_{k+1}|K - x_{k+1}|k)`` and the
+    Joseph form ``P_k|K = [I, -G] J_k [I, -G]^T + G P_{k+1}|K G^T``. Returns -1, or the epoch
+    whose gain did not solve."""
+    k_count = p.shape[0]
+    for k in range(k_count - 2, -1, -1):
+        pp, c = p_pred[k + 1], cross[k + 1]
+        g, ok = gain(pp, c, floor)
+        if not ok:
+            return k
+        gc = mt(g, c)
+        gt = np.ascontiguousarray(g.T)
+        joint = p[k] - gc - gc.T + mm(mm(g, pp), gt)
+        if has_mean:
+            o_x[k] = x[k] + mv(g, o_x[k + 1] - x_pred[k + 1])
+        ps = joint + mm(mm(g, o_p[k + 1]), gt)
+        o_p[k] = 0.5 * (ps + ps.T)
+    return -1
+
+
+@jit
+def _gains_many(p_pred, cross, floor, out):
+    for b in range(p_pred.shape[0]):
+        out[b], _ = gain(p_pred[b], cross[b], floor)
+
+
+def smoother_gains(p_pred: np.ndarray, cross: np.ndarray) -> np.ndarray:
+    """RTS gains ``G = C P_pred^-1`` ``(..., n, n)`` for any leading axes (:func:`gain`)."""
+    pf = flat(p_pred, 2)
+    out = np.empty(pf.shape)
+    _gains_many(pf, flat(cross, 2), CONDITION_FLOOR, out)
+    return out.reshape(np.shape(p_pred))
 
 
 def rts(p: np.ndarray, p_pred: np.ndarray, cross: np.ndarray, x: np.ndarray | None = None,
@@ -75,54 +127,39 @@ def rts(p: np.ndarray, p_pred: np.ndarray, cross: np.ndarray, x: np.ndarray | No
 
     Gains and the Joseph form of the module docstring; the smoothed covariances are held to
     the conditioning floor where they fall below it (none do on a well-conditioned arc).
+    ``threads`` False when the caller already runs on threads.
     """
     k_count = p.shape[-3]
     p_s = np.array(p, copy=True)
     x_s = None if x is None else np.array(x, copy=True)
     if k_count < 2:
         return x_s, p_s
-    if compiled.enabled():  # the same recursion, one run at a time, compiled
-        n = p.shape[-1]
-        has = x is not None
-        dummy = np.zeros((k_count, n))
-        runs = list(np.ndindex(p.shape[:-3]))
+    n = p.shape[-1]
+    has = x is not None
+    dummy = np.zeros((k_count, n))
+    runs = list(np.ndindex(p.shape[:-3]))
 
-        def one(i: int) -> None:
-            r = runs[i]
-            failed = compiled._rts(
-                compiled.arg(p[r]), compiled.arg(p_pred[r]), compiled.arg(cross[r]),
-                compiled.arg(x[r]) if has else dummy, compiled.arg(x_pred[r]) if has else dummy,
-                has, CONDITION_FLOOR, x_s[r] if has else dummy, p_s[r])
-            if failed >= 0:  # a gain the kernel could not solve: this run on the pure path
-                with compiled.switched_off():
-                    xr, pr = rts(p[r], p_pred[r], cross[r], x[r] if has else None,
-                                 x_pred[r] if has else None)
-                p_s[r] = pr
-                if has:
-                    x_s[r] = xr
+    def one(i: int) -> None:
+        r = runs[i]
+        o_x = arg(x_s[r]) if has else dummy
+        o_p = arg(p_s[r])
+        failed = rts_kernel(arg(p[r]), arg(p_pred[r]), arg(cross[r]),
+                            arg(x[r]) if has else dummy, arg(x_pred[r]) if has else dummy,
+                            has, CONDITION_FLOOR, o_x, o_p)
+        if failed >= 0:
+            raise NumericalError("the smoother's gain could not be solved (a predicted "
+                                 "covariance that is not positive definite even at the "
+                                 "conditioning floor)", t_s=None)
+        p_s[r] = o_p
+        if has:
+            x_s[r] = o_x
 
-        if threads:
-            for _ in compiled.each_run(len(runs), one):
-                pass
-        else:  # the caller already runs on threads
-            for i in range(len(runs)):
-                one(i)
-        return x_s, hold_to_floor(p_s)
-    pp = p_pred[..., 1:, :, :]
-    c = cross[..., 1:, :, :]
-    g = smoother_gains(pp, c)  # G_k for k = 0 .. K-2
-    gt = np.swapaxes(g, -1, -2)
-    gc = g @ np.swapaxes(c, -1, -2)  # G C^T
-    joint = p[..., :-1, :, :] - gc
-    joint -= np.swapaxes(gc, -1, -2)
-    joint += g @ pp @ gt  # [I, -G] J [I, -G]^T
-    del gc
-    for k in range(k_count - 2, -1, -1):
-        if x_s is not None:
-            dx = x_s[..., k + 1, :] - x_pred[..., k + 1, :]
-            x_s[..., k, :] = x[..., k, :] + (g[..., k, :, :] @ dx[..., None])[..., 0]
-        ps = joint[..., k, :, :] + g[..., k, :, :] @ p_s[..., k + 1, :, :] @ gt[..., k, :, :]
-        p_s[..., k, :, :] = 0.5 * (ps + np.swapaxes(ps, -1, -2))
+    if threads:
+        for _ in each_run(len(runs), one):
+            pass
+    else:
+        for i in range(len(runs)):
+            one(i)
     return x_s, hold_to_floor(p_s)
 
 

@@ -25,8 +25,8 @@ from kiseki.estimation.model import (
     gated_update,
 )
 from kiseki.estimation.sequential import run_filter
+from kiseki.numerics import cholesky_lower
 from kiseki.observations import ObservationSet
-from kiseki.propagate import propagate
 
 
 @dataclass(frozen=True)
@@ -61,9 +61,9 @@ class SigmaPoints:
     def points(self, x: np.ndarray, p: np.ndarray) -> np.ndarray:
         """Sigma points ``(..., L, n)`` of mean ``(..., n)`` and covariance ``(..., n, n)``."""
         try:
-            root = np.linalg.cholesky((self.n + self.lam) * p)  # lower, columns are offsets
+            root = cholesky_lower((self.n + self.lam) * p)  # lower, columns are offsets
         except np.linalg.LinAlgError:  # singular to working precision (docs/numerics.md)
-            root = np.linalg.cholesky((self.n + self.lam) * hold_to_floor(p))
+            root = cholesky_lower((self.n + self.lam) * hold_to_floor(p))
         offsets = np.swapaxes(root, -1, -2)  # rows
         pts = [x[..., None, :] + offsets, x[..., None, :] - offsets]
         if self.centre:
@@ -87,7 +87,7 @@ def predict(model: Model, state: GaussianState, t_s: float,
     sp = sigma or SigmaPoints(state.x.shape[-1])
     wm, wc = sp.weights()
     pts = sp.points(state.x, state.p)
-    moved = propagate(model.dynamics, pts, dt, model.config.max_step_s)
+    moved = model.propagate(pts, dt)
     x, dev, p = _moments(moved, wm, wc)
     cross = np.einsum("l,...li,...lj->...ij", wc, pts - state.x[..., None, :], dev)
     p = model.add_process_noise(0.5 * (p + np.swapaxes(p, -1, -2)), state.x, x, dt)

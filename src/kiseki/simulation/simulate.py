@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from kiseki.atmosphere import exponential_density, interpolate_walk
+from kiseki.atmosphere import interpolate_walk, pack_walk
 from kiseki.dynamics import ReentryDynamics
 from kiseki.errors import InputError
 from kiseki.estimation.model import Model
@@ -99,12 +99,7 @@ def simulate_truth(scenario: Scenario, earth: EarthRotation, t_s: np.ndarray,
     walk = np.stack([pert.sample(run_rng(scenario.seed, int(r), STREAM_DENSITY), 1)[0]
                      for r in runs])
 
-    def density(h):
-        rho, drho = exponential_density(h)
-        f = np.exp(interpolate_walk(walk, grid, h))
-        return rho * f, drho * f
-
-    dyn = ReentryDynamics(earth, scenario.vehicle, j2=scenario.j2, density=density)
+    dyn = ReentryDynamics(earth, scenario.vehicle, j2=scenario.j2, walk=pack_walk(walk, grid))
     x = np.broadcast_to(scenario.entry.state_gcrs(earth), (runs.size, 6)).copy()
     out = np.empty((runs.size, t_s.size, 6))
     t = 0.0

@@ -1,0 +1,265 @@
+"""The compiled core's machinery: the ``jit`` decorator, small dense linear algebra, threads.
+
+Every formula of kiseki's physics and estimators is written once, as a numba kernel beside
+the model it belongs to (``dynamics``, ``propagate``, ``measurements``, ``atmosphere``,
+``frames``, ``estimation.*``), with its derivation in the comments; thin Python types pack
+their constants once and call the kernels (``STYLE.md`` #10, after hapsira's ``core/jit.py``).
+This module holds what the kernels share:
+
+* :func:`jit`: numba's ``njit`` with its on-disk cache (compiled once per machine), the GIL
+  released (runs of a batch go to threads) and numpy's error model (a division by zero is an
+  ``inf``, reported by the caller's finite checks, never an exception inside a kernel).
+  ``NUMBA_DISABLE_JIT=1`` makes every kernel plain Python (CI runs a test subset that way).
+* :func:`mm`, :func:`mt`, :func:`mv`: small matrix products as loops (faster than a BLAS call
+  at these sizes, and free of LAPACK);
+* :func:`cholesky_solve`, :func:`spd_inverse`: the one Cholesky factorisation.
+* :func:`arg`, :func:`each_run`, :func:`cores`: how arrays and runs reach the kernels.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numba
+import numpy as np
+from numba.core import caching
+
+_PACKAGE = Path(__file__).resolve().parent
+
+
+def _package_stamp() -> str:
+    """A digest of every source file of the package (path, modification time, size)."""
+    digest = hashlib.sha256()
+    for path in sorted(_PACKAGE.rglob("*.py")):
+        st = path.stat()
+        digest.update(f"{path.relative_to(_PACKAGE)}:{st.st_mtime_ns}:{st.st_size};".encode())
+    return digest.hexdigest()
+
+
+def _kernels_cached_as_one() -> None:
+    """Make numba's cache of every kiseki kernel depend on the whole package.
+
+    numba keys a cached kernel on its own source file only, so a kernel that calls a kernel
+    of another module (the filter calls the dynamics) would keep running the old callee after
+    that module changed. kiseki's cache locators stamp every kernel with a digest of all the
+    package's files instead: any change recompiles them all (an install always does)."""
+    stamp = _package_stamp()
+    classes = []
+    for name in ("UserProvidedCacheLocator", "InTreeCacheLocator", "UserWideCacheLocator"):
+        base = getattr(caching, name, None) or getattr(caching, "_" + name, None)
+        if base is None:
+            return
+
+        def get_source_stamp(self, _base=base):
+            if Path(self._py_file).resolve().is_relative_to(_PACKAGE):
+                return stamp
+            return _base.get_source_stamp(self)
+
+        classes.append(type("Kiseki" + name, (base,), {"get_source_stamp": get_source_stamp}))
+    impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl", None)
+    if impl is not None and not any(c.__name__.startswith("Kiseki")
+                                    for c in impl._locator_classes):
+        impl._locator_classes[0:0] = classes
+
+
+_kernels_cached_as_one()
+
+
+def jit(fn):
+    """``fn`` compiled by numba (``cache=True, nogil=True, error_model="numpy"``).
+
+    Where numba finds no writable cache folder (a read-only install without a home folder)
+    the kernels compile in every process instead (set ``NUMBA_CACHE_DIR`` to avoid it)."""
+    try:
+        return numba.njit(cache=True, nogil=True, error_model="numpy")(fn)
+    except RuntimeError:  # "cannot cache function ...: no locator available"
+        return numba.njit(nogil=True, error_model="numpy")(fn)
+
+
+def arg(a, dtype=float) -> np.ndarray:
+    """``a`` as the kernels take arrays: C-contiguous and writable (a read-only array, such
+    as a broadcast view, is another type to numba and would compile every kernel again)."""
+    out = np.ascontiguousarray(a, dtype=dtype)
+    return out if out.flags.writeable else out.copy()
+
+
+def flat(a, tail: int, dtype=float) -> np.ndarray:
+    """``a`` ``(..., *tail_shape)`` as a C-contiguous writable ``(N, *tail_shape)`` array
+    whose last ``tail`` axes are kept (the loop kernels' layout)."""
+    a = np.asarray(a, dtype=dtype)
+    lead = a.shape[:a.ndim - tail] if tail else a.shape
+    return arg(a.reshape((int(np.prod(lead, dtype=np.int64)),) + a.shape[a.ndim - tail:]),
+               dtype)
+
+
+def cores() -> int:
+    """The cores this process may use (``KISEKI_THREADS`` caps it)."""
+    try:
+        usable = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        usable = os.cpu_count() or 1
+    cap = os.environ.get("KISEKI_THREADS", "")
+    return max(1, min(usable, int(cap))) if cap.isdigit() and int(cap) > 0 else usable
+
+
+def each_run(count: int, work):
+    """``work(r)`` for every run ``r < count``, on threads over the usable cores (the kernels
+    release the GIL; runs are independent, so the results do not depend on the split).
+    Yields each run's result in run order as it is ready (an exception is raised here)."""
+    workers = min(count, cores())
+    if workers <= 1:
+        for r in range(count):
+            yield work(r)
+        return
+    with ThreadPoolExecutor(workers) as pool:
+        yield from pool.map(work, range(count))
+
+
+def cold(kernel) -> bool:
+    """True when ``kernel`` has not been compiled into numba's cache on this machine yet
+    (the first run after an install or an update): the commands say so. Reads numba's
+    cache index; unknown means not cold."""
+    try:
+        return not os.path.exists(kernel._cache._cache_file._index_path)
+    except (AttributeError, OSError):
+        return False
+
+
+#: What the commands print when :func:`cold` is True.
+COLD_NOTICE = ("kiseki: compiling the filter kernels for this machine (once after an install "
+               "or an update, about 20 s)")
+
+
+@jit
+def mm(a, b):
+    """``a @ b`` for small matrices."""
+    m, q = a.shape
+    n = b.shape[1]
+    out = np.zeros((m, n))
+    for i in range(m):
+        for k in range(q):
+            aik = a[i, k]
+            if aik != 0.0:
+                for j in range(n):
+                    out[i, j] += aik * b[k, j]
+    return out
+
+
+@jit
+def mt(a, b):
+    """``a @ b.T`` for small matrices."""
+    m, q = a.shape
+    n = b.shape[0]
+    out = np.empty((m, n))
+    for i in range(m):
+        for j in range(n):
+            t = 0.0
+            for k in range(q):
+                t += a[i, k] * b[j, k]
+            out[i, j] = t
+    return out
+
+
+@jit
+def mv(a, v):
+    """``a @ v``."""
+    m, q = a.shape
+    out = np.empty(m)
+    for i in range(m):
+        t = 0.0
+        for k in range(q):
+            t += a[i, k] * v[k]
+        out[i] = t
+    return out
+
+
+@jit
+def cholesky(a, shift):
+    """Lower Cholesky factor of ``a - shift I`` (``a`` symmetric: its lower triangle is
+    read) and whether every pivot was positive (False: not positive definite)."""
+    m = a.shape[0]
+    low = np.zeros((m, m))
+    for j in range(m):
+        s = a[j, j] - shift
+        for k in range(j):
+            s -= low[j, k] * low[j, k]
+        if not (s > 0.0):
+            return low, False
+        d = math.sqrt(s)
+        low[j, j] = d
+        for i in range(j + 1, m):
+            t = a[i, j]
+            for k in range(j):
+                t -= low[i, k] * low[j, k]
+            low[i, j] = t / d
+    return low, True
+
+
+@jit
+def _cholesky_many(a, out, ok):
+    for b in range(a.shape[0]):
+        out[b], ok[b] = cholesky(a[b], 0.0)
+
+
+def cholesky_lower(a) -> np.ndarray:
+    """Lower Cholesky factors of symmetric positive definite matrices ``(..., n, n)``
+    (:func:`cholesky`); raises ``numpy.linalg.LinAlgError`` where one is not."""
+    a = np.asarray(a, dtype=float)
+    af = flat(a, 2)
+    out, ok = np.empty(af.shape), np.empty(af.shape[0], dtype=np.bool_)
+    _cholesky_many(af, out, ok)
+    if not np.all(ok):
+        raise np.linalg.LinAlgError("matrix is not positive definite")
+    return out.reshape(a.shape)
+
+
+@jit
+def cholesky_solve(a, b):
+    """Solve ``a x = b`` ``(m, c)`` for symmetric positive definite ``a``; ``ok`` False
+    (and ``b`` back) when a pivot is not positive."""
+    low, ok = cholesky(a, 0.0)
+    if not ok:
+        return b, False
+    m = a.shape[0]
+    out = b.copy()
+    for c in range(b.shape[1]):
+        for i in range(m):  # forward: L y = b
+            t = out[i, c]
+            for k in range(i):
+                t -= low[i, k] * out[k, c]
+            out[i, c] = t / low[i, i]
+        for i in range(m - 1, -1, -1):  # backward: L^T x = y
+            t = out[i, c]
+            for k in range(i + 1, m):
+                t -= low[k, i] * out[k, c]
+            out[i, c] = t / low[i, i]
+    return out, True
+
+
+@jit
+def spd_inverse(a):
+    """The inverse of a symmetric positive definite matrix; ``ok`` False where it is not
+    one."""
+    return cholesky_solve(a, np.eye(a.shape[0]))
+
+
+@jit
+def finite(x, p):
+    """Whether a mean ``(n,)`` and a covariance ``(n, n)`` are finite."""
+    for i in range(x.shape[0]):
+        if not math.isfinite(x[i]):
+            return False
+        for j in range(p.shape[1]):
+            if not math.isfinite(p[i, j]):
+                return False
+    return True
+
+
+@jit
+def wrap(a):
+    """An angle difference wrapped to ``(-pi, pi]``."""
+    return math.pi - (math.pi - a) % (2.0 * math.pi)
