@@ -39,7 +39,7 @@ ATMOSPHERE = arg(np.stack([BASE_HEIGHT_M, BASE_DENSITY_KG_M3, SCALE_HEIGHT_M]))
 NO_WALK = np.zeros(0)
 
 
-@jit
+@jit(inner=True)
 def walk_at(walk, h):
     """A sampled walk ``[top_m, step_m, values...]`` at height ``h``: linear between grid
     points, clamped at both ends (0 for the empty walk)."""
@@ -53,7 +53,7 @@ def walk_at(walk, h):
     return walk[2 + i] * (1.0 - f) + walk[3 + i] * f
 
 
-@jit
+@jit(inner=True)
 def density(h, atm, walk):
     """Density (kg/m^3) and its height derivative (kg/m^4) at ellipsoidal height ``h`` (m):
     eq. (9), ``rho = rho0 exp(-(h - h0) / H)`` in the band whose base is the last at or below
@@ -89,8 +89,6 @@ def exponential_density(height_m) -> tuple[np.ndarray, np.ndarray]:
     ``height_m`` is the height above the WGS84 ellipsoid, any shape. Below 0 m the first band
     is extrapolated; above 1000 km the last band is.
     """
-    if isinstance(height_m, float):
-        return density(height_m, ATMOSPHERE, NO_WALK)
     h = np.asarray(height_m, dtype=float)
     hf = flat(h, 0)
     rho, drho = np.empty_like(hf), np.empty_like(hf)

@@ -53,7 +53,7 @@ F_SIZE = 21
 J2_K = -1.5 * J2_EARTH * MU_EARTH_M3_S2 * R_EARTH_M**2
 
 
-@jit
+@jit(inner=True)
 def gravity(rx, ry, rz, px, py, pz, j2):
     """Point-mass gravity plus J2 about the pole ``(px, py, pz)`` (unit, in the axes of
     ``r``; ``j2`` False: point mass alone), m/s^2:
@@ -74,7 +74,7 @@ def gravity(rx, ry, rz, px, py, pz, j2):
     return ff * rx + e * px, ff * ry + e * py, ff * rz + e * pz
 
 
-@jit
+@jit(inner=True)
 def gravity_gradient(r, pole, j2, out):
     """``d a / d r`` of :func:`gravity` into ``out`` (3, 3): ``mu/r^3 (3 r r^T / r^2 - I)``,
     plus, with J2 (``g = 1 - 5 z^2 / r^2``),
@@ -102,7 +102,7 @@ def gravity_gradient(r, pole, j2, out):
                 r[i] * grad_g + (g if i == j else 0.0) + 2.0 * pole[i] * pole[j])
 
 
-@jit
+@jit(inner=True)
 def height(x, f):
     """``h_ellp`` (m) of the state ``x``: its position in CIRS axes (``Q r``)."""
     xc = f[0] * x[0] + f[1] * x[1] + f[2] * x[2]
@@ -111,7 +111,7 @@ def height(x, f):
     return geodetic_parts(xc, yc, zc)[0]
 
 
-@jit
+@jit(inner=True)
 def rates(x, f, di, atm, walk, jacobian, rate, jac):
     """``dx/dt`` of the state ``x`` ``(n,)`` into ``rate`` and, when ``jacobian``, its
     Jacobian ``d(dx/dt)/dx`` into ``jac`` ``(n, n)``; parameters have zero rate.

@@ -61,7 +61,7 @@ def geodetic_to_itrs(lat_rad, lon_rad, height_m) -> np.ndarray:
     )
 
 
-@jit
+@jit(inner=True)
 def geodetic_parts(x, y, z):
     """Ellipsoidal height ``h`` (m), ``sin`` and ``cos`` of the geodetic latitude, and the
     distance ``p`` from the axis of a point in Earth-centred axes whose z axis is the

@@ -25,7 +25,7 @@ from kiseki.numerics import flat, jit, wrap
 RADEC, BEARING = 0, 1
 
 
-@jit
+@jit(inner=True)
 def radec_parts(rho0, rho1, rho2, jr):
     """Topocentric ``alpha, delta`` (rad, RA in ``[0, 2 pi)``) of the line of sight
     ``rho`` (eq. 12: ``alpha = atan2(rho_2, rho_1)``, ``delta = atan2(rho_3, |rho_12|)``),
@@ -46,7 +46,7 @@ def radec_parts(rho0, rho1, rho2, jr):
     return math.atan2(rho1, rho0) % (2.0 * math.pi), math.atan2(rho2, pr)
 
 
-@jit
+@jit(inner=True)
 def bearing_parts(rho0, rho1, rho2, axes, jr):
     """Azimuth (east of north, ``[0, 2 pi)``) of the line of sight ``rho`` from a site whose
     local east, north, up axes are the rows of ``axes`` (3, 3), and its derivative into
@@ -61,7 +61,7 @@ def bearing_parts(rho0, rho1, rho2, axes, jr):
     return math.atan2(e, no) % (2.0 * math.pi)
 
 
-@jit
+@jit(inner=True)
 def measure(lin, site, axes, kind, dims, clock, m, jacobian):
     """Predicted values ``(S, m)`` of every sensor column at the state ``lin`` ``(n,)`` and,
     when ``jacobian``, their Jacobian ``(S m, n)`` (rows of padded entries zero); and
@@ -103,7 +103,7 @@ def measure(lin, site, axes, kind, dims, clock, m, jacobian):
     return pred, hmat, position_only
 
 
-@jit
+@jit(inner=True)
 def variance(pred, sigma, kind):
     """Noise variances ``(S, M)`` (1 in padded entries). A camera's noise is isotropic on
     the sky: one ``sigma`` for Dec and for ``RA cos(Dec)``, so ``var(RA) = (sigma /
@@ -121,11 +121,13 @@ def variance(pred, sigma, kind):
     return rdiag
 
 
-@jit
+@jit(inner=True)
 def residual(observed, pred, kind):
     """``observed - predicted`` ``(S, M)``: RA and azimuth wrapped to ``(-pi, pi]``."""
-    out = observed - pred
+    out = np.empty(pred.shape)
     for s in range(out.shape[0]):
+        for c in range(out.shape[1]):
+            out[s, c] = observed[s, c] - pred[s, c]
         out[s, 0] = wrap(out[s, 0])
     return out
 

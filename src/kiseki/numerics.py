@@ -69,15 +69,23 @@ def _kernels_cached_as_one() -> None:
 _kernels_cached_as_one()
 
 
-def jit(fn):
+def jit(fn=None, *, inner: bool = False):
     """``fn`` compiled by numba (``cache=True, nogil=True, error_model="numpy"``).
 
-    Where numba finds no writable cache folder (a read-only install without a home folder)
-    the kernels compile in every process instead (set ``NUMBA_CACHE_DIR`` to avoid it)."""
+    ``inner=True`` (as ``@jit(inner=True)``): a kernel only other kernels call, compiled
+    without the wrapper that lets Python call it (a large part of the first compile of a
+    small function). Where numba finds no writable cache folder (a read-only install without
+    a home folder) the kernels compile in every process instead (set ``NUMBA_CACHE_DIR`` to
+    avoid it)."""
+    if fn is None:
+        return lambda f: jit(f, inner=inner)
+    options = {"nogil": True, "error_model": "numpy"}
+    if inner:
+        options["no_cpython_wrapper"] = True
     try:
-        return numba.njit(cache=True, nogil=True, error_model="numpy")(fn)
+        return numba.njit(cache=True, **options)(fn)
     except RuntimeError:  # "cannot cache function ...: no locator available"
-        return numba.njit(nogil=True, error_model="numpy")(fn)
+        return numba.njit(**options)(fn)
 
 
 def arg(a, dtype=float) -> np.ndarray:
@@ -134,7 +142,7 @@ COLD_NOTICE = ("kiseki: compiling the filter kernels for this machine (once afte
                "or an update, about 20 s)")
 
 
-@jit
+@jit(inner=True)
 def mm(a, b):
     """``a @ b`` for small matrices."""
     m, q = a.shape
@@ -149,7 +157,7 @@ def mm(a, b):
     return out
 
 
-@jit
+@jit(inner=True)
 def mt(a, b):
     """``a @ b.T`` for small matrices."""
     m, q = a.shape
@@ -164,7 +172,7 @@ def mt(a, b):
     return out
 
 
-@jit
+@jit(inner=True)
 def mv(a, v):
     """``a @ v``."""
     m, q = a.shape
@@ -177,7 +185,46 @@ def mv(a, v):
     return out
 
 
-@jit
+@jit(inner=True)
+def symmetric(a):
+    """``(a + a^T) / 2``."""
+    n = a.shape[0]
+    out = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            out[i, j] = 0.5 * (a[i, j] + a[j, i])
+    return out
+
+
+@jit(inner=True)
+def add_m(a, b):
+    """``a + b`` of two matrices (explicit loops compile faster than array expressions)."""
+    out = np.empty(a.shape)
+    for i in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            out[i, j] = a[i, j] + b[i, j]
+    return out
+
+
+@jit(inner=True)
+def add_v(x, y):
+    """``x + y`` of two vectors."""
+    out = np.empty(x.shape[0])
+    for i in range(x.shape[0]):
+        out[i] = x[i] + y[i]
+    return out
+
+
+@jit(inner=True)
+def sub_v(x, y):
+    """``x - y`` of two vectors."""
+    out = np.empty(x.shape[0])
+    for i in range(x.shape[0]):
+        out[i] = x[i] - y[i]
+    return out
+
+
+@jit(inner=True)
 def cholesky(a, shift):
     """Lower Cholesky factor of ``a - shift I`` (``a`` symmetric: its lower triangle is
     read) and whether every pivot was positive (False: not positive definite)."""
@@ -217,7 +264,7 @@ def cholesky_lower(a) -> np.ndarray:
     return out.reshape(a.shape)
 
 
-@jit
+@jit(inner=True)
 def cholesky_solve(a, b):
     """Solve ``a x = b`` ``(m, c)`` for symmetric positive definite ``a``; ``ok`` False
     (and ``b`` back) when a pivot is not positive."""
@@ -240,14 +287,14 @@ def cholesky_solve(a, b):
     return out, True
 
 
-@jit
+@jit(inner=True)
 def spd_inverse(a):
     """The inverse of a symmetric positive definite matrix; ``ok`` False where it is not
     one."""
     return cholesky_solve(a, np.eye(a.shape[0]))
 
 
-@jit
+@jit(inner=True)
 def finite(x, p):
     """Whether a mean ``(n,)`` and a covariance ``(n, n)`` are finite."""
     for i in range(x.shape[0]):
@@ -259,7 +306,7 @@ def finite(x, p):
     return True
 
 
-@jit
+@jit(inner=True)
 def wrap(a):
     """An angle difference wrapped to ``(-pi, pi]``."""
     return math.pi - (math.pi - a) % (2.0 * math.pi)

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from kiseki.dynamics import ReentryDynamics, height, rates
+from kiseki.dynamics import ReentryDynamics, rates
 from kiseki.errors import InputError
 from kiseki.numerics import cores, each_run, flat, jit, mm
 
@@ -33,41 +33,74 @@ DEFAULT_MAX_STEP_S = 0.25
 MAX_SUBSTEPS = 2_000_000
 
 
-@jit
+@jit(inner=True)
+def _stage(x, h, k, out):
+    """``out = x + h k``: the state at an RK4 stage."""
+    for i in range(x.shape[0]):
+        out[i] = x[i] + h * k[i]
+
+
+@jit(inner=True)
+def _combine(x, dt, k1, k2, k3, k4):
+    """``x + dt / 6 (k1 + 2 k2 + 2 k3 + k4)``: the RK4 step."""
+    out = np.empty(x.shape[0])
+    for i in range(x.shape[0]):
+        out[i] = x[i] + (dt / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    return out
+
+
+@jit(inner=True)
 def rk4_step(x, dt, f, di, atm, walk):
     """One classical RK4 step of length ``dt`` (s) of the state ``x`` ``(n,)``."""
     n = x.shape[0]
-    k1, k2, k3, k4 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    k1, k2, k3, k4, y = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     none = np.empty((1, 1))
     rates(x, f, di, atm, walk, False, k1, none)
-    rates(x + (0.5 * dt) * k1, f, di, atm, walk, False, k2, none)
-    rates(x + (0.5 * dt) * k2, f, di, atm, walk, False, k3, none)
-    rates(x + dt * k3, f, di, atm, walk, False, k4, none)
-    return x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    _stage(x, 0.5 * dt, k1, y)
+    rates(y, f, di, atm, walk, False, k2, none)
+    _stage(x, 0.5 * dt, k2, y)
+    rates(y, f, di, atm, walk, False, k3, none)
+    _stage(x, dt, k3, y)
+    rates(y, f, di, atm, walk, False, k4, none)
+    return _combine(x, dt, k1, k2, k3, k4)
 
 
-@jit
+@jit(inner=True)
 def rk4_transition(x, dt, f, di, atm, walk):
     """One RK4 step of the state ``(n,)`` and the transition matrix of the step.
 
     The state takes the classical RK4 step. The transition matrix of the step is
-    ``exp(A_mid dt)`` (4th-order series), ``A_mid`` being the Jacobian at the second RK4
-    stage, near the step midpoint: the midpoint rule of the variational equation, whose
-    local error is third order in ``dt`` (first Magnus term). The Jacobian costs one
-    evaluation per step instead of four.
+    ``exp(A_mid dt)`` (4th-order series, ``I + A h + (A h)^2 (I/2 + A h / 6 + (A h)^2 / 24)``),
+    ``A_mid`` being the Jacobian at the second RK4 stage, near the step midpoint: the
+    midpoint rule of the variational equation, whose local error is third order in ``dt``
+    (first Magnus term). The Jacobian costs one evaluation per step instead of four.
     """
     n = x.shape[0]
-    k1, k2, k3, k4 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    k1, k2, k3, k4, y = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     a = np.empty((n, n))
     rates(x, f, di, atm, walk, False, k1, a)
-    rates(x + (0.5 * dt) * k1, f, di, atm, walk, True, k2, a)
-    rates(x + (0.5 * dt) * k2, f, di, atm, walk, False, k3, a)
-    rates(x + dt * k3, f, di, atm, walk, False, k4, a)
-    x_new = x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    ah = a * dt
+    _stage(x, 0.5 * dt, k1, y)
+    rates(y, f, di, atm, walk, True, k2, a)
+    _stage(x, 0.5 * dt, k2, y)
+    rates(y, f, di, atm, walk, False, k3, a)
+    _stage(x, dt, k3, y)
+    rates(y, f, di, atm, walk, False, k4, a)
+    x_new = _combine(x, dt, k1, k2, k3, k4)
+    ah = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            ah[i, j] = a[i, j] * dt
     ah2 = mm(ah, ah)
-    eye = np.eye(n)
-    phi = (ah + eye) + mm(ah2, ah2 * (1.0 / 24.0) + ah * (1.0 / 6.0) + 0.5 * eye)
+    inner = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            inner[i, j] = ah2[i, j] * (1.0 / 24.0) + ah[i, j] * (1.0 / 6.0) + (
+                0.5 if i == j else 0.0)
+    series = mm(ah2, inner)
+    phi = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            phi[i, j] = (ah[i, j] + (1.0 if i == j else 0.0)) + series[i, j]
     return x_new, phi
 
 
@@ -85,7 +118,7 @@ def substeps(duration_s, max_step_s):
     return k, duration_s / k
 
 
-@jit
+@jit(inner=True)
 def propagate_state(x, dt, max_step_s, f, di, atm, walk):
     """State after ``dt`` (``ok`` False where :func:`substeps` refuses it)."""
     steps, h = substeps(dt, max_step_s)
@@ -97,7 +130,7 @@ def propagate_state(x, dt, max_step_s, f, di, atm, walk):
     return xf, True
 
 
-@jit
+@jit(inner=True)
 def transition(x, dt, max_step_s, f, di, atm, walk):
     """State and transition matrix ``dx(t+T)/dx(t)`` after ``dt``; ``ok`` False where
     :func:`substeps` refuses it."""
@@ -112,32 +145,6 @@ def transition(x, dt, max_step_s, f, di, atm, walk):
 
 
 @jit
-def descend(x0, height_m, step_s, max_duration_s, f, di, atm, walk):
-    """Time (s, NaN when not reached within ``max_duration_s``) and state at which the
-    trajectory from ``x0`` first descends through ``height_m``: RK4 steps of ``step_s``,
-    the bracketing step refined by bisection on RK4 sub-steps to 1 us."""
-    if height(x0, f) <= height_m:
-        return 0.0, x0.copy()
-    bisections = int(math.ceil(math.log2(step_s / 1e-6)))
-    x = x0.copy()
-    t = 0.0
-    while t < max_duration_s:
-        x_new = rk4_step(x, step_s, f, di, atm, walk)
-        if height(x_new, f) <= height_m:
-            lo, hi = 0.0, step_s
-            for _ in range(bisections):
-                mid = 0.5 * (lo + hi)
-                if height(rk4_step(x, mid, f, di, atm, walk), f) <= height_m:
-                    hi = mid
-                else:
-                    lo = mid
-            return t + hi, rk4_step(x, hi, f, di, atm, walk)
-        x = x_new
-        t += step_s
-    return math.nan, np.full(x0.shape[0], math.nan)
-
-
-@jit
 def _propagate_many(x, dt, max_step_s, f, di, atm, walks, out):
     for b in range(x.shape[0]):
         out[b], _ = propagate_state(x[b], dt, max_step_s, f, di, atm,
@@ -149,13 +156,6 @@ def _transition_many(x, dt, max_step_s, f, di, atm, walks, out_x, out_phi):
     for b in range(x.shape[0]):
         out_x[b], out_phi[b], _ = transition(x[b], dt, max_step_s, f, di, atm,
                                              walks[min(b, walks.shape[0] - 1)])
-
-
-@jit
-def _descend_many(x, height_m, step_s, max_duration_s, f, di, atm, walks, out_t, out_x):
-    for b in range(x.shape[0]):
-        out_t[b], out_x[b] = descend(x[b], height_m, step_s, max_duration_s, f, di, atm,
-                                     walks[min(b, walks.shape[0] - 1)])
 
 
 def check_steps(duration_s, max_step_s: float) -> None:
@@ -235,17 +235,35 @@ class Crossing:
 def descend_to_height(dyn: ReentryDynamics, x0: np.ndarray, height_m: float, *,
                       step_s: float = DEFAULT_MAX_STEP_S, max_duration_s: float = 3600.0
                       ) -> Crossing:
-    """Propagate until each trajectory first descends through ``height_m`` (an event,
-    :func:`descend`). Use ``height_m = 0`` for ground impact on the ellipsoid."""
+    """Propagate until each trajectory first descends through ``height_m`` (an event).
+
+    RK4 steps of ``step_s`` (:func:`propagate`); the step that brackets the crossing is
+    refined by bisection on RK4 sub-steps to 1 us. Use ``height_m = 0`` for ground impact
+    on the ellipsoid.
+    """
     x = np.asarray(x0, dtype=float)
-    xf = flat(x, 1)
-    walks = dyn.walks_for(x.shape[:-1])
-    t_hit, x_hit = np.empty(xf.shape[0]), np.empty(xf.shape)
-
-    def work(a, b):
-        _descend_many(xf[a:b], float(height_m), float(step_s), float(max_duration_s), dyn.f,
-                      dyn.di, dyn.atm, walks if walks.shape[0] == 1 else walks[a:b],
-                      t_hit[a:b], x_hit[a:b])
-
-    _chunks(xf.shape[0], work)
-    return Crossing(t_hit.reshape(x.shape[:-1]), x_hit.reshape(x.shape))
+    batch = x.shape[:-1]
+    t_hit = np.full(batch, np.nan)
+    x_hit = np.full(x.shape, np.nan)
+    t = 0.0
+    done = dyn.height_m(x) <= height_m
+    t_hit[done] = 0.0
+    x_hit[done] = x[done]
+    bisections = int(np.ceil(np.log2(step_s / 1e-6)))
+    while not np.all(done) and t < max_duration_s:
+        x_new = propagate(dyn, x, step_s, step_s)
+        crossed = (dyn.height_m(x_new) <= height_m) & ~done
+        for i in zip(*np.nonzero(crossed), strict=True) if batch else ([()] if crossed else []):
+            lo, hi = 0.0, step_s
+            for _ in range(bisections):
+                mid = 0.5 * (lo + hi)
+                if dyn.height_m(propagate(dyn, x[i], mid, mid)) <= height_m:
+                    hi = mid
+                else:
+                    lo = mid
+            t_hit[i] = t + hi
+            x_hit[i] = propagate(dyn, x[i], hi, hi)
+        done = done | crossed
+        x = x_new
+        t += step_s
+    return Crossing(t_hit, x_hit)

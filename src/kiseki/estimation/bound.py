@@ -26,7 +26,7 @@ from kiseki.errors import NumericalError
 from kiseki.estimation.model import Model, add_noise
 from kiseki.estimation.smoother import rts
 from kiseki.measurements import measure, variance
-from kiseki.numerics import arg, each_run, jit, mm, mt, spd_inverse
+from kiseki.numerics import add_m, arg, each_run, jit, mm, mt, spd_inverse, symmetric
 from kiseki.observations import ObservationSet
 from kiseki.propagate import check_steps, transition
 
@@ -88,7 +88,9 @@ def crlb(truth, t0, t_s, p0, site, sigma, valid, axes, f, di, atm, walk, max_ste
     F_k^T)^-1 + H_k^T R_k^-1 H_k`` with ``F``, ``H`` on the truth. Returns ``K``, or the
     first epoch whose propagation or information matrix failed."""
     k_count, n = truth.shape
-    m = 2 if np.any(dims == 2) else 1
+    m = 1
+    for s in range(dims.shape[0]):
+        m = max(m, dims[s])
     info, ok = spd_inverse(p0)
     if not ok:
         return 0
@@ -104,7 +106,7 @@ def crlb(truth, t0, t_s, p0, site, sigma, valid, axes, f, di, atm, walk, max_ste
             q = np.zeros((n, n))
             add_noise(q, height(x_prev, f), height(truth[k], f), dt, per_s, per_km, qa)
             cross = mt(p_post, phi)
-            pp = mm(phi, cross) + q
+            pp = add_m(mm(phi, cross), q)
             o_cross[k] = cross
             info, ok = spd_inverse(pp)  # (Q + F J^-1 F^T)^-1
             if not ok:
@@ -129,7 +131,7 @@ def crlb(truth, t0, t_s, p0, site, sigma, valid, axes, f, di, atm, walk, max_ste
         pk, ok = spd_inverse(info)
         if not ok:
             return k
-        p_post = 0.5 * (pk + pk.T)
+        p_post = symmetric(pk)
         o_pf[k] = p_post
         x_prev = truth[k]
         t_prev = t_s[k]

@@ -33,7 +33,20 @@ from kiseki.estimation.model import (
 )
 from kiseki.estimation.sequential import FilterResult, _held, result_arrays, step_error
 from kiseki.measurements import measure, variance
-from kiseki.numerics import arg, each_run, finite, jit, mm, mt, mv, wrap
+from kiseki.numerics import (
+    add_m,
+    add_v,
+    arg,
+    each_run,
+    finite,
+    jit,
+    mm,
+    mt,
+    mv,
+    sub_v,
+    symmetric,
+    wrap,
+)
 from kiseki.observations import ObservationSet
 from kiseki.propagate import check_steps, transition
 
@@ -54,7 +67,7 @@ def predict_kernel(x, p, dt, about, has_about, f, di, atm, walk, max_step_s, qa,
     xf, phi, ok = transition(at, dt, max_step_s, f, di, atm, walk)
     if not ok:
         return x.copy(), p.copy(), p.copy(), DIVERGED
-    xn = xf + mv(phi, x - at) if has_about else xf
+    xn = add_v(xf, mv(phi, sub_v(x, at))) if has_about else xf
     cross = mt(p, phi)
     pn = mm(phi, cross)
     add_noise(pn, height(at, f), height(xf, f), dt, per_s, per_km, qa)
@@ -107,7 +120,7 @@ def update_kernel(xp, pp, site, observed, sigma, valid, axes, about, has_about, 
         y, pzz, hp, rdiag, valid, gate, dims)
     if not ok:
         return xp.copy(), pp.copy(), y, sig, nis_s, status, nis, dof, SINGULAR
-    x_new = xp + mv(gain, yv)
+    x_new = add_v(xp, mv(gain, yv))
     # Joseph form: (I - K H) P (I - K H)^T + K R K^T, symmetrised.
     ikh = np.eye(n)
     for i in range(n):
@@ -121,8 +134,7 @@ def update_kernel(xp, pp, site, observed, sigma, valid, axes, about, has_about, 
         w = rdiag[r // m, r % m] * mask[r]
         for i in range(n):
             gn[i, r] *= w
-    pj = mt(mm(ikh, pp), ikh) + mt(gn, gain)
-    p_new = 0.5 * (pj + pj.T)
+    p_new = symmetric(add_m(mt(mm(ikh, pp), ikh), mt(gn, gain)))
     return (x_new, p_new, y, sig, nis_s, status, nis, dof,
             OK if finite(x_new, p_new) else DIVERGED)
 

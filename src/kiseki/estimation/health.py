@@ -27,7 +27,7 @@ import math
 import numpy as np
 
 from kiseki.errors import NumericalError
-from kiseki.numerics import cholesky, flat, jit
+from kiseki.numerics import arg, cholesky, flat, jit, symmetric
 
 #: Smallest eigenvalue kept in a correlation matrix: 1e-6 of a 1-sigma in any direction.
 #: 1e4 times float64 rounding (about 1e-16 of the unit diagonal) and far below what any
@@ -41,7 +41,7 @@ PD_TOLERANCE = 64 * np.finfo(float).eps
 SYMMETRY_TOLERANCE = 1e-9
 
 
-@jit
+@jit(inner=True)
 def correlation_of(p, d, r):
     """1-sigma scales into ``d`` ``(n,)`` (1 where a variance is not positive) and the
     symmetrised correlation matrix into ``r`` ``(n, n)`` of the covariance ``p``; returns
@@ -66,33 +66,37 @@ def _correlation_many(p, d, r):
         correlation_of(p[c], d[c], r[c])
 
 
-@jit
+@jit(inner=True)
 def below_floor(r, floor):
     """Whether the correlation matrix ``r`` has an eigenvalue below ``floor``: the Cholesky
     factorisation of ``R - floor I`` fails."""
     return not cholesky(r, floor)[1]
 
 
-@jit
+@jit(inner=True)
 def floored(r, floor):
     """The correlation matrix ``r`` with its eigenvalues raised to ``floor`` (symmetrised)."""
     w, v = np.linalg.eigh(r)
-    for i in range(w.shape[0]):
-        w[i] = max(w[i], floor)
-    out = (v * w) @ v.T
-    return 0.5 * (out + out.T)
+    n = w.shape[0]
+    out = np.zeros((n, n))
+    for k in range(n):
+        wk = max(w[k], floor)
+        for i in range(n):
+            for j in range(n):
+                out[i, j] += v[i, k] * wk * v[j, k]
+    return symmetric(out)
 
 
 @jit
-def _hold_many(p, floor, scaled, out):
-    """:func:`hold_to_floor` over ``p`` ``(N, n, n)`` into ``out``; returns how many
-    changed."""
+def _below_many(p, floor, scaled, low):
+    """Which covariances ``p`` ``(N, n, n)`` (correlation matrices when ``scaled``) are
+    finite with positive variances and below the floor, into ``low``; returns how many."""
     count, n = p.shape[0], p.shape[1]
     d = np.empty(n)
     r = np.empty((n, n))
     changed = 0
     for c in range(count):
-        out[c] = p[c]
+        low[c] = False
         if scaled:
             ok = True
             for i in range(n):
@@ -106,14 +110,32 @@ def _hold_many(p, floor, scaled, out):
             for i in range(n):
                 if not (p[c, i, i] > 0.0):
                     ok = False
-        if not ok or not below_floor(r, floor):
-            continue  # healthy, or for check_estimate to report
+        if ok and below_floor(r, floor):  # else healthy, or for check_estimate to report
+            low[c] = True
+            changed += 1
+    return changed
+
+
+@jit
+def _floor_many(p, floor, scaled):
+    """The covariances ``p`` ``(N, n, n)`` held to the floor (each one below it)."""
+    count, n = p.shape[0], p.shape[1]
+    out = np.empty_like(p)
+    d = np.empty(n)
+    r = np.empty((n, n))
+    for c in range(count):
+        if scaled:
+            for i in range(n):
+                d[i] = 1.0
+                for j in range(n):
+                    r[i, j] = 0.5 * (p[c, i, j] + p[c, j, i])
+        else:
+            correlation_of(p[c], d, r)
         rf = floored(r, floor)
         for i in range(n):
             for j in range(n):
                 out[c, i, j] = rf[i, j] * d[i] * d[j]
-        changed += 1
-    return changed
+    return out
 
 
 def correlation(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -141,10 +163,11 @@ def hold_to_floor(p: np.ndarray, floor: float = CONDITION_FLOOR, scaled: bool = 
     if p.ndim < 2 or not p.size:
         return p
     pf = flat(p, 2)
-    out = np.empty(pf.shape)
-    if _hold_many(pf, floor, scaled, out) == 0:
+    low = np.empty(pf.shape[0], dtype=np.bool_)
+    if _below_many(pf, floor, scaled, low) == 0:  # the usual case: nothing to change
         return p
-    return out.reshape(p.shape)
+    pf[low] = _floor_many(arg(pf[low]), floor, scaled)
+    return pf.reshape(p.shape)
 
 
 def smallest_correlation_eigenvalue(p: np.ndarray) -> np.ndarray:

@@ -51,7 +51,7 @@ def add_noise(p, h_from, h_to, dt, per_s, per_km, qa):
             p[3 + i, 3 + i] += qa * a
 
 
-@jit
+@jit(inner=True)
 def gate_and_gain(y, pzz, hp, rdiag, valid, gate, dims):
     """Gate each sensor on its own NIS, stack the accepted ones, and form the gain.
 

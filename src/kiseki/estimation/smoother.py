@@ -45,7 +45,19 @@ from kiseki.estimation.health import (
     hold_to_floor,
 )
 from kiseki.estimation.sequential import FilterResult
-from kiseki.numerics import arg, cholesky_solve, each_run, flat, jit, mm, mt, mv
+from kiseki.numerics import (
+    add_v,
+    arg,
+    cholesky_solve,
+    each_run,
+    flat,
+    jit,
+    mm,
+    mt,
+    mv,
+    sub_v,
+    symmetric,
+)
 
 
 @dataclass(frozen=True)
@@ -58,20 +70,10 @@ class SmootherResult:
     seconds: float = 0.0
 
 
-@jit
-def gain(pp, c, floor):
-    """The RTS gain ``G = C P_pred^-1`` ``(n, n)``, solved on the correlation matrix:
-    ``P_pred = D R D`` with ``D`` the 1-sigma diagonal, so ``G^T = D^-1 R^-1 D^-1 C^T``, with
-    ``R`` held to ``floor`` where it is below it (the solve never divides by rounding
-    noise). NaN where ``P_pred`` is not finite (a diverged pass: the checks report it);
-    ``ok`` False where even the floored ``R`` does not factor."""
-    n = pp.shape[0]
-    d = np.empty(n)
-    r = np.empty((n, n))
-    if not correlation_of(pp, d, r):
-        return np.full((n, n), np.nan), True
-    if below_floor(r, floor):
-        r = floored(r, floor)
+@jit(inner=True)
+def _solve_gain(r, d, c):
+    """``G`` from ``G^T = D^-1 R^-1 D^-1 C^T``; status 0, or 2 when ``R`` does not factor."""
+    n = r.shape[0]
     rhs = np.empty((n, n))
     for i in range(n):
         for j in range(n):
@@ -81,42 +83,82 @@ def gain(pp, c, floor):
     for i in range(n):
         for j in range(n):
             g[j, i] = gt[i, j] / d[i]
-    return g, ok
+    return g, 0 if ok else 2
+
+
+@jit(inner=True)
+def gain(pp, c, floor):
+    """The RTS gain ``G = C P_pred^-1`` ``(n, n)``, solved on the correlation matrix:
+    ``P_pred = D R D`` with ``D`` the 1-sigma diagonal, so ``G^T = D^-1 R^-1 D^-1 C^T`` (the
+    solve never divides by the variances' scale). NaN where ``P_pred`` is not finite (a
+    diverged pass: the checks report it). Returns the gain and a status: 0 solved, 1 ``R``
+    is below the floor (:func:`floored_gain` then solves it: its eigen-decomposition is
+    compiled only when a run needs it), 2 not solvable."""
+    n = pp.shape[0]
+    d = np.empty(n)
+    r = np.empty((n, n))
+    if not correlation_of(pp, d, r):
+        return np.full((n, n), np.nan), 0
+    if below_floor(r, floor):
+        return np.full((n, n), np.nan), 1
+    return _solve_gain(r, d, c)
 
 
 @jit
-def rts_kernel(p, p_pred, cross, x, x_pred, has_mean, floor, o_x, o_p):
-    """The RTS backward recursion of one run ``(K, n[, n])`` into ``o_x``/``o_p`` (which
-    must hold ``x``/``p`` on entry): ``x_k|K = x_k|k + G_k (x_{k+1}|K - x_{k+1}|k)`` and the
-    Joseph form ``P_k|K = [I, -G] J_k [I, -G]^T + G P_{k+1}|K G^T``. Returns -1, or the epoch
-    whose gain did not solve."""
-    k_count = p.shape[0]
-    for k in range(k_count - 2, -1, -1):
+def floored_gain(pp, c, floor):
+    """:func:`gain` with ``R`` held to ``floor`` (its eigenvalues raised to it)."""
+    n = pp.shape[0]
+    d = np.empty(n)
+    r = np.empty((n, n))
+    correlation_of(pp, d, r)
+    return _solve_gain(floored(r, floor), d, c)
+
+
+@jit
+def rts_kernel(p, p_pred, cross, x, x_pred, has_mean, floor, start, fixed, has_fixed,
+               o_x, o_p):
+    """The RTS backward recursion of one run ``(K, n[, n])`` from epoch ``start`` down into
+    ``o_x``/``o_p`` (which must hold ``x``/``p`` on entry, and the smoothed epochs after
+    ``start``): ``x_k|K = x_k|k + G_k (x_{k+1}|K - x_{k+1}|k)`` and the Joseph form
+    ``P_k|K = [I, -G] J_k [I, -G]^T + G P_{k+1}|K G^T``; ``fixed`` is the gain of epoch
+    ``start`` when ``has_fixed``. Returns ``(-1, 0)`` when done, or the epoch whose gain needs
+    the floor (status 1) or could not be solved (2)."""
+    for k in range(start, -1, -1):
         pp, c = p_pred[k + 1], cross[k + 1]
-        g, ok = gain(pp, c, floor)
-        if not ok:
-            return k
+        if has_fixed and k == start:
+            g = fixed
+        else:
+            g, status = gain(pp, c, floor)
+            if status != 0:
+                return k, status
         gc = mt(g, c)
-        gt = np.ascontiguousarray(g.T)
-        joint = p[k] - gc - gc.T + mm(mm(g, pp), gt)
+        ggt = mt(mm(g, pp), g)
+        gsg = mt(mm(g, o_p[k + 1]), g)
+        n = g.shape[0]
+        ps = np.empty((n, n))
+        for i in range(n):
+            for j in range(n):
+                ps[i, j] = (p[k, i, j] - gc[i, j] - gc[j, i] + ggt[i, j]) + gsg[i, j]
         if has_mean:
-            o_x[k] = x[k] + mv(g, o_x[k + 1] - x_pred[k + 1])
-        ps = joint + mm(mm(g, o_p[k + 1]), gt)
-        o_p[k] = 0.5 * (ps + ps.T)
-    return -1
+            o_x[k] = add_v(x[k], mv(g, sub_v(o_x[k + 1], x_pred[k + 1])))
+        o_p[k] = symmetric(ps)
+    return -1, 0
 
 
 @jit
-def _gains_many(p_pred, cross, floor, out):
+def _gains_many(p_pred, cross, floor, out, status):
     for b in range(p_pred.shape[0]):
-        out[b], _ = gain(p_pred[b], cross[b], floor)
+        out[b], status[b] = gain(p_pred[b], cross[b], floor)
 
 
 def smoother_gains(p_pred: np.ndarray, cross: np.ndarray) -> np.ndarray:
     """RTS gains ``G = C P_pred^-1`` ``(..., n, n)`` for any leading axes (:func:`gain`)."""
-    pf = flat(p_pred, 2)
+    pf, cf = flat(p_pred, 2), flat(cross, 2)
     out = np.empty(pf.shape)
-    _gains_many(pf, flat(cross, 2), CONDITION_FLOOR, out)
+    status = np.empty(pf.shape[0], dtype=np.int64)
+    _gains_many(pf, cf, CONDITION_FLOOR, out, status)
+    for b in np.flatnonzero(status == 1):
+        out[b] = floored_gain(pf[b], cf[b], CONDITION_FLOOR)[0]
     return out.reshape(np.shape(p_pred))
 
 
@@ -143,10 +185,14 @@ def rts(p: np.ndarray, p_pred: np.ndarray, cross: np.ndarray, x: np.ndarray | No
         r = runs[i]
         o_x = arg(x_s[r]) if has else dummy
         o_p = arg(p_s[r])
-        failed = rts_kernel(arg(p[r]), arg(p_pred[r]), arg(cross[r]),
-                            arg(x[r]) if has else dummy, arg(x_pred[r]) if has else dummy,
-                            has, CONDITION_FLOOR, o_x, o_p)
-        if failed >= 0:
+        args = (arg(p[r]), arg(p_pred[r]), arg(cross[r]), arg(x[r]) if has else dummy,
+                arg(x_pred[r]) if has else dummy, has, CONDITION_FLOOR)
+        k, status = rts_kernel(*args, k_count - 2, np.zeros((n, n)), False, o_x, o_p)
+        while status == 1:  # a gain below the floor: floored here, then on from there
+            g, status = floored_gain(args[1][k + 1], args[2][k + 1], CONDITION_FLOOR)
+            if status == 0:
+                k, status = rts_kernel(*args, k, g, True, o_x, o_p)
+        if status != 0:
             raise NumericalError("the smoother's gain could not be solved (a predicted "
                                  "covariance that is not positive definite even at the "
                                  "conditioning floor)", t_s=None)
