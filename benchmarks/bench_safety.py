@@ -65,7 +65,7 @@ def folder_state(out: Path, old_files: set[str], new_files: set[str]) -> str:
     expected = old_files if kind == "old" else new_files
     if names != expected:
         return f"{kind} with files {sorted(names ^ expected)} differing"
-    read_trajectory_csv(out / "trajectory.csv")  # its row count checked
+    read_trajectory_csv(out / "trajectory.csv")  # rows and SHA-256 against summary.json
     if not (out / MARKER).is_file() or summary["status"] != "complete":
         return f"{kind} without its marker or status"
     return kind

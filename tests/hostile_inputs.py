@@ -179,8 +179,10 @@ def _compare_nan_reference(sim, est, work):
 
 def _compare_truncated(name: str, keep: int) -> Builder:
     """The estimate cut after its ``keep``-th line of data (a state line: the OEM's
-    ephemeris comes before its covariances), on a clean line boundary."""
+    ephemeris comes before its covariances), on a clean line boundary, with the folder's
+    ``summary.json`` beside it (a copy of the folder that stopped part-way)."""
     def build(sim, est, work):
+        (work / "summary.json").write_bytes((est / "summary.json").read_bytes())
         lines = (est / name).read_text().split("\n")
         data = [i for i, ln in enumerate(lines) if ln[:1].isdigit()]
         (work / name).write_text("\n".join(lines[:data[keep] + 1]) + "\n")

@@ -185,6 +185,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True, help="output folder")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG map")
     add_landing_arguments(s)
+    _add_force(s)
     s.set_defaults(func=_cmd_land)
 
     s = sub.add_parser("serve", help="live service: stations stream to it, the map watches")

@@ -110,7 +110,8 @@ def run(args, command: str | None = None) -> int:
         prod = derive(est, solutions, command)
         written = write_estimate(prod, folder, plots=not args.no_plots)
         if getattr(args, "land", False):  # chain the landing prediction on the final state
-            land_estimate(est, args, Path(folder) / "landing")
+            land_estimate(est, args, Path(folder) / "landing",
+                          shown=Path(args.out) / "landing")
     for name, c in prod.solutions.items():
         line = f"against {name}: RMS position difference " \
                f"{c.get('rms_position_difference_m', float('nan')):.0f} m"

@@ -29,6 +29,8 @@ from kiseki.estimation.model import GaussianState
 from kiseki.frames import enu_basis, itrs_to_geodetic
 from kiseki.io.landing_inputs import read_landing_source
 from kiseki.io.landing_products import write_landing
+from kiseki.io.staging import staged_folder
+from kiseki.io.summary import run_header
 from kiseki.io.weather_model import is_netcdf, read_netcdf_profile
 from kiseki.io.wind_profile import read_dfn_profile
 from kiseki.simulation.scenario import load_scenario
@@ -139,14 +141,20 @@ def run(args) -> int:
     body = body_from_args(args, src.start)
     profile = profile_from_args(args, src.start)
     p = predict(args, src.start, body, profile)
-    written = write_landing(p, args.out, object_name=src.object_name, source=src.source,
-                            body=body, stations=src.stations, plots=not args.no_plots)
+    command = getattr(args, "command_line", None)
+    # Written beside --out and swapped in whole, as every other command's products.
+    with staged_folder(args.out, command, getattr(args, "force", False)) as folder:
+        written = write_landing(p, folder, object_name=src.object_name, source=src.source,
+                                body=body, stations=src.stations, plots=not args.no_plots,
+                                header=run_header(command))
     report(p, written, args.out, time.perf_counter() - t0)
     return 0
 
 
-def land_estimate(est, args, out) -> list[Path]:
-    """``kiseki estimate --land``: the landing of an estimate's final state, into ``out``."""
+def land_estimate(est, args, out, shown=None) -> list[Path]:
+    """``kiseki estimate --land``: the landing of an estimate's final state, into ``out``
+    (the staged folder); the report names ``shown``, where the files will be once the
+    estimate's folder is swapped into place (default ``out``)."""
     t0 = time.perf_counter()
     check_landing_args(args)
     earth = est.observations.earth
@@ -157,6 +165,7 @@ def land_estimate(est, args, out) -> list[Path]:
     p = predict(args, start, body, profile)
     stations = [s for s in est.observations.sensors if s.track is None]
     written = write_landing(p, out, object_name=est.vehicle.name, source="kiseki estimate",
-                            body=body, stations=stations, plots=not args.no_plots)
-    report(p, written, out, time.perf_counter() - t0)
+                            body=body, stations=stations, plots=not args.no_plots,
+                            header=run_header(getattr(args, "command_line", None)))
+    report(p, written, out if shown is None else shown, time.perf_counter() - t0)
     return written

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 from kiseki.errors import InputError
+from kiseki.io.listing import KEY as LISTING_KEY
+from kiseki.io.listing import listing
 from kiseki.io.simulation_products import write_simulation
 from kiseki.io.staging import staged_folder
 from kiseki.io.summary import run_header, write_json
@@ -23,6 +25,8 @@ def run(args) -> int:
                                    sites=args.sites)
         written.append(write_json(folder / "summary.json", {
             **run_header(command), "scenario": scenario.name, "run": args.run,
-            "files": [p.name for p in written]}))
+            "files": [p.name for p in written],
+            # rows and SHA-256 of each file: a copy cut short is found (kiseki.io.listing)
+            LISTING_KEY: listing(folder, written)}))
     print(f"wrote {', '.join(p.name for p in written)} to {args.out}/")
     return 0

@@ -10,6 +10,8 @@ import numpy as np
 
 from kiseki.errors import InputError
 from kiseki.io.formats import recognise
+from kiseki.io.listing import KEY as LISTING_KEY
+from kiseki.io.listing import check_listed, listing
 from kiseki.io.oem import read_oem
 from kiseki.io.summary import write_json
 from kiseki.io.trajectory_csv import read_trajectory_csv
@@ -19,9 +21,11 @@ from kiseki.products.compare import Comparison
 
 def read_estimate_trajectory(path: Path):
     """``(epochs, states (K, 6), covariances (K, 6, 6) or None)`` of a kiseki OEM or
-    trajectory CSV."""
+    trajectory CSV (either refused when the listing beside it disagrees:
+    :mod:`kiseki.io.listing`)."""
     kind = recognise(path)
     if kind == "oem":
+        check_listed(path)
         seg = read_oem(path)[0]
         cov = None
         if seg.covariances is not None and len(seg.covariances) == len(seg.epochs):
@@ -49,8 +53,10 @@ def write_comparison(cmp: Comparison, out: str | Path, plots: bool = True,
         for k in range(len(cmp.epochs)):
             w.writerow([utc.isot[k]] + [f"{v:.4f}" for v in np.concatenate([
                 cmp.dr_gcrs_m[k], cmp.dv_gcrs_m_s[k], cmp.dr_rsw_m[k], cmp.dv_rsw_m_s[k]])])
-    summary = {**(header or {}), **cmp.summary()}
-    write_json(out / "comparison.json", summary)
+    written = [out / "comparison.csv"]
     if plots and plotting_available():
-        reference_comparison(cmp, out)
+        written.append(reference_comparison(cmp, out))
+    # Last, so that it lists the other files (rows and SHA-256: a copy cut short is found).
+    summary = {**(header or {}), **cmp.summary(), LISTING_KEY: listing(out, written)}
+    write_json(out / "comparison.json", summary)
     return summary

@@ -20,6 +20,8 @@ from kiseki.io.ecsv import write_fireball_ecsv
 from kiseki.io.gfe import write_gfe
 from kiseki.io.inputs import write_sensors
 from kiseki.io.kml import write_kml
+from kiseki.io.listing import KEY as LISTING_KEY
+from kiseki.io.listing import listing
 from kiseki.io.oem import OemSegment, write_oem
 from kiseki.io.summary import write_json
 from kiseki.io.tdm import TdmSegment, write_tdm
@@ -147,8 +149,9 @@ def write_estimate(prod: EstimateProducts, out: str | Path, plots: bool = True) 
     """Write the products into ``out``: trajectory.csv, .oem and .ecsv (fireball-network
     columns), trajectory.kml, residuals.csv, summary.json, the measurements used as CCSDS
     TDM (``measurements_used.tdm``, with ``sensors_used.toml`` when every sensor is fixed)
-    and plots. The trajectory is the smoothed one when a smoother ran, the filtered one
-    otherwise (``summary.json`` says which)."""
+    and plots; ``summary.json`` comes last and lists every other file with its rows and
+    SHA-256 (:mod:`kiseki.io.listing`). The trajectory is the smoothed one when a smoother
+    ran, the filtered one otherwise (``summary.json`` says which)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     est = prod.estimate
@@ -196,7 +199,6 @@ def write_estimate(prod: EstimateProducts, out: str | Path, plots: bool = True) 
             write_sensors(path, [dataclasses.replace(s, sigma_arcsec=g) for s, g in
                                  zip(obs.sensors, mean_sigma, strict=True)])
             written.append(path)
-    written.append(write_json(out / "summary.json", prod.summary))
     written += write_light_curves(out, prod)
     if est.series:
         written += write_measurements_gfe(out / "measurements_used_gfe", est.series)
@@ -216,4 +218,7 @@ def write_estimate(prod: EstimateProducts, out: str | Path, plots: bool = True) 
                                   np.linalg.norm(prod.v_earth_relative_gcrs_m_s, axis=1),
                                   prod.speed_sigma_m_s, prod.beta_kg_m2,
                                   prod.beta_sigma_kg_m2, obs.sensors, out)
+    # Last, so that it lists every other file (rows and SHA-256: a copy cut short is found).
+    written.append(write_json(out / "summary.json",
+                              {**prod.summary, LISTING_KEY: listing(out, written)}))
     return written

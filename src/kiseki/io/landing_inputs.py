@@ -6,7 +6,8 @@
   gives the stations for the map;
 * a CCSDS OEM file: the last epoch that carries a covariance, with the state at that epoch
   (``REF_FRAME`` GCRF, ICRF or EME2000, taken as GCRS: EME2000's 23 mas frame bias moves a
-  point at the Earth's radius by under a metre; or ITRF, taken as ITRS);
+  point at the Earth's radius by under a metre; or ITRF, taken as ITRS); refused when the
+  product listing beside it (:mod:`kiseki.io.listing`) gives other bytes;
 * a DFN darkflight ``.cfg`` file (:func:`kiseki.io.darkflight_cfg.read_darkflight_cfg`).
 """
 
@@ -26,6 +27,7 @@ from kiseki.errors import InputError
 from kiseki.io.darkflight_cfg import read_darkflight_cfg
 from kiseki.io.formats import recognise
 from kiseki.io.inputs import read_sensors
+from kiseki.io.listing import check_listed
 from kiseki.io.oem import read_oem
 from kiseki.sensors import Sensor
 
@@ -47,6 +49,7 @@ class LandingSource:
 
 
 def _last_covariant_state(path: Path) -> tuple[CartesianStart, str]:
+    check_listed(path)
     segs = read_oem(path, expect_frames=GCRS_FRAMES + ITRS_FRAMES)
     seg = segs[-1]
     if seg.covariances is None or len(seg.covariances) == 0:

@@ -4,7 +4,8 @@
 :mod:`kiseki.io.landing`), ``landing.json`` (the predicted point, covariance, ellipse axes,
 impact epoch, atmosphere and body, fall line), ``landing_samples.csv`` (every sample's
 landing point and time) and, with matplotlib, ``landing_map.png`` over the shorelines and
-borders of :mod:`kiseki.io.coastlines`.
+borders of :mod:`kiseki.io.coastlines`. ``landing.json`` is written last and lists every
+other file with its rows and SHA-256 (:mod:`kiseki.io.listing`).
 """
 
 from __future__ import annotations
@@ -18,6 +19,8 @@ from kiseki.descent.bodies import Capsule
 from kiseki.descent.predict import LandingPrediction
 from kiseki.io.coastlines import map_lines
 from kiseki.io.landing import to_geojson, to_gpx, to_kmz, to_rdm
+from kiseki.io.listing import KEY as LISTING_KEY
+from kiseki.io.listing import listing
 from kiseki.io.summary import write_json
 from kiseki.landing_plot import landing_map
 from kiseki.plots import plotting_available
@@ -51,9 +54,10 @@ def landing_summary(p: LandingPrediction, object_name: str, source: str) -> dict
 
 
 def write_landing(p: LandingPrediction, out: str | Path, *, object_name: str = "UNKNOWN",
-                  source: str = "", body=None, stations=(), plots: bool = True
-                  ) -> list[Path]:
-    """Write every landing product into ``out``; returns the paths written."""
+                  source: str = "", body=None, stations=(), plots: bool = True,
+                  header: dict | None = None) -> list[Path]:
+    """Write every landing product into ``out``; returns the paths written. ``header``
+    (version, command, status) leads ``landing.json``."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     written = []
@@ -73,7 +77,6 @@ def write_landing(p: LandingPrediction, out: str | Path, *, object_name: str = "
                                controlled="YES" if capsule else "NO",
                                object_type="PAYLOAD" if capsule else "OTHER",
                                mass_kg=getattr(body, "mass_kg", None)))
-    written.append(write_json(out / "landing.json", landing_summary(p, object_name, source)))
     path = out / "landing_samples.csv"
     with open(path, "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
@@ -96,4 +99,8 @@ def write_landing(p: LandingPrediction, out: str | Path, *, object_name: str = "
         written.append(landing_map(out / "landing_map.png", p, local, wide, box, stations,
                                    f"{object_name}: predicted landing, "
                                    f"{p.impact_epoch.utc.isot[:19]} UTC"))
+    # Last, so that it lists every other file (rows and SHA-256: a copy cut short is found).
+    written.append(write_json(out / "landing.json", {
+        **(header or {}), **landing_summary(p, object_name, source),
+        LISTING_KEY: listing(out, written)}))
     return written

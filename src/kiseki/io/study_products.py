@@ -9,6 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from kiseki import plots as kp
+from kiseki.io.listing import KEY as LISTING_KEY
+from kiseki.io.listing import listing
 from kiseki.io.summary import write_json
 from kiseki.plots import plotting_available
 from kiseki.simulation.study import StudyResult
@@ -24,11 +26,11 @@ def _tag(c, with_formulation: bool = False) -> str:
 def write_study(result: StudyResult, out: str | Path, plots: bool = True,
                 header: dict | None = None) -> list[Path]:
     """Write everything a study produced into ``out``; returns the paths written.
-    ``header`` (version, command, status) leads ``summary.json``."""
+    ``header`` (version, command, status) leads ``summary.json``, which is written last and
+    lists every other file with its rows and SHA-256 (:mod:`kiseki.io.listing`)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     written = []
-    written.append(write_json(out / "summary.json", {**(header or {}), **result.summary()}))
     many = len({c.formulation for c in result.configurations}) > 1
     for c in result.configurations:
         p = out / f"errors_{_tag(c, many)}.csv"
@@ -59,8 +61,7 @@ def write_study(result: StudyResult, out: str | Path, plots: bool = True,
     if plots and not plotting_available():
         warnings.warn("matplotlib is not installed: plots skipped (pip install 'kiseki[plot]')",
                       stacklevel=2)
-        return written
-    if plots:
+    elif plots:
         configs = result.configurations
         rates = sorted({c.rate_hz for c in configs})
         default = tuple(result.scenario.filter.parameters.names)
@@ -82,4 +83,7 @@ def write_study(result: StudyResult, out: str | Path, plots: bool = True,
             written.append(kp.comparison(c, out, tag))
             if c.cd_index is not None or (many and c.scale_index is not None):
                 written.append(kp.cd_plot(c, out, tag, table=result.scenario.predicted_cd))
+    # Last, so that it lists every other file (rows and SHA-256: a copy cut short is found).
+    written.append(write_json(out / "summary.json", {
+        **(header or {}), **result.summary(), LISTING_KEY: listing(out, written)}))
     return written

@@ -1,14 +1,18 @@
 """Trajectory CSV: ``epoch_utc, x_m, y_m, z_m, vx_m_s, vy_m_s, vz_m_s`` (GCRS) first, then
 extra columns (covariance diagonal, geodetic position, parameters).
 
-kiseki's own files open with one comment line giving their row count
-(``# kiseki trajectory CSV, 327 rows``); the reader skips comment lines and refuses a file
-whose rows disagree with its count (a copy cut short), so a truncated file never passes as
-a shorter trajectory. Files without the line (anyone else's) are read as they are."""
+The files are plain CSV: a header line, then one row per epoch, so ``pandas.read_csv`` and
+``numpy.genfromtxt(names=True)`` open them with their defaults. A file cut short never passes
+as a shorter trajectory: the reader refuses one whose rows or SHA-256 disagree with the
+product listing beside it (``summary.json``, :mod:`kiseki.io.listing`) and one whose last
+line has no line break (cut in the middle of a row). Older kiseki files that open with a
+count line (``# kiseki trajectory CSV, 327 rows``) are still read, and held to that count;
+files of others (no listing, no count line) are read as they are."""
 
 from __future__ import annotations
 
 import csv
+import io
 import re
 from pathlib import Path
 
@@ -18,10 +22,11 @@ from kiseki.epochs import TimeFrame, parse_utc
 from kiseki.errors import InputError
 from kiseki.frames import EarthRotation
 from kiseki.io.guard import check_input_file
+from kiseki.io.listing import check_listed
 
 STATE_COLUMNS = ("x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s")
-#: The first line of kiseki's trajectory CSV files: the row count that follows.
-COUNT_LINE = "# kiseki trajectory CSV, {} rows"
+#: The first line of older kiseki trajectory CSV files (still read, no longer written): the
+#: row count that follows.
 _COUNT_RE = re.compile(r"#\s*kiseki trajectory CSV, (\d+) rows\s*$")
 
 
@@ -46,7 +51,6 @@ def write_trajectory_csv(path: str | Path, earth: EarthRotation, t_s: np.ndarray
     cols["height_m"] = h
     cols.update(extra or {})
     with open(path, "w", newline="", encoding="utf-8") as fh:
-        fh.write(COUNT_LINE.format(t_s.size) + "\n")
         w = csv.writer(fh)
         w.writerow(("epoch_utc",) + STATE_COLUMNS + tuple(cols))
         for k in range(t_s.size):
@@ -57,9 +61,11 @@ def write_trajectory_csv(path: str | Path, earth: EarthRotation, t_s: np.ndarray
 def read_trajectory_csv(path: str | Path, time_frame: TimeFrame | None = None):
     """Read a trajectory CSV: returns ``(epochs Time, states (K, 6), extra columns dict)``."""
     path = check_input_file(path)
+    check_listed(path)
     try:
         with open(path, newline="", encoding="utf-8-sig") as fh:
-            rows = list(csv.reader(fh))
+            text = fh.read()
+            rows = list(csv.reader(io.StringIO(text)))
     except OSError as exc:
         raise InputError(f"cannot read file ({exc})", source=path) from exc
     except UnicodeDecodeError as exc:
@@ -67,6 +73,10 @@ def read_trajectory_csv(path: str | Path, time_frame: TimeFrame | None = None):
                          "trajectory CSV", source=path) from None
     except csv.Error as exc:
         raise InputError(f"not a readable CSV ({exc})", source=path) from None
+    if text and not text.endswith(("\n", "\r")):
+        raise InputError("its last line ends without a line break: the file is cut short "
+                         "(copied or written incompletely); if it is complete, end it with a "
+                         "newline", source=path, line=len(rows))
     count = None
     if rows and rows[0] and rows[0][0].startswith("#"):
         found = _COUNT_RE.match(",".join(rows[0]))

@@ -1,0 +1,178 @@
+"""Every CSV that kiseki writes opens in pandas and numpy with their defaults, and a copy cut
+short is still refused: each command's summary lists its files with rows and SHA-256
+(:mod:`kiseki.io.listing`), and the trajectory readers hold a file to that listing."""
+
+import hashlib
+import json
+import shutil
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from kiseki.cli import main
+from kiseki.errors import InputError
+from kiseki.io.comparison import read_estimate_trajectory
+from kiseki.io.estimate_products import write_light_curves
+from kiseki.io.landing_inputs import read_landing_source
+from kiseki.io.listing import LISTING_FILES
+from kiseki.io.staging import MARKER
+from kiseki.io.trajectory_csv import read_trajectory_csv
+
+
+@pytest.fixture(scope="module")
+def folders(tmp_path_factory):
+    """One folder of each command's products (small settings)."""
+    root = tmp_path_factory.mktemp("products")
+    sim, est, cmp_, land, study = (root / n for n in ("sim", "est", "cmp", "land", "study"))
+    assert main(["simulate", "hayabusa", "--out", str(sim)]) == 0
+    assert main(["estimate", "--sensors", str(sim / "sensors.toml"), "--initial",
+                 str(sim / "initial.toml"), "--vehicle", str(sim / "vehicle.toml"),
+                 "--out", str(est), "--no-smoother", "--no-plots", "--land", "--samples",
+                 "20", str(sim / "measurements.tdm")]) == 0
+    assert main(["compare", str(est / "trajectory.csv"), "--reference",
+                 str(sim / "truth.csv"), "--no-plots", "--out", str(cmp_)]) == 0
+    assert main(["land", str(est), "--capsule", "hayabusa", "--samples", "20",
+                 "--no-plots", "--out", str(land)]) == 0
+    assert main(["study", "hayabusa", "--runs", "2", "--rates", "1", "--sites", "1",
+                 "--no-plots", "--out", str(study)]) == 0
+    return {"simulate": sim, "estimate": est, "compare": cmp_, "land": land, "study": study}
+
+
+def _csv_files(folders):
+    files = sorted(p for f in folders.values() for p in f.rglob("*.csv"))
+    # Each command's CSV products: truth, trajectory, residuals, comparison, samples, errors.
+    assert {p.name for p in files} >= {"truth.csv", "trajectory.csv", "residuals.csv",
+                                       "comparison.csv", "landing_samples.csv",
+                                       "errors_1sites_1hz.csv"}
+    return files
+
+
+def _header(path: Path) -> list[str]:
+    return path.read_text(encoding="utf-8").splitlines()[0].split(",")
+
+
+def test_every_csv_opens_in_pandas_and_numpy_with_defaults(folders):
+    for path in _csv_files(folders):
+        header = _header(path)
+        rows = path.read_text(encoding="utf-8").count("\n") - 1
+        table = pd.read_csv(path)
+        assert list(table.columns) == header, path
+        assert len(table) == rows > 0, path
+        array = np.genfromtxt(path, delimiter=",", names=True, dtype=None, encoding=None)
+        assert len(array.dtype.names) == len(header), path
+        assert array.size == rows, path
+        if "x_m" in header:  # a trajectory: the numbers themselves, not only the shape
+            _, states, _ = read_trajectory_csv(path)
+            np.testing.assert_allclose(table["x_m"].to_numpy(), states[:, 0])
+            np.testing.assert_allclose(array["x_m"], states[:, 0])
+
+
+def test_light_curves_open_in_pandas_and_numpy(tmp_path):
+    """A fireball's light curves (written only for ECSV files with magnitudes): one with a
+    gap (an empty cell where the magnitude is unknown)."""
+    curve = {"label": "mag_V", "epoch_utc": ["2024-03-10T21:33:20.000", "2024-03-10T21:33:20.040"],
+             "height_m": [80e3, 79e3], "magnitude": [-3.2, np.nan],
+             "magnitude_sigma": [0.1, np.nan]}
+    [path] = write_light_curves(tmp_path, SimpleNamespace(light_curves={"CAM 1": curve}))
+    table = pd.read_csv(path)
+    assert list(table.columns) == ["epoch_utc", "height_m", "mag_V", "sigma_mag_V"]
+    assert table["mag_V"].iloc[0] == -3.2 and np.isnan(table["mag_V"].iloc[1])
+    array = np.genfromtxt(path, delimiter=",", names=True, dtype=None, encoding=None)
+    assert array.size == 2 and array["mag_V"][0] == -3.2
+
+
+def test_each_summary_lists_every_file_with_rows_and_sha256(folders):
+    expect = {"simulate": "summary.json", "estimate": "summary.json",
+              "compare": "comparison.json", "land": "landing.json", "study": "summary.json"}
+    for command, folder in folders.items():
+        summary = json.loads((folder / expect[command]).read_text())
+        assert summary["status"] == "complete"
+        listed = {e["file"]: e for e in summary["products"]}
+        on_disk = {p.relative_to(folder).as_posix() for p in folder.rglob("*") if p.is_file()
+                   and p.name not in (*LISTING_FILES, MARKER)}
+        if command == "estimate":  # landing/ lists itself in its landing.json
+            on_disk = {n for n in on_disk if not n.startswith("landing/")}
+        assert set(listed) == on_disk, command
+        for name, e in listed.items():
+            data = (folder / name).read_bytes()
+            assert e["bytes"] == len(data)
+            assert e["sha256"] == hashlib.sha256(data).hexdigest()
+            if name.endswith(".csv"):
+                assert e["rows"] == data.count(b"\n") - 1
+    inner = json.loads((folders["estimate"] / "landing" / "landing.json").read_text())
+    assert {e["file"] for e in inner["products"]} >= {"landing.kmz", "landing_samples.csv"}
+
+
+def _copy(folder: Path, to: Path) -> Path:
+    shutil.copytree(folder, to)
+    return to
+
+
+def test_a_csv_cut_on_a_line_boundary_is_refused_by_its_listing(folders, tmp_path):
+    est = _copy(folders["estimate"], tmp_path / "est")
+    path = est / "trajectory.csv"
+    lines = path.read_text().splitlines(keepends=True)
+    path.write_text("".join(lines[:30]))
+    with pytest.raises(InputError, match="holds 29 rows where summary.json beside it lists "
+                                         r"56: the file is cut short"):
+        read_trajectory_csv(path)
+    with pytest.raises(InputError, match="cut short"):
+        read_estimate_trajectory(path)
+    # The same file alone (no listing beside it) is read as the shorter file it is.
+    alone = tmp_path / "alone.csv"
+    shutil.copy(path, alone)
+    assert read_trajectory_csv(alone)[1].shape == (29, 6)
+
+
+def test_a_changed_file_is_refused_by_its_sha256(folders, tmp_path):
+    est = _copy(folders["estimate"], tmp_path / "est")
+    path = est / "trajectory.csv"
+    text = path.read_text()
+    digit = text.index(",", text.index("\n")) + 3  # a digit of the first row's x_m
+    path.write_text(text[:digit] + str((int(text[digit]) + 1) % 10) + text[digit + 1:])
+    with pytest.raises(InputError, match="SHA-256 differs"):
+        read_trajectory_csv(path)
+    oem = est / "trajectory.oem"
+    oem.write_text(oem.read_text().replace("COMMENT", "COMMENT changed:", 1))
+    with pytest.raises(InputError, match="SHA-256 differs"):
+        read_estimate_trajectory(oem)
+    with pytest.raises(InputError, match="trajectory.oem: its SHA-256 differs"):
+        read_landing_source(est)
+
+
+def test_a_last_line_cut_in_the_middle_is_refused(tmp_path, folders):
+    src = folders["simulate"] / "truth.csv"
+    path = tmp_path / "truth.csv"  # no listing beside it
+    text = src.read_text()
+    path.write_text(text[:-7])
+    with pytest.raises(InputError, match=r"truth.csv:57: its last line ends without a line "
+                                         "break: the file is cut short"):
+        read_trajectory_csv(path)
+
+
+def test_older_files_with_the_count_line_are_still_read_and_held_to_it(tmp_path, folders):
+    text = (folders["simulate"] / "truth.csv").read_text()
+    rows = text.count("\n") - 1
+    old = tmp_path / "old.csv"
+    old.write_text(f"# kiseki trajectory CSV, {rows} rows\n" + text)
+    assert read_trajectory_csv(old)[1].shape == (rows, 6)
+    cut = tmp_path / "cut.csv"
+    cut.write_text(f"# kiseki trajectory CSV, {rows} rows\n"
+                   + "".join(text.splitlines(keepends=True)[:10]))
+    with pytest.raises(InputError, match=f"promises {rows}"):
+        read_trajectory_csv(cut)
+
+
+def test_estimate_land_reports_the_final_folder(tmp_path, capsys, folders):
+    sim = folders["simulate"]
+    out = tmp_path / "est"
+    assert main(["estimate", "--sensors", str(sim / "sensors.toml"), "--initial",
+                 str(sim / "initial.toml"), "--vehicle", str(sim / "vehicle.toml"),
+                 "--out", str(out), "--no-smoother", "--no-plots", "--land", "--samples",
+                 "20", str(sim / "measurements.tdm")]) == 0
+    printed = capsys.readouterr().out
+    assert f"files to {out / 'landing'}/" in printed and ".kiseki-" not in printed
+    assert (out / "landing" / "landing.json").is_file()
