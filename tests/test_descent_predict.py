@@ -163,7 +163,10 @@ def test_products_are_well_formed():
     assert gj["features"][0]["geometry"]["coordinates"] == [p.point_lon_deg, p.point_lat_deg]
     kml = zipfile.ZipFile(io.BytesIO(to_kmz(p))).read("doc.kml")
     assert ET.fromstring(kml).tag.endswith("kml")
-    assert len(ET.fromstring(to_gpx(p))) == 3
+    gpx = ET.fromstring(to_gpx(p))
+    # The point and two masses as waypoints; the three ellipses and the fall line as routes.
+    assert [e.tag.split("}")[1] for e in gpx].count("wpt") == 3
+    assert [e.tag.split("}")[1] for e in gpx].count("rte") == 4
     rdm = to_rdm(p, "DN151127_01")
     assert "NOMINAL_IMPACT_EPOCH = " + p.impact_epoch.utc.isot in rdm
     # CCSDS 508.1-B-1: the mandatory keywords, in the order of tables 3-1 to 3-3, and KVN

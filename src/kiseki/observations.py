@@ -158,7 +158,9 @@ class AngleSeries:
     source:
         The file.
     frame:
-        For RADEC: ``"GCRS"`` (ICRF/GCRF axes) or ``"EME2000"``.
+        For RADEC: ``"GCRS"`` (ICRF/GCRF axes), ``"ICRF"`` or ``"GCRF"`` (the same axes, as a
+        TDM names them: kept so that the measurements are written back in the frame given)
+        or ``"EME2000"`` (the 23 mas frame bias applies).
     sensor:
         The sensor itself when the file carries its station (ECSV), else ``None``.
     refracted:

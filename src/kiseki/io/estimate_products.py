@@ -32,16 +32,22 @@ from kiseki.plots import estimate_plots, fireball_plots, plotting_available
 from kiseki.products.estimate import EstimateProducts
 
 
+def _tdm_frame(frame: str) -> str:
+    """The TDM ``REFERENCE_FRAME`` of RA/Dec in ``frame``: the name the input gave (ICRF,
+    GCRF or EME2000) kept; GCRS axes from other files (JSON lines, ECSV) as ``ICRF``, the
+    TDM name of those axes (topocentric angles: the frame's origin does not enter)."""
+    return frame if frame in ("ICRF", "GCRF", "EME2000") else "ICRF"
+
+
 def write_measurements_tdm(path: str | Path, series: list[AngleSeries],
                            object_name: str = "UNKNOWN") -> None:
     """The measurements an estimate used as one CCSDS TDM, a segment per file and sensor,
-    in their own convention (Az/El refraction-free, RA/Dec in their frame, bearings as
-    ``ANGLE_1`` alone)."""
+    in their own convention (Az/El refraction-free, RA/Dec in the frame the input named,
+    bearings as ``ANGLE_1`` alone)."""
     segs = [TdmSegment.create(
         s.sensor_id, "AZEL" if s.kind == "AZ" else s.kind, s.epochs, s.angle_1_deg,
         geometric_angle_2_deg(s),
-        reference_frame=None if s.kind in ("AZEL", "AZ") else
-        ("EME2000" if s.frame == "EME2000" else "GCRF"),
+        reference_frame=None if s.kind in ("AZEL", "AZ") else _tdm_frame(s.frame),
         metadata={"PARTICIPANT_2": object_name}) for s in series]
     write_tdm(path, segs, comments=(
         "kiseki estimate: the measurements used (points flagged exclude left out)",

@@ -54,7 +54,7 @@ def tdm_series(path) -> list[AngleSeries]:
     return [within_declared_span(AngleSeries(
         seg.participant, "AZ" if seg.angle_2_deg is None else seg.angle_type, seg.epochs,
         seg.angle_1_deg, seg.angle_2_deg, None, np.asarray(seg.lines), seg.source,
-        frame="EME2000" if seg.reference_frame == "EME2000" else "GCRS"),
+        frame=seg.reference_frame or "GCRS"),  # the file's name (ICRF, GCRF, EME2000) kept
         *tdm_declared_span(seg)) for seg in read_tdm(path)]
 
 

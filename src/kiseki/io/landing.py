@@ -18,14 +18,31 @@ from astropy.time import TimeDelta
 
 from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.descent.predict import LandingPrediction, en_to_latlon
+from kiseki.io.kml import kml_altitudes_m
+
+
+def _counter_clockwise(latlon: np.ndarray) -> np.ndarray:
+    """A closed ``(P, 2)`` lat/lon ring turned counter-clockwise (seen from above, east to
+    the right): its signed area in the lon/lat plane (shoelace) positive."""
+    lat, lon = latlon[:, 0], latlon[:, 1]
+    area = np.sum(lon[:-1] * lat[1:] - lon[1:] * lat[:-1])
+    return latlon if area >= 0.0 else latlon[::-1]
 
 
 def _ring(latlon: np.ndarray) -> list[list[float]]:
-    return [[round(float(lo), 7), round(float(la), 7)] for la, lo in latlon]
+    """A GeoJSON linear ring: closed, counter-clockwise as RFC 7946 (3.1.6) wants exterior
+    rings, ``[lon, lat]`` positions."""
+    latlon = np.asarray(latlon, dtype=float)
+    if not np.array_equal(latlon[0], latlon[-1]):
+        latlon = np.vstack([latlon, latlon[:1]])
+    return [[round(float(lo), 7), round(float(la), 7)]
+            for la, lo in _counter_clockwise(latlon)]
 
 
 def to_geojson(p: LandingPrediction) -> str:
-    """A GeoJSON FeatureCollection: predicted point, ellipses, nominal track, fall line."""
+    """A GeoJSON (RFC 7946) FeatureCollection: predicted point, ellipses (Polygons whose
+    exterior rings turn counter-clockwise), nominal track (heights above the WGS84
+    ellipsoid, as RFC 7946 gives altitudes), fall line."""
     feats = [{"type": "Feature", "geometry": {"type": "Point", "coordinates": [
         p.point_lon_deg, p.point_lat_deg]}, "properties": {
         "name": "predicted landing", "impact_utc": p.impact_epoch.utc.isot,
@@ -47,7 +64,13 @@ def to_geojson(p: LandingPrediction) -> str:
 
 
 def to_kml(p: LandingPrediction) -> str:
-    """KML: predicted point, ellipses, nominal track and the fall line with masses."""
+    """KML: predicted point, ellipses, nominal track and the fall line with masses.
+
+    The points, ellipses and fall line lie on the ground (KML's default clampToGround);
+    the nominal track is in KML's ``absolute`` mode, altitudes above mean sea level: the
+    ellipsoidal heights less the EGM2008 geoid height where the ``geoid`` extra is
+    installed, else the ellipsoidal heights as they are, which the track's description
+    says (:func:`kiseki.io.kml.kml_altitudes_m`)."""
     def coords(lat, lon, h=None):
         h = np.zeros_like(lat) if h is None else h
         return " ".join(f"{lo:.7f},{la:.7f},{z:.1f}" for la, lo, z in zip(lat, lon, h,
@@ -59,8 +82,10 @@ def to_kml(p: LandingPrediction) -> str:
     for k, poly in p.ellipses.items():
         marks.append(f"<Placemark><name>{k}-sigma</name><LineString><coordinates>"
                      f"{coords(poly[:, 0], poly[:, 1])}</coordinates></LineString></Placemark>")
-    track = coords(p.track_lat_deg, p.track_lon_deg, p.track_height_m)
-    marks.append("<Placemark><name>nominal track</name><LineString><altitudeMode>absolute"
+    altitude, note = kml_altitudes_m(p.track_lat_deg, p.track_lon_deg, p.track_height_m)
+    track = coords(p.track_lat_deg, p.track_lon_deg, altitude)
+    marks.append(f"<Placemark><name>nominal track</name><description>{escape(note)}."
+                 "</description><LineString><altitudeMode>absolute"
                  f"</altitudeMode><coordinates>{track}</coordinates></LineString></Placemark>")
     if p.fall_line is not None:
         f = p.fall_line
@@ -82,7 +107,9 @@ def to_kmz(p: LandingPrediction) -> bytes:
 
 
 def to_gpx(p: LandingPrediction) -> str:
-    """GPX 1.1 waypoints: the predicted point and the fall-line masses."""
+    """GPX 1.1: waypoints (the predicted point and the fall-line masses), then routes a
+    handheld can show and follow: the 1-, 2- and 3-sigma ellipses (closed: the last point
+    is the first) and the fall line. No elevations: everything is on the ground."""
     pts = [(p.point_lat_deg, p.point_lon_deg, "predicted landing")]
     if p.fall_line is not None:
         f = p.fall_line
@@ -90,8 +117,21 @@ def to_gpx(p: LandingPrediction) -> str:
                                                               strict=True)]
     wpt = "".join(f'<wpt lat="{la:.7f}" lon="{lo:.7f}"><name>{escape(n)}</name></wpt>'
                   for la, lo, n in pts)
+
+    def route(name: str, desc: str, lat, lon) -> str:
+        points = "".join(f'<rtept lat="{la:.7f}" lon="{lo:.7f}"/>'
+                         for la, lo in zip(lat, lon, strict=True))
+        return f"<rte><name>{escape(name)}</name><desc>{escape(desc)}</desc>{points}</rte>"
+
+    rte = "".join(route(f"{k}-sigma", f"{k}-sigma ellipse of the predicted landing "
+                        f"({_CONFIDENCE_PERCENT[k]:.1f} %)", poly[:, 0], poly[:, 1])
+                  for k, poly in sorted(p.ellipses.items()))
+    if p.fall_line is not None:
+        rte += route("fall line", "nominal landing points of the masses (see the waypoints)",
+                     p.fall_line.lat_deg, p.fall_line.lon_deg)
     return ('<?xml version="1.0" encoding="UTF-8"?>\n<gpx version="1.1" creator="kiseki" '
-            f'xmlns="http://www.topografix.com/GPX/1/1">{wpt}</gpx>\n')
+            'xmlns="http://www.topografix.com/GPX/1/1"><metadata><name>landing prediction'
+            f"</name></metadata>{wpt}{rte}</gpx>\n")
 
 
 #: 2-D Gaussian fraction inside k sigma, percent: 100 (1 - exp(-k^2 / 2)).
