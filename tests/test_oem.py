@@ -245,3 +245,35 @@ def test_writer_refuses_invalid_segments(tmp_path: Path) -> None:
     unknown = OemSegment("A", "B", "EARTH", "GCRF", "MET", good.epochs, good.states)
     with pytest.raises(ValueError, match="time_system"):
         write_oem(path, [unknown])
+
+
+def test_writer_errors_are_located(tmp_path: Path) -> None:
+    """The writer's refusals are the located input error (file, field), like every reader's."""
+    from kiseki.errors import InputError
+
+    good = _sample_segments()[0]
+    path = tmp_path / "out.oem"
+    with pytest.raises(InputError) as caught:
+        write_oem(path, [])
+    assert caught.value.source == str(path)
+    with pytest.raises(InputError) as caught:
+        OemSegment("A", "B", "EARTH", "GCRF", "UTC", good.epochs, good.states[:, :3],
+                   source="given.oem")
+    assert (caught.value.source, caught.value.field) == ("given.oem", "OemSegment.states")
+    cases = {
+        "TIME_SYSTEM": OemSegment("A", "B", "EARTH", "GCRF", "MET", good.epochs, good.states),
+        "X": OemSegment("A", "B", "EARTH", "GCRF", "UTC", good.epochs,
+                        np.where(np.arange(6) == 2, np.nan, good.states)),
+        "OBJECT_NAME": OemSegment("A\nB", "B", "EARTH", "GCRF", "UTC", good.epochs,
+                                  good.states),
+    }
+    for keyword, seg in cases.items():
+        with pytest.raises(InputError) as caught:
+            write_oem(path, [seg])
+        assert (caught.value.source, caught.value.field) == (str(path), keyword)
+        assert str(caught.value).startswith(f"{path}, field '{keyword}': ")
+    twice = Time([good.epochs[0], good.epochs[0]])
+    with pytest.raises(InputError, match=r"field 'EPOCH'.*increase strictly") as caught:
+        write_oem(path, [OemSegment("A", "B", "EARTH", "GCRF", "UTC", twice,
+                                    good.states[:2])])
+    assert caught.value.source == str(path)

@@ -371,3 +371,31 @@ def test_create_and_writer_refuse_invalid_segments(tmp_path: Path) -> None:
         write_tdm(path, [TdmSegment.create("CAM-A", "AZEL", t, [1.0, 2.0], [1.0, 91.0])])
     with pytest.raises(ValueError, match="finite"):
         write_tdm(path, [TdmSegment.create("CAM-A", "AZEL", t, [np.nan, 2.0], [1.0, 2.0])])
+
+
+def test_writer_and_create_errors_are_located(tmp_path: Path) -> None:
+    """The refusals are the located input error (file, field), like every reader's."""
+    from kiseki.errors import InputError
+
+    t = Time("2010-06-13T13:51:00", scale="utc") + TimeDelta([0.0, 1.0], format="sec")
+    with pytest.raises(InputError) as caught:
+        TdmSegment.create("CAM-A", "RADEC", t, [1.0, 2.0], [1.0, 2.0], reference_frame="ITRF")
+    assert caught.value.field == "reference_frame"
+    with pytest.raises(InputError) as caught:
+        TdmSegment.create("CAM-A", "RADEC", t, [1.0, 2.0, 3.0], [1.0, 2.0])
+    assert caught.value.field == "TdmSegment.angle_1_deg"
+    path = tmp_path / "out.tdm"
+    cases = {
+        "ANGLE_2": TdmSegment.create("CAM-A", "AZEL", t, [1.0, 2.0], [1.0, 91.0]),
+        "ANGLE_1": TdmSegment.create("CAM-A", "AZEL", t, [1.0, np.nan], [1.0, 2.0]),
+        "PARTICIPANT_2": TdmSegment.create("CAM-A", "AZEL", t, [1.0, 2.0], [1.0, 2.0],
+                                           metadata={"PARTICIPANT_2": " "}),
+        "lower": TdmSegment.create("CAM-A", "AZEL", t, [1.0, 2.0], [1.0, 2.0],
+                                   metadata={"lower": "x"}),
+    }
+    for keyword, seg in cases.items():
+        with pytest.raises(InputError) as caught:
+            write_tdm(path, [seg])
+        assert (caught.value.source, caught.value.field) == (str(path), keyword)
+    with pytest.raises(InputError, match="point 1"):
+        write_tdm(path, [cases["ANGLE_2"]])

@@ -273,13 +273,13 @@ def format_epochs(t: Time, time_system: str) -> list[str]:
 
 
 def check_increasing(texts: Sequence[str], what: str) -> None:
-    """Raise ValueError unless fixed-width ISO ``texts`` increase strictly (as written)."""
+    """Raise :class:`InputError` (field ``EPOCH``) unless fixed-width ISO ``texts``
+    increase strictly (as written)."""
     for i in range(1, len(texts)):
         if texts[i] <= texts[i - 1]:
-            raise ValueError(
+            raise InputError(
                 f"{what}: epochs must increase strictly as written (with {EPOCH_DECIMALS} "
-                f"decimals); {texts[i]} follows {texts[i - 1]}"
-            )
+                f"decimals); {texts[i]} (point {i}) follows {texts[i - 1]}", field="EPOCH")
 
 
 def header_lines(message: str, originator: str, comments: Iterable[str]) -> list[str]:
@@ -301,9 +301,10 @@ def comment_lines(comments: Iterable[str]) -> list[str]:
 
 
 def check_value(value: str, keyword: str) -> None:
-    """Raise ValueError for a KVN value that cannot be written on one line."""
+    """Raise :class:`InputError` (field ``keyword``) for a KVN value that cannot be written
+    on one line."""
     if not isinstance(value, str) or not value.strip() or "\n" in value or "\r" in value:
-        raise ValueError(f"{keyword}: expected a non-empty one-line text, got {value!r}")
+        raise InputError(f"expected a non-empty one-line text, got {value!r}", field=keyword)
 
 
 def write_kvn(
@@ -316,16 +317,20 @@ def write_kvn(
 ) -> None:
     """Write a version 2.0 KVN message: the header, then each segment's lines after a blank.
 
-    ``segment_lines(segment, index)`` gives the lines of one segment. Raises ValueError
-    (``write_<message>: no segments to write``) when there are none.
+    ``segment_lines(segment, index)`` gives the lines of one segment. Raises
+    :class:`InputError` naming ``path`` (and the keyword at fault) when there are no segments
+    (``write_<message>: no segments to write``) or a segment cannot be written.
     """
     segs = list(segments)
-    if not segs:
-        raise ValueError(f"write_{message.lower()}: no segments to write")
-    out = header_lines(message, originator, comments)
-    for index, seg in enumerate(segs):
-        out.append("")
-        out += segment_lines(seg, index)
+    try:
+        if not segs:
+            raise InputError(f"write_{message.lower()}: no segments to write")
+        out = header_lines(message, originator, comments)
+        for index, seg in enumerate(segs):
+            out.append("")
+            out += segment_lines(seg, index)
+    except InputError as exc:  # located on the file being written
+        raise exc.located(source=path) from None
     Path(path).write_text("\n".join(out) + "\n", encoding="utf-8")
 
 

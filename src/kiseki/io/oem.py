@@ -20,6 +20,7 @@ import numpy as np
 from astropy.time import Time
 
 from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
+from kiseki.errors import InputError
 from kiseki.io.kvn import (
     TIME_SYSTEM_SCALES,
     CalendarEpoch,
@@ -98,25 +99,24 @@ class OemSegment:
     source: str = ""
 
     def __post_init__(self) -> None:
+        def fault(message: str, name: str) -> InputError:
+            return InputError(message, source=self.source or None, field=f"OemSegment.{name}")
+
         if not isinstance(self.epochs, Time) or self.epochs.ndim != 1:
-            raise ValueError("OemSegment.epochs: expected a 1-D astropy Time")
+            raise fault("expected a 1-D astropy Time", "epochs")
         n = self.epochs.size
         if np.shape(self.states) != (n, 6):
-            raise ValueError(
-                f"OemSegment.states: expected shape ({n}, 6), got {np.shape(self.states)}"
-            )
+            raise fault(f"expected shape ({n}, 6), got {np.shape(self.states)}", "states")
         if (self.covariances is None) != (self.covariance_epochs is None):
-            raise ValueError("OemSegment: give both covariances and covariance_epochs, "
-                             "or neither")
+            raise fault("give both covariances and covariance_epochs, or neither",
+                        "covariances")
         if self.covariances is not None and self.covariance_epochs is not None:
             if not isinstance(self.covariance_epochs, Time) or self.covariance_epochs.ndim != 1:
-                raise ValueError("OemSegment.covariance_epochs: expected a 1-D astropy Time")
+                raise fault("expected a 1-D astropy Time", "covariance_epochs")
             m = self.covariance_epochs.size
             if np.shape(self.covariances) != (m, 6, 6):
-                raise ValueError(
-                    f"OemSegment.covariances: expected shape ({m}, 6, 6), "
-                    f"got {np.shape(self.covariances)}"
-                )
+                raise fault(f"expected shape ({m}, 6, 6), got {np.shape(self.covariances)}",
+                            "covariances")
 
     def __len__(self) -> int:
         return int(self.epochs.size)
@@ -391,13 +391,15 @@ def _fmt(values: Iterable[float]) -> str:
 def _segment_lines(seg: OemSegment, index: int) -> list[str]:
     what = f"segment {index} ({seg.object_name})"
     if seg.time_system not in TIME_SYSTEM_SCALES:
-        raise ValueError(f"{what}: time_system must be one of {tuple(TIME_SYSTEM_SCALES)}, "
-                         f"got {seg.time_system!r}")
+        raise InputError(f"{what}: time_system must be one of "
+                         f"{tuple(TIME_SYSTEM_SCALES)}, got {seg.time_system!r}",
+                         field="TIME_SYSTEM")
     if len(seg) == 0:
-        raise ValueError(f"{what}: no states to write")
+        raise InputError(f"{what}: no states to write", field="EPOCH")
     states = np.asarray(seg.states, dtype=float)
     if not np.all(np.isfinite(states)):
-        raise ValueError(f"{what}: states must be finite")
+        k = int(np.flatnonzero(~np.all(np.isfinite(states), axis=1))[0])
+        raise InputError(f"{what}: states must be finite (state {k} is not)", field="X")
     epochs = format_epochs(seg.epochs, seg.time_system)
     check_increasing(epochs, what)
     meta = {
@@ -419,10 +421,10 @@ def _segment_lines(seg: OemSegment, index: int) -> list[str]:
     if seg.covariances is not None and seg.covariance_epochs is not None:
         cov = np.asarray(seg.covariances, dtype=float)
         if not np.all(np.isfinite(cov)):
-            raise ValueError(f"{what}: covariances must be finite")
+            raise InputError(f"{what}: covariances must be finite", field="COVARIANCE")
         scale = np.max(np.abs(cov), axis=(1, 2), keepdims=True)
         if np.any(np.abs(cov - cov.swapaxes(1, 2)) > 1e-9 * scale):
-            raise ValueError(f"{what}: covariances must be symmetric")
+            raise InputError(f"{what}: covariances must be symmetric", field="COVARIANCE")
         cov_epochs = format_epochs(seg.covariance_epochs, seg.time_system)
         out += ["", "COVARIANCE_START"]
         for e, c in zip(cov_epochs, cov / M2_PER_KM2, strict=True):
@@ -460,8 +462,9 @@ def write_oem(
 
     Raises
     ------
-    ValueError
-        If there are no segments, or a segment cannot be written as a valid OEM (unknown
+    InputError
+        Naming ``path`` and the keyword at fault, if there are no segments, or a segment
+        cannot be written as a valid OEM (unknown
         time system, no states, non-finite values, asymmetric covariances, or epochs that
         are not strictly increasing at 1 us resolution).
     """

@@ -114,20 +114,20 @@ class TdmSegment:
     source: str = ""
 
     def __post_init__(self) -> None:
+        def fault(message: str, name: str) -> InputError:
+            return InputError(message, source=self.source or None, field=f"TdmSegment.{name}")
+
         if not isinstance(self.epochs, Time) or self.epochs.ndim != 1:
-            raise ValueError("TdmSegment.epochs: expected a 1-D astropy Time")
+            raise fault("expected a 1-D astropy Time", "epochs")
         n = self.epochs.size
         for name in ("angle_1_deg", "angle_2_deg", "lines"):
             if getattr(self, name) is None and name == "angle_2_deg":
                 if self.angle_type != "AZEL":
-                    raise ValueError("TdmSegment.angle_2_deg: only an AZEL segment may "
-                                     "carry azimuths alone")
+                    raise fault("only an AZEL segment may carry azimuths alone", name)
                 continue
             if np.shape(getattr(self, name)) != (n,):
-                raise ValueError(
-                    f"TdmSegment.{name}: expected shape ({n},) like epochs, "
-                    f"got {np.shape(getattr(self, name))}"
-                )
+                raise fault(f"expected shape ({n},) like epochs, got "
+                            f"{np.shape(getattr(self, name))}", name)
 
     def __len__(self) -> int:
         return int(self.epochs.size)
@@ -166,21 +166,21 @@ class TdmSegment:
 
         Raises
         ------
-        ValueError
-            For an unknown angle type, frame or time system, or mismatched lengths.
+        InputError
+            For an unknown angle type, frame or time system, or mismatched lengths (the
+            field: ``angle_type``, ``reference_frame``, ...).
         """
         if angle_type not in ANGLE_TYPES:
-            raise ValueError(f"angle_type: expected one of {ANGLE_TYPES}, got {angle_type!r}")
+            raise InputError(f"expected one of {ANGLE_TYPES}, got {angle_type!r}",
+                             field="angle_type")
         if time_system not in TDM_TIME_SYSTEMS:
-            raise ValueError(
-                f"time_system: expected one of {TDM_TIME_SYSTEMS}, got {time_system!r}"
-            )
+            raise InputError(f"expected one of {TDM_TIME_SYSTEMS}, got {time_system!r}",
+                             field="time_system")
         if angle_type == "AZEL":
             reference_frame = None
         elif reference_frame not in RADEC_FRAMES:
-            raise ValueError(
-                f"reference_frame: expected one of {RADEC_FRAMES}, got {reference_frame!r}"
-            )
+            raise InputError(f"expected one of {RADEC_FRAMES}, got {reference_frame!r}",
+                             field="reference_frame")
         t = Time(epochs).utc.reshape(-1)
         return cls(
             participant=participant,
@@ -429,22 +429,28 @@ def _segment_lines(seg: TdmSegment, index: int) -> list[str]:
     """KVN lines of one segment (META and DATA blocks)."""
     what = f"segment {index} ({seg.participant})"
     if seg.angle_type not in ANGLE_TYPES:
-        raise ValueError(f"{what}: angle_type must be RADEC or AZEL, got {seg.angle_type!r}")
+        raise InputError(f"{what}: angle_type must be RADEC or AZEL, got {seg.angle_type!r}",
+                         field="ANGLE_TYPE")
     if seg.time_system not in TDM_TIME_SYSTEMS:
-        raise ValueError(f"{what}: time_system must be one of {TDM_TIME_SYSTEMS}, "
-                         f"got {seg.time_system!r}")
+        raise InputError(f"{what}: time_system must be one of {TDM_TIME_SYSTEMS}, "
+                         f"got {seg.time_system!r}", field="TIME_SYSTEM")
     if seg.angle_type == "RADEC" and seg.reference_frame not in RADEC_FRAMES:
-        raise ValueError(f"{what}: RADEC needs reference_frame in {RADEC_FRAMES}, "
-                         f"got {seg.reference_frame!r}")
+        raise InputError(f"{what}: RADEC needs reference_frame in {RADEC_FRAMES}, "
+                         f"got {seg.reference_frame!r}", field="REFERENCE_FRAME")
     if len(seg) == 0:
-        raise ValueError(f"{what}: no measurements to write")
+        raise InputError(f"{what}: no measurements to write", field="ANGLE_1")
     a1 = np.asarray(seg.angle_1_deg, dtype=float)
     bearing = seg.angle_2_deg is None
     a2 = np.zeros(a1.shape) if bearing else np.asarray(seg.angle_2_deg, dtype=float)
     if not (np.all(np.isfinite(a1)) and np.all(np.isfinite(a2))):
-        raise ValueError(f"{what}: angles must be finite")
+        bad = ~(np.isfinite(a1) & np.isfinite(a2))
+        k = int(np.flatnonzero(bad)[0])
+        raise InputError(f"{what}: angles must be finite (point {k} is not)",
+                         field="ANGLE_1" if not np.isfinite(a1[k]) else "ANGLE_2")
     if np.any(np.abs(a2) > 90.0):
-        raise ValueError(f"{what}: angle_2_deg must lie in [-90, 90] deg")
+        k = int(np.flatnonzero(np.abs(a2) > 90.0)[0])
+        raise InputError(f"{what}: angle_2_deg must lie in [-90, 90] deg (point {k}: "
+                         f"{a2[k]:g})", field="ANGLE_2")
     # Same direction, written in [0, 360); values that would print as 360 are written as 0.
     a1 = np.mod(a1, 360.0)
     a1 = np.where(np.round(a1, ANGLE_DECIMALS) >= 360.0, 0.0, a1) + 0.0
@@ -478,8 +484,8 @@ def _segment_lines(seg: TdmSegment, index: int) -> list[str]:
     out = ["META_START"]
     for key in ordered:
         if not KEYWORD_RE.match(key):
-            raise ValueError(f"{what}: metadata keyword {key!r} is not an upper-case CCSDS "
-                             "keyword")
+            raise InputError(f"{what}: metadata keyword {key!r} is not an upper-case CCSDS "
+                             "keyword", field=key)
         check_value(meta[key], key)
         out.append(f"{key:<{width}} = {meta[key]}")
     out += ["META_STOP", "DATA_START"]
@@ -518,8 +524,9 @@ def write_tdm(
 
     Raises
     ------
-    ValueError
-        If there are no segments, or a segment cannot be written as a valid TDM (unknown
+    InputError
+        Naming ``path`` and the keyword at fault, if there are no segments, or a segment
+        cannot be written as a valid TDM (unknown
         angle type, frame or time system, no points, non-finite or out-of-range angles, or
         epochs that are not strictly increasing at 1 us resolution).
     """
