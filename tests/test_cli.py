@@ -240,3 +240,52 @@ def test_typos_and_contradictions_in_input_files(simulated, tmp_path, capsys):
     initial.write_text((simulated / "initial.toml").read_text() + "sigma_position_m = 1.0\n")
     assert main(_estimate_args(simulated, tmp_path / "e", initial=initial)) == 2
     assert "not both" in capsys.readouterr().err
+
+
+def _exits(capsys, argv) -> tuple[int, str, str]:
+    with pytest.raises(SystemExit) as caught:
+        main(argv)
+    out, err = capsys.readouterr()
+    return caught.value.code, out, err
+
+
+def test_version(capsys):
+    from kiseki._version import __version__
+
+    code, out, _ = _exits(capsys, ["--version"])
+    assert code == 0 and out.strip() == f"kiseki {__version__}"
+
+
+def test_a_mistyped_flag_or_command_gets_the_closest_name_of_that_command(capsys):
+    code, _, err = _exits(capsys, ["estimate", "--senors", "s.toml", "--out", "o", "m.tdm"])
+    assert code == 2
+    assert "usage: kiseki estimate" in err and "usage: kiseki [-h]" not in err
+    assert "kiseki estimate: error: unrecognized argument '--senors': did you mean " \
+           "'--sensors'?" in err
+    code, _, err = _exits(capsys, ["simulate", "hayabusa", "--ot", "x"])
+    assert code == 2 and "did you mean '--out'?" in err  # before "--out is required"
+    code, _, err = _exits(capsys, ["land", "est", "--out", "x", "--sampels=10"])
+    assert code == 2 and "did you mean '--samples'?" in err
+    code, _, err = _exits(capsys, ["compare", "a.oem", "--out", "x", "--zzzzzz"])
+    assert code == 2 and "see kiseki compare --help" in err
+    code, _, err = _exits(capsys, ["estmate", "--out", "x"])
+    assert code == 2 and "unknown command 'estmate': did you mean 'estimate'?" in err
+    # An abbreviation argparse takes is left to it, as is everything after "--".
+    code, _, err = _exits(capsys, ["simulate", "--help-me"])
+    assert code == 2 and "did you mean '--help'?" in err
+
+
+def test_help_shows_the_defaults(capsys):
+    expect = {"study": ["--runs", "30 for hayabusa", "(default: hayabusa)"],
+              "estimate": ["(default: 0.9999)", "(default: 1000)", "(default: 0)",
+                           "(default: iterated_smoother"],
+              "land": ["(default: 1000)", "(default: 0)", "(default: sphere)"],
+              "simulate": ["(default: 0)"],
+              "replay": ["(default: 30.0)", "(default 1x)"]}
+    for command, needles in expect.items():
+        code, out, _ = _exits(capsys, [command, "--help"])
+        text = " ".join(out.split())  # help wraps lines
+        assert code == 0
+        for needle in needles:
+            assert needle in text, (command, needle)
+        assert "(default: None)" not in text and "(default: False)" not in text

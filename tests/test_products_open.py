@@ -176,3 +176,17 @@ def test_estimate_land_reports_the_final_folder(tmp_path, capsys, folders):
     printed = capsys.readouterr().out
     assert f"files to {out / 'landing'}/" in printed and ".kiseki-" not in printed
     assert (out / "landing" / "landing.json").is_file()
+
+
+def test_compare_takes_the_trajectory_ecsv_as_the_estimate(folders, tmp_path):
+    sim, est = folders["simulate"], folders["estimate"]
+    summaries = {}
+    for name in ("trajectory.ecsv", "trajectory.csv"):
+        out = tmp_path / name
+        assert main(["compare", str(est / name), "--reference", str(sim / "truth.csv"),
+                     "--no-plots", "--out", str(out)]) == 0
+        summaries[name] = json.loads((out / "comparison.json").read_text())
+    # The same trajectory in two files: written to 1 um (CSV) and 1 mm (ECSV), so the RMS
+    # differences agree to a millimetre.
+    assert summaries["trajectory.ecsv"]["rms_position_m"] == pytest.approx(
+        summaries["trajectory.csv"]["rms_position_m"], abs=1e-3)

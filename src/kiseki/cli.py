@@ -9,6 +9,7 @@ Bad input prints one line naming the file and field and exits with code 2 (no tr
 from __future__ import annotations
 
 import argparse
+import difflib
 import importlib
 import math
 import signal
@@ -18,7 +19,8 @@ import warnings
 import erfa
 import numpy as np
 
-from kiseki.apps.options import ESTIMATOR_NAMES, add_landing_arguments
+from kiseki._version import __version__
+from kiseki.apps.options import ESTIMATOR_NAMES, DefaultsHelpFormatter, add_landing_arguments
 from kiseki.errors import InputError
 from kiseki.io.staging import check_replaceable
 
@@ -93,15 +95,23 @@ def _add_force(s: argparse.ArgumentParser) -> None:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="kiseki", description=(
         "Trajectory estimation of entry capsules and fireballs from optical angles."))
-    sub = p.add_subparsers(dest="command", required=True)
+    p.add_argument("--version", action="version", version=f"kiseki {__version__}")
+    # Every command's help shows its defaults (DefaultsHelpFormatter).
+    sub = p.add_subparsers(dest="command", required=True,
+                           parser_class=_parser_with_defaults)
 
     s = sub.add_parser("study", help="Monte Carlo study of a scenario (default: hayabusa)")
     s.add_argument("scenario", nargs="?", default="hayabusa",
                    help="embedded scenario name or a scenario TOML file")
     s.add_argument("--out", help="output folder (default: SCENARIO-study)")
-    s.add_argument("--runs", type=int, help="Monte Carlo runs per configuration")
-    s.add_argument("--rates", type=float, nargs="+", help="measurement rates, Hz")
-    s.add_argument("--sites", type=int, nargs="+", help="site counts (first N sensors)")
+    s.add_argument("--runs", type=int, help="Monte Carlo runs per configuration (default: "
+                                            "the scenario's [study] runs, 30 for hayabusa)")
+    s.add_argument("--rates", type=float, nargs="+",
+                   help="measurement rates, Hz (default: the scenario's, 1 and 20 for "
+                        "hayabusa)")
+    s.add_argument("--sites", type=int, nargs="+",
+                   help="site counts (first N sensors; default: the scenario's, 1 2 3 for "
+                        "hayabusa)")
     s.add_argument("--estimators", nargs="+",
                    help="estimators to compare: ekf ukf smoother ukf_smoother "
                         "iterated_smoother batch (default: the scenario's [study] "
@@ -170,9 +180,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=_cmd_estimate)
 
     s = sub.add_parser("compare", help="compare an estimate with a reference trajectory")
-    s.add_argument("estimate", help="trajectory.csv or trajectory.oem from kiseki estimate")
+    s.add_argument("estimate", help="trajectory.oem (its covariance gives the 3-sigma), "
+                                    "trajectory.csv or trajectory.ecsv from kiseki estimate")
     s.add_argument("--reference", required=True,
-                   help="reference trajectory: CCSDS OEM, trajectory CSV, or NAIF SPK (.bsp)")
+                   help="reference trajectory: CCSDS OEM, trajectory CSV, a DFN solution or "
+                        "kiseki trajectory ECSV, or NAIF SPK (.bsp)")
     s.add_argument("--body", type=int, help="NAIF id of the object in an SPK")
     s.add_argument("--out", required=True, help="output folder")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG plot")
@@ -204,6 +216,56 @@ def build_parser() -> argparse.ArgumentParser:
                    help="keep retrying a message through a lost connection this long")
     s.set_defaults(func=_cmd_replay)
     return p
+
+
+def _parser_with_defaults(**kwargs) -> argparse.ArgumentParser:
+    return argparse.ArgumentParser(formatter_class=DefaultsHelpFormatter, **kwargs)
+
+
+def _subparsers(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            return dict(action.choices)
+    return {}
+
+
+def _flags(parser: argparse.ArgumentParser) -> list[str]:
+    return [o for a in parser._actions for o in a.option_strings]
+
+
+def check_spelling(parser: argparse.ArgumentParser, argv: list[str]) -> None:
+    """A mistyped command or flag gets the closest name of that command (argparse's own
+    message is the top-level usage for a flag it does not know): checked before parsing,
+    with the usage of the command at fault, exit 2."""
+    commands = _subparsers(parser)
+    command = None
+    for i, token in enumerate(argv):
+        if token == "--":
+            return
+        if token.startswith("-"):
+            continue
+        if token not in commands:
+            close = difflib.get_close_matches(token, list(commands), n=1, cutoff=0.6)
+            if close:
+                parser.error(f"unknown command '{token}': did you mean '{close[0]}'?")
+            return  # argparse names the choices
+        command = commands[token]
+        rest = argv[i + 1:]
+        break
+    else:
+        return
+    known = _flags(command)
+    for token in rest:
+        if token == "--":
+            return
+        if not token.startswith("--"):
+            continue
+        flag = token.split("=", 1)[0]
+        if flag in known or sum(k.startswith(flag) for k in known) == 1:
+            continue  # a flag, or an abbreviation argparse takes
+        close = difflib.get_close_matches(flag, known, n=1, cutoff=0.6)
+        hint = f"did you mean '{close[0]}'?" if close else f"see {command.prog} --help"
+        command.error(f"unrecognized argument '{flag}': {hint}")
 
 
 def _check_out(out, force: bool = False) -> None:
@@ -257,7 +319,9 @@ def _install_sigterm():
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    check_spelling(parser, sys.argv[1:] if argv is None else list(argv))
+    args = parser.parse_args(argv)
     args.command_line = " ".join(["kiseki", *(sys.argv[1:] if argv is None else argv)])
     shown = warnings.showwarning
     warnings.showwarning = _show_warning

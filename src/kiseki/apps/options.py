@@ -16,6 +16,21 @@ METEORITE_SHAPES = ("sphere", "cube", "cylinder", "brick")
 ESTIMATOR_NAMES = ("ekf", "ukf", "smoother", "ukf_smoother", "iterated_smoother", "batch")
 
 
+class DefaultsHelpFormatter(argparse.HelpFormatter):
+    """Help that shows each option's default, ``(default: 1000)``, where it has a value and
+    its help does not already say it (argparse's ArgumentDefaultsHelpFormatter also prints
+    ``None`` and ``False``)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        if ("default" in text.lower() or any(default is v for v in (None, False,
+                                                                      argparse.SUPPRESS))
+                or isinstance(default, list | tuple) and not default):
+            return text
+        return f"{text} (default: %(default)s)"
+
+
 def add_landing_arguments(p: argparse.ArgumentParser) -> None:
     """The wind, body and sampling options shared by ``land`` and ``estimate --land``."""
     p.add_argument("--wind", metavar="FILE",

@@ -13,6 +13,7 @@ from kiseki.io.formats import recognise
 from kiseki.io.listing import KEY as LISTING_KEY
 from kiseki.io.listing import check_listed, listing
 from kiseki.io.oem import read_oem
+from kiseki.io.reference import read_reference
 from kiseki.io.summary import write_json
 from kiseki.io.trajectory_csv import read_trajectory_csv
 from kiseki.plots import plotting_available, reference_comparison
@@ -20,9 +21,10 @@ from kiseki.products.compare import Comparison
 
 
 def read_estimate_trajectory(path: Path):
-    """``(epochs, states (K, 6), covariances (K, 6, 6) or None)`` of a kiseki OEM or
-    trajectory CSV (either refused when the listing beside it disagrees:
-    :mod:`kiseki.io.listing`)."""
+    """``(epochs, states (K, 6), covariances (K, 6, 6) or None)`` of a kiseki OEM, trajectory
+    CSV or trajectory ECSV (its GCRS ``*_eci`` columns, as the reference reader takes them);
+    only the OEM carries covariances. Refused when the listing beside it disagrees
+    (:mod:`kiseki.io.listing`)."""
     kind = recognise(path)
     if kind == "oem":
         check_listed(path)
@@ -31,9 +33,13 @@ def read_estimate_trajectory(path: Path):
         if seg.covariances is not None and len(seg.covariances) == len(seg.epochs):
             cov = seg.covariances
         return seg.epochs, seg.states, cov
+    if kind == "ecsv":
+        check_listed(path)
+        ref = read_reference(path)
+        return ref.epochs, ref.states, None
     if kind != "csv":
-        raise InputError(f"expected kiseki's trajectory.oem or trajectory.csv, found {kind}",
-                         source=path)
+        raise InputError(f"expected kiseki's trajectory.oem, trajectory.csv or trajectory.ecsv, "
+                         f"found {kind}", source=path)
     epochs, states, _ = read_trajectory_csv(path)
     return epochs, states, None
 
