@@ -38,15 +38,19 @@ def folders(tmp_path_factory):
                  "--no-plots", "--out", str(land)]) == 0
     assert main(["study", "hayabusa", "--runs", "2", "--rates", "1", "--sites", "1",
                  "--no-plots", "--out", str(study)]) == 0
-    return {"simulate": sim, "estimate": est, "compare": cmp_, "land": land, "study": study}
+    aircraft = root / "stardust"  # a camera on an aircraft: its track CSV too
+    assert main(["simulate", "stardust", "--out", str(aircraft)]) == 0
+    return {"simulate": sim, "estimate": est, "compare": cmp_, "land": land, "study": study,
+            "simulate stardust": aircraft}
 
 
 def _csv_files(folders):
     files = sorted(p for f in folders.values() for p in f.rglob("*.csv"))
-    # Each command's CSV products: truth, trajectory, residuals, comparison, samples, errors.
+    # Each command's CSV products: truth, trajectory, residuals, comparison, samples, errors,
+    # an aircraft's track.
     assert {p.name for p in files} >= {"truth.csv", "trajectory.csv", "residuals.csv",
                                        "comparison.csv", "landing_samples.csv",
-                                       "errors_1sites_1hz.csv"}
+                                       "errors_1sites_1hz.csv", "dc8_track.csv"}
     return files
 
 
@@ -85,7 +89,8 @@ def test_light_curves_open_in_pandas_and_numpy(tmp_path):
 
 
 def test_each_summary_lists_every_file_with_rows_and_sha256(folders):
-    expect = {"simulate": "summary.json", "estimate": "summary.json",
+    expect = {"simulate": "summary.json", "simulate stardust": "summary.json",
+              "estimate": "summary.json",
               "compare": "comparison.json", "land": "landing.json", "study": "summary.json"}
     for command, folder in folders.items():
         summary = json.loads((folder / expect[command]).read_text())
