@@ -2,11 +2,14 @@
 
 Every function writes one PNG and returns its path. Figures follow the seed paper: errors
 with +-3 sigma bounds for one run (Fig. 4), RMS errors over Monte Carlo runs per site count
-(Figs. 5 and 6), plus NEES against its 95 % band and the density-scale estimate.
+(Figs. 5 and 6), plus NEES against its 95 % band and the density-scale estimate. Titles
+start with ``event`` (the object or scenario and its date) where the caller gives it; log
+axes are labelled with plain numbers (``6``, ``20``, ``300``).
 """
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -30,20 +33,57 @@ def _pyplot():
     return plt
 
 
+#: Characters of title text per inch of width (the default 12 pt suptitle; 10 pt axes
+#: titles fit a little more).
+_CHARS_PER_INCH = {"suptitle": 11.0, "title": 12.5}
+
+
+def _wrap_titles(fig) -> None:
+    """Titles wrapped onto more lines where they would run past their figure or axes (an
+    event name and a configuration label make long ones)."""
+    if fig._suptitle is not None and fig._suptitle.get_text():
+        text = fig._suptitle.get_text()
+        width = int(fig.get_figwidth() * _CHARS_PER_INCH["suptitle"])
+        fig._suptitle.set_text("\n".join(textwrap.wrap(text, width)))
+    for ax in fig.axes:
+        text = ax.get_title()
+        if text:
+            inches = ax.get_position().width * fig.get_figwidth()
+            size = ax.title.get_fontsize() / 10.0
+            width = max(int(inches * _CHARS_PER_INCH["title"] / size), 20)
+            ax.set_title("\n".join(textwrap.wrap(text, width)), fontsize=ax.title.get_fontsize())
+
+
 def _save(fig, path: Path) -> Path:
-    """Lay out, write (PNG, 120 dpi) and close a figure."""
+    """Lay out (titles wrapped to their width), write (PNG, 120 dpi) and close a figure."""
     plt = _pyplot()
+    _wrap_titles(fig)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
 
 
+def _titled(event: str, text: str) -> str:
+    """A title that names the event (object or scenario, date) first, where one is given."""
+    return f"{event}: {text}" if event else text
+
+
+def _plain_log_ticks(*axes) -> None:
+    """Log-scale y tick labels as plain numbers (``6``, ``40``, ``1000``; ``1e+05`` beyond),
+    not matplotlib's default mathtext ``6x10^0``."""
+    from matplotlib.ticker import LogFormatter
+
+    for ax in axes:
+        ax.yaxis.set_major_formatter(LogFormatter())
+        ax.yaxis.set_minor_formatter(LogFormatter(labelOnlyBase=False))
+
+
 def _rate_tag(rate_hz: float) -> str:
     return f"{rate_hz:g}hz".replace(".", "p")
 
 
-def single_run(config, out: Path, run: int = 0) -> Path:
+def single_run(config, out: Path, run: int = 0, event: str = "") -> Path:
     """Position and velocity error per axis of one run with the filter's +-3 sigma (Fig. 4)."""
     plt = _pyplot()
     fig, axes = plt.subplots(2, 3, figsize=(12, 6), sharex=True)
@@ -64,11 +104,12 @@ def single_run(config, out: Path, run: int = 0) -> Path:
     for ax in axes[1]:
         ax.set_xlabel("time from first observation [s]")
     axes[0, 0].legend(loc="upper right", fontsize=8)
-    fig.suptitle(f"Single run {run}: {config.sites} site(s), {config.rate_hz:g} Hz")
+    fig.suptitle(_titled(event, f"single run {run}: {config.sites} site(s), "
+                                f"{config.rate_hz:g} Hz"))
     return _save(fig, out / "single_run.png")
 
 
-def rms_errors(configs, out: Path, rate_hz: float, labels=None) -> Path:
+def rms_errors(configs, out: Path, rate_hz: float, labels=None, event: str = "") -> Path:
     """RMS position and velocity error against time for each configuration (Figs. 5, 6,
     and 7, 8 for formulations), with the mean reported 1-sigma as dashed lines."""
     plt = _pyplot()
@@ -87,12 +128,13 @@ def rms_errors(configs, out: Path, rate_hz: float, labels=None) -> Path:
         ax.set_xlabel("time from first observation [s]")
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=8, title="solid: RMS error, dashed: filter 1σ", title_fontsize=8)
+    _plain_log_ticks(*axes)
     runs = configs[0].runs
-    fig.suptitle(f"RMS errors over {runs} Monte Carlo runs, {rate_hz:g} Hz")
+    fig.suptitle(_titled(event, f"RMS errors over {runs} Monte Carlo runs, {rate_hz:g} Hz"))
     return _save(fig, out / f"rms_{_rate_tag(rate_hz)}.png")
 
 
-def nees_plot(configs, out: Path, rate_hz: float, labels=None) -> Path:
+def nees_plot(configs, out: Path, rate_hz: float, labels=None, event: str = "") -> Path:
     """Mean NEES (6 dof) against time with the 95 % chi-square band of the mean."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(8, 4.5))
@@ -106,13 +148,14 @@ def nees_plot(configs, out: Path, rate_hz: float, labels=None) -> Path:
     ax.set_xlabel("time from first observation [s]")
     ax.set_ylabel(f"mean NEES over {configs[0].runs} runs")
     ax.set_yscale("log")
+    _plain_log_ticks(ax)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
-    ax.set_title(f"Filter consistency, {rate_hz:g} Hz")
+    ax.set_title(_titled(event, f"filter consistency, {rate_hz:g} Hz"), fontsize=10)
     return _save(fig, out / f"nees_{_rate_tag(rate_hz)}.png")
 
 
-def cd_plot(config, out: Path, tag: str, run: int = 0, table=None) -> Path:
+def cd_plot(config, out: Path, tag: str, run: int = 0, table=None, event: str = "") -> Path:
     """The drag coefficient each estimator implies, one run with +-3 sigma, against the truth
     (Fig. 9), and the RMS relative error over all runs. ``table`` is an optional
     ``(t_s, cd)`` pair of predicted values."""
@@ -138,7 +181,7 @@ def cd_plot(config, out: Path, tag: str, run: int = 0, table=None) -> Path:
         ax.set_xlabel("time from first observation [s]")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    fig.suptitle(f"Drag coefficient: {config.label}")
+    fig.suptitle(_titled(event, f"drag coefficient: {config.label}"))
     return _save(fig, out / f"cd_{tag}.png")
 
 
@@ -155,8 +198,9 @@ def innovation_figure(t_s, residual_arcsec, innovation_sigma_arcsec, noise_sigma
     +-3 sigma (``innovation_sigma_arcsec``, or ``None`` for post-fit residuals) and the
     +-3 sigma noise ``(K, S)`` (same units); rejected points red. ``kinds`` names each
     sensor's measurement kind (default: all cameras). The vertical scale follows the
-    accepted points and the noise band (a rejected outlier or the first innovation's wide
-    band would flatten everything else)."""
+    accepted points, the noise band and the innovation band as it settles (a rejected
+    outlier or the first innovations' wide band would flatten everything else); the noise
+    band is drawn, and in the legend, only where it is known."""
     plt = _pyplot()
     s_count = len(sensor_ids)
     kinds = kinds or ("radec",) * s_count
@@ -176,8 +220,13 @@ def innovation_figure(t_s, residual_arcsec, innovation_sigma_arcsec, noise_sigma
                 ax.fill_between(t_s[ok], -band[ok], band[ok], color="tab:blue", alpha=0.15,
                                 label="±3σ innovation")
             noise = np.where(ok, 3 * noise_sigma_arcsec[:, j], np.nan)
-            ax.plot(t_s, noise, color="tab:green", lw=0.7, ls="--", label="±3σ noise")
-            ax.plot(t_s, -noise, color="tab:green", lw=0.7, ls="--")
+            known = np.isfinite(noise)
+            if np.any(known):  # no legend entry for a band that is not drawn
+                # Over this sensor's own epochs only: between them the others' epochs are
+                # NaN here, which would break the line into single points that draw nothing.
+                ax.plot(t_s[known], noise[known], color="tab:green", lw=0.8, ls="--",
+                        label="±3σ noise")
+                ax.plot(t_s[known], -noise[known], color="tab:green", lw=0.8, ls="--")
             good = ok & ~rejected[:, j]
             ax.plot(t_s[good], r[good], ".", ms=3, color="k", label="accepted")
             bad = ok & rejected[:, j]
@@ -186,6 +235,10 @@ def innovation_figure(t_s, residual_arcsec, innovation_sigma_arcsec, noise_sigma
             scale = [np.nanmax(np.abs(r[good])) * 1.3] if good.any() else []
             if np.any(np.isfinite(noise)):
                 scale.append(1.3 * np.nanmedian(noise))
+            if innovation_sigma_arcsec is not None and np.any(np.isfinite(band[ok])):
+                # The band as it settles (its 95th percentile: the first epochs' wide band
+                # left out), so that it is not cut off at the axis' edge.
+                scale.append(1.1 * np.nanpercentile(band[ok], 95))
             if scale and np.isfinite(max(scale)) and max(scale) > 0:
                 lim = max(scale)
                 ax.set_ylim(-lim, lim)
@@ -203,7 +256,7 @@ def innovation_figure(t_s, residual_arcsec, innovation_sigma_arcsec, noise_sigma
     return _save(fig, path)
 
 
-def study_residuals(config, out: Path, tag: str, run: int = 0) -> Path:
+def study_residuals(config, out: Path, tag: str, run: int = 0, event: str = "") -> Path:
     """Innovations of one run per sensor with their +-3 sigma (Fig. 10)."""
     e = config.primary
     present = e.status[run] != 1  # (K, S)
@@ -212,11 +265,12 @@ def study_residuals(config, out: Path, tag: str, run: int = 0) -> Path:
     return innovation_figure(
         config.t_s, e.innovation[run] * scale,
         e.innovation_sigma[run] * scale, noise, e.status[run] == 2,
-        config.sensor_ids, f"Innovations, run {run} ({e.name}): {config.label}",
+        config.sensor_ids, _titled(event, f"innovations (observed - predicted before "
+                                          f"update), run {run} ({e.name}): {config.label}"),
         out / f"residuals_{tag}.png", "time from first observation [s]")
 
 
-def density_scale(config, index: int, out: Path, run: int = 0) -> Path:
+def density_scale(config, index: int, out: Path, run: int = 0, event: str = "") -> Path:
     """Estimated ``ln(rho / rho_model)`` with +-3 sigma against the truth, one run."""
     plt = _pyplot()
     est = config.x[run, :, index]
@@ -230,14 +284,14 @@ def density_scale(config, index: int, out: Path, run: int = 0) -> Path:
                 label="truth")
     ax.set_xlabel("time from first observation [s]")
     ax.set_ylabel("ln(ρ / ρ_model)")
-    ax.set_title(f"Density scale ({config.name}), run {run}: {config.sites} site(s), "
-                 f"{config.rate_hz:g} Hz")
+    ax.set_title(_titled(event, f"density scale ({config.name}), run {run}: "
+                                f"{config.sites} site(s), {config.rate_hz:g} Hz"), fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     return _save(fig, out / "density_scale.png")
 
 
-def comparison(config, out: Path, tag: str) -> Path:
+def comparison(config, out: Path, tag: str, event: str = "") -> Path:
     """RMS errors of every estimator beside the Cramer-Rao bound (filtered and smoothed)."""
     plt = _pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), sharex=True)
@@ -255,14 +309,17 @@ def comparison(config, out: Path, tag: str) -> Path:
         ax.set_xlabel("time from first observation [s]")
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=8)
-    fig.suptitle(f"Estimators against the posterior Cramér-Rao bound: {config.sites} site(s), "
-                 f"{config.rate_hz:g} Hz, {config.runs} runs")
+    _plain_log_ticks(*axes)
+    fig.suptitle(_titled(event, f"estimators against the posterior Cramér-Rao bound: "
+                                f"{config.sites} site(s), {config.rate_hz:g} Hz, "
+                                f"{config.runs} runs"))
     return _save(fig, out / f"compare_{tag}.png")
 
 
 def estimate_plots(t_s, sigma_position_m, sigma_velocity_m_s, residual_arcsec,
                    innovation_sigma_arcsec, noise_sigma_arcsec, rejected, sensor_ids,
-                   heights_m, out: Path, postfit_arcsec=None, kinds=None) -> list[Path]:
+                   heights_m, out: Path, postfit_arcsec=None, kinds=None,
+                   event: str = "") -> list[Path]:
     """Plots for ``kiseki estimate``: reported 1-sigma, innovations per sensor
     (``innovations.png``), post-fit residuals per sensor (``residuals.png``), height.
 
@@ -282,17 +339,20 @@ def estimate_plots(t_s, sigma_position_m, sigma_velocity_m_s, residual_arcsec,
     for ax in axes:
         ax.set_xlabel("time from first measurement [s]")
         ax.grid(alpha=0.3, which="both")
-    fig.suptitle("Reported uncertainty")
+    _plain_log_ticks(*axes)
+    fig.suptitle(_titled(event, "reported uncertainty"))
     paths.append(_save(fig, out / "uncertainty.png"))
 
     paths.append(innovation_figure(
         t_s, residual_arcsec, innovation_sigma_arcsec, noise_sigma_arcsec, rejected,
-        sensor_ids, "Innovations (observed - predicted before update) per sensor",
+        sensor_ids, _titled(event, "innovations (observed - predicted before update) per "
+                                   "sensor"),
         out / "innovations.png", "time from first measurement [s]", kinds))
     if postfit_arcsec is not None:
         paths.append(innovation_figure(
             t_s, postfit_arcsec, None, noise_sigma_arcsec, rejected, sensor_ids,
-            "Residuals (observed - written trajectory) per sensor", out / "residuals.png",
+            _titled(event, "residuals (observed - written trajectory) per sensor"),
+            out / "residuals.png",
             "time from first measurement [s]", kinds))
 
     fig, ax = plt.subplots(figsize=(6, 4.5))
@@ -300,6 +360,7 @@ def estimate_plots(t_s, sigma_position_m, sigma_velocity_m_s, residual_arcsec,
     ax.set_xlabel("time from first measurement [s]")
     ax.set_ylabel("height above WGS84 [km]")
     ax.grid(alpha=0.3)
+    ax.set_title(_titled(event, "height"), fontsize=10)
     paths.append(_save(fig, out / "height.png"))
     return paths
 
@@ -327,13 +388,15 @@ def reference_comparison(cmp, out: Path) -> Path:
         ax.set_xlabel("time from first epoch [s]")
         ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=8)
-    fig.suptitle("Estimate against the reference trajectory")
+    start = cmp.epochs[0].utc.isot[:19]
+    fig.suptitle(f"Estimate against the reference trajectory, from {start} UTC")
     return _save(fig, out / "comparison.png")
 
 
 def fireball_plots(t_s, latitude_deg, longitude_deg, height_m, speed_m_s, speed_sigma_m_s,
-                   beta, beta_sigma, stations, out: Path) -> list[Path]:
-    """Speed against height, beta against time, and the ground track with the stations."""
+                   beta, beta_sigma, stations, out: Path, event: str = "") -> list[Path]:
+    """Speed against height, beta against time, and the ground track with the stations, its
+    first and last points marked."""
     plt = _pyplot()
     paths = []
     fig, ax = plt.subplots(figsize=(6, 5))
@@ -345,6 +408,7 @@ def fireball_plots(t_s, latitude_deg, longitude_deg, height_m, speed_m_s, speed_
     ax.set_ylabel("height above WGS84 [km]")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
+    ax.set_title(_titled(event, "speed against height"), fontsize=10)
     paths.append(_save(fig, out / "speed_height.png"))
     if beta is not None:
         fig, ax = plt.subplots(figsize=(7, 4.5))
@@ -354,12 +418,20 @@ def fireball_plots(t_s, latitude_deg, longitude_deg, height_m, speed_m_s, speed_
         ax.set_xlabel("time from first measurement [s]")
         ax.set_ylabel("ballistic parameter β [kg/m²]")
         ax.set_yscale("log")
+        _plain_log_ticks(ax)
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=8)
+        ax.set_title(_titled(event, "ballistic parameter"), fontsize=10)
         paths.append(_save(fig, out / "beta.png"))
     fig, ax = plt.subplots(figsize=(7, 6))
     sc = ax.scatter(longitude_deg, latitude_deg, c=height_m / 1e3, s=6, cmap="viridis")
-    fig.colorbar(sc, ax=ax, label="height [km]")
+    for k, marker, colour, what in ((0, "o", "tab:green", "first point"),
+                                    (-1, "s", "tab:red", "last point")):
+        ax.plot(longitude_deg[k], latitude_deg[k], marker, ms=8, mfc="none", mec=colour,
+                mew=1.8, label=f"{what}, {height_m[k] / 1e3:.1f} km")
+    # The colour bar in an inset beside the map: as tall as the map, whatever its aspect.
+    cax = ax.inset_axes([1.03, 0.0, 0.04, 1.0])
+    fig.colorbar(sc, cax=cax, label="height [km]")
     for s in stations:
         ax.plot(s.longitude_deg, s.latitude_deg, "k^")
         ax.annotate(s.id, (s.longitude_deg, s.latitude_deg), fontsize=8,
@@ -369,6 +441,7 @@ def fireball_plots(t_s, latitude_deg, longitude_deg, height_m, speed_m_s, speed_
     ax.set_aspect(1.0 / max(np.cos(np.radians(np.mean(latitude_deg))), 0.1))
     ax.margins(x=0.2, y=0.12)  # room for the station labels
     ax.grid(alpha=0.3)
-    ax.set_title("Ground track")
+    ax.legend(fontsize=8, loc="best")
+    ax.set_title(_titled(event, "ground track"), fontsize=10)
     paths.append(_save(fig, out / "ground_track.png"))
     return paths

@@ -214,16 +214,17 @@ def write_estimate(prod: EstimateProducts, out: str | Path, plots: bool = True) 
         written.append(path)
     if plots and plotting_available():
         t = res.t_s - res.t_s[0]
+        event = f"{est.vehicle.name}, {prod.epoch_strings[0][:19]} UTC"
         written += estimate_plots(
             t, np.sqrt(np.trace(p[:, 0:3, 0:3], axis1=1, axis2=2)),
             np.sqrt(np.trace(p[:, 3:6, 3:6], axis1=1, axis2=2)), prod.innovation_display,
             prod.innovation_sigma_display, prod.noise_sigma_display, res.status == GATED,
             [s.id for s in obs.sensors], prod.height_m, out,
-            postfit_arcsec=prod.postfit_display, kinds=obs.sensor_kinds)
+            postfit_arcsec=prod.postfit_display, kinds=obs.sensor_kinds, event=event)
         written += fireball_plots(t, prod.latitude_deg, prod.longitude_deg, prod.height_m,
                                   np.linalg.norm(prod.v_earth_relative_gcrs_m_s, axis=1),
                                   prod.speed_sigma_m_s, prod.beta_kg_m2,
-                                  prod.beta_sigma_kg_m2, obs.sensors, out)
+                                  prod.beta_sigma_kg_m2, obs.sensors, out, event=event)
     # Last, so that it lists every other file (rows and SHA-256: a copy cut short is found).
     written.append(write_json(out / "summary.json",
                               {**prod.summary, LISTING_KEY: listing(out, written)}))

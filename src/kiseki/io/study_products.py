@@ -23,6 +23,12 @@ def _tag(c, with_formulation: bool = False) -> str:
     return tag
 
 
+def study_event(result: StudyResult) -> str:
+    """What the plots' titles name first: the scenario, simulated, and its entry date."""
+    return (f"{result.scenario.name} (simulated), entry "
+            f"{result.scenario.entry.epoch.utc.isot[:16]} UTC")
+
+
 def write_study(result: StudyResult, out: str | Path, plots: bool = True,
                 header: dict | None = None) -> list[Path]:
     """Write everything a study produced into ``out``; returns the paths written.
@@ -67,22 +73,26 @@ def write_study(result: StudyResult, out: str | Path, plots: bool = True,
         default = tuple(result.scenario.filter.parameters.names)
         best = max((c for c in configs if c.rate_hz == rates[0]),
                    key=lambda c: (c.sites, c.formulation == default))
-        written.append(kp.single_run(best.primary, out))
+        event = study_event(result)
+        written.append(kp.single_run(best.primary, out, event=event))
         for rate in rates:
             group = [c for c in configs if c.rate_hz == rate]
             labels = [c.label.replace(f", {rate:g} Hz", "") if many else f"{c.sites} site(s)"
                       for c in group]
-            written.append(kp.rms_errors([c.primary for c in group], out, rate, labels))
-            written.append(kp.nees_plot([c.primary for c in group], out, rate, labels))
+            written.append(kp.rms_errors([c.primary for c in group], out, rate, labels,
+                                         event=event))
+            written.append(kp.nees_plot([c.primary for c in group], out, rate, labels,
+                                        event=event))
         if best.scale_index is not None:
-            written.append(kp.density_scale(best.primary, best.scale_index, out))
+            written.append(kp.density_scale(best.primary, best.scale_index, out, event=event))
         if best.primary.innovation is not None:
-            written.append(kp.study_residuals(best, out, _tag(best, many)))
+            written.append(kp.study_residuals(best, out, _tag(best, many), event=event))
         for c in configs:
             tag = _tag(c, many)
-            written.append(kp.comparison(c, out, tag))
+            written.append(kp.comparison(c, out, tag, event=event))
             if c.cd_index is not None or (many and c.scale_index is not None):
-                written.append(kp.cd_plot(c, out, tag, table=result.scenario.predicted_cd))
+                written.append(kp.cd_plot(c, out, tag, table=result.scenario.predicted_cd,
+                                          event=event))
     # Last, so that it lists every other file (rows and SHA-256: a copy cut short is found).
     written.append(write_json(out / "summary.json", {
         **(header or {}), **result.summary(), LISTING_KEY: listing(out, written)}))
