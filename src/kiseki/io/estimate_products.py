@@ -20,6 +20,8 @@ from kiseki.io.ecsv import write_fireball_ecsv
 from kiseki.io.gfe import write_gfe
 from kiseki.io.inputs import write_sensors
 from kiseki.io.kml import write_kml
+from kiseki.io.listing import KEY as LISTING_KEY
+from kiseki.io.listing import listing
 from kiseki.io.oem import OemSegment, write_oem
 from kiseki.io.summary import write_json
 from kiseki.io.tdm import TdmSegment, write_tdm
@@ -30,16 +32,22 @@ from kiseki.plots import estimate_plots, fireball_plots, plotting_available
 from kiseki.products.estimate import EstimateProducts
 
 
+def _tdm_frame(frame: str) -> str:
+    """The TDM ``REFERENCE_FRAME`` of RA/Dec in ``frame``: the name the input gave (ICRF,
+    GCRF or EME2000) kept; GCRS axes from other files (JSON lines, ECSV) as ``ICRF``, the
+    TDM name of those axes (topocentric angles: the frame's origin does not enter)."""
+    return frame if frame in ("ICRF", "GCRF", "EME2000") else "ICRF"
+
+
 def write_measurements_tdm(path: str | Path, series: list[AngleSeries],
                            object_name: str = "UNKNOWN") -> None:
     """The measurements an estimate used as one CCSDS TDM, a segment per file and sensor,
-    in their own convention (Az/El refraction-free, RA/Dec in their frame, bearings as
-    ``ANGLE_1`` alone)."""
+    in their own convention (Az/El refraction-free, RA/Dec in the frame the input named,
+    bearings as ``ANGLE_1`` alone)."""
     segs = [TdmSegment.create(
         s.sensor_id, "AZEL" if s.kind == "AZ" else s.kind, s.epochs, s.angle_1_deg,
         geometric_angle_2_deg(s),
-        reference_frame=None if s.kind in ("AZEL", "AZ") else
-        ("EME2000" if s.frame == "EME2000" else "GCRF"),
+        reference_frame=None if s.kind in ("AZEL", "AZ") else _tdm_frame(s.frame),
         metadata={"PARTICIPANT_2": object_name}) for s in series]
     write_tdm(path, segs, comments=(
         "kiseki estimate: the measurements used (points flagged exclude left out)",
@@ -147,8 +155,9 @@ def write_estimate(prod: EstimateProducts, out: str | Path, plots: bool = True) 
     """Write the products into ``out``: trajectory.csv, .oem and .ecsv (fireball-network
     columns), trajectory.kml, residuals.csv, summary.json, the measurements used as CCSDS
     TDM (``measurements_used.tdm``, with ``sensors_used.toml`` when every sensor is fixed)
-    and plots. The trajectory is the smoothed one when a smoother ran, the filtered one
-    otherwise (``summary.json`` says which)."""
+    and plots; ``summary.json`` comes last and lists every other file with its rows and
+    SHA-256 (:mod:`kiseki.io.listing`). The trajectory is the smoothed one when a smoother
+    ran, the filtered one otherwise (``summary.json`` says which)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     est = prod.estimate
@@ -196,7 +205,6 @@ def write_estimate(prod: EstimateProducts, out: str | Path, plots: bool = True) 
             write_sensors(path, [dataclasses.replace(s, sigma_arcsec=g) for s, g in
                                  zip(obs.sensors, mean_sigma, strict=True)])
             written.append(path)
-    written.append(write_json(out / "summary.json", prod.summary))
     written += write_light_curves(out, prod)
     if est.series:
         written += write_measurements_gfe(out / "measurements_used_gfe", est.series)
@@ -206,14 +214,18 @@ def write_estimate(prod: EstimateProducts, out: str | Path, plots: bool = True) 
         written.append(path)
     if plots and plotting_available():
         t = res.t_s - res.t_s[0]
+        event = f"{est.vehicle.name}, {prod.epoch_strings[0][:19]} UTC"
         written += estimate_plots(
             t, np.sqrt(np.trace(p[:, 0:3, 0:3], axis1=1, axis2=2)),
             np.sqrt(np.trace(p[:, 3:6, 3:6], axis1=1, axis2=2)), prod.innovation_display,
             prod.innovation_sigma_display, prod.noise_sigma_display, res.status == GATED,
             [s.id for s in obs.sensors], prod.height_m, out,
-            postfit_arcsec=prod.postfit_display, kinds=obs.sensor_kinds)
+            postfit_arcsec=prod.postfit_display, kinds=obs.sensor_kinds, event=event)
         written += fireball_plots(t, prod.latitude_deg, prod.longitude_deg, prod.height_m,
                                   np.linalg.norm(prod.v_earth_relative_gcrs_m_s, axis=1),
                                   prod.speed_sigma_m_s, prod.beta_kg_m2,
-                                  prod.beta_sigma_kg_m2, obs.sensors, out)
+                                  prod.beta_sigma_kg_m2, obs.sensors, out, event=event)
+    # Last, so that it lists every other file (rows and SHA-256: a copy cut short is found).
+    written.append(write_json(out / "summary.json",
+                              {**prod.summary, LISTING_KEY: listing(out, written)}))
     return written
