@@ -148,14 +148,15 @@ def test_a_changed_file_is_refused_by_its_sha256(folders, tmp_path):
         read_landing_source(est)
 
 
-def test_a_last_line_cut_in_the_middle_is_refused(tmp_path, folders):
+def test_a_last_line_cut_in_the_middle_is_left_out_with_a_warning(tmp_path, folders):
     src = folders["simulate"] / "truth.csv"
     path = tmp_path / "truth.csv"  # no listing beside it
     text = src.read_text()
     path.write_text(text[:-7])
-    with pytest.raises(InputError, match=r"truth.csv:57: its last line ends without a line "
-                                         "break: the file is cut short"):
-        read_trajectory_csv(path)
+    with pytest.warns(UserWarning, match=r"truth.csv:57: the last line ends without a line "
+                                         "break, so it may be cut short"):
+        _, states, _ = read_trajectory_csv(path)
+    assert states.shape[0] == text.count("\n") - 2
 
 
 def test_older_files_with_the_count_line_are_still_read_and_held_to_it(tmp_path, folders):

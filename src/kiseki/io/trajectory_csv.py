@@ -5,7 +5,8 @@ The files are plain CSV: a header line, then one row per epoch, so ``pandas.read
 ``numpy.genfromtxt(names=True)`` open them with their defaults. A file cut short never passes
 as a shorter trajectory: the reader refuses one whose rows or SHA-256 disagree with the
 product listing beside it (``summary.json``, :mod:`kiseki.io.listing`) and one whose last
-line has no line break (cut in the middle of a row). Older kiseki files that open with a
+line has no line break is read without that row, with a warning (it may be cut in the
+middle of a number). Older kiseki files that open with a
 count line (``# kiseki trajectory CSV, 327 rows``) are still read, and held to that count;
 files of others (no listing, no count line) are read as they are."""
 
@@ -14,6 +15,7 @@ from __future__ import annotations
 import csv
 import io
 import re
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -73,10 +75,12 @@ def read_trajectory_csv(path: str | Path, time_frame: TimeFrame | None = None):
                          "trajectory CSV", source=path) from None
     except csv.Error as exc:
         raise InputError(f"not a readable CSV ({exc})", source=path) from None
-    if text and not text.endswith(("\n", "\r")):
-        raise InputError("its last line ends without a line break: the file is cut short "
-                         "(copied or written incompletely); if it is complete, end it with a "
-                         "newline", source=path, line=len(rows))
+    if text and not text.endswith(("\n", "\r")) and len(rows) > 1:
+        # The last row may be cut in the middle of a number: left out, the rest is read.
+        warnings.warn(f"{path}:{len(rows)}: the last line ends without a line break, so it "
+                      "may be cut short (copied or written incompletely): left out",
+                      stacklevel=2)
+        rows = rows[:-1]
     count = None
     if rows and rows[0] and rows[0][0].startswith("#"):
         found = _COUNT_RE.match(",".join(rows[0]))
