@@ -108,26 +108,61 @@ def itrs_to_geodetic(r_itrs_m) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return out[..., 0], out[..., 1], out[..., 2]
 
 
-def geodetic_up(lat_rad, lon_rad) -> np.ndarray:
-    """Unit ellipsoid normal (geodetic up) in ITRS, shape ``(..., 3)``."""
-    lat = np.asarray(lat_rad, dtype=float)
-    lon = np.asarray(lon_rad, dtype=float)
-    cl = np.cos(lat)
-    return np.stack(
-        np.broadcast_arrays(cl * np.cos(lon), cl * np.sin(lon), np.sin(lat)), axis=-1
-    )
+@jit(inner=True)
+def enu_rows(lat, lon, out):
+    """The local east, north and up unit vectors in ITRS at geodetic ``lat``, ``lon`` (rad)
+    as the rows of ``out`` (3, 3): ``E = (-sin lon, cos lon, 0)``, ``N = (-sin lat cos lon,
+    -sin lat sin lon, cos lat)``, ``U = (cos lat cos lon, cos lat sin lon, sin lat)`` (the
+    ellipsoid normal)."""
+    sl, cl, so, co = math.sin(lat), math.cos(lat), math.sin(lon), math.cos(lon)
+    out[0, 0], out[0, 1], out[0, 2] = -so, co, 0.0
+    out[1, 0], out[1, 1], out[1, 2] = -sl * co, -sl * so, cl
+    out[2, 0], out[2, 1], out[2, 2] = cl * co, cl * so, sl
+
+
+@jit
+def _enu_many(lat, lon, out):
+    for i in range(lat.shape[0]):
+        enu_rows(lat[i], lon[i], out[i])
+
+
+@jit
+def _enu_to_itrs_many(lat, lon, enu, out):
+    rows = np.empty((3, 3))
+    for i in range(lat.shape[0]):
+        enu_rows(lat[i], lon[i], rows)
+        for j in range(3):
+            out[i, j] = enu[i, 0] * rows[0, j] + enu[i, 1] * rows[1, j] + enu[i, 2] * rows[2, j]
 
 
 def enu_basis(lat_rad, lon_rad) -> np.ndarray:
-    """Local east, north, up unit vectors in ITRS as rows: shape ``(..., 3, 3)``."""
-    lat = np.asarray(lat_rad, dtype=float)
-    lon = np.asarray(lon_rad, dtype=float)
-    sl, cl, so, co = np.sin(lat), np.cos(lat), np.sin(lon), np.cos(lon)
-    zero = np.zeros_like(sl * so)
-    east = np.stack(np.broadcast_arrays(-so, co, zero), axis=-1)
-    north = np.stack(np.broadcast_arrays(-sl * co, -sl * so, cl), axis=-1)
-    up = np.stack(np.broadcast_arrays(cl * co, cl * so, sl), axis=-1)
-    return np.stack([east, north, up], axis=-2)
+    """Local east, north, up unit vectors in ITRS as rows: shape ``(..., 3, 3)``
+    (:func:`enu_rows`)."""
+    lat, lon = np.broadcast_arrays(np.asarray(lat_rad, dtype=float),
+                                   np.asarray(lon_rad, dtype=float))
+    out = np.empty((lat.size, 3, 3))
+    _enu_many(flat(lat, 0), flat(lon, 0), out)
+    return out.reshape(lat.shape + (3, 3))
+
+
+def geodetic_up(lat_rad, lon_rad) -> np.ndarray:
+    """Unit ellipsoid normal (geodetic up) in ITRS, shape ``(..., 3)``."""
+    return enu_basis(lat_rad, lon_rad)[..., 2, :]
+
+
+def enu_to_itrs(lat_rad, lon_rad, enu) -> np.ndarray:
+    """Vectors ``(..., 3)`` given by east, north, up components at geodetic ``lat``, ``lon``
+    (rad) in ITRS axes: ``e E + n N + u U`` (:func:`enu_rows`)."""
+    enu = np.asarray(enu, dtype=float)
+    lat, lon = np.asarray(lat_rad, dtype=float), np.asarray(lon_rad, dtype=float)
+    shape = enu.shape[:-1]
+    if not lat.shape == lon.shape == shape:
+        shape = np.broadcast_shapes(lat.shape, lon.shape, shape)
+        lat, lon = np.broadcast_to(lat, shape), np.broadcast_to(lon, shape)
+        enu = np.broadcast_to(enu, shape + (3,))
+    out = np.empty((math.prod(shape), 3))
+    _enu_to_itrs_many(flat(lat, 0), flat(lon, 0), flat(enu, 1), out)
+    return out.reshape(shape + (3,))
 
 
 def frame_bias_matrix(epoch_tt) -> np.ndarray:

@@ -18,7 +18,7 @@ from functools import cached_property
 
 import numpy as np
 
-from kiseki.frames import EarthRotation, enu_basis
+from kiseki.frames import EarthRotation, enu_basis, enu_to_itrs
 from kiseki.numerics import flat, jit, wrap
 
 #: Kind codes of the kernels.
@@ -233,7 +233,7 @@ def azel_to_direction_itrs(az_rad, el_rad, lat_rad, lon_rad) -> np.ndarray:
     el = np.asarray(el_rad, dtype=float)
     ce = np.cos(el)
     enu = np.stack(np.broadcast_arrays(ce * np.sin(az), ce * np.cos(az), np.sin(el)), axis=-1)
-    return np.einsum("...i,...ij->...j", enu, enu_basis(lat_rad, lon_rad))
+    return enu_to_itrs(lat_rad, lon_rad, enu)
 
 
 def azel_to_radec(az_rad, el_rad, lat_rad, lon_rad, earth: EarthRotation, t_s) -> np.ndarray:

@@ -97,11 +97,13 @@ def arg(a, dtype=float) -> np.ndarray:
 
 def flat(a, tail: int, dtype=float) -> np.ndarray:
     """``a`` ``(..., *tail_shape)`` as a C-contiguous writable ``(N, *tail_shape)`` array
-    whose last ``tail`` axes are kept (the loop kernels' layout)."""
+    whose last ``tail`` axes are kept (the loop kernels' layout); a view where it can be."""
     a = np.asarray(a, dtype=dtype)
-    lead = a.shape[:a.ndim - tail] if tail else a.shape
-    return arg(a.reshape((int(np.prod(lead, dtype=np.int64)),) + a.shape[a.ndim - tail:]),
-               dtype)
+    keep = a.ndim - tail
+    out = a.reshape((math.prod(a.shape[:keep]),) + a.shape[keep:])
+    if not (out.flags.c_contiguous and out.flags.writeable):
+        out = np.array(out, order="C")
+    return out
 
 
 def cores() -> int:
@@ -143,10 +145,9 @@ COLD_NOTICE = ("kiseki: compiling the filter kernels for this machine (once afte
 
 
 @jit(inner=True)
-def mm(a, b):
-    """``a @ b`` for small matrices."""
-    m, q = a.shape
-    n = b.shape[1]
+def mm_first(a, b, q):
+    """``a[:, :q] @ b[:q]`` for small matrices (a sparse left factor's zeros skipped)."""
+    m, n = a.shape[0], b.shape[1]
     out = np.zeros((m, n))
     for i in range(m):
         for k in range(q):
@@ -158,10 +159,15 @@ def mm(a, b):
 
 
 @jit(inner=True)
-def mt(a, b):
-    """``a @ b.T`` for small matrices."""
-    m, q = a.shape
-    n = b.shape[0]
+def mm(a, b):
+    """``a @ b`` for small matrices (loops beat a BLAS call at this size)."""
+    return mm_first(a, b, a.shape[1])
+
+
+@jit(inner=True)
+def mt_first(a, b, q):
+    """``a[:, :q] @ b[:, :q].T`` for small matrices."""
+    m, n = a.shape[0], b.shape[0]
     out = np.empty((m, n))
     for i in range(m):
         for j in range(n):
@@ -170,6 +176,12 @@ def mt(a, b):
                 t += a[i, k] * b[j, k]
             out[i, j] = t
     return out
+
+
+@jit(inner=True)
+def mt(a, b):
+    """``a @ b.T`` for small matrices."""
+    return mt_first(a, b, a.shape[1])
 
 
 @jit(inner=True)

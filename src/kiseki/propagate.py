@@ -50,19 +50,25 @@ def _combine(x, dt, k1, k2, k3, k4):
 
 
 @jit(inner=True)
-def rk4_step(x, dt, f, di, atm, walk):
-    """One classical RK4 step of length ``dt`` (s) of the state ``x`` ``(n,)``."""
+def _rk4(x, dt, f, di, atm, walk, jacobian, a):
+    """The classical RK4 step of ``x`` over ``dt``; with ``jacobian``, the dynamics' Jacobian
+    at the second stage (near the step midpoint) into ``a``."""
     n = x.shape[0]
     k1, k2, k3, k4, y = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
-    none = np.empty((1, 1))
-    rates(x, f, di, atm, walk, False, k1, none)
+    rates(x, f, di, atm, walk, False, k1, a)
     _stage(x, 0.5 * dt, k1, y)
-    rates(y, f, di, atm, walk, False, k2, none)
+    rates(y, f, di, atm, walk, jacobian, k2, a)
     _stage(x, 0.5 * dt, k2, y)
-    rates(y, f, di, atm, walk, False, k3, none)
+    rates(y, f, di, atm, walk, False, k3, a)
     _stage(x, dt, k3, y)
-    rates(y, f, di, atm, walk, False, k4, none)
+    rates(y, f, di, atm, walk, False, k4, a)
     return _combine(x, dt, k1, k2, k3, k4)
+
+
+@jit(inner=True)
+def rk4_step(x, dt, f, di, atm, walk):
+    """One classical RK4 step of length ``dt`` (s) of the state ``x`` ``(n,)``."""
+    return _rk4(x, dt, f, di, atm, walk, False, np.empty((1, 1)))
 
 
 @jit(inner=True)
@@ -76,16 +82,8 @@ def rk4_transition(x, dt, f, di, atm, walk):
     (first Magnus term). The Jacobian costs one evaluation per step instead of four.
     """
     n = x.shape[0]
-    k1, k2, k3, k4, y = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     a = np.empty((n, n))
-    rates(x, f, di, atm, walk, False, k1, a)
-    _stage(x, 0.5 * dt, k1, y)
-    rates(y, f, di, atm, walk, True, k2, a)
-    _stage(x, 0.5 * dt, k2, y)
-    rates(y, f, di, atm, walk, False, k3, a)
-    _stage(x, dt, k3, y)
-    rates(y, f, di, atm, walk, False, k4, a)
-    x_new = _combine(x, dt, k1, k2, k3, k4)
+    x_new = _rk4(x, dt, f, di, atm, walk, True, a)
     ah = np.empty((n, n))
     for i in range(n):
         for j in range(n):
@@ -102,6 +100,38 @@ def rk4_transition(x, dt, f, di, atm, walk):
         for j in range(n):
             phi[i, j] = (ah[i, j] + (1.0 if i == j else 0.0)) + series[i, j]
     return x_new, phi
+
+
+@jit
+def _stage_many(x, h, k, out):
+    for b in range(x.shape[0]):
+        _stage(x[b], h[b], k[b], out[b])
+
+
+@jit
+def _combine_many(x, dt, k1, k2, k3, k4, out):
+    for b in range(x.shape[0]):
+        out[b] = _combine(x[b], dt[b], k1[b], k2[b], k3[b], k4[b])
+
+
+def rk4_with(rates, x: np.ndarray, dt: np.ndarray, k1: np.ndarray | None = None
+             ) -> np.ndarray:
+    """One classical RK4 step of states ``(N, n)``, each over its own ``dt`` ``(N,)``, with
+    any rates function ``rates(x (N, n)) -> (N, n)`` (the descent's, in numpy); ``k1`` the
+    rates at ``x`` when the caller has them. The same stage and step kernels as the
+    dynamics' own :func:`rk4_step`."""
+    x, dt = flat(x, 1), flat(dt, 0)
+    k1 = flat(rates(x) if k1 is None else k1, 1)
+    y = np.empty(x.shape)
+    _stage_many(x, 0.5 * dt, k1, y)
+    k2 = flat(rates(y), 1)
+    _stage_many(x, 0.5 * dt, k2, y)
+    k3 = flat(rates(y), 1)
+    _stage_many(x, dt, k3, y)
+    k4 = flat(rates(y), 1)
+    out = np.empty(x.shape)
+    _combine_many(x, dt, k1, k2, k3, k4, out)
+    return out
 
 
 @jit

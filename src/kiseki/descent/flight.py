@@ -30,8 +30,9 @@ import numpy as np
 from kiseki.descent.drag import DragTable
 from kiseki.descent.profile import Profile
 from kiseki.dynamics import gravity
-from kiseki.frames import ERA_RATE_RAD_S, enu_basis, itrs_to_geodetic
+from kiseki.frames import ERA_RATE_RAD_S, enu_to_itrs, itrs_to_geodetic
 from kiseki.numerics import flat, jit
+from kiseki.propagate import rk4_with
 
 #: Sea-level density for the canopy terminal speed, kg/m^3 (US76).
 RHO_SEA_LEVEL_KG_M3 = 1.225
@@ -96,8 +97,7 @@ def gravity_itrs(r: np.ndarray) -> np.ndarray:
 
 
 def _enu_to_itrs(lat, lon, east, north, up):
-    enu = np.stack(np.broadcast_arrays(east, north, up), axis=-1)
-    return np.einsum("...i,...ij->...j", enu, enu_basis(lat, lon))
+    return enu_to_itrs(lat, lon, np.stack(np.broadcast_arrays(east, north, up), axis=-1))
 
 
 def _wind(profile: Profile, r, offsets):
@@ -181,11 +181,8 @@ def fly(x0_itrs: np.ndarray, params: FlightParameters, profile: Profile, drag: D
             k1, acc = ballistic_rates(xb, profile, drag, pb)
             speed = np.linalg.norm(xb[:, 3:], axis=-1) + 1.0
             dt = np.clip(STEP_FRACTION * speed / np.maximum(acc, 1e-9), 1e-3, max_step_s)
-            d = dt[:, None]
-            k2, _ = ballistic_rates(xb + 0.5 * d * k1, profile, drag, pb)
-            k3, _ = ballistic_rates(xb + 0.5 * d * k2, profile, drag, pb)
-            k4, _ = ballistic_rates(xb + d * k3, profile, drag, pb)
-            xn = xb + d / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+            xn = rk4_with(lambda y, pb=pb: ballistic_rates(y, profile, drag, pb)[0], xb, dt,
+                          k1)
             hn = itrs_to_geodetic(xn[:, :3])[2]
             level = np.where(np.isfinite(canopy_h[ib]), np.maximum(canopy_h[ib], ground),
                              ground)
@@ -210,12 +207,8 @@ def fly(x0_itrs: np.ndarray, params: FlightParameters, profile: Profile, drag: D
             pc = params.take(ic)
             r = x[ic, :3]
             dt = np.full(ic.size, canopy_step_s)
-            d = dt[:, None]
             k1 = canopy_velocity(r, profile, pc)
-            k2 = canopy_velocity(r + 0.5 * d * k1, profile, pc)
-            k3 = canopy_velocity(r + 0.5 * d * k2, profile, pc)
-            k4 = canopy_velocity(r + d * k3, profile, pc)
-            rn = r + d / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+            rn = rk4_with(lambda y, pc=pc: canopy_velocity(y, profile, pc), r, dt, k1)
             vn = canopy_velocity(rn, profile, pc)
             hn = itrs_to_geodetic(rn)[2]
             hit = hn <= ground

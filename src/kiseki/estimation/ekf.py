@@ -41,7 +41,9 @@ from kiseki.numerics import (
     finite,
     jit,
     mm,
+    mm_first,
     mt,
+    mt_first,
     mv,
     sub_v,
     symmetric,
@@ -102,20 +104,8 @@ def update_kernel(xp, pp, site, observed, sigma, valid, axes, about, has_about, 
                         t += hmat[row, j] * (xp[j] - about[j])
                     y[s, c] -= t
     cols = 3 if position_only else n  # H is zero past the position: a third of the work
-    hp = np.zeros((k_rows, n))
-    for i in range(k_rows):
-        for j in range(n):
-            t = 0.0
-            for k in range(cols):
-                t += hmat[i, k] * pp[k, j]
-            hp[i, j] = t
-    pzz = np.zeros((k_rows, k_rows))
-    for i in range(k_rows):
-        for j in range(k_rows):
-            t = 0.0
-            for k in range(cols):
-                t += hp[i, k] * hmat[j, k]
-            pzz[i, j] = t
+    hp = mm_first(hmat, pp, cols)  # H P
+    pzz = mt_first(hp, hmat, cols)  # H P H^T
     gain, yv, mask, _, sig, nis_s, status, nis, dof, ok = gate_and_gain(
         y, pzz, hp, rdiag, valid, gate, dims)
     if not ok:
