@@ -21,6 +21,7 @@ from kiseki.ingest import to_observations as load_measurements
 from kiseki.measurements import azel_to_radec, radec, radec_covariance
 from kiseki.observations import AngleSeries
 from kiseki.sensors import Sensor
+from kiseki.vehicle import Vehicle
 
 
 def test_gate_threshold_is_the_two_dof_chi_square_quantile():
@@ -83,12 +84,24 @@ def test_ra_variance_of_isotropic_noise_on_the_sky():
 
 
 def test_density_walk_variance_grows_per_km_of_descent():
+    """The process noise the filter adds over a step: walk^2 per km the state came down,
+    whatever the step's duration (the kernel ``add_noise`` through ``Model``)."""
     reg = ParameterRegistry.of("log_density_scale")
     walk = reg.parameters[0].walk
     assert walk == 0.02  # per sqrt(km), the documented default
+    when = Time("2010-06-13T13:50:00", scale="utc")
+    model = Model.build(EarthRotation.at(when), Vehicle(16.7, 0.1257, 1.14, 0.0, "c"),
+                        FilterConfig(parameters=reg))
+    up = np.array([0.0, 0.0, 1.0])
+    base = np.r_[6478137.0 * up, 0.0, 0.0, 0.0, 0.0]
     for dt_s, descent_m in ((1.0, 2500.0), (10.0, 2500.0), (0.05, 40.0)):
-        got = reg.process_variance(dt_s, np.array(descent_m))
-        np.testing.assert_allclose(got, [walk**2 * descent_m / 1000.0], rtol=1e-12)
+        lower = base.copy()
+        lower[:3] -= descent_m * up
+        drop = model.dynamics.height_m(base) - model.dynamics.height_m(lower)
+        assert abs(drop - descent_m) < 0.1  # the height change along the pole, to 0.1 m
+        q = model.add_process_noise(np.zeros((7, 7)), base, lower, dt_s)
+        np.testing.assert_allclose(q[6, 6], walk**2 * drop / 1000.0, rtol=1e-12)
+        assert np.count_nonzero(q) == 1
 
 
 def test_per_point_sigma_is_read_in_arcseconds():

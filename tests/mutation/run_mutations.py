@@ -7,6 +7,11 @@ by hand before resolving a change to the models or estimators::
     python tests/mutation/run_mutations.py --full     # each against the whole suite
     python tests/mutation/run_mutations.py --only j2_sign clock_sign
     python tests/mutation/run_mutations.py --list
+    python tests/mutation/run_mutations.py --python   # the kernels as plain Python
+
+Every mutation changes a kernel's package, so with numba each run recompiles the kernels
+(about 20 s); ``--python`` runs them with ``NUMBA_DISABLE_JIT=1`` instead (no compiling, the
+same formulas; slower tests).
 
 The repository (without ``.git``) is copied once to a temporary folder. For each mutation
 the named file under ``src/kiseki`` is restored, the exact old text (which must occur
@@ -60,7 +65,7 @@ def _m(name, path, old, new, tests, why) -> Mutation:
 MUTATIONS: tuple[Mutation, ...] = (
     # The six that passed every test before the authority tests (issue 10, item 7).
     _m("j2_sign", "dynamics.py",
-       '"_j2_k": -1.5 * J2_EARTH', '"_j2_k": 1.5 * J2_EARTH',
+       "J2_K = -1.5 * J2_EARTH", "J2_K = 1.5 * J2_EARTH",
        "tests/test_authority_gravity.py", "J2 term with its sign flipped (model and Jacobian)"),
     _m("ukf_ra_mean_arithmetic", "measurements.py",
        "return np.where(wrapped, circ, lin)", "return lin",
@@ -69,12 +74,12 @@ MUTATIONS: tuple[Mutation, ...] = (
        "wc[0] += 1.0 - self.alpha**2 + self.beta", "wc[0] += 1.0 - self.alpha + self.beta",
        "tests/test_authority_ukf.py", "UKF centre covariance weight with 1 - alpha"),
     _m("clock_sign", "measurements.py",
-       ("return r + x[..., None, 3:6] * dt[..., None]",
-        "jac[..., s, :, 3:6] = jr[..., s, :, :] * dt",
-        "jac[..., s, :, i] = np.einsum("),
-       ("return r - x[..., None, 3:6] * dt[..., None]",
-        "jac[..., s, :, 3:6] = -jr[..., s, :, :] * dt",
-        "jac[..., s, :, i] = -np.einsum("),
+       ("rho0 = lin[0] + lin[3] * dtc", "rho1 = lin[1] + lin[4] * dtc",
+        "rho2 = lin[2] + lin[5] * dtc", "hmat[row, 3 + j] = jr[c, j] * dtc",
+        "hmat[row, ci] = jr[c, 0] * lin[3] + jr[c, 1] * lin[4] + jr[c, 2] * lin[5]"),
+       ("rho0 = lin[0] - lin[3] * dtc", "rho1 = lin[1] - lin[4] * dtc",
+        "rho2 = lin[2] - lin[5] * dtc", "hmat[row, 3 + j] = -jr[c, j] * dtc",
+        "hmat[row, ci] = -(jr[c, 0] * lin[3] + jr[c, 1] * lin[4] + jr[c, 2] * lin[5])"),
        "tests/test_authority_angles.py",
        "clock offset sign reversed in the seen position and its Jacobian"),
     _m("eme2000_bias_backwards", "ingest.py",
@@ -84,41 +89,57 @@ MUTATIONS: tuple[Mutation, ...] = (
        "return ser.angle_2_deg - bennett_refraction_deg(ser.angle_2_deg)",
        "return ser.angle_2_deg + bennett_refraction_deg(ser.angle_2_deg)",
        "tests/test_authority_angles.py", "refraction added instead of removed"),
+    # Issue 18: the kernels are the one implementation; bugs in what they share.
+    _m("cholesky_pivot", "numerics.py",
+       "s = a[j, j] - shift", "s = a[j, j] + shift",
+       "tests/test_kernels.py", "the floor test's shift added instead of subtracted"),
+    _m("transition_series_term", "propagate.py",
+       "inner[i, j] = ah2[i, j] * (1.0 / 24.0) + ah[i, j] * (1.0 / 6.0) + (",
+       "inner[i, j] = ah2[i, j] * (1.0 / 12.0) + ah[i, j] * (1.0 / 6.0) + (",
+       "tests/test_propagate.py", "exp(A h) series with 1/12 for 1/24"),
+    _m("joseph_one_sided", "estimation/ekf.py",
+       "t += gain[i, r] * hmat[r, j] * mask[r]", "t += gain[i, r] * hmat[r, j]",
+       "tests/test_kernels.py", "gated rows left in I - K H"),
+    _m("bound_skips_noise", "estimation/bound.py",
+       "pp = add_m(mm(phi, cross), q)", "pp = mm(phi, cross)",
+       "tests/test_kernels.py", "the bound's prediction without its process noise"),
+    _m("descent_gravity_pole", "descent/flight.py",
+       "gravity(r[i, 0], r[i, 1], r[i, 2], 0.0, 0.0, 1.0,", "gravity(r[i, 0], r[i, 1], r[i, 2], 1.0, 0.0, 0.0,",
+       "tests/test_descent_flight.py", "the descent's J2 about the wrong axis"),
     # Others of the kind we would make.
     _m("drag_sign", "dynamics.py",
-       "a_drag = (-ks * u[0], -ks * u[1], -ks * u[2])",
-       "a_drag = (ks * u[0], ks * u[1], ks * u[2])",
+       "a_drag = (-ks * u0, -ks * u1, -ks * u2)",
+       "a_drag = (ks * u0, ks * u1, ks * u2)",
        "tests/test_dynamics.py", "drag along the Earth-relative velocity"),
     _m("lift_jacobian_factor_2", "dynamics.py",
        "kq = 2.0 * q_lift / speed2", "kq = q_lift / speed2",
        "tests/test_dynamics.py", "missing factor 2 in d|v|^2/dv of the lift Jacobian"),
-    _m("bowring_e2_for_ep2", "dynamics.py",
-       "num = zc + _EP2 * WGS84_B_M * sb * sb * sb",
-       "num = zc + WGS84_E2 * WGS84_B_M * sb * sb * sb",
+    _m("bowring_e2_for_ep2", "frames.py",
+       "num = z + _EP2 * WGS84_B_M * sb * sb * sb",
+       "num = z + WGS84_E2 * WGS84_B_M * sb * sb * sb",
        "tests/test_dynamics.py tests/test_authority_height.py",
        "e^2 for e'^2 in Bowring's latitude (height and its normal)"),
     _m("density_gradient_sign", "atmosphere.py",
-       "rho = rho0 * math.exp(-(height_m - h0) / scale)\n        return rho, -rho / scale",
-       "rho = rho0 * math.exp(-(height_m - h0) / scale)\n        return rho, rho / scale",
-       "tests/test_dynamics.py", "density derivative with the wrong sign (one-state path)"),
+       "drho = -rho / atm[2, i]", "drho = rho / atm[2, i]",
+       "tests/test_dynamics.py", "density derivative with the wrong sign"),
     _m("earth_rotation_sign", "frames.py",
        "return ERA_RATE_RAD_S * self.q[2]", "return -ERA_RATE_RAD_S * self.q[2]",
        "tests/test_frames.py tests/test_dynamics.py",
        "Earth rotation vector reversed (site velocity, v_er)"),
     _m("rk4_weights", "propagate.py",
-       "return x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)",
-       "return x + (dt / 6.0) * (k1 + 2.0 * k2 + k3 + 2.0 * k4)",
+       "out[i] = x[i] + (dt / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])",
+       "out[i] = x[i] + (dt / 6.0) * (k1[i] + 2.0 * k2[i] + k3[i] + 2.0 * k4[i])",
        "tests/test_propagate.py", "RK4 stage weights swapped"),
     _m("azimuth_from_east", "measurements.py",
        "enu = np.stack(np.broadcast_arrays(ce * np.sin(az), ce * np.cos(az), np.sin(el)),",
        "enu = np.stack(np.broadcast_arrays(ce * np.cos(az), ce * np.sin(az), np.sin(el)),",
        "tests/test_measurements.py", "azimuth counted from east instead of north"),
-    _m("wrap_to_0_2pi", "measurements.py",
-       "return np.pi - np.mod(np.pi - np.asarray(a, dtype=float), 2.0 * np.pi)",
-       "return np.mod(np.asarray(a, dtype=float), 2.0 * np.pi)",
+    _m("wrap_to_0_2pi", "numerics.py",
+       "return math.pi - (math.pi - a) % (2.0 * math.pi)",
+       "return a % (2.0 * math.pi)",
        "tests/test_measurements.py", "RA residual wrapped to [0, 2 pi) instead of (-pi, pi]"),
     _m("ra_variance_without_cos_dec", "measurements.py",
-       "out[..., 0] = s2 / (c * c)", "out[..., 0] = s2",
+       "rdiag[s, 0] = s2 / (cd * cd)", "rdiag[s, 0] = s2",
        "tests/test_measurements.py tests/test_authority_estimation.py",
        "RA variance without the 1 / cos^2(dec) of isotropic noise"),
     _m("gate_dof", "estimation/model.py",
@@ -126,20 +147,18 @@ MUTATIONS: tuple[Mutation, ...] = (
        "return _gate_threshold(self.gate_probability, int(dof) - 1)",
        "tests/test_authority_estimation.py", "gate threshold taken with one dof too few"),
     _m("nis_cross_term_sign", "estimation/model.py",
-       "nis_s = (b11 * y[..., 0] ** 2 - 2.0 * b01 * y[..., 0] * y[..., 1]",
-       "nis_s = (b11 * y[..., 0] ** 2 + 2.0 * b01 * y[..., 0] * y[..., 1]",
+       "nis_s[s] = (b11 * y[s, 0] ** 2 - 2.0 * b01 * y[s, 0] * y[s, 1]",
+       "nis_s[s] = (b11 * y[s, 0] ** 2 + 2.0 * b01 * y[s, 0] * y[s, 1]",
        "tests/test_authority_estimation.py", "sign of the cross term of the 2x2 NIS"),
     _m("joseph_noise_term_dropped", "estimation/ekf.py",
-       "p_new = ikh @ p @ np.swapaxes(ikh, -1, -2) + (g.gain * g.noise[..., None, :]) @ \\\n"
-       "        np.swapaxes(g.gain, -1, -2)",
-       "p_new = ikh @ p @ np.swapaxes(ikh, -1, -2)",
-       "tests/test_estimators_linear.py", "Joseph-form update without its K R K^T term"),
+       "p_new = symmetric(add_m(mt(mm(ikh, pp), ikh), mt(gn, gain)))",
+       "p_new = symmetric(mt(mm(ikh, pp), ikh))",
+       "tests/test_kernels.py", "Joseph-form update without its K R K^T term"),
     _m("rts_skips_first_epoch", "estimation/smoother.py",
-       "for k in range(k_count - 2, -1, -1):", "for k in range(k_count - 2, 0, -1):",
-       "tests/test_estimators_linear.py", "off-by-one in the RTS loop: epoch 0 not smoothed"),
-    _m("density_walk_per_metre", "estimation/parameters.py",
-       "return per_s * abs(dt_s) + per_km * (np.abs(descent_m) / 1e3)[..., None]",
-       "return per_s * abs(dt_s) + per_km * np.abs(descent_m)[..., None]",
+       "for k in range(start, -1, -1):", "for k in range(start, 0, -1):",
+       "tests/test_kernels.py", "off-by-one in the RTS loop: epoch 0 not smoothed"),
+    _m("density_walk_per_metre", "estimation/model.py",
+       "descent_km = abs(h_from - h_to) / 1e3", "descent_km = abs(h_from - h_to)",
        "tests/test_authority_estimation.py",
        "density random walk per metre instead of per km of descent"),
     _m("tai_read_as_utc", "io/kvn.py",
@@ -173,10 +192,14 @@ def _copy_tree(dest: Path) -> None:
         ".hypothesis", "build", "dist"))
 
 
+#: Extra environment of every pytest run (``--python`` sets NUMBA_DISABLE_JIT).
+ENV: dict[str, str] = {}
+
+
 def _pytest(copy: Path, tests: list[str]) -> tuple[str, str, float, str]:
     """Run pytest on the copy: ``(outcome, detail, seconds, output)`` with outcome
     ``pass``, ``fail`` or ``timeout``."""
-    env = dict(os.environ, PYTHONPATH=str(copy / "src"), PYTHONDONTWRITEBYTECODE="1")
+    env = dict(os.environ, PYTHONPATH=str(copy / "src"), PYTHONDONTWRITEBYTECODE="1", **ENV)
     cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *tests]
     t0 = time.perf_counter()
     try:
@@ -208,7 +231,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--full", action="store_true", help="run the whole suite each time")
     parser.add_argument("--only", nargs="+", metavar="NAME", help="run these mutations")
     parser.add_argument("--list", action="store_true", help="list the mutations and exit")
+    parser.add_argument("--python", action="store_true",
+                        help="the kernels as plain Python (NUMBA_DISABLE_JIT=1): no compiling")
     args = parser.parse_args(argv)
+    if args.python:
+        ENV["NUMBA_DISABLE_JIT"] = "1"
     chosen = list(MUTATIONS)
     if args.only:
         known = {m.name for m in MUTATIONS}

@@ -155,14 +155,6 @@ class ParameterRegistry:
             return np.zeros(h.shape + (0,)), np.zeros(h.shape + (0,))
         return np.stack(mean, axis=-1), np.stack(sigma, axis=-1)
 
-    def process_variance(self, dt_s: float, descent_m) -> np.ndarray:
-        """Random-walk variance added over a step: ``(..., p)``.
-
-        ``descent_m`` ``(...)`` is how far the object came down over the step.
-        """
-        per_s, per_km = self._walk_variances
-        return per_s * abs(dt_s) + per_km * (np.abs(descent_m) / 1e3)[..., None]
-
     @cached_property
     def _walk_variances(self) -> tuple[np.ndarray, np.ndarray]:
         """Variance rates per second and per km of descent, ``(p,)`` each."""
