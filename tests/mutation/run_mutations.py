@@ -104,7 +104,8 @@ MUTATIONS: tuple[Mutation, ...] = (
        "pp = add_m(mm(phi, cross), q)", "pp = mm(phi, cross)",
        "tests/test_kernels.py", "the bound's prediction without its process noise"),
     _m("descent_gravity_pole", "descent/flight.py",
-       "gravity(r[i, 0], r[i, 1], r[i, 2], 0.0, 0.0, 1.0,", "gravity(r[i, 0], r[i, 1], r[i, 2], 1.0, 0.0, 0.0,",
+       "gravity(r[i, 0], r[i, 1], r[i, 2], 0.0, 0.0, 1.0,",
+       "gravity(r[i, 0], r[i, 1], r[i, 2], 1.0, 0.0, 0.0,",
        "tests/test_descent_flight.py", "the descent's J2 about the wrong axis"),
     # Others of the kind we would make.
     _m("drag_sign", "dynamics.py",
