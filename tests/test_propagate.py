@@ -3,9 +3,11 @@
 import dataclasses
 
 import numpy as np
+from scipy.linalg import expm
 
 from kiseki.dynamics import MU_EARTH_M3_S2, ReentryDynamics
 from kiseki.propagate import descend_to_height, propagate, propagate_stm
+from kiseki.simulation.simulate import nominal_dynamics, simulate_case
 
 one_millimetre = 1e-3
 one_microsecond = 1e-6
@@ -104,3 +106,21 @@ def test_descend_to_height_event(earth, hayabusa):
     lat, lon, h = earth.geodetic(ground.x[:3], c.t_s + c2.t_s + ground.t_s)
     # Ballistic, no parachute: down near Woomera.
     assert abs(np.degrees(lat) + 31.7) < 0.3 and abs(np.degrees(lon) - 136.5) < 0.5
+
+
+def test_step_transition_is_the_series_of_the_midpoint_exponential(hayabusa, earth):
+    """One RK4 step's transition matrix is ``exp(A_mid h)`` to fourth order (scipy's
+    ``expm`` as the authority), ``A_mid`` the Jacobian at the second RK4 stage: low in the
+    atmosphere (35 km, drag dominant) with a 1 s step, the difference is the first omitted
+    term ``(A h)^5 / 120`` (measured 5.2e-6 against 5.3e-6), far below the 4th-order term
+    ``(A h)^4 / 24`` (1.7e-4) that a wrong coefficient would leave."""
+    c = simulate_case(hayabusa, 1.0, np.arange(1), single=True)
+    dyn = nominal_dynamics(hayabusa, earth)
+    x = c.truth.x[0, -1]
+    assert 30e3 < dyn.height_m(x) < 40e3
+    h = 1.0
+    _, a = dyn.rates_and_jacobian(x + 0.5 * h * dyn.rates(x))
+    _, phi = propagate_stm(dyn, x, h, max_step_s=h)
+    next_term = np.max(np.abs(np.linalg.matrix_power(a * h, 5))) / 120.0
+    assert np.max(np.abs(phi - expm(a * h))) < 2.0 * next_term
+    assert 10.0 * next_term < np.max(np.abs(np.linalg.matrix_power(a * h, 4))) / 24.0

@@ -25,7 +25,13 @@ from kiseki.epochs import check_iers_coverage
 from kiseki.errors import InputError
 from kiseki.frames import EarthRotation, frame_bias_matrix, geodetic_to_itrs
 from kiseki.io.inputs import MIN_SIGMA_ARCSEC, SIGMA_FLOOR_MESSAGE, require_known_sensor
-from kiseki.measurements import azel_to_radec, model_for_kind, radec, radec_to_azel
+from kiseki.measurements import (
+    azel_to_radec,
+    model_for_kind,
+    radec,
+    radec_to_azel,
+    unit_vector,
+)
 from kiseki.observations import AngleSeries, ObservationSet
 from kiseki.sensors import Sensor
 from kiseki.time_sanity import check_workload, drop_isolated
@@ -41,8 +47,7 @@ def eme2000_to_gcrs(radec_rad: np.ndarray, epoch_tt) -> np.ndarray:
 
     ``u_gcrs = rb^T u_j2000`` with ``rb`` ERFA's frame-bias matrix (``bp06``)."""
     rb = frame_bias_matrix(epoch_tt)
-    ra, dec = radec_rad[..., 0], radec_rad[..., 1]
-    u = np.stack([np.cos(dec) * np.cos(ra), np.cos(dec) * np.sin(ra), np.sin(dec)], axis=-1)
+    u = unit_vector(radec_rad[..., 0], radec_rad[..., 1])
     return radec(u @ rb)  # u_gcrs = rb^T u_j2000 (rows as vectors)
 
 

@@ -242,21 +242,20 @@ def azel_to_radec(az_rad, el_rad, lat_rad, lon_rad, earth: EarthRotation, t_s) -
     return radec(earth.to_gcrs(u, t_s))
 
 
+def unit_vector(ra_rad, dec_rad) -> np.ndarray:
+    """The unit vector ``(..., 3)`` of right ascension and declination (rad): the inverse
+    of :func:`radec` on the unit sphere."""
+    ra, dec = np.asarray(ra_rad, dtype=float), np.asarray(dec_rad, dtype=float)
+    return np.stack([np.cos(dec) * np.cos(ra), np.cos(dec) * np.sin(ra), np.sin(dec)], axis=-1)
+
+
 def radec_to_azel(radec_rad, lat_rad, lon_rad, earth: EarthRotation, t_s) -> np.ndarray:
     """Azimuth (east of north, ``[0, 2 pi)``) and elevation of GCRS-axis directions."""
-    ra, dec = radec_rad[..., 0], radec_rad[..., 1]
-    u = np.stack([np.cos(dec) * np.cos(ra), np.cos(dec) * np.sin(ra), np.sin(dec)], axis=-1)
-    u_itrs = earth.to_itrs(u, t_s)
+    u_itrs = earth.to_itrs(unit_vector(radec_rad[..., 0], radec_rad[..., 1]), t_s)
     enu = np.einsum("...ij,...j->...i", enu_basis(lat_rad, lon_rad), u_itrs)
     az = np.mod(np.arctan2(enu[..., 0], enu[..., 1]), 2.0 * np.pi)
     el = np.arcsin(np.clip(enu[..., 2], -1.0, 1.0))
     return np.stack([az, el], axis=-1)
-
-
-def elevation_rad(r_gcrs_m, site_gcrs_m, lat_rad, lon_rad, earth: EarthRotation, t_s):
-    """Elevation of a target above a site's horizon (geodetic), rad."""
-    rho = np.asarray(r_gcrs_m) - np.asarray(site_gcrs_m)
-    return radec_to_azel(radec(rho), lat_rad, lon_rad, earth, t_s)[..., 1]
 
 
 ARCSEC_PER_RAD = np.degrees(1.0) * 3600.0

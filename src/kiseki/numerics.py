@@ -209,34 +209,6 @@ def symmetric(a):
 
 
 @jit(inner=True)
-def add_m(a, b):
-    """``a + b`` of two matrices (explicit loops compile faster than array expressions)."""
-    out = np.empty(a.shape)
-    for i in range(a.shape[0]):
-        for j in range(a.shape[1]):
-            out[i, j] = a[i, j] + b[i, j]
-    return out
-
-
-@jit(inner=True)
-def add_v(x, y):
-    """``x + y`` of two vectors."""
-    out = np.empty(x.shape[0])
-    for i in range(x.shape[0]):
-        out[i] = x[i] + y[i]
-    return out
-
-
-@jit(inner=True)
-def sub_v(x, y):
-    """``x - y`` of two vectors."""
-    out = np.empty(x.shape[0])
-    for i in range(x.shape[0]):
-        out[i] = x[i] - y[i]
-    return out
-
-
-@jit(inner=True)
 def cholesky(a, shift):
     """Lower Cholesky factor of ``a - shift I`` (``a`` symmetric: its lower triangle is
     read) and whether every pivot was positive (False: not positive definite)."""

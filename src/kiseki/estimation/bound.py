@@ -26,7 +26,7 @@ from kiseki.errors import NumericalError
 from kiseki.estimation.model import Model, add_noise
 from kiseki.estimation.smoother import rts
 from kiseki.measurements import measure, variance
-from kiseki.numerics import add_m, arg, each_run, jit, mm, mt, spd_inverse, symmetric
+from kiseki.numerics import arg, each_run, jit, mm, mt, spd_inverse, symmetric
 from kiseki.observations import ObservationSet
 from kiseki.propagate import check_steps, transition
 
@@ -106,7 +106,7 @@ def crlb(truth, t0, t_s, p0, site, sigma, valid, axes, f, di, atm, walk, max_ste
             q = np.zeros((n, n))
             add_noise(q, height(x_prev, f), height(truth[k], f), dt, per_s, per_km, qa)
             cross = mt(p_post, phi)
-            pp = add_m(mm(phi, cross), q)
+            pp = mm(phi, cross) + q
             o_cross[k] = cross
             info, ok = spd_inverse(pp)  # (Q + F J^-1 F^T)^-1
             if not ok:

@@ -34,8 +34,6 @@ from kiseki.estimation.model import (
 from kiseki.estimation.sequential import FilterResult, _held, result_arrays, step_error
 from kiseki.measurements import measure, variance
 from kiseki.numerics import (
-    add_m,
-    add_v,
     arg,
     each_run,
     finite,
@@ -45,7 +43,6 @@ from kiseki.numerics import (
     mt,
     mt_first,
     mv,
-    sub_v,
     symmetric,
     wrap,
 )
@@ -69,7 +66,7 @@ def predict_kernel(x, p, dt, about, has_about, f, di, atm, walk, max_step_s, qa,
     xf, phi, ok = transition(at, dt, max_step_s, f, di, atm, walk)
     if not ok:
         return x.copy(), p.copy(), p.copy(), DIVERGED
-    xn = add_v(xf, mv(phi, sub_v(x, at))) if has_about else xf
+    xn = xf + mv(phi, x - at) if has_about else xf
     cross = mt(p, phi)
     pn = mm(phi, cross)
     add_noise(pn, height(at, f), height(xf, f), dt, per_s, per_km, qa)
@@ -110,7 +107,7 @@ def update_kernel(xp, pp, site, observed, sigma, valid, axes, about, has_about, 
         y, pzz, hp, rdiag, valid, gate, dims)
     if not ok:
         return xp.copy(), pp.copy(), y, sig, nis_s, status, nis, dof, SINGULAR
-    x_new = add_v(xp, mv(gain, yv))
+    x_new = xp + mv(gain, yv)
     # Joseph form: (I - K H) P (I - K H)^T + K R K^T, symmetrised.
     ikh = np.eye(n)
     for i in range(n):
@@ -124,7 +121,7 @@ def update_kernel(xp, pp, site, observed, sigma, valid, axes, about, has_about, 
         w = rdiag[r // m, r % m] * mask[r]
         for i in range(n):
             gn[i, r] *= w
-    p_new = symmetric(add_m(mt(mm(ikh, pp), ikh), mt(gn, gain)))
+    p_new = symmetric(mt(mm(ikh, pp), ikh) + mt(gn, gain))
     return (x_new, p_new, y, sig, nis_s, status, nis, dof,
             OK if finite(x_new, p_new) else DIVERGED)
 
@@ -187,20 +184,20 @@ def predict(model: Model, state: GaussianState, t_s: float,
         return Prediction(GaussianState(float(t_s), state.x, state.p), state.p)
     nc, dyn = model.noise, model.dynamics
     check_steps(dt, nc.max_step_s)
-    batch = np.shape(state.x)[:-1]
-    out = [np.empty(np.shape(state.x)), np.empty(batch + np.shape(state.p)[-2:]),
-           np.empty(batch + np.shape(state.p)[-2:])]
-    for r in np.ndindex(batch):
-        x0 = arg(state.x[r])
-        has = about is not None
-        x, p, cross, status = predict_kernel(
-            x0, arg(np.broadcast_to(state.p, out[1].shape)[r]), dt,
-            arg(np.broadcast_to(about, out[0].shape)[r]) if has else x0, has, dyn.f, dyn.di,
-            dyn.atm, dyn.walk, nc.max_step_s, nc.acceleration_noise_m2_s3, nc.walk_per_s,
-            nc.walk_per_km)
+    x = np.asarray(state.x, dtype=float)
+    p = np.broadcast_to(state.p, x.shape + x.shape[-1:])
+    ab = None if about is None else np.broadcast_to(about, x.shape)
+    out = [np.empty(x.shape), np.empty(p.shape), np.empty(p.shape)]
+    for r in np.ndindex(x.shape[:-1]):  # one state at a time (a batch: each of its states)
+        x0 = arg(x[r])
+        *res, status = predict_kernel(x0, arg(p[r]), dt, x0 if ab is None else arg(ab[r]),
+                                      ab is not None, dyn.f, dyn.di, dyn.atm, dyn.walk,
+                                      nc.max_step_s, nc.acceleration_noise_m2_s3,
+                                      nc.walk_per_s, nc.walk_per_km)
         if status != OK:
             raise failure(status)
-        out[0][r], out[1][r], out[2][r] = x, p, cross
+        for o, v in zip(out, res, strict=True):
+            o[r] = v
     return Prediction(GaussianState(float(t_s), out[0], out[1]), out[2])
 
 
@@ -216,28 +213,27 @@ def update(model: Model, prediction: Prediction, site_m: np.ndarray, observed: n
     or ``FloatingPointError`` (a result not finite).
     """
     st = prediction.state
-    s_count = np.shape(site_m)[-2]
+    x = np.asarray(st.x, dtype=float)
+    batch, s_count, m = x.shape[:-1], np.shape(site_m)[-2], np.shape(observed)[-1]
     kind, dims, clock, gate = model.columns_for(s_count)
     ax = np.zeros((1, 3, 3)) if axes is None else arg(axes)
-    batch = np.shape(st.x)[:-1]
-    m = np.shape(observed)[-1]
+    p = np.broadcast_to(st.p, x.shape + x.shape[-1:])
+    z = np.broadcast_to(observed, batch + (s_count, m))
+    sig = np.broadcast_to(sigma_rad, batch + (s_count,))
+    ok = np.broadcast_to(valid, batch + (s_count,))
+    ab = None if about is None else np.broadcast_to(about, x.shape)
     parts = []
-    for r in np.ndindex(batch):
-        x = arg(st.x[r])
-        has = about is not None
-        part = update_kernel(
-            x, arg(np.broadcast_to(st.p, batch + st.p.shape[-2:])[r]), arg(site_m),
-            arg(np.broadcast_to(observed, batch + (s_count, m))[r]),
-            arg(np.broadcast_to(sigma_rad, batch + (s_count,))[r]),
-            arg(np.broadcast_to(valid, batch + (s_count,))[r], bool), ax,
-            arg(np.broadcast_to(about, np.shape(st.x))[r]) if has else x, has, kind, dims,
-            clock, gate)
-        if part[-1] != OK:
-            raise failure(part[-1])
-        parts.append(part[:-1])
-    xn, pn, inn, sig, nis_s, status, nis, dof = (
+    for r in np.ndindex(batch):  # one state at a time (a batch: each of its states)
+        x0 = arg(x[r])
+        *part, status = update_kernel(x0, arg(p[r]), arg(site_m), arg(z[r]), arg(sig[r]),
+                                      arg(ok[r], bool), ax, x0 if ab is None else arg(ab[r]),
+                                      ab is not None, kind, dims, clock, gate)
+        if status != OK:
+            raise failure(status)
+        parts.append(part)
+    xn, pn, inn, isig, nis_s, status, nis, dof = (
         np.stack(a).reshape(batch + np.shape(a[0])) for a in zip(*parts, strict=True))
-    return Update(GaussianState(st.t_s, xn, pn), inn, sig, nis_s, status,
+    return Update(GaussianState(st.t_s, xn, pn), inn, isig, nis_s, status,
                   nis.astype(np.float64), dof.astype(np.int64))
 
 

@@ -87,54 +87,43 @@ def floored(r, floor):
     return symmetric(out)
 
 
+@jit(inner=True)
+def _scaled(p, scaled, d, r):
+    """:func:`correlation_of` of ``p``, or ``p`` itself symmetrised when ``scaled``;
+    whether it is finite with positive variances."""
+    if not scaled:
+        ok = correlation_of(p, d, r)
+        for i in range(p.shape[0]):
+            ok = ok and p[i, i] > 0.0
+        return ok
+    ok = True
+    for i in range(p.shape[0]):
+        d[i] = 1.0
+        for j in range(p.shape[0]):
+            r[i, j] = 0.5 * (p[i, j] + p[j, i])
+            ok = ok and math.isfinite(p[i, j])
+    return ok
+
+
 @jit
 def _below_many(p, floor, scaled, low):
     """Which covariances ``p`` ``(N, n, n)`` (correlation matrices when ``scaled``) are
-    finite with positive variances and below the floor, into ``low``; returns how many."""
-    count, n = p.shape[0], p.shape[1]
-    d = np.empty(n)
-    r = np.empty((n, n))
-    changed = 0
-    for c in range(count):
-        low[c] = False
-        if scaled:
-            ok = True
-            for i in range(n):
-                d[i] = 1.0
-                for j in range(n):
-                    r[i, j] = 0.5 * (p[c, i, j] + p[c, j, i])
-                    if not math.isfinite(p[c, i, j]):
-                        ok = False
-        else:
-            ok = correlation_of(p[c], d, r)
-            for i in range(n):
-                if not (p[c, i, i] > 0.0):
-                    ok = False
-        if ok and below_floor(r, floor):  # else healthy, or for check_estimate to report
-            low[c] = True
-            changed += 1
-    return changed
+    finite with positive variances and below the floor, into ``low``; returns how many
+    (else healthy, or for :func:`check_estimate` to report)."""
+    d, r = np.empty(p.shape[1]), np.empty(p.shape[1:])
+    for c in range(p.shape[0]):
+        low[c] = _scaled(p[c], scaled, d, r) and below_floor(r, floor)
+    return np.count_nonzero(low)
 
 
 @jit
 def _floor_many(p, floor, scaled):
-    """The covariances ``p`` ``(N, n, n)`` held to the floor (each one below it)."""
-    count, n = p.shape[0], p.shape[1]
+    """The covariances ``p`` ``(N, n, n)``, each below the floor, held to it."""
     out = np.empty_like(p)
-    d = np.empty(n)
-    r = np.empty((n, n))
-    for c in range(count):
-        if scaled:
-            for i in range(n):
-                d[i] = 1.0
-                for j in range(n):
-                    r[i, j] = 0.5 * (p[c, i, j] + p[c, j, i])
-        else:
-            correlation_of(p[c], d, r)
-        rf = floored(r, floor)
-        for i in range(n):
-            for j in range(n):
-                out[c, i, j] = rf[i, j] * d[i] * d[j]
+    d, r = np.empty(p.shape[1]), np.empty(p.shape[1:])
+    for c in range(p.shape[0]):
+        _scaled(p[c], scaled, d, r)
+        out[c] = floored(r, floor) * np.outer(d, d)
     return out
 
 

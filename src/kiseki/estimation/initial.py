@@ -24,6 +24,7 @@ import warnings
 import numpy as np
 
 from kiseki.errors import InputError
+from kiseki.measurements import unit_vector
 from kiseki.observations import ObservationSet
 
 #: Seconds of data used for the initial speed.
@@ -43,8 +44,7 @@ def camera_directions(obs: ObservationSet) -> tuple[np.ndarray, np.ndarray, np.n
     valid = _camera_valid(obs)
     valid = valid & (valid.sum(axis=0) >= 2)
     k, j = np.nonzero(valid)
-    ra, dec = obs.values_rad[k, j, 0], obs.values_rad[k, j, 1]
-    d = np.stack([np.cos(dec) * np.cos(ra), np.cos(dec) * np.sin(ra), np.sin(dec)], axis=-1)
+    d = unit_vector(obs.values_rad[k, j, 0], obs.values_rad[k, j, 1])
     return obs.t_s[k], j, obs.site_m[k, j], d
 
 

@@ -46,7 +46,6 @@ from kiseki.estimation.health import (
 )
 from kiseki.estimation.sequential import FilterResult
 from kiseki.numerics import (
-    add_v,
     arg,
     cholesky_solve,
     each_run,
@@ -55,7 +54,6 @@ from kiseki.numerics import (
     mm,
     mt,
     mv,
-    sub_v,
     symmetric,
 )
 
@@ -140,7 +138,7 @@ def rts_kernel(p, p_pred, cross, x, x_pred, has_mean, floor, start, fixed, has_f
             for j in range(n):
                 ps[i, j] = (p[k, i, j] - gc[i, j] - gc[j, i] + ggt[i, j]) + gsg[i, j]
         if has_mean:
-            o_x[k] = add_v(x[k], mv(g, sub_v(o_x[k + 1], x_pred[k + 1])))
+            o_x[k] = x[k] + mv(g, o_x[k + 1] - x_pred[k + 1])
         o_p[k] = symmetric(ps)
     return -1, 0
 

@@ -63,10 +63,16 @@ from astropy.time import Time, TimeDelta
 from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki._version import __version__
 from kiseki.errors import InputError
-from kiseki.frames import EarthRotation
+from kiseki.frames import EarthRotation, frame_bias_matrix
 from kiseki.geoid import INSTALL_HINT, geoid_height_m, msl_to_ellipsoidal_m
 from kiseki.io.ecsv import read_ecsv_table
-from kiseki.measurements import azel_to_direction_itrs, azel_to_radec, radec, radec_to_azel
+from kiseki.measurements import (
+    azel_to_direction_itrs,
+    azel_to_radec,
+    radec,
+    radec_to_azel,
+    unit_vector,
+)
 from kiseki.observations import AngleSeries
 from kiseki.sensors import Sensor
 
@@ -399,12 +405,8 @@ def _sigma_arcsec(t, g: _Group, radec: bool, a2: np.ndarray, path: Path,
 
 
 def _j2000_to_gcrs_unit(ra_deg, dec_deg, epochs: Time) -> np.ndarray:
-    import erfa
-
-    tt = epochs[:1].tt
-    rb = np.reshape(erfa.bp06(tt.jd1[0], tt.jd2[0])[0], (3, 3))
-    ra, dec = np.radians(ra_deg), np.radians(dec_deg)
-    u = np.stack([np.cos(dec) * np.cos(ra), np.cos(dec) * np.sin(ra), np.sin(dec)], axis=-1)
+    rb = frame_bias_matrix(epochs[:1].tt)
+    u = unit_vector(np.radians(ra_deg), np.radians(dec_deg))
     return u @ rb  # rb maps GCRS to J2000 mean: u_gcrs = rb^T u_j2000
 
 
@@ -525,16 +527,7 @@ def gfe_file_name(first_epoch: Time, software: str, station: str) -> str:
 
 
 def _gcrs_to_j2000(u_gcrs: np.ndarray, epoch: Time) -> np.ndarray:
-    import erfa
-
-    tt = epoch.tt
-    rb = np.reshape(erfa.bp06(np.ravel(tt.jd1)[0], np.ravel(tt.jd2)[0])[0], (3, 3))
-    return u_gcrs @ rb.T
-
-
-def _unit(ra_rad, dec_rad) -> np.ndarray:
-    return np.stack([np.cos(dec_rad) * np.cos(ra_rad), np.cos(dec_rad) * np.sin(ra_rad),
-                     np.sin(dec_rad)], axis=-1)
+    return u_gcrs @ frame_bias_matrix(epoch.tt).T
 
 
 def _columns_of(s: AngleSeries, earth, t_s: np.ndarray) -> dict[str, np.ndarray]:
@@ -549,9 +542,9 @@ def _columns_of(s: AngleSeries, earth, t_s: np.ndarray) -> dict[str, np.ndarray]
                              "whose altitudes are refraction-free", source=s.source)
         az, alt = a1, a2
         rd_gcrs = azel_to_radec(az, alt, lat, lon, earth, t_s)
-        u_gcrs = _unit(rd_gcrs[..., 0], rd_gcrs[..., 1])
+        u_gcrs = unit_vector(rd_gcrs[..., 0], rd_gcrs[..., 1])
     else:
-        u = _unit(a1, a2)
+        u = unit_vector(a1, a2)
         if s.frame == "EME2000":
             u = _j2000_to_gcrs_unit(s.angle_1_deg, s.angle_2_deg, s.epochs)
         u_gcrs = u
