@@ -18,7 +18,7 @@ from kiseki.estimation.model import FilterConfig, Model, gated_update
 from kiseki.estimation.parameters import ParameterRegistry
 from kiseki.frames import EarthRotation
 from kiseki.ingest import to_observations as load_measurements
-from kiseki.measurements import azel_to_radec, radec, radec_covariance
+from kiseki.measurements import Measurements, azel_to_radec, radec
 from kiseki.observations import AngleSeries
 from kiseki.sensors import Sensor
 from kiseki.vehicle import Vehicle
@@ -78,7 +78,7 @@ def test_ra_variance_of_isotropic_noise_on_the_sky():
         moved = u + g[:, :1] * e_ra + g[:, 1:] * e_dec
         ang = radec(moved)
         spread = np.std(ang, axis=0)
-        var = radec_covariance(dec, sigma)
+        var = Measurements().variance(np.array([[[0.0, dec]]]), np.array([[sigma]]))[0, 0]
         # 20000 samples: the standard deviation is known to 1/sqrt(2 N) = 0.5 %; 3 sigma.
         np.testing.assert_allclose(spread, np.sqrt(var), rtol=0.015)
 

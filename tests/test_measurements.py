@@ -5,14 +5,24 @@ import pytest
 
 from kiseki.frames import geodetic_to_itrs
 from kiseki.measurements import (
+    Measurements,
     azel_to_radec,
     radec,
-    radec_covariance,
-    radec_jacobian,
-    radec_residual,
+    radec_and_jacobian,
     radec_to_azel,
     wrap_angle,
 )
+
+
+def _residual(observed, predicted):
+    """RA/Dec residuals ``(..., 2)`` through the measurement model (RA wrapped)."""
+    return Measurements().residual(np.asarray(observed)[..., None, :],
+                                   np.asarray(predicted)[..., None, :])[..., 0, :]
+
+
+def _covariance(dec, sigma):
+    """``[var(RA), var(Dec)]`` of isotropic noise at declination ``dec``."""
+    return Measurements().variance(np.array([[[0.0, dec]]]), np.array([[sigma]]))[0, 0]
 
 
 def test_radec_of_axes():
@@ -23,23 +33,23 @@ def test_radec_of_axes():
 
 def test_jacobian_matches_finite_differences(rng):
     rho = rng.normal(size=(50, 3)) * 3e5
-    jac = radec_jacobian(rho)
+    jac = radec_and_jacobian(rho)[1]
     for j in range(3):
         d = np.zeros(3)
         d[j] = 1.0
-        fd = radec_residual(radec(rho + d), radec(rho - d)) / 2.0
+        fd = _residual(radec(rho + d), radec(rho - d)) / 2.0
         np.testing.assert_allclose(jac[:, :, j], fd, rtol=1e-6, atol=1e-14)
 
 
 def test_ra_residual_wraps():
     obs = np.array([np.radians(0.5), 0.1])
     pred = np.array([np.radians(359.5), 0.1])
-    np.testing.assert_allclose(radec_residual(obs, pred), [np.radians(1.0), 0.0], atol=1e-12)
+    np.testing.assert_allclose(_residual(obs, pred), [np.radians(1.0), 0.0], atol=1e-12)
     assert np.isclose(wrap_angle(np.radians(-359.0)), np.radians(1.0))
 
 
 def test_covariance_is_isotropic_on_sky():
-    var = radec_covariance(np.radians(60.0), 1e-4)
+    var = _covariance(np.radians(60.0), 1e-4)
     assert np.isclose(var[0], 4e-8) and np.isclose(var[1], 1e-8)
 
 

@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from kiseki.atmosphere import ATMOSPHERE, NO_WALK, density
-from kiseki.frames import EarthRotation, geodetic_parts, geodetic_up, itrs_to_geodetic
+from kiseki.frames import EarthRotation, geodetic_parts
 from kiseki.numerics import arg, flat, jit, mm
 from kiseki.vehicle import Vehicle
 
@@ -341,11 +341,3 @@ class ReentryDynamics:
         out = np.empty(xf.shape[0])
         _height_many(xf, self.f, out)
         return out.reshape(x.shape[:-1]) if x.ndim > 1 else np.float64(out[0])
-
-
-def height_and_normal(r_cirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Ellipsoidal height (m) and unit normal ``(..., 3)`` of CIRS-axis positions: the
-    normal is the gradient of the height with respect to position (the dynamics' density
-    gradient uses it)."""
-    lat, lon, h = itrs_to_geodetic(r_cirs)
-    return h, geodetic_up(lat, lon)

@@ -194,28 +194,6 @@ def radec(rho_m: np.ndarray) -> np.ndarray:
     return Measurements().predict(x, np.zeros((1, 3)))[..., 0, :]
 
 
-def radec_jacobian(rho_m: np.ndarray) -> np.ndarray:
-    """``d[alpha, delta] / d rho``, shape ``(..., 2, 3)``."""
-    return radec_and_jacobian(rho_m)[1]
-
-
-def radec_residual(observed: np.ndarray, predicted: np.ndarray) -> np.ndarray:
-    """``observed - predicted`` for ``[..., alpha, delta]`` with RA wrapped."""
-    return Measurements().residual(np.asarray(observed)[..., None, :],
-                                   np.asarray(predicted)[..., None, :])[..., 0, :]
-
-
-def radec_covariance(dec_rad, sigma_rad) -> np.ndarray:
-    """Diagonal ``[var(alpha), var(delta)]`` for isotropic on-sky noise ``sigma``:
-    ``(..., 2)`` (:func:`variance`)."""
-    dec = np.asarray(dec_rad, dtype=float)
-    sigma = np.asarray(sigma_rad, dtype=float)
-    shape = np.broadcast_shapes(dec.shape, sigma.shape)
-    pred = np.zeros(shape + (1, 2))
-    pred[..., 0, 1] = dec
-    return Measurements().variance(pred, np.broadcast_to(sigma, shape)[..., None])[..., 0, :]
-
-
 def bearing_and_jacobian(rho_m: np.ndarray, axes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Azimuth (east of north) of line-of-sight vectors ``(..., 3)`` from a site whose local
     east, north, up axes are the rows of ``axes`` ``(..., 3, 3)`` (:func:`bearing_parts`),

@@ -1,19 +1,12 @@
-"""The compiled core's machinery: the ``jit`` decorator, small dense linear algebra, threads.
+"""What the kernels share: the ``jit`` decorator, small dense linear algebra, threads.
 
-Every formula of kiseki's physics and estimators is written once, as a numba kernel beside
-the model it belongs to (``dynamics``, ``propagate``, ``measurements``, ``atmosphere``,
-``frames``, ``estimation.*``), with its derivation in the comments; thin Python types pack
-their constants once and call the kernels (``STYLE.md`` #10, after hapsira's ``core/jit.py``).
-This module holds what the kernels share:
-
-* :func:`jit`: numba's ``njit`` with its on-disk cache (compiled once per machine), the GIL
-  released (runs of a batch go to threads) and numpy's error model (a division by zero is an
-  ``inf``, reported by the caller's finite checks, never an exception inside a kernel).
-  ``NUMBA_DISABLE_JIT=1`` makes every kernel plain Python (CI runs a test subset that way).
-* :func:`mm`, :func:`mt`, :func:`mv`: small matrix products as loops (faster than a BLAS call
-  at these sizes, and free of LAPACK);
-* :func:`cholesky_solve`, :func:`spd_inverse`: the one Cholesky factorisation.
-* :func:`arg`, :func:`each_run`, :func:`cores`: how arrays and runs reach the kernels.
+Every formula is one numba kernel beside its model (``STYLE.md`` #10); :func:`jit` compiles
+it into numba's on-disk cache with the GIL released and numpy's error model (a division by
+zero is an ``inf`` for the caller's finite checks, never an exception in a kernel);
+``NUMBA_DISABLE_JIT=1`` runs the kernels as plain Python. :func:`mm`, :func:`mt`, :func:`mv`
+are small products as loops (faster than BLAS at these sizes), :func:`cholesky` the one
+Cholesky factorisation; :func:`flat`, :func:`arg` and :func:`each_run` bring arrays and runs
+to the kernels.
 """
 
 from __future__ import annotations
@@ -41,12 +34,9 @@ def _package_stamp() -> str:
 
 
 def _kernels_cached_as_one() -> None:
-    """Make numba's cache of every kiseki kernel depend on the whole package.
-
-    numba keys a cached kernel on its own source file only, so a kernel that calls a kernel
-    of another module (the filter calls the dynamics) would keep running the old callee after
-    that module changed. kiseki's cache locators stamp every kernel with a digest of all the
-    package's files instead: any change recompiles them all (an install always does)."""
+    """Stamp numba's cache of every kiseki kernel with the whole package: numba keys a kernel
+    on its own file only, so a kernel calling one of another module (the filter calls the
+    dynamics) would keep a stale callee after that module changed."""
     stamp = _package_stamp()
     classes = []
     for name in ("UserProvidedCacheLocator", "InTreeCacheLocator", "UserWideCacheLocator"):
@@ -70,13 +60,9 @@ _kernels_cached_as_one()
 
 
 def jit(fn=None, *, inner: bool = False):
-    """``fn`` compiled by numba (``cache=True, nogil=True, error_model="numpy"``).
-
-    ``inner=True`` (as ``@jit(inner=True)``): a kernel only other kernels call, compiled
-    without the wrapper that lets Python call it (a large part of the first compile of a
-    small function). Where numba finds no writable cache folder (a read-only install without
-    a home folder) the kernels compile in every process instead (set ``NUMBA_CACHE_DIR`` to
-    avoid it)."""
+    """``fn`` compiled by numba (``cache=True, nogil=True, error_model="numpy"``);
+    ``@jit(inner=True)`` for a kernel only kernels call (no Python wrapper to compile).
+    Without a writable cache folder the kernels compile in every process."""
     if fn is None:
         return lambda f: jit(f, inner=inner)
     options = {"nogil": True, "error_model": "numpy"}
@@ -130,12 +116,12 @@ def each_run(count: int, work):
 
 
 def cold(kernel) -> bool:
-    """True when ``kernel`` has not been compiled into numba's cache on this machine yet
-    (the first run after an install or an update): the commands say so. Reads numba's
-    cache index; unknown means not cold."""
+    """True when ``kernel`` has no compiled version in numba's cache for this package (the
+    first run after an install, an update or a change): the commands say so. Reads numba's
+    cache index, which is empty when its stamp is not the package's; unknown: not cold."""
     try:
-        return not os.path.exists(kernel._cache._cache_file._index_path)
-    except (AttributeError, OSError):
+        return not kernel._cache._cache_file._load_index()
+    except Exception:  # noqa: BLE001 - numba's internals: never stop a command for them
         return False
 
 

@@ -8,10 +8,8 @@ Step error and convergence order are checked in ``tests/test_propagate.py``; at 
 0.25 s step it is centimetres over a Hayabusa arc, far below any filter uncertainty.
 
 The kernels (:func:`rk4_step`, :func:`rk4_transition`, :func:`propagate_state`,
-:func:`transition`, :func:`descend`) are the one implementation; the filters call them
-directly, and :func:`propagate`, :func:`propagate_stm` and :func:`descend_to_height` are their
-forms for a :class:`~kiseki.dynamics.ReentryDynamics` and states ``(..., n)`` (batches go to
-threads over the cores).
+:func:`transition`) are the one implementation; :func:`propagate` and :func:`propagate_stm`
+are their forms for states ``(..., n)`` (on threads over the cores).
 """
 
 from __future__ import annotations
@@ -202,48 +200,42 @@ def check_steps(duration_s, max_step_s: float) -> None:
                              "hours of computing); check the epochs and max_step_s")
 
 
-def _chunks(count: int, work) -> None:
-    """``work(start, stop)`` over ``count`` items in one chunk per usable core."""
-    parts = min(count, cores()) if count >= 8 else 1
-    edges = np.linspace(0, count, parts + 1).astype(int)
-    for _ in each_run(parts, lambda i: work(edges[i], edges[i + 1])):
+def _on_cores(kernel, dyn: ReentryDynamics, x: np.ndarray, duration_s: float,
+              max_step_s: float, *outs: np.ndarray) -> None:
+    """``kernel`` (a ``_..._many`` loop) over the states ``x`` ``(N, n)`` into ``outs``, in
+    one chunk per usable core (each state with its own density walk where it has one)."""
+    check_steps(duration_s, max_step_s)
+    walks = dyn.walks_for((x.shape[0],))
+    parts = min(x.shape[0], cores()) if x.shape[0] >= 8 else 1
+    edges = np.linspace(0, x.shape[0], parts + 1).astype(int)
+
+    def work(i: int) -> None:
+        a, b = edges[i], edges[i + 1]
+        kernel(x[a:b], float(duration_s), float(max_step_s), dyn.f, dyn.di, dyn.atm,
+               walks if walks.shape[0] == 1 else walks[a:b], *(o[a:b] for o in outs))
+
+    for _ in each_run(parts, work):
         pass
 
 
 def propagate(dyn: ReentryDynamics, x: np.ndarray, duration_s: float,
               max_step_s: float = DEFAULT_MAX_STEP_S) -> np.ndarray:
     """State after ``duration_s`` (may be negative): RK4, equal steps of at most ``max_step_s``."""
-    check_steps(duration_s, max_step_s)
     x = np.asarray(x, dtype=float)
     xf = flat(x, 1)
-    walks = dyn.walks_for(x.shape[:-1])
     out = np.empty(xf.shape)
-
-    def work(a, b):
-        _propagate_many(xf[a:b], float(duration_s), float(max_step_s), dyn.f, dyn.di, dyn.atm,
-                        walks if walks.shape[0] == 1 else walks[a:b], out[a:b])
-
-    _chunks(xf.shape[0], work)
+    _on_cores(_propagate_many, dyn, xf, duration_s, max_step_s, out)
     return out.reshape(x.shape)
 
 
 def propagate_stm(dyn: ReentryDynamics, x: np.ndarray, duration_s: float,
                   max_step_s: float = DEFAULT_MAX_STEP_S) -> tuple[np.ndarray, np.ndarray]:
     """State and transition matrix ``dx(t+T)/dx(t)`` after ``duration_s``."""
-    check_steps(duration_s, max_step_s)
     x = np.asarray(x, dtype=float)
     xf = flat(x, 1)
-    n = x.shape[-1]
-    walks = dyn.walks_for(x.shape[:-1])
-    out_x, out_phi = np.empty(xf.shape), np.empty(xf.shape + (n,))
-
-    def work(a, b):
-        _transition_many(xf[a:b], float(duration_s), float(max_step_s), dyn.f, dyn.di,
-                         dyn.atm, walks if walks.shape[0] == 1 else walks[a:b], out_x[a:b],
-                         out_phi[a:b])
-
-    _chunks(xf.shape[0], work)
-    return out_x.reshape(x.shape), out_phi.reshape(x.shape + (n,))
+    out_x, out_phi = np.empty(xf.shape), np.empty(xf.shape + x.shape[-1:])
+    _on_cores(_transition_many, dyn, xf, duration_s, max_step_s, out_x, out_phi)
+    return out_x.reshape(x.shape), out_phi.reshape(x.shape + x.shape[-1:])
 
 
 @dataclass(frozen=True)

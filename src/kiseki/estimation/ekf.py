@@ -1,18 +1,13 @@
 """Extended Kalman filter on [r, v (, parameters)] with angle measurements.
 
-Prediction (:func:`predict_kernel`): RK4 of the mean with its transition matrix ``Phi``
-(:func:`~kiseki.propagate.transition`), ``P = Phi P Phi^T + Q``. Update
-(:func:`update_kernel`): the gated, stacked update of
-:func:`~kiseki.estimation.model.gate_and_gain` with ``H`` from the measurement model
-(:func:`~kiseki.measurements.measure`); the covariance in Joseph form, symmetrised. The arc
-kernel :func:`arc` folds them over an :class:`~kiseki.observations.ObservationSet`; it is what
-:func:`run_ekf` runs for every run of a batch (on threads), the iterated smoother's passes
-included. :func:`predict` and :func:`update` are one step for one state (the streaming
-:class:`~kiseki.estimation.tracker.Tracker`).
-
-Functional core: the kernels never change their inputs and never raise: they return a status
-(:data:`OK`, :data:`DIVERGED`, :data:`SINGULAR`), and the Python callers raise the located
-:class:`~kiseki.errors.NumericalError` naming the epoch and the sensors.
+Prediction (:func:`predict_kernel`): RK4 of the mean with its transition matrix ``Phi``,
+``P = Phi P Phi^T + Q``. Update (:func:`update_kernel`): the gated, stacked update of
+:func:`~kiseki.estimation.model.gate_and_gain` with ``H`` from the measurement model; the
+covariance in Joseph form, symmetrised. :func:`arc` folds them over an ObservationSet: what
+:func:`run_ekf` runs for each run of a batch (on threads), the iterated smoother's passes
+included; :func:`predict` and :func:`update` are one step (the streaming Tracker). The
+kernels never raise: they return a status (:data:`OK`, :data:`DIVERGED`, :data:`SINGULAR`)
+and the callers raise the located :class:`~kiseki.errors.NumericalError`.
 """
 
 from __future__ import annotations

@@ -344,13 +344,12 @@ class Update:
 
 @dataclass(frozen=True)
 class Gain:
-    """What :func:`gated_update` hands back to a filter to finish its covariance update."""
+    """What :func:`gated_update` hands back to a filter to finish its covariance update:
+    the gain ``(..., n, S M)`` and the innovation covariance of the used rows
+    ``(..., S M, S M)`` (the rest an identity)."""
 
-    gain: np.ndarray  # (..., n, S M)
-    innovation: np.ndarray  # (..., S M), zero where not used
-    mask: np.ndarray  # (..., S M), 1.0 where used
-    noise: np.ndarray  # (..., S M) measurement variances
-    s_mat: np.ndarray  # (..., S M, S M) innovation covariance of the used rows
+    gain: np.ndarray
+    s_mat: np.ndarray
     update: Update
 
 
@@ -362,30 +361,19 @@ def gated_update(model: Model, t_s: float, x: np.ndarray, y: np.ndarray, pzz: np
     covariance is the caller's. Raises ``numpy.linalg.LinAlgError`` where an innovation
     covariance is not positive definite."""
     s_count, m = y.shape[-2:]
-    k, n = s_count * m, x.shape[-1]
-    lead = x.shape[:-1]
-    count = int(np.prod(lead, dtype=np.int64))
-    kind, dims, _, gate = model.columns_for(s_count)
-    gain = np.empty((count, n, k))
-    yv, mask = np.empty((count, k)), np.empty((count, k))
-    s_mat = np.empty((count, k, k))
-    pd = np.empty((count, s_count, m))
-    nis_s = np.empty((count, s_count))
-    status = np.empty((count, s_count), dtype=np.int8)
-    nis, dof = np.empty(count), np.empty(count, dtype=np.int64)
-    ok = np.empty(count, dtype=np.bool_)
+    k, n, lead = s_count * m, x.shape[-1], x.shape[:-1]
+    shapes = {"gain": (n, k), "yv": (k,), "mask": (k,), "s_mat": (k, k), "pd": (s_count, m),
+              "nis_s": (s_count,), "status": (s_count,), "nis": (), "dof": (), "ok": ()}
+    types = {"status": np.int8, "dof": np.int64, "ok": np.bool_}
+    o = {key: np.empty((math.prod(lead),) + shape, dtype=types.get(key, float))
+         for key, shape in shapes.items()}
+    _, dims, _, gate = model.columns_for(s_count)
     _gate_many(flat(y, 2), flat(pzz, 2), flat(np.swapaxes(pxz, -1, -2), 2), flat(rdiag, 2),
-               flat(valid, 1, bool), gate, dims, gain, yv, mask, s_mat, pd, nis_s, status, nis,
-               dof, ok)
-    if not np.all(ok):
+               flat(valid, 1, bool), gate, dims, *o.values())
+    if not np.all(o["ok"]):
         raise np.linalg.LinAlgError("the innovation covariance is not positive definite")
-    gain = gain.reshape(lead + (n, k))
-    yv = yv.reshape(lead + (k,))
-    mask = mask.reshape(lead + (k,))
-    x_new = x + (gain @ yv[..., None])[..., 0]
-    up = Update(GaussianState(t_s, x_new, None), y, pd.reshape(lead + (s_count, m)),
-                nis_s.reshape(lead + (s_count,)), status.reshape(lead + (s_count,)),
-                nis.reshape(lead), dof.reshape(lead))
-    noise = np.asarray(rdiag, dtype=float).reshape(lead + (k,)) * mask
-    return Gain(gain=gain, innovation=yv, mask=mask, noise=noise,
-                s_mat=s_mat.reshape(lead + (k, k)), update=up)
+    o = {key: v.reshape(lead + shapes[key]) for key, v in o.items()}
+    x_new = x + (o["gain"] @ o["yv"][..., None])[..., 0]
+    up = Update(GaussianState(t_s, x_new, None), y, o["pd"], o["nis_s"], o["status"],
+                o["nis"], o["dof"])
+    return Gain(o["gain"], o["s_mat"], up)
