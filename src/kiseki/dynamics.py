@@ -75,12 +75,13 @@ def gravity(rx, ry, rz, px, py, pz, j2):
 
 
 @jit(inner=True)
-def gravity_gradient(r, pole, j2, out):
+def gravity_gradient(rx, ry, rz, pole, j2, out):
     """``d a / d r`` of :func:`gravity` into ``out`` (3, 3): ``mu/r^3 (3 r r^T / r^2 - I)``,
     plus, with J2 (``g = 1 - 5 z^2 / r^2``),
     ``-5 c5 / r^2 (g r + 2 z p) r^T + c5 (r grad(g)^T + g I + 2 p p^T)``,
-    ``grad(g) = -10 z / r^2 p + 10 z^2 / r^4 r``."""
-    r2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2]
+    ``grad(g) = -10 z / r^2 p + 10 z^2 / r^4 r``; ``pole`` a tuple."""
+    r = (rx, ry, rz)
+    r2 = rx * rx + ry * ry + rz * rz
     rn = math.sqrt(r2)
     mu_r3 = MU_EARTH_M3_S2 / (r2 * rn)
     k3 = 3.0 * mu_r3 / r2
@@ -108,7 +109,7 @@ def height(x, f):
     xc = f[0] * x[0] + f[1] * x[1] + f[2] * x[2]
     yc = f[3] * x[0] + f[4] * x[1] + f[5] * x[2]
     zc = f[6] * x[0] + f[7] * x[1] + f[8] * x[2]
-    return geodetic_parts(xc, yc, zc)[0]
+    return geodetic_parts(xc, yc, zc, 1)[0]
 
 
 @jit(inner=True)
@@ -128,7 +129,7 @@ def rates(x, f, di, atm, walk, jacobian, rate, jac):
     xc = f[0] * rx + f[1] * ry + f[2] * rz
     yc = f[3] * rx + f[4] * ry + f[5] * rz
     zc = pole[0] * rx + pole[1] * ry + pole[2] * rz
-    h, sl, cl, p = geodetic_parts(xc, yc, zc)
+    h, sl, cl, p = geodetic_parts(xc, yc, zc, 1)
     rho, drho_dh = density(h, atm, walk)
     dyn_rho = rho
     if di[1] >= 0:  # ln(rho / rho_model) in the state
@@ -173,9 +174,9 @@ def rates(x, f, di, atm, walk, jacobian, rate, jac):
     if not jacobian:
         return
 
-    r = np.array([rx, ry, rz])
+    r = (rx, ry, rz)
     grav = np.empty((3, 3))
-    gravity_gradient(r, np.array([pole[0], pole[1], pole[2]]), f[_J2] != 0.0, grav)
+    gravity_gradient(rx, ry, rz, pole, f[_J2] != 0.0, grav)
     # Drag: d a / d v_er, and the density gradient d ln(rho)/d r = (rho'/rho) Q^T n_c with
     # n_c the ellipsoid normal in CIRS axes (the gradient of the height).
     kk = -ks / speed2

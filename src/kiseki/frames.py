@@ -62,27 +62,29 @@ def geodetic_to_itrs(lat_rad, lon_rad, height_m) -> np.ndarray:
 
 
 @jit(inner=True)
-def geodetic_parts(x, y, z):
+def geodetic_parts(x, y, z, iterations):
     """Ellipsoidal height ``h`` (m), ``sin`` and ``cos`` of the geodetic latitude, and the
     distance ``p`` from the axis of a point in Earth-centred axes whose z axis is the
     ellipsoid's (ITRS, or CIRS for the dynamics: the ellipsoid is symmetric about the pole).
 
     Bowring (1976): the parametric latitude ``tan(beta) = a z / (b p)``, then
-    ``tan(lat) = (z + e'^2 b sin^3 beta) / (p - e^2 a cos^3 beta)``, once more from
-    ``tan(beta) = (b / a) tan(lat)``, and ``h = p cos(lat) + z sin(lat) - a sqrt(1 - e^2
-    sin^2 lat)``: height within 1e-8 m and latitude within 1e-12 rad of ERFA ``gc2gd`` from
-    -10 to 2000 km (``tests/test_frames.py``, ``tests/test_authority_height.py``)."""
+    ``tan(lat) = (z + e'^2 b sin^3 beta) / (p - e^2 a cos^3 beta)``, ``iterations`` times
+    from ``tan(beta) = (b / a) tan(lat)``, and ``h = p cos(lat) + z sin(lat) - a sqrt(1 -
+    e^2 sin^2 lat)``. One iteration gives the height within 1e-8 m (the dynamics' height; its
+    latitude is good to 3e-9 rad), two the latitude within 1e-12 rad too, of ERFA ``gc2gd``
+    from -10 to 2000 km (``tests/test_frames.py``, ``tests/test_authority_height.py``)."""
     p = math.sqrt(x * x + y * y)
-    t = z * _A_OVER_B / p
+    tb = z * _A_OVER_B / p  # tan(beta)
     sl = cl = 0.0
-    for _ in range(2):
-        cb = 1.0 / math.sqrt(1.0 + t * t)
-        sb = t * cb
+    for i in range(iterations):
+        if i:
+            tb = sl / (cl * _A_OVER_B)
+        cb = 1.0 / math.sqrt(1.0 + tb * tb)
+        sb = tb * cb
         num = z + _EP2 * WGS84_B_M * sb * sb * sb
         den = p - WGS84_E2 * WGS84_A_M * cb * cb * cb
         inv = 1.0 / math.sqrt(num * num + den * den)
         sl, cl = num * inv, den * inv
-        t = sl / (cl * _A_OVER_B)
     h = p * cl + z * sl - WGS84_A_M * math.sqrt(1.0 - WGS84_E2 * sl * sl)
     return h, sl, cl, p
 
@@ -90,7 +92,7 @@ def geodetic_parts(x, y, z):
 @jit
 def _geodetic_many(r, out):
     for i in range(r.shape[0]):
-        h, sl, cl, _ = geodetic_parts(r[i, 0], r[i, 1], r[i, 2])
+        h, sl, cl, _ = geodetic_parts(r[i, 0], r[i, 1], r[i, 2], 2)
         out[i, 0] = math.atan2(sl, cl)
         out[i, 1] = math.atan2(r[i, 1], r[i, 0])
         out[i, 2] = h

@@ -198,14 +198,20 @@ def symmetric(a):
 def cholesky(a, shift):
     """Lower Cholesky factor of ``a - shift I`` (``a`` symmetric: its lower triangle is
     read) and whether every pivot was positive (False: not positive definite)."""
+    low = np.zeros(a.shape)
+    return low, cholesky_into(a, shift, low)
+
+
+@jit(inner=True)
+def cholesky_into(a, shift, low):
+    """:func:`cholesky` into ``low`` (its lower triangle); whether it went through."""
     m = a.shape[0]
-    low = np.zeros((m, m))
     for j in range(m):
         s = a[j, j] - shift
         for k in range(j):
             s -= low[j, k] * low[j, k]
         if not (s > 0.0):
-            return low, False
+            return False
         d = math.sqrt(s)
         low[j, j] = d
         for i in range(j + 1, m):
@@ -213,7 +219,7 @@ def cholesky(a, shift):
             for k in range(j):
                 t -= low[i, k] * low[j, k]
             low[i, j] = t / d
-    return low, True
+    return True
 
 
 @jit

@@ -27,7 +27,7 @@ import math
 import numpy as np
 
 from kiseki.errors import NumericalError
-from kiseki.numerics import arg, cholesky, flat, jit, symmetric
+from kiseki.numerics import arg, cholesky_into, flat, jit, symmetric
 
 #: Smallest eigenvalue kept in a correlation matrix: 1e-6 of a 1-sigma in any direction.
 #: 1e4 times float64 rounding (about 1e-16 of the unit diagonal) and far below what any
@@ -56,7 +56,7 @@ def correlation_of(p, d, r):
             a, b = p[i, j], p[j, i]
             if not (math.isfinite(a) and math.isfinite(b)):
                 ok = False
-            r[i, j] = 0.5 * (a / (d[i] * d[j]) + b / (d[j] * d[i]))
+            r[i, j] = 0.5 * (a + b) / (d[i] * d[j])
     return ok
 
 
@@ -67,10 +67,10 @@ def _correlation_many(p, d, r):
 
 
 @jit(inner=True)
-def below_floor(r, floor):
+def below_floor(r, floor, work):
     """Whether the correlation matrix ``r`` has an eigenvalue below ``floor``: the Cholesky
-    factorisation of ``R - floor I`` fails."""
-    return not cholesky(r, floor)[1]
+    factorisation of ``R - floor I`` (into ``work``, n x n) fails."""
+    return not cholesky_into(r, floor, work)
 
 
 @jit(inner=True)
@@ -110,9 +110,9 @@ def _below_many(p, floor, scaled, low):
     """Which covariances ``p`` ``(N, n, n)`` (correlation matrices when ``scaled``) are
     finite with positive variances and below the floor, into ``low``; returns how many
     (else healthy, or for :func:`check_estimate` to report)."""
-    d, r = np.empty(p.shape[1]), np.empty(p.shape[1:])
+    d, r, work = np.empty(p.shape[1]), np.empty(p.shape[1:]), np.empty(p.shape[1:])
     for c in range(p.shape[0]):
-        low[c] = _scaled(p[c], scaled, d, r) and below_floor(r, floor)
+        low[c] = _scaled(p[c], scaled, d, r) and below_floor(r, floor, work)
     return np.count_nonzero(low)
 
 

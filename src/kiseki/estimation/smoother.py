@@ -97,7 +97,7 @@ def gain(pp, c, floor):
     r = np.empty((n, n))
     if not correlation_of(pp, d, r):
         return np.full((n, n), np.nan), 0
-    if below_floor(r, floor):
+    if below_floor(r, floor, np.empty((n, n))):
         return np.full((n, n), np.nan), 1
     return _solve_gain(r, d, c)
 
