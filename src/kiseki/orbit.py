@@ -45,6 +45,7 @@ from astropy.time import Time
 from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.dynamics import MU_EARTH_M3_S2
 from kiseki.frames import EarthRotation
+from kiseki.measurements import radec
 
 #: Heliocentric gravitational constant (m^3/s^2; IAU 2015 nominal / DE430).
 MU_SUN_M3_S2 = 1.32712440018e20
@@ -116,9 +117,8 @@ def _bias() -> np.ndarray:
 
 
 def _ra_dec_deg(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    ra = np.degrees(np.arctan2(u[..., 1], u[..., 0])) % 360.0
-    dec = np.degrees(np.arcsin(np.clip(u[..., 2] / np.linalg.norm(u, axis=-1), -1, 1)))
-    return ra, dec
+    ra_dec = np.degrees(radec(u))
+    return ra_dec[..., 0], ra_dec[..., 1]
 
 
 def _unit(x: np.ndarray) -> np.ndarray:

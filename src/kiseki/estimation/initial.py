@@ -24,7 +24,7 @@ import warnings
 import numpy as np
 
 from kiseki.errors import InputError
-from kiseki.measurements import unit_vector
+from kiseki.measurements import radec, unit_vector, wrap_angle
 from kiseki.observations import ObservationSet
 
 #: Seconds of data used for the initial speed.
@@ -96,10 +96,10 @@ def straight_line_fit(obs: ObservationSet) -> tuple[np.ndarray, np.ndarray, np.n
     p0 = np.linalg.solve(a_mat, np.array([n1 @ s1, n2 @ s2, u0 @ centre]))
 
     def unpack(q):
-        th, ph = q[3], q[4]
-        return q[:3], np.array([np.cos(ph) * np.cos(th), np.cos(ph) * np.sin(th), np.sin(ph)])
+        return q[:3], unit_vector(q[3], q[4])
 
-    q0 = np.concatenate([p0, [np.arctan2(u0[1], u0[0]), np.arcsin(np.clip(u0[2], -1, 1))]])
+    ra, dec = radec(u0)
+    q0 = np.concatenate([p0, [wrap_angle(ra), dec]])  # RA in (-pi, pi]
     # Robust (soft L1 beyond 300 m): a few wild points must not drag the line away.
     from scipy.optimize import least_squares  # 0.2 s to import: when used
 

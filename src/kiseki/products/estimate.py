@@ -16,6 +16,7 @@ from kiseki.estimation.parameters import CLOCK
 from kiseki.estimation.solve import Estimate
 from kiseki.estimation.tracker import FIREBALL
 from kiseki.frames import enu_basis
+from kiseki.measurements import radec
 from kiseki.orbit import sample_meteor_orbit
 from kiseki.products.compare import compare_with_solution
 
@@ -119,9 +120,8 @@ def _display_scale(est: Estimate) -> np.ndarray:
 
 
 def _radec_deg(u) -> tuple[float, float]:
-    u = np.asarray(u, dtype=float) / np.linalg.norm(u)
-    return float(np.degrees(np.arctan2(u[1], u[0])) % 360.0), float(
-        np.degrees(np.arcsin(np.clip(u[2], -1.0, 1.0))))
+    ra, dec = np.degrees(radec(np.asarray(u, dtype=float)))
+    return float(ra), float(dec)
 
 
 def first_point(earth, t_s, x, p, v_itrs, epoch_utc) -> dict:
