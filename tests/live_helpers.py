@@ -55,9 +55,9 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def start_service(campaign: Path, port: int, log_file: Path):
+def start_service(campaign: Path, port: int, log_file: Path, nofile: int | None = None):
     """``kiseki serve`` as a child process on 127.0.0.1:port, once it answers (30 s at
-    most)."""
+    most); ``nofile`` its limit of open files."""
     import os
     import subprocess
     import sys
@@ -67,9 +67,14 @@ def start_service(campaign: Path, port: int, log_file: Path):
     src = str(Path(__file__).resolve().parents[1] / "src")
     env = {**os.environ, "PYTHONPATH": src + os.pathsep + os.environ.get("PYTHONPATH", "")}
     out = open(log_file, "ab")  # noqa: SIM115 - closed with the process by stop_service
+    def limit():
+        import resource
+
+        resource.setrlimit(resource.RLIMIT_NOFILE, (nofile, nofile))
+
     proc = subprocess.Popen([sys.executable, "-m", "kiseki", "serve", str(campaign),
                              "--port", str(port)], stdout=out, stderr=subprocess.STDOUT,
-                            env=env)
+                            env=env, preexec_fn=None if nofile is None else limit)
     proc.out = out
     deadline = time.monotonic() + 30.0
     while time.monotonic() < deadline:

@@ -15,13 +15,23 @@ from kiseki.io.campaign import LOOPBACK_HOSTS, read_campaign
 try:  # the serve extra
     import uvicorn
 
-    from kiseki.service.app import create_app
+    from kiseki.service.app import Service, create_app
+    from kiseki.service.connections import (
+        BACKLOG,
+        connection_cap,
+        guarded_protocol,
+        raise_file_limit,
+    )
 except ImportError as _exc:
-    uvicorn = create_app = None
+    uvicorn = create_app = Service = None
     _MISSING = _exc.name
 
 #: Largest WebSocket frame, bytes: a message is at most 4 KiB.
 WS_MAX_BYTES = 65536
+#: Longest request line plus headers, bytes (h11's default is 16 KiB as well; said here).
+MAX_HEADER_BYTES = 16384
+#: An idle keep-alive connection is closed after this long, s.
+KEEP_ALIVE_S = 5
 
 
 def run(args) -> int:
@@ -36,9 +46,15 @@ def run(args) -> int:
                          f"({_MISSING} is missing)")
     campaign = dataclasses.replace(campaign, host=host, port=port)
     logging.basicConfig(level=logging.INFO, format="kiseki serve: %(message)s")
-    app = create_app(campaign)
+    # the log is opened (locked) and replayed before the server starts, so that any fault
+    # in it is one line and exit 2, not a traceback of the server's start-up
+    app = create_app(campaign, service=Service(campaign))
+    raise_file_limit()
+    cap = connection_cap(campaign.max_connections)
     print(f"kiseki serve: {len(campaign.sensors)} station(s), log {campaign.log_path}; "
           f"dashboard http://{host}:{port}/", flush=True)
     uvicorn.run(app, host=host, port=port, ws_max_size=WS_MAX_BYTES, log_level="warning",
-                access_log=False)
+                access_log=False, http=guarded_protocol(campaign.header_timeout_s, cap),
+                backlog=BACKLOG, timeout_keep_alive=KEEP_ALIVE_S,
+                h11_max_incomplete_event_size=MAX_HEADER_BYTES)
     return 0

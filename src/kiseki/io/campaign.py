@@ -19,6 +19,9 @@ One TOML file::
     max_future_s = 10.0               # refuse epochs this far ahead of the wall clock
     max_gap_s = 600.0                 # ... or this far ahead of the latest accepted epoch
     viewer_token = "..."
+    header_timeout_s = 10.0           # a connection's request headers complete within this
+    body_timeout_s = 10.0             # ... and its body
+    max_connections = 1000            # open at once (kept below the process's file limit)
 
     [landing]                         # optional: predict the landing (needs a vehicle)
     interval_s = 5.0
@@ -62,7 +65,8 @@ LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
 MIN_TOKEN_CHARS = 16
 
 SERVICE_KEYS = ("host", "port", "log", "reorder_window_s", "publish_rate_hz", "idle_flush_s",
-                "max_future_s", "max_gap_s", "viewer_token")
+                "max_future_s", "max_gap_s", "viewer_token", "header_timeout_s",
+                "body_timeout_s", "max_connections")
 LANDING_KEYS = ("interval_s", "method", "samples", "ground_height_m", "drag_table",
                 "sigma_ln_cd", "canopy_height_m", "sigma_canopy_height_m", "canopy_speed_m_s",
                 "sigma_canopy_speed_m_s")
@@ -98,6 +102,9 @@ class Campaign:
     max_future_s: float = 10.0
     max_gap_s: float = 600.0
     viewer_token: str | None = None
+    header_timeout_s: float = 10.0
+    body_timeout_s: float = 10.0
+    max_connections: int = 1000
     landing: LandingSettings | None = None
     extra: dict = field(default_factory=dict)
 
@@ -182,7 +189,17 @@ def read_campaign(path: str | Path) -> Campaign:
         idle_flush_s=s.number("idle_flush_s", 5.0, minimum=0.0, maximum=3600.0),
         max_future_s=s.number("max_future_s", 10.0, minimum=0.0),
         max_gap_s=s.number("max_gap_s", 600.0, positive=True),
-        viewer_token=viewer, landing=landing)
+        viewer_token=viewer,
+        header_timeout_s=s.number("header_timeout_s", 10.0, positive=True, maximum=600.0),
+        body_timeout_s=s.number("body_timeout_s", 10.0, positive=True, maximum=600.0),
+        max_connections=_max_connections(s), landing=landing)
+
+
+def _max_connections(s: Fields) -> int:
+    value = s.integer("max_connections", 1000, minimum=1)
+    if value > 100_000:
+        raise s.error("max_connections", f"must be <= 100000, got {value}")
+    return value
 
 
 def _landing(t: Fields, vehicle: Vehicle | None) -> LandingSettings:

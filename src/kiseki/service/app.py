@@ -50,8 +50,9 @@ from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.descent.predict import predict_landing
 from kiseki.descent.start import CartesianStart
 from kiseki.io.campaign import Campaign
-from kiseki.service.core import LiveCore
-from kiseki.service.log import MeasurementLog
+from kiseki.service.connections import quiet_loop_errors
+from kiseki.service.core import Ack, LiveCore, unavailable
+from kiseki.service.log import LogUnavailable, MeasurementLog
 from kiseki.service.protocol import Refusal
 from kiseki.service.publish import Publisher
 
@@ -59,6 +60,11 @@ LOG = logging.getLogger("kiseki.service")
 STATIC = Path(__file__).parent / "static"
 #: Largest HTTP body, bytes (about 6,000 measurements).
 MAX_BODY_BYTES = 1 << 20
+#: Most lines in one POST (counted before any is parsed; a pipelined sender's batch is far
+#: smaller). Each line costs up to a few ms of filtering, so a request's work is bounded.
+MAX_LINES_PER_POST = 1000
+#: A long POST gives the event loop back after this many lines (other requests, the feed).
+YIELD_EVERY_LINES = 32
 #: Heartbeat of the viewer feed when nothing changes, s.
 HEARTBEAT_S = 1.0
 #: Points of the landing track kept in a snapshot.
@@ -129,12 +135,17 @@ class GroupCommit:
         self.durable = log.count
         self._task: asyncio.Task | None = None
 
-    async def until(self, n: int | None) -> None:
-        """Return once record ``n`` (and all before it) is on disk."""
+    async def until(self, n: int | None) -> LogUnavailable | None:
+        """Return once record ``n`` (and all before it) is on disk: None, or why it could
+        not be made durable (then it must not be acknowledged)."""
         while n is not None and self.durable <= n:
             if self._task is None:
                 self._task = asyncio.create_task(self._sync())
-            await asyncio.shield(self._task)
+            try:
+                await asyncio.shield(self._task)
+            except LogUnavailable as exc:
+                return exc
+        return None
 
     async def _sync(self) -> None:
         try:
@@ -185,8 +196,16 @@ class Service:
                 await t
         if self._pool is not None:
             self._pool.shutdown(wait=False, cancel_futures=True)
-        self.log.sync()
+        with contextlib.suppress(LogUnavailable):  # said to the stations already
+            self.log.sync()
         self.log.close()
+
+    def not_durable(self, ack: Ack, exc: LogUnavailable, peer: str) -> Ack:
+        """``ack`` if it was not a record waiting for the fsync that failed, else the
+        refusal the station gets instead (it sends the message again)."""
+        if not ack.ok or ack.n is None:
+            return ack
+        return self.core.refuse(unavailable(exc), peer, ack.seq)
 
     def updated(self, received_unix_s: float) -> None:
         """New epochs were processed: publish soon (the receipt time measures the lag)."""
@@ -233,7 +252,7 @@ class Service:
                 now = self.clock()
                 if core.flush(now):
                     self.updated(now)
-                await self.commit.until(self.log.count - 1)
+                await self.commit.until(self.log.count - 1)  # a failure: said per message
 
     async def _landing_loop(self) -> None:
         settings = self.campaign.landing
@@ -274,13 +293,26 @@ class Service:
                 "filter_errors": self.core.filter_errors[-10:]}
 
 
-def create_app(campaign: Campaign, clock=time.time) -> Starlette:
-    """The Starlette application of ``campaign`` (log opened and replayed on start-up)."""
+async def _read_body(request: Request) -> bytearray | None:
+    """The body, or None once it is over :data:`MAX_BODY_BYTES`."""
+    body = bytearray()
+    async for chunk in request.stream():
+        body += chunk
+        if len(body) > MAX_BODY_BYTES:
+            return None
+    return body
+
+
+def create_app(campaign: Campaign, clock=time.time, service: Service | None = None
+               ) -> Starlette:
+    """The Starlette application of ``campaign``: ``service`` (its log opened and replayed),
+    else one made on start-up."""
     holder: dict[str, Service] = {}
 
     @contextlib.asynccontextmanager
     async def lifespan(app):
-        svc = Service(campaign, clock)
+        quiet_loop_errors(asyncio.get_running_loop())
+        svc = service if service is not None else Service(campaign, clock)
         holder["svc"] = svc
         app.state.service = svc
         await svc.start()
@@ -328,30 +360,48 @@ def create_app(campaign: Campaign, clock=time.time) -> Starlette:
             r = Refusal("too_large", f"a request body is at most {MAX_BODY_BYTES} bytes")
             s.core.refuse(r, peer)
             return JSONResponse(r.as_json(), status_code=413)
-        body = bytearray()
-        async for chunk in request.stream():
-            body += chunk
-            if len(body) > MAX_BODY_BYTES:
-                r = Refusal("too_large", f"a request body is at most {MAX_BODY_BYTES} bytes")
-                s.core.refuse(r, peer)
-                return JSONResponse(r.as_json(), status_code=413)
-        acks, updated, last = [], False, None
+        try:
+            async with asyncio.timeout(campaign.body_timeout_s):
+                body = await _read_body(request)
+        except TimeoutError:
+            r = Refusal("timeout", f"the request body did not arrive within "
+                                   f"{campaign.body_timeout_s:g} s")
+            s.core.refuse(r, peer)
+            return JSONResponse(r.as_json(), status_code=408, headers={"Connection": "close"})
+        if body is None:
+            r = Refusal("too_large", f"a request body is at most {MAX_BODY_BYTES} bytes")
+            s.core.refuse(r, peer)
+            return JSONResponse(r.as_json(), status_code=413)
+        if body.count(b"\n") >= MAX_LINES_PER_POST:  # counted before any line is parsed
+            r = Refusal("too_large", f"a request holds at most {MAX_LINES_PER_POST} lines "
+                                     "(send more requests)")
+            s.core.refuse(r, peer)
+            return JSONResponse(r.as_json(), status_code=413)
+        acks: list[Ack] = []
+        updated, last = False, None
         for line in bytes(body).split(b"\n"):
             if not line.strip():
                 continue
+            if len(acks) % YIELD_EVERY_LINES == YIELD_EVERY_LINES - 1:
+                await asyncio.sleep(0)  # let other requests and the feed in between
             ack = s.core.submit_authenticated(station, line, peer, received)
             updated |= bool(ack.updates)
             last = ack.n if ack.n is not None else last
-            acks.append(ack.as_json())
+            acks.append(ack)
         if updated:
             s.updated(received)
-        await s.commit.until(last)  # on disk before anyone hears it was accepted
+        failed = await s.commit.until(last)  # on disk before anyone hears it was accepted
+        if failed is not None:
+            acks = [s.not_durable(a, failed, peer) for a in acks]
         if not acks:
             r = Refusal("malformed", "no message in the request body")
             s.core.refuse(r, peer)
             return JSONResponse(r.as_json(), status_code=422)
-        ok = all(a["ok"] for a in acks)
-        return JSONResponse({"ok": ok, "acks": acks}, status_code=200 if ok else 422)
+        answers = [a.as_json() for a in acks]
+        ok = all(a.ok for a in acks)
+        code = (200 if ok else 503 if any(a.reason == "unavailable" for a in acks) else 422)
+        return JSONResponse({"ok": ok, "acks": answers}, status_code=code,
+                            headers={"Retry-After": "1"} if code == 503 else None)
 
     async def station_ws(ws: WebSocket) -> None:
         s = svc()
@@ -372,7 +422,9 @@ def create_app(campaign: Campaign, clock=time.time) -> Starlette:
                 ack = s.core.submit_authenticated(station, text, peer, received)
                 if ack.updates:
                     s.updated(received)
-                await s.commit.until(ack.n)  # on disk before the acknowledgement
+                failed = await s.commit.until(ack.n)  # on disk before the acknowledgement
+                if failed is not None:
+                    ack = s.not_durable(ack, failed, peer)
                 await ws.send_text(dumps(ack.as_json()))
         except (WebSocketDisconnect, RuntimeError):
             return

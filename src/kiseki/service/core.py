@@ -32,7 +32,7 @@ import numpy as np
 from kiseki.errors import InputError
 from kiseki.estimation.tracker import Tracker, TrackerUpdate
 from kiseki.io.campaign import Campaign
-from kiseki.service.log import MeasurementLog
+from kiseki.service.log import LogUnavailable, MeasurementLog
 from kiseki.service.protocol import REASONS, Message, Refusal, parse_message
 
 LOG = logging.getLogger("kiseki.service")
@@ -196,8 +196,11 @@ class LiveCore:
         received = self.clock() if received_unix_s is None else received_unix_s
         n = None
         if self.log is not None:
-            n = self.log.append({"received_unix_s": received, "event": "measurement",
-                                 "message": msg.record}, sync=self.sync)
+            try:
+                n = self.log.append({"received_unix_s": received, "event": "measurement",
+                                     "message": msg.record}, sync=self.sync)
+            except LogUnavailable as exc:
+                return self.refuse(unavailable(exc), peer, msg.seq)
         updates = self._apply(msg, received)
         return Ack(True, msg.seq, n=n, updates=updates)
 
@@ -207,7 +210,12 @@ class LiveCore:
             return []
         received = self.clock() if received_unix_s is None else received_unix_s
         if self.log is not None:
-            self.log.append({"received_unix_s": received, "event": "flush"}, sync=self.sync)
+            try:
+                self.log.append({"received_unix_s": received, "event": "flush"},
+                                sync=self.sync)
+            except LogUnavailable as exc:  # not flushed: a replay must do what was logged
+                LOG.warning("the reorder window was not flushed: %s", unavailable(exc).detail)
+                return []
         return self._flush()
 
     def _flush(self) -> list[TrackerUpdate]:
@@ -289,6 +297,12 @@ class LiveCore:
             return None
         u = self.tracker.updates[-1]
         return u.x, u.p
+
+
+def unavailable(exc: LogUnavailable) -> Refusal:
+    """The refusal of a message the log could not take (the station sends it again)."""
+    return Refusal("unavailable", f"the service cannot write its log ({exc.reason}): not "
+                                  "accepted, send it again later")
 
 
 def _epoch_key(msg: Message) -> int:

@@ -40,7 +40,8 @@ ALLOWED_KEYS = frozenset(("sensor", "seq", "epoch", "ra_deg", "dec_deg", "az_deg
                           "sigma_arcsec", "sigma_deg", "flag", "frame"))
 #: Reasons a message is refused (the counters of ``/api/v1/status``).
 REASONS = ("unknown_station", "bad_token", "malformed", "out_of_range", "far_future",
-           "duplicate_epoch", "wrong_kind", "too_large")
+           "duplicate_epoch", "wrong_kind", "too_large", "timeout",
+           "unavailable")
 
 
 class Refusal(Exception):
