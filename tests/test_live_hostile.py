@@ -243,3 +243,66 @@ def test_a_fault_in_the_log_at_start_is_one_line(tmp_path, sim, capsys, line):
     assert main(["serve", str(path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "log.jsonl" in err[0] and "Traceback" not in err[0], err
+
+
+# -- acknowledged, then discarded --------------------------------------------------------
+
+from kiseki.service.core import LiveCore  # noqa: E402
+from kiseki.service.log import MeasurementLog  # noqa: E402
+
+
+def _submit(core, m):
+    return core.submit(m["sensor"], headers(m["sensor"])["Authorization"][7:], json.dumps(m))
+
+
+def test_a_rebooted_station_is_told_not_ok(tmp_path, sim):
+    """A station that starts its seq again at 0 after a reboot sends new measurements under
+    accepted numbers: refused (seq_reused, with next_seq), never 'ok, duplicate'."""
+    msgs = [m for m in messages(sim) if m["sensor"] == "WOOMERA"]
+    core = LiveCore(read_campaign(write_campaign(tmp_path, sim)),
+                    MeasurementLog.open(tmp_path / "log.jsonl"))
+    for m in msgs[:10]:
+        assert _submit(core, m).ok
+    assert _submit(core, msgs[3]).duplicate  # a resent message: a duplicate, as before
+    rebooted = {**msgs[10], "seq": 0}
+    ack = _submit(core, rebooted)
+    assert not ack.ok and ack.reason == "seq_reused" and ack.as_json()["next_seq"] == 10
+    assert core.log.count == 10 and core.duplicates == 1
+    assert _submit(core, {**rebooted, "seq": 10}).ok  # told where to carry on, it is taken
+    core.log.close()
+
+
+@pytest.mark.parametrize("epoch", ["20100613T135156", "2010-06-13T13",
+                                   "2010-06-13T13:51:56,5", "2010-06-13T13:51:56.5+01:00"])
+def test_epochs_the_filter_refuses_are_refused_before_the_log(tmp_path, sim, epoch):
+    m = messages(sim)[0]
+    core = LiveCore(read_campaign(write_campaign(tmp_path, sim)),
+                    MeasurementLog.open(tmp_path / "log.jsonl"))
+    ack = _submit(core, {**m, "epoch": epoch})
+    assert not ack.ok and ack.reason == "malformed" and "'epoch'" in ack.error
+    assert core.log.count == 0 and not core.filter_errors
+    core.log.close()
+
+
+def test_an_epoch_repeated_within_a_microsecond_is_a_duplicate_epoch(tmp_path, sim):
+    """0.1 us earlier under a new seq is the tracker's same epoch: refused, not accepted and
+    then every station's measurements at that epoch dropped."""
+    msgs = messages(sim)
+    core = LiveCore(read_campaign(write_campaign(tmp_path, sim)))
+    m = {**msgs[0], "epoch": "2010-06-13T13:51:39.6034295Z"}  # on a microsecond's edge
+    assert _submit(core, m).ok
+    again = {**m, "seq": 1, "epoch": _shift_us(m["epoch"], -0.1)}
+    ack = _submit(core, again)
+    assert not ack.ok and ack.reason == "duplicate_epoch", ack
+    for other in msgs[3:60]:  # (msgs[0] itself now has the same epoch as m)
+        assert _submit(core, other).ok
+    core.flush()
+    assert not core.filter_errors and core.tracker.late == 0
+
+
+def _shift_us(epoch: str, us: float) -> str:
+    from astropy.time import Time, TimeDelta
+
+    t = Time(epoch.rstrip("Z"), scale="utc") + TimeDelta(us * 1e-6, format="sec")
+    t.precision = 9
+    return t.isot + "Z"

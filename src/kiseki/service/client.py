@@ -125,13 +125,16 @@ def stream(sched: Scheduled, url: str, tokens: dict[str, str], speed: float = 1.
         while True:
             try:
                 status, ans = conns[msg["sensor"]].post(body)
-                break
-            except (OSError, http.client.HTTPException) as exc:
-                if time.monotonic() > give_up:
-                    raise InputError(f"cannot reach the service at {url} ({exc})",
-                                     field="--to") from None
-                rep.retries += 1
-                time.sleep(0.2)
+                if status != 503:  # 503: the service could not log it (a full disk): again
+                    break
+                exc = ans.get("acks", [ans])[0].get("error", "503")
+            except (OSError, http.client.HTTPException) as e:
+                exc = e
+            if time.monotonic() > give_up:
+                raise InputError(f"cannot reach the service at {url} ({exc})",
+                                 field="--to") from None
+            rep.retries += 1
+            time.sleep(0.2)
         rep.sent += 1
         if status == 401:
             raise InputError(f"the service refused station {msg['sensor']!r}: "

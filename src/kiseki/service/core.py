@@ -9,7 +9,10 @@ a time, from one thread. :meth:`LiveCore.submit` does, in order:
    stream: the message names the token's station, its epoch is not far in the future (of the
    wall clock, or of the latest accepted epoch), the station has no other message at that
    epoch, and it keeps one kind of measurement (angles or bearings);
-3. a repeat of an accepted ``(sensor, seq)`` is acknowledged as a duplicate and dropped;
+3. a repeat of an accepted ``(sensor, seq)`` is acknowledged as a duplicate and dropped when
+   it is the same message; a different message under an accepted seq (a station that
+   rebooted and counts from 0 again) is refused as ``seq_reused`` with ``next_seq``, never
+   acknowledged and dropped;
 4. the message is appended to the log (fsync'd), and only then acknowledged;
 5. it goes to the :class:`~kiseki.Tracker` (reorder window), whose updates are kept.
 
@@ -21,6 +24,7 @@ feeds a log's records back through step 5 alone, which rebuilds the same estimat
 from __future__ import annotations
 
 import hmac
+import json
 import logging
 import time
 import warnings
@@ -70,10 +74,14 @@ class Ack:
     reason: str | None = None
     error: str | None = None
     updates: list[TrackerUpdate] = field(default_factory=list)
+    next_seq: int | None = None  # for seq_reused: where the station carries on
 
     def as_json(self) -> dict:
         if not self.ok:
-            return {"ok": False, "seq": self.seq, "reason": self.reason, "error": self.error}
+            out = {"ok": False, "seq": self.seq, "reason": self.reason, "error": self.error}
+            if self.next_seq is not None:
+                out["next_seq"] = self.next_seq
+            return out
         out = {"ok": True, "seq": self.seq}
         if self.duplicate:
             out["duplicate"] = True
@@ -100,7 +108,9 @@ class LiveCore:
                                       reorder_window_s=campaign.reorder_window_s)
         self._tokens = {sid: tok.encode("utf-8") for sid, tok in campaign.tokens.items()}
         self.stations = {s.id: StationStats() for s in campaign.sensors}
-        self._seen: dict[str, set[int]] = {s.id: set() for s in campaign.sensors}
+        # seq -> a fingerprint of the accepted message: a repeat is a duplicate only when it
+        # is the same message (a rebooted station that starts again from 0 is told)
+        self._seen: dict[str, dict[int, int]] = {s.id: {} for s in campaign.sensors}
         self._epochs: dict[str, dict[int, int]] = {s.id: {} for s in campaign.sensors}
         self.refused: Counter = Counter({r: 0 for r in REASONS})
         self.accepted = 0
@@ -158,8 +168,10 @@ class LiveCore:
                                         f"{msg.epoch_unix_s - self.latest_epoch_unix_s:.1f} s "
                                         f"after the latest accepted one (at most "
                                         f"{c.max_gap_s:g} s)")
-        other = self._epochs[station].get(_epoch_key(msg))
-        if other is not None:
+        key = _epoch_key(msg)
+        other = next((self._epochs[station][k] for k in (key, key - 1, key + 1)
+                      if k in self._epochs[station]), None)
+        if other is not None:  # within the tracker's 1 us: it would be the same epoch
             raise Refusal("duplicate_epoch", f"station {station!r} already sent a measurement "
                                              f"at {msg.epoch} (seq {other})")
         kind = "bearing" if msg.kind == "AZ" else "radec"
@@ -186,9 +198,18 @@ class LiveCore:
             msg = parse_message(text)
         except Refusal as r:
             return self.refuse(r, peer)
-        if msg.sensor == station and msg.seq in self._seen[station]:
-            self.duplicates += 1
-            return Ack(True, msg.seq, duplicate=True)
+        seen = self._seen.get(msg.sensor) if msg.sensor == station else None
+        if seen is not None and msg.seq in seen:
+            if seen[msg.seq] == _fingerprint(msg):
+                self.duplicates += 1
+                return Ack(True, msg.seq, duplicate=True)
+            nxt = max(seen) + 1
+            ack = self.refuse(Refusal(
+                "seq_reused", f"seq {msg.seq} of station {station!r} was accepted for another "
+                              f"measurement; after a restart a station carries on from seq "
+                              f"{nxt} (not from 0)"), peer, msg.seq)
+            ack.next_seq = nxt
+            return ack
         try:
             self._check_stream(station, msg)
         except Refusal as r:
@@ -254,7 +275,7 @@ class LiveCore:
 
     def _apply(self, msg: Message, received_unix_s: float) -> list[TrackerUpdate]:
         st = self.stations[msg.sensor]
-        self._seen[msg.sensor].add(msg.seq)
+        self._seen[msg.sensor][msg.seq] = _fingerprint(msg)
         self._epochs[msg.sensor][_epoch_key(msg)] = msg.seq
         st.count += 1
         st.last_receipt_unix_s = received_unix_s
@@ -303,6 +324,11 @@ def unavailable(exc: LogUnavailable) -> Refusal:
     """The refusal of a message the log could not take (the station sends it again)."""
     return Refusal("unavailable", f"the service cannot write its log ({exc.reason}): not "
                                   "accepted, send it again later")
+
+
+def _fingerprint(msg: Message) -> int:
+    """What tells a resent message from a new one under the same seq."""
+    return hash(json.dumps(msg.record, sort_keys=True, separators=(",", ":")))
 
 
 def _epoch_key(msg: Message) -> int:

@@ -19,9 +19,11 @@ sentence for the station's operator. Nothing here knows about sockets or files.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import math
+import re
 from dataclasses import dataclass
 from datetime import datetime
 
@@ -41,7 +43,7 @@ ALLOWED_KEYS = frozenset(("sensor", "seq", "epoch", "ra_deg", "dec_deg", "az_deg
 #: Reasons a message is refused (the counters of ``/api/v1/status``).
 REASONS = ("unknown_station", "bad_token", "malformed", "out_of_range", "far_future",
            "duplicate_epoch", "wrong_kind", "too_large", "timeout",
-           "unavailable")
+           "unavailable", "seq_reused")
 
 
 class Refusal(Exception):
@@ -178,15 +180,23 @@ def _iers_mjd_range() -> tuple[float, float]:
 _MJD_UNIX = 40587.0
 
 
+#: The common form of an epoch, which :func:`datetime.fromisoformat` and astropy's ``isot``
+#: read alike. ``fromisoformat`` alone also reads forms astropy refuses (``20100613T135156``,
+#: ``2010-06-13T13``, a comma decimal), which the filter would then refuse after the message
+#: was logged and acknowledged.
+_COMMON_EPOCH = re.compile(r"\d{4}-\d{2}-\d{2}T\d{2}:\d{2}:\d{2}(\.\d{1,9})?Z?", re.ASCII)
+
+
 def _epoch_unix_s(epoch: str) -> float:
     """POSIX seconds of an ISO 8601 UTC epoch, refused if it is not one or lies outside the
-    bundled Earth orientation tables. The common form goes through :mod:`datetime` (an
-    astropy parse costs about ten times more per message); anything else (a leap second,
-    another form astropy reads) through :func:`kiseki.epochs.parse_utc`, as files do."""
-    try:
-        dt = datetime.fromisoformat(epoch[:-1] if epoch.endswith("Z") else epoch)
-    except ValueError:
-        dt = None
+    bundled Earth orientation tables. Exactly the epochs the filter takes
+    (:func:`kiseki.epochs.parse_utc`, as files): the common form goes through
+    :mod:`datetime` (an astropy parse costs about ten times more per message), anything else
+    (a leap second, another form astropy reads) through ``parse_utc`` itself."""
+    dt = None
+    if _COMMON_EPOCH.fullmatch(epoch):
+        with contextlib.suppress(ValueError):  # e.g. second 60: astropy decides
+            dt = datetime.fromisoformat(epoch[:-1] if epoch.endswith("Z") else epoch)
     if dt is not None and dt.tzinfo is None:
         unix_s = (dt - datetime(1970, 1, 1)).total_seconds()
         lo, hi = _iers_mjd_range()
