@@ -77,7 +77,9 @@ def test_idle_sockets_slow_bodies_and_a_second_service(tmp_path, sim):
                        f"\r\nX-Kiseki-Station: WOOMERA\r\nAuthorization: {h['Authorization']}"
                        "\r\n\r\n").encode() + b"{" * 10)
             t0 = time.monotonic()
-            answer = s.recv(4096)
+            answer = b""
+            while chunk := s.recv(4096):  # the service closes after its answer
+                answer += chunk
             assert answer.startswith(b"HTTP/1.1 408") and b'"timeout"' in answer, answer
             assert time.monotonic() - t0 < 5.0
         # the idle ones: closed by the service within header_timeout_s (and a margin)
@@ -98,6 +100,16 @@ def test_idle_sockets_slow_bodies_and_a_second_service(tmp_path, sim):
         err = second.stderr.strip().splitlines()
         assert len(err) == 1 and "another" in err[0] and "log.jsonl" in err[0], err
         assert _post(url, msgs[1])[0] == 200
+        # a text frame that is not UTF-8: closed with a close frame, no traceback
+        from websockets.exceptions import ConnectionClosed
+        from websockets.sync.client import connect
+
+        with connect(f"ws://127.0.0.1:{port}/ws/station", open_timeout=5,
+                     additional_headers=headers("WOOMERA")) as ws:
+            ws.send(b"\xff\xfe{}", text=True)
+            with pytest.raises(ConnectionClosed) as closed:
+                ws.recv(timeout=5)
+            assert closed.value.rcvd is not None, "no close frame"
     finally:
         for s in idle:
             s.close()
@@ -306,3 +318,40 @@ def _shift_us(epoch: str, us: float) -> str:
     t = Time(epoch.rstrip("Z"), scale="utc") + TimeDelta(us * 1e-6, format="sec")
     t.precision = 9
     return t.isot + "Z"
+
+
+# -- no tracebacks: numbers that overflow, frames of the wrong kind, tokens, sigmas -------
+
+def test_values_that_would_overflow_and_sigmas_below_a_mas(tmp_path, sim):
+    m = messages(sim)[0]
+    with TestClient(create_app(read_campaign(write_campaign(tmp_path, sim)))) as client:
+        for body, reason, says in [
+            (json.dumps(m).replace(str(m["ra_deg"]), "9" * 400), "malformed", "400 digits"),
+            (json.dumps(m).replace(str(m["ra_deg"]), "9" * 5000), "too_large", "4096 bytes"),
+            (json.dumps({**m, "seq": 10**400}), "malformed", "'seq'"),
+            (json.dumps({**m, "sigma_arcsec": 1e-9}), "out_of_range", "1 mas"),
+        ]:
+            r = client.post("/api/v1/measurements", content=body, headers=headers(m["sensor"]))
+            assert r.status_code == 422, r.text
+            ack = r.json()["acks"][0]
+            assert ack["reason"] == reason and says in ack["error"], ack
+            assert len(ack["error"]) < 300
+        with client.websocket_connect("/ws/station", headers=headers(m["sensor"])) as ws:
+            ws.send_bytes(json.dumps(m).encode())
+            ack = json.loads(ws.receive_text())
+            assert ack["reason"] == "malformed" and "binary frame" in ack["error"]
+            ws.send_text(json.dumps(m).replace(str(m["ra_deg"]), "9" * 400))
+            assert json.loads(ws.receive_text())["reason"] == "malformed"
+            ws.send_text(json.dumps(m))
+            assert json.loads(ws.receive_text())["ok"] is True
+        assert client.get("/api/v1/status").json()["counters"]["accepted"] == 1
+
+
+def test_a_campaign_token_that_can_never_authenticate_is_refused(tmp_path, sim):
+    from live_helpers import TOKENS
+
+    from kiseki.errors import InputError
+
+    for bad in ("wöomera-token-000000003", "woomera token 000000003"):
+        with pytest.raises(InputError, match="tokens.WOOMERA.*printable ASCII"):
+            read_campaign(write_campaign(tmp_path, sim, tokens={**TOKENS, "WOOMERA": bad}))

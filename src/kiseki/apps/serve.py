@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import logging.config
 
 from kiseki.errors import InputError
 from kiseki.io.campaign import LOOPBACK_HOSTS, read_campaign
@@ -34,6 +35,33 @@ MAX_HEADER_BYTES = 16384
 KEEP_ALIVE_S = 5
 
 
+class OneLine(logging.Filter):
+    """Every log record as one line: an exception's traceback becomes its type and message
+    (uvicorn logs some peers' faults, an invalid UTF-8 frame for one, with a traceback)."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if record.exc_info:
+            exc = record.exc_info[1]
+            record.msg = f"{record.getMessage()} ({type(exc).__name__}: {exc})"
+            record.args = None
+            record.exc_info = record.exc_text = None
+        record.stack_info = None
+        return True
+
+
+#: uvicorn's and kiseki's messages, one line each, prefixed like kiseki's own.
+LOG_CONFIG = {
+    "version": 1, "disable_existing_loggers": False,
+    "filters": {"one_line": {"()": OneLine}},
+    "formatters": {"plain": {"format": "kiseki serve: %(message)s"}},
+    "handlers": {"stderr": {"class": "logging.StreamHandler", "formatter": "plain",
+                            "filters": ["one_line"], "stream": "ext://sys.stderr"}},
+    "loggers": {"uvicorn": {"handlers": ["stderr"], "level": "WARNING", "propagate": False},
+                "uvicorn.access": {"handlers": [], "level": "WARNING", "propagate": False},
+                "kiseki": {"handlers": ["stderr"], "level": "INFO", "propagate": False}},
+}
+
+
 def run(args) -> int:
     campaign = read_campaign(args.campaign)
     host = args.host or campaign.host
@@ -45,16 +73,17 @@ def run(args) -> int:
         raise InputError(f"kiseki serve needs the serve extra: pip install 'kiseki[serve]' "
                          f"({_MISSING} is missing)")
     campaign = dataclasses.replace(campaign, host=host, port=port)
-    logging.basicConfig(level=logging.INFO, format="kiseki serve: %(message)s")
     # the log is opened (locked) and replayed before the server starts, so that any fault
     # in it is one line and exit 2, not a traceback of the server's start-up
     app = create_app(campaign, service=Service(campaign))
+    logging.config.dictConfig(LOG_CONFIG)
     raise_file_limit()
     cap = connection_cap(campaign.max_connections)
     print(f"kiseki serve: {len(campaign.sensors)} station(s), log {campaign.log_path}; "
           f"dashboard http://{host}:{port}/", flush=True)
     uvicorn.run(app, host=host, port=port, ws_max_size=WS_MAX_BYTES, log_level="warning",
-                access_log=False, http=guarded_protocol(campaign.header_timeout_s, cap),
+                access_log=False, log_config=LOG_CONFIG,
+                http=guarded_protocol(campaign.header_timeout_s, cap),
                 backlog=BACKLOG, timeout_keep_alive=KEEP_ALIVE_S,
                 h11_max_incomplete_event_size=MAX_HEADER_BYTES)
     return 0

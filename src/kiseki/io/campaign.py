@@ -115,6 +115,9 @@ class Campaign:
 
 def _secret(t: Fields, key: str) -> str:
     value = t.string(key)
+    if not all(33 <= ord(c) < 127 for c in value):  # it travels in an HTTP header
+        raise t.error(key, "a token is printable ASCII without spaces (it travels in an "
+                           "HTTP header, where other characters never match)")
     if len(value) < MIN_TOKEN_CHARS:
         raise t.error(key, f"a token needs at least {MIN_TOKEN_CHARS} characters, got "
                            f"{len(value)}")

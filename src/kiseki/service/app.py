@@ -65,6 +65,9 @@ MAX_BODY_BYTES = 1 << 20
 MAX_LINES_PER_POST = 1000
 #: A long POST gives the event loop back after this many lines (other requests, the feed).
 YIELD_EVERY_LINES = 32
+#: Acknowledgements a WebSocket station may have outstanding (it sends without waiting);
+#: beyond them its frames wait, which the station feels as back-pressure.
+WS_PIPELINE = 256
 #: Heartbeat of the viewer feed when nothing changes, s.
 HEARTBEAT_S = 1.0
 #: Points of the landing track kept in a snapshot.
@@ -167,8 +170,6 @@ class Service:
         self.core.log = self.log
         self.commit = GroupCommit(self.log)
         self.replayed = replayed
-        if replayed:
-            LOG.warning("replayed %d log record(s) from %s", replayed, campaign.log_path)
         self.publisher = Publisher(self.core)
         self.viewers: set[WebSocket] = set()
         self.lags_s: deque = deque(maxlen=200_000)
@@ -181,6 +182,9 @@ class Service:
 
     # -- background -----------------------------------------------------------------------
     async def start(self) -> None:
+        if self.replayed:
+            LOG.warning("replayed %d log record(s) from %s", self.replayed,
+                        self.campaign.log_path)
         self._dirty = asyncio.Event()
         self._tasks = [asyncio.create_task(self._publish_loop()),
                        asyncio.create_task(self._idle_loop())]
@@ -303,6 +307,21 @@ async def _read_body(request: Request) -> bytearray | None:
     return body
 
 
+async def _send_acks(s: Service, ws: WebSocket, acks: asyncio.Queue, peer: str) -> None:
+    """A station's acknowledgements in order, each once its record is on disk."""
+    gone = False
+    while (ack := await acks.get()) is not None:
+        if gone:  # keep taking them, so that the receiving side never waits on a full queue
+            continue
+        failed = await s.commit.until(ack.n)
+        if failed is not None:
+            ack = s.not_durable(ack, failed, peer)
+        try:
+            await ws.send_text(dumps(ack.as_json()))
+        except (WebSocketDisconnect, RuntimeError, OSError):
+            gone = True  # what it did not hear it resends
+
+
 def create_app(campaign: Campaign, clock=time.time, service: Service | None = None
                ) -> Starlette:
     """The Starlette application of ``campaign``: ``service`` (its log opened and replayed),
@@ -415,19 +434,34 @@ def create_app(campaign: Campaign, clock=time.time, service: Service | None = No
             await ws.send_text(dumps(r.as_json()))
             await ws.close(code=1008, reason=r.reason)
             return
+        # frames are taken as they come (a station may send without waiting: pipelined);
+        # each acknowledgement goes back in order once the fsync covering it is done
+        acks: asyncio.Queue = asyncio.Queue(WS_PIPELINE)
+        sender = asyncio.create_task(_send_acks(s, ws, acks, peer))
         try:
             while True:
-                text = await ws.receive_text()
+                frame = await ws.receive()
+                if frame["type"] == "websocket.disconnect":
+                    break
                 received = s.clock()
-                ack = s.core.submit_authenticated(station, text, peer, received)
+                if frame.get("text") is None:
+                    ack = s.core.refuse(Refusal("malformed", "a binary frame: send each message "
+                                                             "as a text frame (UTF-8 JSON)"), peer)
+                else:
+                    ack = s.core.submit_authenticated(station, frame["text"], peer, received)
                 if ack.updates:
                     s.updated(received)
-                failed = await s.commit.until(ack.n)  # on disk before the acknowledgement
-                if failed is not None:
-                    ack = s.not_durable(ack, failed, peer)
-                await ws.send_text(dumps(ack.as_json()))
+                await acks.put(ack)
         except (WebSocketDisconnect, RuntimeError):
-            return
+            pass
+        except Exception as exc:  # never a traceback, and a close frame for the station
+            LOG.error("station %s at %s: %s: %s", station, peer, type(exc).__name__, exc)
+            with contextlib.suppress(Exception):
+                await ws.close(code=1011, reason="internal error")
+        finally:
+            await acks.put(None)
+            with contextlib.suppress(Exception):
+                await sender
 
     async def viewer_ws(ws: WebSocket) -> None:
         s = svc()

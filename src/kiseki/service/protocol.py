@@ -30,6 +30,7 @@ from datetime import datetime
 from kiseki import _offline  # astropy offline before it is used; its EOP table
 from kiseki.epochs import check_iers_coverage, parse_utc
 from kiseki.errors import InputError
+from kiseki.io.inputs import MIN_SIGMA_ARCSEC, SIGMA_FLOOR_MESSAGE
 
 #: Longest accepted message, bytes (a measurement is about 150).
 MAX_MESSAGE_BYTES = 4096
@@ -91,9 +92,26 @@ class Message:
 
 def _number(rec: dict, key: str) -> float:
     v = rec[key]
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise Refusal("malformed", f"field '{key}': expected a finite number, got {v!r}")
-    return float(v)
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise Refusal("malformed", f"field '{key}': expected a finite number, got "
+                                   f"{_short(v)}")
+    try:
+        f = float(v)  # an integer of 400 digits does not fit a float
+    except OverflowError:
+        f = math.inf
+    if not math.isfinite(f):
+        raise Refusal("malformed", f"field '{key}': expected a finite number, got "
+                                   f"{_short(v)}")
+    return f
+
+
+def _short(v) -> str:
+    """A value for a refusal: at most 40 characters of it (an integer may have 4,000
+    digits, which Python will not even print)."""
+    if isinstance(v, int) and not isinstance(v, bool) and abs(v) > 10**30:
+        return f"an integer of about {int((v.bit_length() - 1) * math.log10(2)) + 1} digits"
+    text = repr(v)
+    return text if len(text) <= 40 else text[:37] + "..."
 
 
 def parse_message(text: str | bytes | dict) -> Message:
@@ -111,7 +129,7 @@ def parse_message(text: str | bytes | dict) -> Message:
             raise Refusal("too_large", f"a message is at most {MAX_MESSAGE_BYTES} bytes")
         try:
             rec = json.loads(text)
-        except (json.JSONDecodeError, RecursionError) as exc:
+        except (ValueError, RecursionError) as exc:  # ValueError: also a 5,000-digit number
             raise Refusal("malformed", f"not JSON ({getattr(exc, 'msg', exc)})") from exc
     else:
         rec = text
@@ -126,10 +144,12 @@ def parse_message(text: str | bytes | dict) -> Message:
             raise Refusal("malformed", f"field '{key}' missing")
     sensor = rec["sensor"]
     if not isinstance(sensor, str) or not sensor or len(sensor) > 64:
-        raise Refusal("malformed", f"field 'sensor': expected a station id, got {sensor!r}")
+        raise Refusal("malformed", f"field 'sensor': expected a station id, got "
+                                   f"{_short(sensor)}")
     seq = rec["seq"]
     if isinstance(seq, bool) or not isinstance(seq, int) or not 0 <= seq <= MAX_SEQ:
-        raise Refusal("malformed", f"field 'seq': expected an integer >= 0, got {seq!r}")
+        raise Refusal("malformed", f"field 'seq': expected an integer from 0 to 2**53, got "
+                                   f"{_short(seq)}")
     keys = rec.keys()
     if {"ra_deg", "dec_deg"} <= keys and not {"az_deg", "el_deg"} & keys:
         kind, k1, k2 = "RADEC", "ra_deg", "dec_deg"
@@ -155,16 +175,19 @@ def parse_message(text: str | bytes | dict) -> Message:
         sigma = 3600.0 * _number(rec, "sigma_deg")
     if sigma is not None and not 0.0 < sigma <= MAX_SIGMA_ARCSEC:
         raise Refusal("out_of_range", f"sigma {sigma} arcsec outside (0, {MAX_SIGMA_ARCSEC}]")
+    if sigma is not None and sigma < MIN_SIGMA_ARCSEC:  # the floor the file readers keep
+        raise Refusal("out_of_range", SIGMA_FLOOR_MESSAGE.format(sigma))
     frame = rec.get("frame", "GCRS")
     if frame not in ("GCRS", "EME2000") or (kind != "RADEC" and "frame" in rec):
-        raise Refusal("malformed", f"field 'frame': GCRS or EME2000 for RA/Dec, got {frame!r}")
+        raise Refusal("malformed", f"field 'frame': GCRS or EME2000 for RA/Dec, got "
+                                   f"{_short(frame)}")
     flag = rec.get("flag")
     if flag not in (None, "", "exclude"):
-        raise Refusal("malformed", f"field 'flag': expected \"exclude\", got {flag!r}")
+        raise Refusal("malformed", f"field 'flag': expected \"exclude\", got {_short(flag)}")
     epoch = rec["epoch"]
     if not isinstance(epoch, str) or len(epoch) > 40:
         raise Refusal("malformed", f"field 'epoch': expected an ISO 8601 UTC string, got "
-                                   f"{epoch!r}")
+                                   f"{_short(epoch)}")
     unix_s = _epoch_unix_s(epoch)
     return Message(sensor, seq, epoch, kind, a1, a2, sigma, frame, flag == "exclude",
                    unix_s, dict(rec))
