@@ -355,3 +355,38 @@ def test_a_campaign_token_that_can_never_authenticate_is_refused(tmp_path, sim):
     for bad in ("wöomera-token-000000003", "woomera token 000000003"):
         with pytest.raises(InputError, match="tokens.WOOMERA.*printable ASCII"):
             read_campaign(write_campaign(tmp_path, sim, tokens={**TOKENS, "WOOMERA": bad}))
+
+
+# -- bounded work -------------------------------------------------------------------------
+
+@pytest.mark.parametrize(("landing", "match"), [
+    ("interval_s = 1e-9", "landing.interval_s.*at least 0.5 s"),
+    ("interval_s = inf", "landing.interval_s"),
+    ("samples = 1000000000000", "landing.samples.*at most 10000"),
+    ("samples = 1.5", "landing.samples.*integer"),
+])
+def test_landing_settings_are_bounded_at_load(tmp_path, sim, landing, match):
+    from kiseki.errors import InputError
+
+    with pytest.raises(InputError, match=match):
+        read_campaign(write_campaign(tmp_path, sim, landing=landing))
+
+
+def test_a_body_of_empty_lines_is_refused_before_any_is_parsed(tmp_path, sim):
+    """1 MiB of '[]' lines (349,525 messages) blocked the event loop 6.7 s: a POST holds at
+    most MAX_LINES_PER_POST lines, counted before any is parsed."""
+    from kiseki.service.app import MAX_LINES_PER_POST
+
+    m = messages(sim)[0]
+    with TestClient(create_app(read_campaign(write_campaign(tmp_path, sim)))) as client:
+        t0 = time.perf_counter()
+        r = client.post("/api/v1/measurements", content=b"[]\n" * 349_525,
+                        headers=headers(m["sensor"]))
+        seconds = time.perf_counter() - t0
+        assert r.status_code == 413 and f"at most {MAX_LINES_PER_POST} lines" in r.json()["error"]
+        assert seconds < 1.0, seconds  # a count of newlines, not 349,525 refusals
+        r = client.post("/api/v1/measurements", content=b"[]\n" * (MAX_LINES_PER_POST - 1),
+                        headers=headers(m["sensor"]))
+        assert r.status_code == 422 and len(r.json()["acks"]) == MAX_LINES_PER_POST - 1
+        counters = client.get("/api/v1/status").json()["counters"]
+    assert counters["accepted"] == 0 and counters["refused"]["too_large"] == 1

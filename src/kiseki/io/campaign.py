@@ -64,6 +64,11 @@ LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
 #: Shortest accepted secret: 16 characters (about 95 bits for random printable text).
 MIN_TOKEN_CHARS = 16
 
+#: The shortest time between two live landing predictions, s.
+MIN_LANDING_INTERVAL_S = 0.5
+#: The most Monte Carlo samples of a live landing prediction (one every interval_s).
+MAX_LANDING_SAMPLES = 10_000
+
 SERVICE_KEYS = ("host", "port", "log", "reorder_window_s", "publish_rate_hz", "idle_flush_s",
                 "max_future_s", "max_gap_s", "viewer_token", "header_timeout_s",
                 "body_timeout_s", "max_connections")
@@ -228,8 +233,16 @@ def _landing(t: Fields, vehicle: Vehicle | None) -> LandingSettings:
                           t.number("sigma_ln_cd", 0.05, minimum=0.0), recovery, vehicle.name)
     except InputError as exc:
         raise InputError(exc.message, source=t.source, field=t._name(exc.field or "")) from exc
-    return LandingSettings(t.number("interval_s", 5.0, positive=True),
-                           method, t.integer("samples", 200, minimum=2),
+    interval = t.number("interval_s", 5.0, positive=True, maximum=86400.0)
+    if interval < MIN_LANDING_INTERVAL_S:
+        raise t.error("interval_s", f"at least {MIN_LANDING_INTERVAL_S:g} s (a prediction "
+                                    f"takes 0.1 to 0.3 s; more often only spins a core), got "
+                                    f"{interval:g}")
+    samples = t.integer("samples", 200, minimum=2)
+    if samples > MAX_LANDING_SAMPLES:
+        raise t.error("samples", f"at most {MAX_LANDING_SAMPLES} for a live prediction (one "
+                                 f"runs every interval_s), got {samples}")
+    return LandingSettings(interval, method, samples,
                            t.number("ground_height_m", 0.0, minimum=-500.0, maximum=9000.0),
                            capsule)
 
