@@ -390,3 +390,78 @@ def test_a_body_of_empty_lines_is_refused_before_any_is_parsed(tmp_path, sim):
         assert r.status_code == 422 and len(r.json()["acks"]) == MAX_LINES_PER_POST - 1
         counters = client.get("/api/v1/status").json()["counters"]
     assert counters["accepted"] == 0 and counters["refused"]["too_large"] == 1
+
+
+# -- one station's rogue clock cannot move the frontier ----------------------------------
+
+def _shift_s(epoch: str, seconds: float) -> str:
+    return _shift_us(epoch, seconds * 1e6)
+
+
+def _with_rogue(msgs, rogue, at):
+    """``msgs`` with ``rogue`` (a message of its station) inserted at index ``at``; the
+    station's later seqs are one more, as its counter would be."""
+    out = []
+    for k, m in enumerate(msgs):
+        if k == at:
+            out.append(rogue)
+        if m["sensor"] == rogue["sensor"] and k >= at:
+            m = {**m, "seq": m["seq"] + 1}
+        out.append(m)
+    return out
+
+
+def _run(tmp_path, sim, stream):
+    core = LiveCore(read_campaign(write_campaign(tmp_path, sim)),
+                    MeasurementLog.open(tmp_path / "log.jsonl"))
+    for m in stream:
+        assert _submit(core, m).ok, m
+    return core
+
+
+@pytest.mark.parametrize("epoch", ["a day early", "2000-01-01T00:00:00Z"])
+def test_a_rogue_first_message_does_not_poison_the_campaign(tmp_path, sim, epoch):
+    """A first message a day early (a camera clock unset) or stamped 2000-01-01, then the
+    real stream: every real message is filtered (none far_future, none late), the estimate
+    equals the clean one, and a restart replays the log to it again."""
+    msgs = messages(sim)
+    first = msgs[0]
+    rogue = {**first, "seq": 0,
+             "epoch": _shift_s(first["epoch"], -86400.0) if epoch == "a day early" else epoch}
+    core = _run(tmp_path, sim, _with_rogue(msgs, rogue, 0))
+    c = core.counters()
+    assert c["quarantined"] == 1 and c["held"] == 0 and c["late"] == 0
+    assert c["accepted"] == len(msgs) + 1 and c["refused_total"] == 0
+    clean = _direct(sim, msgs).updates
+    assert len(core.tracker.updates) == len(clean)
+    np.testing.assert_allclose(core.tracker.updates[-1].x, clean[-1].x, rtol=RELATIVE)
+    np.testing.assert_allclose(core.tracker.updates[-1].p, clean[-1].p, rtol=RELATIVE)
+    core.log.close()
+    again = LiveCore(read_campaign(write_campaign(tmp_path, sim)))
+    again.replay(MeasurementLog.open(tmp_path / "log.jsonl").records)
+    assert again.counters()["quarantined"] == 1
+    np.testing.assert_array_equal(again.tracker.updates[-1].x, core.tracker.updates[-1].x)
+
+
+def test_a_message_300_s_ahead_does_not_make_the_next_ones_late(tmp_path, sim):
+    msgs = messages(sim)
+    m = msgs[60]
+    rogue = {**m, "seq": m["seq"] + 1, "epoch": _shift_s(m["epoch"], 300.0)}
+    core = _run(tmp_path, sim, _with_rogue(msgs, rogue, 61))
+    c = core.counters()
+    assert c["late"] == 0 and c["held"] == 1 and c["refused_total"] == 0
+    clean = _direct(sim, msgs).updates
+    np.testing.assert_allclose(core.tracker.updates[-1].x, clean[-1].x, rtol=RELATIVE)
+
+
+def test_a_gap_in_the_pass_is_followed_when_two_stations_agree(tmp_path, sim):
+    """All stations 30 s later (the object behind a cloud): the first message after the
+    gap waits for a second station's, then both are filtered in order."""
+    msgs = messages(sim)
+    gap = [{**m, "epoch": _shift_s(m["epoch"], 30.0)} if k >= 90 else m
+           for k, m in enumerate(msgs)]
+    core = _run(tmp_path, sim, gap)
+    c = core.counters()
+    assert c["held"] == 0 and c["quarantined"] == 0 and c["late"] == 0
+    core.flush()
+    assert core.tracker.updates[-1].epoch_utc.startswith(gap[-1]["epoch"][:19])

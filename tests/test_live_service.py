@@ -121,6 +121,10 @@ def test_refusals_never_reach_the_log_or_the_filter(tmp_path, sim, msgs):
     m = msgs[0]
     with TestClient(app) as client:
         assert _post(client, m).status_code == 200
+        # a second station's message at the same epoch: the data agree (service.frontier),
+        # so max_gap_s counts from there
+        assert msgs[1]["sensor"] != m["sensor"] and msgs[1]["epoch"] == m["epoch"]
+        assert _post(client, msgs[1]).status_code == 200
         assert _refused(client, m, station="NOWHERE", status=401) == "unknown_station"
         assert _refused(client, m, token="wrong-token-0000000000", status=401) == "bad_token"
         # a station's token for another station's message
@@ -147,9 +151,9 @@ def test_refusals_never_reach_the_log_or_the_filter(tmp_path, sim, msgs):
         assert r.status_code == 413
         assert _post(client, m).json()["acks"][0]["duplicate"] is True
         status = client.get("/api/v1/status").json()["counters"]
-    assert status["accepted"] == 1 and status["logged"] == 1 and status["duplicates"] == 1
+    assert status["accepted"] == 2 and status["logged"] == 2 and status["duplicates"] == 1
     assert status["refused_total"] == 3 + len(bad) + 2
-    assert len(read_records((tmp_path / "log.jsonl").read_bytes())[0]) == 1
+    assert len(read_records((tmp_path / "log.jsonl").read_bytes())[0]) == 2
 
 
 def test_far_future_of_the_wall_clock(tmp_path, sim, msgs):

@@ -36,6 +36,7 @@ import numpy as np
 from kiseki.errors import InputError
 from kiseki.estimation.tracker import Tracker, TrackerUpdate
 from kiseki.io.campaign import Campaign
+from kiseki.service.frontier import Frontier
 from kiseki.service.log import LogUnavailable, MeasurementLog
 from kiseki.service.protocol import REASONS, Message, Refusal, parse_message
 
@@ -45,6 +46,10 @@ LOG_REFUSALS_PER_S = 10
 #: Window over which per-station message rates are measured, s.
 RATE_WINDOW_S = 10.0
 _DUMMY_TOKEN = b"\x00" * 32
+#: The frontier's window (service.frontier) is the reorder window, and at least this, s.
+MIN_FRONTIER_WINDOW_S = 1.0
+#: Most messages held aside by the frontier; beyond, messages are refused (``held``).
+MAX_HELD = 2000
 
 
 @dataclass
@@ -117,7 +122,9 @@ class LiveCore:
         self.duplicates = 0
         self.excluded = 0
         self.filter_errors: list[str] = []
-        self.latest_epoch_unix_s: float | None = None
+        # one station's rogue clock cannot move where the data are (service.frontier)
+        self.frontier = Frontier(len(campaign.sensors),
+                                 max(campaign.reorder_window_s, MIN_FRONTIER_WINDOW_S))
         self.last_accept_unix_s: float | None = None
         self._log_second = 0
         self._log_count = 0
@@ -162,12 +169,15 @@ class LiveCore:
             raise Refusal("far_future", f"epoch {msg.epoch} is {msg.epoch_unix_s - now:.1f} s "
                                         f"ahead of this service's clock (at most "
                                         f"{c.max_future_s:g} s)")
-        if (self.latest_epoch_unix_s is not None
-                and msg.epoch_unix_s > self.latest_epoch_unix_s + c.max_gap_s):
-            raise Refusal("far_future", f"epoch {msg.epoch} is "
-                                        f"{msg.epoch_unix_s - self.latest_epoch_unix_s:.1f} s "
-                                        f"after the latest accepted one (at most "
+        front = self.frontier.epoch_unix_s
+        if front is not None and msg.epoch_unix_s > front + c.max_gap_s:
+            raise Refusal("far_future", f"epoch {msg.epoch} is {msg.epoch_unix_s - front:.1f} s "
+                                        f"after where the data are (at most "
                                         f"{c.max_gap_s:g} s)")
+        if len(self.frontier.held) >= MAX_HELD:
+            raise Refusal("held", f"{MAX_HELD} messages are held already (their epochs agree "
+                                  "with no other station's); send again once other stations "
+                                  "report")
         key = _epoch_key(msg)
         other = next((self._epochs[station][k] for k in (key, key - 1, key + 1)
                       if k in self._epochs[station]), None)
@@ -274,6 +284,7 @@ class LiveCore:
         return str(self.campaign.log_path)
 
     def _apply(self, msg: Message, received_unix_s: float) -> list[TrackerUpdate]:
+        """An accepted message: counted, then to the filter when the frontier lets it."""
         st = self.stations[msg.sensor]
         self._seen[msg.sensor][msg.seq] = _fingerprint(msg)
         self._epochs[msg.sensor][_epoch_key(msg)] = msg.seq
@@ -284,8 +295,17 @@ class LiveCore:
         st.kind = "bearing" if msg.kind == "AZ" else "radec"
         self.accepted += 1
         self.last_accept_unix_s = received_unix_s
-        if self.latest_epoch_unix_s is None or msg.epoch_unix_s > self.latest_epoch_unix_s:
-            self.latest_epoch_unix_s = msg.epoch_unix_s
+        left_out = len(self.frontier.quarantined)
+        ready = self.frontier.take(msg)
+        for m in self.frontier.quarantined[left_out:]:
+            LOG.warning("station %s's epoch %s agrees with no other station's data: left "
+                        "out of the filter (its clock?)", m.sensor, m.epoch)
+        updates: list[TrackerUpdate] = []
+        for m in ready:
+            updates += self._filter(m)
+        return updates
+
+    def _filter(self, msg: Message) -> list[TrackerUpdate]:
         if msg.exclude:
             self.excluded += 1
             return []
@@ -307,6 +327,8 @@ class LiveCore:
         """Message counts: accepted, duplicates, late, excluded and refused per reason."""
         return {"accepted": self.accepted, "duplicates": self.duplicates,
                 "late": self.tracker.late, "excluded": self.excluded,
+                "held": len(self.frontier.held),
+                "quarantined": len(self.frontier.quarantined),
                 "refused": dict(self.refused), "refused_total": sum(self.refused.values()),
                 "filter_errors": len(self.filter_errors),
                 "logged": None if self.log is None else self.log.count,

@@ -44,7 +44,7 @@ ALLOWED_KEYS = frozenset(("sensor", "seq", "epoch", "ra_deg", "dec_deg", "az_deg
 #: Reasons a message is refused (the counters of ``/api/v1/status``).
 REASONS = ("unknown_station", "bad_token", "malformed", "out_of_range", "far_future",
            "duplicate_epoch", "wrong_kind", "too_large", "timeout",
-           "unavailable", "seq_reused")
+           "unavailable", "seq_reused", "held")
 
 
 class Refusal(Exception):
