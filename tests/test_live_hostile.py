@@ -465,3 +465,13 @@ def test_a_gap_in_the_pass_is_followed_when_two_stations_agree(tmp_path, sim):
     assert c["held"] == 0 and c["quarantined"] == 0 and c["late"] == 0
     core.flush()
     assert core.tracker.updates[-1].epoch_utc.startswith(gap[-1]["epoch"][:19])
+
+
+def test_replay_to_no_service_says_so_at_once(tmp_path, sim, capsys):
+    campaign = write_campaign(tmp_path, sim)
+    t0 = time.monotonic()
+    assert main(["replay", str(sim / "measurements.jsonl"), "--to",
+                 f"http://127.0.0.1:{free_port()}", "--token-file", str(campaign)]) == 2
+    assert time.monotonic() - t0 < 5.0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no service answers" in err[0], err
