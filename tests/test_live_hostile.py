@@ -65,6 +65,12 @@ def test_idle_sockets_slow_bodies_and_a_second_service(tmp_path, sim):
             s = socket.create_connection(("127.0.0.1", port), timeout=5)
             s.sendall(b"POST /api/v1/measurements HTTP/1.1\r\nHost: x\r\n")  # never ends
             idle.append(s)
+        # one whole request, then the next one's headers never end (keep-alive slowloris)
+        kept = socket.create_connection(("127.0.0.1", port), timeout=5)
+        kept.sendall(b"GET /api/v1/status HTTP/1.1\r\nHost: x\r\n\r\n")
+        assert _read_response(kept).startswith(b"HTTP/1.1 200")
+        kept.sendall(b"GET /api/v1/status HTTP/1.1\r\n")
+        idle.append(kept)
         t0 = time.monotonic()
         status, ans = _post(url, msgs[0])
         answered_s = time.monotonic() - t0
@@ -116,6 +122,19 @@ def test_idle_sockets_slow_bodies_and_a_second_service(tmp_path, sim):
         stop_service(proc)
     text = out.read_text()
     assert "Traceback" not in text and "Too many open files" not in text, text[-3000:]
+
+
+def _read_response(sock: socket.socket) -> bytes:
+    """One whole HTTP response (headers and a Content-Length body) from ``sock``."""
+    data = b""
+    while b"\r\n\r\n" not in data:
+        data += sock.recv(65536)
+    head, _, body = data.partition(b"\r\n\r\n")
+    length = next(int(line.split(b":")[1]) for line in head.split(b"\r\n")
+                  if line.lower().startswith(b"content-length:"))
+    while len(body) < length:
+        body += sock.recv(65536)
+    return head + b"\r\n\r\n" + body
 
 
 def _env() -> dict:

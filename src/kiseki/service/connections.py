@@ -9,12 +9,14 @@ exhaust the process (``accept`` fails with ``EMFILE``, and so does opening anyth
 :func:`guarded_protocol` closes that at its cause with a subclass of uvicorn's h11 protocol:
 
 * a connection whose request headers are not complete ``header_timeout_s`` after it was
-  opened is closed (a peer that has sent a whole request is never cut by this);
+  opened (or after the first bytes of its next request, on a kept-alive connection) is
+  closed; a request in progress is never cut by this;
 * at most :func:`connection_cap` connections are open at once, a number kept below the
-  process's file limit; a connection beyond it first evicts the oldest connection that has
-  not finished its headers, and is itself closed when every open one has (then it was a
-  real overload, not an attack by idle sockets); the listening backlog (:data:`BACKLOG`) is
-  kept moderate because asyncio accepts that many at once before the cap sees them.
+  process's file limit; a connection beyond it first evicts the oldest connection that is
+  not in a request (still without its headers, or idle between two), and is itself closed
+  when every open one is (then it was a real overload, not an attack by idle sockets); the
+  listening backlog (:data:`BACKLOG`) is kept moderate because asyncio accepts that many at
+  once before the cap sees them.
 
 So a station that sends its request at once is always served, however many idle sockets are
 open, and the process never reaches ``EMFILE`` through its sockets. A request body is bounded
@@ -70,7 +72,7 @@ def connection_cap(max_connections: int) -> int:
 def guarded_protocol(header_timeout_s: float, cap: int) -> type[H11Protocol]:
     """An h11 protocol class for uvicorn's ``http=`` with the two bounds of the module
     docstring; its open connections are its own (one class per server)."""
-    incomplete: OrderedDict[int, GuardedH11] = OrderedDict()  # oldest first
+    idle: OrderedDict[int, GuardedH11] = OrderedDict()  # not in a request; oldest first
     open_count = [0]
 
     class GuardedH11(H11Protocol):
@@ -86,46 +88,67 @@ def guarded_protocol(header_timeout_s: float, cap: int) -> type[H11Protocol]:
                 return
             open_count[0] += 1
             self._counted = True
-            incomplete[id(self)] = self
-            self._timer = self.loop.call_later(header_timeout_s, self._headers_late)
+            self._now_idle()
+            self._arm()  # its first request's headers are due
 
         def connection_lost(self, exc) -> None:
-            self._done_waiting()
+            self._forget()
             if self._counted:
                 open_count[0] -= 1
                 self._counted = False
             super().connection_lost(exc)
 
+        def data_received(self, data: bytes) -> None:
+            if self._timer is None and self._counted and not self._busy():
+                self._arm()  # the next request on a kept-alive connection: due as well
+            super().data_received(data)
+
         def handle_events(self) -> None:
             super().handle_events()
-            if self.cycle is not None:  # a request's headers are in: it is no stranger
-                self._done_waiting()
-            elif self._counted and self not in self.connections:
-                # upgraded to a WebSocket (its handshake was whole): no longer ours
-                self._done_waiting()
+            if not self._counted:
+                return
+            if self not in self.connections:  # upgraded to a WebSocket (a whole handshake)
+                self._forget()
                 open_count[0] -= 1
                 self._counted = False
+            elif self._busy():  # a request's headers are in: no stranger's socket
+                self._forget()
 
-        def _done_waiting(self) -> None:
-            incomplete.pop(id(self), None)
+        def on_response_complete(self) -> None:
+            super().on_response_complete()
+            if self._counted and not self._busy() and not self.transport.is_closing():
+                self._now_idle()  # (uvicorn's keep-alive timeout closes it if it stays so)
+
+        def _busy(self) -> bool:
+            return self.cycle is not None and not self.cycle.response_complete
+
+        def _now_idle(self) -> None:
+            idle[id(self)] = self
+            idle.move_to_end(id(self))
+
+        def _arm(self) -> None:
+            self._timer = self.loop.call_later(header_timeout_s, self._headers_late)
+
+        def _forget(self) -> None:
+            idle.pop(id(self), None)
             if self._timer is not None:
                 self._timer.cancel()
                 self._timer = None
 
         def _evict_one(self) -> bool:
-            if not incomplete:
+            if not idle:
                 return False
-            _, oldest = incomplete.popitem(last=False)
-            oldest._close_idle()
+            _, oldest = idle.popitem(last=False)
+            oldest._close()
             return True
 
         def _headers_late(self) -> None:
             self._timer = None
-            if self.cycle is None and self in self.connections:
-                self._close_idle()
+            if not self._busy() and self in self.connections:
+                self._close()
 
-        def _close_idle(self) -> None:
-            self._done_waiting()
+        def _close(self) -> None:
+            self._forget()
             if self.transport is not None and not self.transport.is_closing():
                 self.transport.abort()  # nothing to say to a peer that said nothing
 
