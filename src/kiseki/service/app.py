@@ -63,8 +63,10 @@ MAX_BODY_BYTES = 1 << 20
 #: Most lines in one POST (counted before any is parsed; a pipelined sender's batch is far
 #: smaller). Each line costs up to a few ms of filtering, so a request's work is bounded.
 MAX_LINES_PER_POST = 1000
-#: A long POST gives the event loop back after this many lines (other requests, the feed).
-YIELD_EVERY_LINES = 32
+#: A long POST gives the event loop to the other requests and the feed after this much work,
+#: s, for :data:`PAUSE_S`.
+SLICE_S = 0.01
+PAUSE_S = 0.001
 #: Acknowledgements a WebSocket station may have outstanding (it sends without waiting);
 #: beyond them its frames wait, which the station feels as back-pressure.
 WS_PIPELINE = 256
@@ -398,11 +400,15 @@ def create_app(campaign: Campaign, clock=time.time, service: Service | None = No
             return JSONResponse(r.as_json(), status_code=413)
         acks: list[Ack] = []
         updated, last = False, None
+        slice_end = time.perf_counter() + SLICE_S
         for line in bytes(body).split(b"\n"):
             if not line.strip():
                 continue
-            if len(acks) % YIELD_EVERY_LINES == YIELD_EVERY_LINES - 1:
-                await asyncio.sleep(0)  # let other requests and the feed in between
+            if time.perf_counter() > slice_end:
+                # the loop to the others for a moment: a sleep(0) alone would let another
+                # request advance by one step per slice, and a request takes many
+                await asyncio.sleep(PAUSE_S)
+                slice_end = time.perf_counter() + SLICE_S
             ack = s.core.submit_authenticated(station, line, peer, received)
             updated |= bool(ack.updates)
             last = ack.n if ack.n is not None else last

@@ -48,8 +48,10 @@ RATE_WINDOW_S = 10.0
 _DUMMY_TOKEN = b"\x00" * 32
 #: The frontier's window (service.frontier) is the reorder window, and at least this, s.
 MIN_FRONTIER_WINDOW_S = 1.0
-#: Most messages held aside by the frontier; beyond, messages are refused (``held``).
-MAX_HELD = 2000
+#: Most messages held aside by the frontier; beyond, messages are refused (``held``). They
+#: may all be filtered at once when a second station agrees (about 2 ms each), so this
+#: bounds that work too.
+MAX_HELD = 500
 
 
 @dataclass
