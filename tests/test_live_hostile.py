@@ -295,10 +295,11 @@ def test_a_rebooted_station_is_told_not_ok(tmp_path, sim):
     for m in msgs[:10]:
         assert _submit(core, m).ok
     assert _submit(core, msgs[3]).duplicate  # a resent message: a duplicate, as before
+    assert _submit(core, {**msgs[4], "epoch": msgs[4]["epoch"].rstrip("Z")}).duplicate
     rebooted = {**msgs[10], "seq": 0}
     ack = _submit(core, rebooted)
     assert not ack.ok and ack.reason == "seq_reused" and ack.as_json()["next_seq"] == 10
-    assert core.log.count == 10 and core.duplicates == 1
+    assert core.log.count == 10 and core.duplicates == 2
     assert _submit(core, {**rebooted, "seq": 10}).ok  # told where to carry on, it is taken
     core.log.close()
 

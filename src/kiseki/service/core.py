@@ -24,7 +24,6 @@ feeds a log's records back through step 5 alone, which rebuilds the same estimat
 from __future__ import annotations
 
 import hmac
-import json
 import logging
 import time
 import warnings
@@ -351,8 +350,10 @@ def unavailable(exc: LogUnavailable) -> Refusal:
 
 
 def _fingerprint(msg: Message) -> int:
-    """What tells a resent message from a new one under the same seq."""
-    return hash(json.dumps(msg.record, sort_keys=True, separators=(",", ":")))
+    """What tells a resent message from a new one under the same seq: its values as read
+    (so ``1`` and ``1.0``, or an epoch with and without its ``Z``, are the same)."""
+    return hash((msg.epoch_unix_s, msg.kind, msg.angle1_deg, msg.angle2_deg,
+                 msg.sigma_arcsec, msg.frame, msg.exclude))
 
 
 def _epoch_key(msg: Message) -> int:
