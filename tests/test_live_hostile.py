@@ -106,6 +106,11 @@ def test_idle_sockets_slow_bodies_and_a_second_service(tmp_path, sim):
         err = second.stderr.strip().splitlines()
         assert len(err) == 1 and "another" in err[0] and "log.jsonl" in err[0], err
         assert _post(url, msgs[1])[0] == 200
+        # a flood of malformed requests: each answered 400, the log not flooded
+        for _ in range(100):
+            with socket.create_connection(("127.0.0.1", port), timeout=5) as g:
+                g.sendall(b"NOT HTTP AT ALL\r\n\r\n")
+                assert g.recv(64).startswith(b"HTTP/1.1 400")
         # a text frame that is not UTF-8: closed with a close frame, no traceback
         from websockets.exceptions import ConnectionClosed
         from websockets.sync.client import connect
@@ -122,6 +127,7 @@ def test_idle_sockets_slow_bodies_and_a_second_service(tmp_path, sim):
         stop_service(proc)
     text = out.read_text()
     assert "Traceback" not in text and "Too many open files" not in text, text[-3000:]
+    assert text.count("Invalid HTTP request") < 50, text[-3000:]
 
 
 def _read_response(sock: socket.socket) -> bytes:

@@ -36,17 +36,38 @@ KEEP_ALIVE_S = 5
 
 
 class OneLine(logging.Filter):
-    """Every log record as one line: an exception's traceback becomes its type and message
-    (uvicorn logs some peers' faults, an invalid UTF-8 frame for one, with a traceback)."""
+    """Every log record as one line, and at most :data:`LOG_LINES_PER_S` a second (then
+    how many were left out): an exception's traceback becomes its type and message
+    (uvicorn logs some peers' faults, an invalid UTF-8 frame for one, with a traceback, and
+    every malformed request with a line of its own)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._second, self._count, self._dropped = 0, 0, 0
 
     def filter(self, record: logging.LogRecord) -> bool:
+        second = int(record.created)
+        if second != self._second:
+            self._second, self._count = second, 0
+        self._count += 1
+        if self._count > LOG_LINES_PER_S:
+            self._dropped += 1
+            return False
         if record.exc_info:
             exc = record.exc_info[1]
             record.msg = f"{record.getMessage()} ({type(exc).__name__}: {exc})"
             record.args = None
             record.exc_info = record.exc_text = None
         record.stack_info = None
+        if self._dropped:
+            record.msg = f"{record.getMessage()} ({self._dropped} earlier line(s) not shown)"
+            record.args = None
+            self._dropped = 0
         return True
+
+
+#: Log lines written a second at most (a flood of bad requests must not fill the disk).
+LOG_LINES_PER_S = 20
 
 
 #: uvicorn's and kiseki's messages, one line each, prefixed like kiseki's own.
