@@ -46,12 +46,12 @@ def _post(url: str, m: dict, timeout: float = 5.0) -> tuple[int, dict]:
         return e.code, json.loads(e.read())
 
 
-def test_idle_sockets_slow_bodies_and_a_second_service(tmp_path, sim):
+def test_idle_sockets_slow_bodies_and_bad_frames(tmp_path, sim):
     """With 512 open files (a cap of 128 connections), 400 connections that never finish
     their headers: a station is still answered at once, the idle ones are closed after
-    header_timeout_s, nothing in the service's output is a traceback; a body that stops
-    short gets 408 after body_timeout_s; a second service on the same log refuses to start
-    in one line."""
+    header_timeout_s, as is a kept-alive connection whose next request never ends, nothing in
+    the service's output is a traceback; a body that stops short gets 408 after
+    body_timeout_s; a text frame that is not UTF-8 gets a close frame."""
     port = free_port()
     campaign = write_campaign(tmp_path, sim, service=f"port = {port}\nheader_timeout_s = 2\n"
                                                      "body_timeout_s = 1")
@@ -96,15 +96,6 @@ def test_idle_sockets_slow_bodies_and_a_second_service(tmp_path, sim):
                 assert s.recv(1) == b""
             except ConnectionResetError:
                 pass
-        # a second service on the same log: one line, exit 2
-        import subprocess
-        import sys
-        second = subprocess.run([sys.executable, "-m", "kiseki", "serve", str(campaign),
-                                 "--port", str(free_port())], capture_output=True, text=True,
-                                timeout=60, env=_env())
-        assert second.returncode == 2, second.stderr
-        err = second.stderr.strip().splitlines()
-        assert len(err) == 1 and "another" in err[0] and "log.jsonl" in err[0], err
         assert _post(url, msgs[1])[0] == 200
         # a flood of malformed requests: each answered 400, the log not flooded
         for _ in range(100):
@@ -143,12 +134,6 @@ def _read_response(sock: socket.socket) -> bytes:
     return head + b"\r\n\r\n" + body
 
 
-def _env() -> dict:
-    import os
-    from pathlib import Path
-
-    src = str(Path(__file__).resolve().parents[1] / "src")
-    return {**os.environ, "PYTHONPATH": src + os.pathsep + os.environ.get("PYTHONPATH", "")}
 
 
 # -- the log: whole records or nothing, a regular file, start-up faults in one line -------
@@ -167,7 +152,8 @@ from kiseki.cli import main  # noqa: E402
 from kiseki.io.campaign import read_campaign  # noqa: E402
 from kiseki.service import log as service_log  # noqa: E402
 from kiseki.service.app import create_app  # noqa: E402
-from kiseki.service.log import read_records  # noqa: E402
+from kiseki.service.core import LiveCore  # noqa: E402
+from kiseki.service.log import MeasurementLog, read_records  # noqa: E402
 
 #: The replayed estimate against a Tracker fed directly (the issue asks 1e-9 relative).
 RELATIVE = 1e-9
@@ -253,6 +239,17 @@ def test_a_failed_fsync_stops_acknowledgements(tmp_path, sim, monkeypatch):
         monkeypatch.undo()
 
 
+def test_a_second_service_on_the_same_log_refuses_to_start(tmp_path, sim, capsys):
+    path = write_campaign(tmp_path, sim)
+    first = MeasurementLog.open(tmp_path / "log.jsonl")  # the running service's lock
+    try:
+        assert main(["serve", str(path)]) == 2
+    finally:
+        first.close()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "another kiseki serve" in err[0] and "log.jsonl" in err[0], err
+
+
 @pytest.mark.parametrize("log", ["/dev/null", "fifo", "folder"])
 def test_log_must_be_a_regular_file(tmp_path, sim, capsys, log):
     if log == "fifo":
@@ -284,8 +281,6 @@ def test_a_fault_in_the_log_at_start_is_one_line(tmp_path, sim, capsys, line):
 
 # -- acknowledged, then discarded --------------------------------------------------------
 
-from kiseki.service.core import LiveCore  # noqa: E402
-from kiseki.service.log import MeasurementLog  # noqa: E402
 
 
 def _submit(core, m):
