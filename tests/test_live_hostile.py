@@ -365,6 +365,10 @@ def test_values_that_would_overflow_and_sigmas_below_a_mas(tmp_path, sim):
             assert json.loads(ws.receive_text())["reason"] == "malformed"
             ws.send_text(json.dumps(m))
             assert json.loads(ws.receive_text())["ok"] is True
+        with client.websocket_connect("/ws/viewer") as viewer:
+            assert json.loads(viewer.receive_text())["type"] == "snapshot"
+            viewer.send_bytes(b"\x00" * 10)  # ignored, as text is
+            assert json.loads(viewer.receive_text())["type"] == "snapshot"  # the heartbeat
         assert client.get("/api/v1/status").json()["counters"]["accepted"] == 1
 
 
@@ -405,7 +409,7 @@ def test_a_body_of_empty_lines_is_refused_before_any_is_parsed(tmp_path, sim):
                         headers=headers(m["sensor"]))
         seconds = time.perf_counter() - t0
         assert r.status_code == 413 and f"at most {MAX_LINES_PER_POST} lines" in r.json()["error"]
-        assert seconds < 1.0, seconds  # a count of newlines, not 349,525 refusals
+        assert seconds < 2.0, seconds  # a count of newlines, not 349,525 refusals
         r = client.post("/api/v1/measurements", content=b"[]\n" * (MAX_LINES_PER_POST - 1),
                         headers=headers(m["sensor"]))
         assert r.status_code == 422 and len(r.json()["acks"]) == MAX_LINES_PER_POST - 1

@@ -480,8 +480,8 @@ def create_app(campaign: Campaign, clock=time.time, service: Service | None = No
         await ws.send_text(dumps(s.publisher.snapshot()))
         s.viewers.add(ws)
         try:
-            while True:
-                await ws.receive_text()  # nothing is expected; this notices a disconnect
+            while (await ws.receive())["type"] != "websocket.disconnect":
+                pass  # nothing is expected (text or binary); this notices a disconnect
         except (WebSocketDisconnect, RuntimeError):
             pass
         finally:
