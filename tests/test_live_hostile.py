@@ -259,7 +259,7 @@ def test_log_must_be_a_regular_file(tmp_path, sim, capsys, log):
     path = write_campaign(tmp_path, sim, log=log)
     assert main(["serve", str(path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "regular file" in err[0], err
+    assert len(err) == 1 and ("not a regular" in err[0] or "is a folder" in err[0]), err
 
 
 @pytest.mark.parametrize("line", [

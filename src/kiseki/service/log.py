@@ -32,6 +32,7 @@ import stat
 from pathlib import Path
 
 from kiseki.errors import InputError
+from kiseki.io.guard import check_input_file
 
 
 class LogUnavailable(Exception):
@@ -65,9 +66,8 @@ class MeasurementLog:
         path = Path(path)
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
-            if path.exists() and not stat.S_ISREG(path.stat().st_mode):
-                raise InputError("the message log must be a regular file (this is a device, "
-                                 "FIFO or folder)", source=path)
+            if path.exists():  # a regular file that fits in memory, as every reader asks
+                check_input_file(path, "message log")
             # O_NONBLOCK: a FIFO swapped in after the check must not block the start
             fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_APPEND | os.O_NONBLOCK, 0o600)
         except OSError as exc:
@@ -75,7 +75,7 @@ class MeasurementLog:
                              ) from exc
         try:
             if not stat.S_ISREG(os.fstat(fd).st_mode):
-                raise InputError("the message log must be a regular file", source=path)
+                raise InputError("is not a regular message log file", source=path)
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
