@@ -500,3 +500,23 @@ def test_replay_to_no_service_says_so_at_once(tmp_path, sim, capsys):
     assert time.monotonic() - t0 < 5.0
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no service answers" in err[0], err
+
+
+def test_a_station_ahead_for_good_fills_only_its_own_hold(tmp_path, sim, monkeypatch):
+    """A station whose clock runs 300 s ahead keeps sending: its messages are held, then
+    refused (held) beyond the cap; the other stations' are filtered all along."""
+    from kiseki.service import core as service_core
+
+    monkeypatch.setattr(service_core, "MAX_HELD", 5)
+    msgs = messages(sim)
+    core = LiveCore(read_campaign(write_campaign(tmp_path, sim)))
+    refused = 0
+    for m in msgs:
+        if m["sensor"] == "WOOMERA" and m["seq"] >= 20:
+            m = {**m, "epoch": _shift_s(m["epoch"], 300.0)}
+        ack = _submit(core, m)
+        assert ack.ok or (ack.reason == "held" and m["sensor"] == "WOOMERA"), ack
+        refused += not ack.ok
+    c = core.counters()
+    assert c["held"] == 5 and refused == len([m for m in msgs if m["sensor"] == "WOOMERA"]) - 25
+    assert c["late"] == 0 and core.tracker.updates[-1].epoch_utc > "2010-06-13T13:52:30"

@@ -7,14 +7,16 @@ a time, from one thread. :meth:`LiveCore.submit` does, in order:
    station is compared against a dummy so its timing says nothing;
 2. the message (:func:`~kiseki.service.protocol.parse_message`), then the checks that need the
    stream: the message names the token's station, its epoch is not far in the future (of the
-   wall clock, or of the latest accepted epoch), the station has no other message at that
-   epoch, and it keeps one kind of measurement (angles or bearings);
+   wall clock, or of the frontier, :mod:`kiseki.service.frontier`), the station has no other
+   message within 1 us of that epoch, and it keeps one kind of measurement (angles or
+   bearings);
 3. a repeat of an accepted ``(sensor, seq)`` is acknowledged as a duplicate and dropped when
    it is the same message; a different message under an accepted seq (a station that
    rebooted and counts from 0 again) is refused as ``seq_reused`` with ``next_seq``, never
    acknowledged and dropped;
 4. the message is appended to the log (fsync'd), and only then acknowledged;
-5. it goes to the :class:`~kiseki.Tracker` (reorder window), whose updates are kept.
+5. it goes to the :class:`~kiseki.Tracker` (reorder window) when the frontier lets it (else
+   it is held, or at the start left out), whose updates are kept.
 
 A refused message never reaches the log or the filter; it is counted per reason and logged
 (at most :data:`LOG_REFUSALS_PER_S` lines a second, then a summary). :meth:`LiveCore.replay`
@@ -47,9 +49,9 @@ RATE_WINDOW_S = 10.0
 _DUMMY_TOKEN = b"\x00" * 32
 #: The frontier's window (service.frontier) is the reorder window, and at least this, s.
 MIN_FRONTIER_WINDOW_S = 1.0
-#: Most messages held aside by the frontier; beyond, messages are refused (``held``). They
-#: may all be filtered at once when a second station agrees (about 2 ms each), so this
-#: bounds that work too.
+#: Most messages of one station held aside by the frontier; beyond, that station's messages
+#: that would be held are refused (``held``). They may all be filtered at once when a second
+#: station agrees (about 2 ms each), so this bounds that work too.
 MAX_HELD = 500
 
 
@@ -175,10 +177,10 @@ class LiveCore:
             raise Refusal("far_future", f"epoch {msg.epoch} is {msg.epoch_unix_s - front:.1f} s "
                                         f"after where the data are (at most "
                                         f"{c.max_gap_s:g} s)")
-        if len(self.frontier.held) >= MAX_HELD:
-            raise Refusal("held", f"{MAX_HELD} messages are held already (their epochs agree "
-                                  "with no other station's); send again once other stations "
-                                  "report")
+        if self.frontier.would_hold(msg) and self.frontier.held_of(station) >= MAX_HELD:
+            raise Refusal("held", f"{MAX_HELD} messages of station {station!r} are held "
+                                  "already (their epochs agree with no other station's); "
+                                  "send again once other stations report")
         key = _epoch_key(msg)
         other = next((self._epochs[station][k] for k in (key, key - 1, key + 1)
                       if k in self._epochs[station]), None)

@@ -36,8 +36,18 @@ class Frontier:
         self.two_stations = stations >= 2
         self.epoch_unix_s: float | None = None  # F: None until the data agree
         self.held: list[Message] = []  # arrival order
+        self._held_count: dict[str, int] = {}
         self._held_min = float("inf")  # earliest held epoch: most messages skip the scan
         self.quarantined: list[Message] = []
+
+    def would_hold(self, msg: Message) -> bool:
+        """Whether ``msg`` would be held rather than filtered at once."""
+        f = self.epoch_unix_s
+        return f is None or msg.epoch_unix_s > f + self.window_s
+
+    def held_of(self, station: str) -> int:
+        """How many of ``station``'s messages are held."""
+        return self._held_count.get(station, 0)
 
     def take(self, msg: Message) -> list[Message]:
         """An accepted message in; the messages to filter now, in order (maybe none)."""
@@ -47,6 +57,7 @@ class Frontier:
             return [msg, *self._reachable()]
         self.held.append(msg)
         self._held_min = min(self._held_min, msg.epoch_unix_s)
+        self._held_count[msg.sensor] = self._held_count.get(msg.sensor, 0) + 1
         group = self._agreeing(msg)
         if not group:
             return []
@@ -82,6 +93,9 @@ class Frontier:
     def _set_held(self, held: list[Message]) -> None:
         self.held = held
         self._held_min = min((m.epoch_unix_s for m in held), default=float("inf"))
+        self._held_count = {}
+        for m in held:
+            self._held_count[m.sensor] = self._held_count.get(m.sensor, 0) + 1
 
     def _reachable(self) -> list[Message]:
         """Held messages ``F`` has come within reach of (``F`` follows them), in arrival
