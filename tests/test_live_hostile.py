@@ -520,3 +520,28 @@ def test_a_station_ahead_for_good_fills_only_its_own_hold(tmp_path, sim, monkeyp
     c = core.counters()
     assert c["held"] == 5 and refused == len([m for m in msgs if m["sensor"] == "WOOMERA"]) - 25
     assert c["late"] == 0 and core.tracker.updates[-1].epoch_utc > "2010-06-13T13:52:30"
+
+
+def test_replay_sends_again_what_the_service_could_not_log(monkeypatch):
+    """A batch answered 503 in part: the refused message is sent again on its own, the
+    others are counted once."""
+    from kiseki.service import client
+
+    answers = [(503, {"acks": [{"ok": True, "seq": 0, "n": 0},
+                               {"ok": False, "seq": 1, "reason": "unavailable",
+                                "error": "the service cannot write its log"}]}),
+               (200, {"acks": [{"ok": True, "seq": 1, "n": 1}]})]
+    bodies = []
+
+    def post(self, body):
+        bodies.append(body)
+        return answers.pop(0)
+
+    monkeypatch.setattr(client._Station, "post", post)
+    monkeypatch.setattr(client, "RETRY_PAUSE_S", 0.0)
+    sched = client.Scheduled([{"sensor": "WOOMERA", "seq": 0, "epoch": "x"},
+                              {"sensor": "WOOMERA", "seq": 1, "epoch": "y"}],
+                             np.array([0.0, 0.1]))
+    rep = client.stream(sched, "http://127.0.0.1:9", {"WOOMERA": "t" * 16}, speed=0)
+    assert rep.accepted == 2 and rep.sent == 2 and rep.retries == 1 and not rep.refused
+    assert bodies[1].count(b"\n") == 1 and b'"seq": 1' in bodies[1]
