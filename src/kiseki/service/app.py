@@ -5,10 +5,12 @@ Routes (see ``docs/live.md``):
 * ``POST /api/v1/measurements``: a station's messages as JSON lines (one or more); headers
   ``X-Kiseki-Station: ID`` and ``Authorization: Bearer TOKEN``. Answers one acknowledgement
   per line, ``200`` when every line was accepted (or was a duplicate), ``422`` when some
-  were refused, ``401`` for an unknown station or bad token, ``413`` for a body over
-  :data:`MAX_BODY_BYTES`.
+  were refused, ``503`` when some could not be logged (sent again), ``401`` for an unknown
+  station or bad token, ``413`` for a body over :data:`MAX_BODY_BYTES` or
+  :data:`MAX_LINES_PER_POST` lines, ``408`` for a body slower than ``body_timeout_s``.
 * ``WS /ws/station``: the same headers on the handshake, then one message per text frame and
-  one acknowledgement back for each; a bad handshake gets one refusal and close code 1008.
+  one acknowledgement back for each, in order (a station may send without waiting, up to
+  :data:`WS_PIPELINE` ahead); a bad handshake gets one refusal and close code 1008.
 * ``WS /ws/viewer``: the dashboard's feed of snapshots (:mod:`kiseki.service.publish`) after
   each update (at most ``publish_rate_hz``) and once a second regardless.
 * ``GET /api/v1/state``: the latest snapshot with the whole track; ``GET /api/v1/status``:
