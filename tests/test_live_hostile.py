@@ -545,3 +545,27 @@ def test_replay_sends_again_what_the_service_could_not_log(monkeypatch):
     rep = client.stream(sched, "http://127.0.0.1:9", {"WOOMERA": "t" * 16}, speed=0)
     assert rep.accepted == 2 and rep.sent == 2 and rep.retries == 1 and not rep.refused
     assert bodies[1].count(b"\n") == 1 and b'"seq": 1' in bodies[1]
+
+
+def test_websockets_are_bounded_too(tmp_path, sim, monkeypatch):
+    """An upgraded socket leaves the connection cap, so viewers and a station's sockets are
+    bounded on their own: the one beyond is told and closed (1013)."""
+    from kiseki.service import app as service_app
+
+    monkeypatch.setattr(service_app, "MAX_VIEWERS", 2)
+    monkeypatch.setattr(service_app, "MAX_SOCKETS_PER_STATION", 1)
+    with TestClient(create_app(read_campaign(write_campaign(tmp_path, sim)))) as client:
+        with client.websocket_connect("/ws/viewer") as a, \
+                client.websocket_connect("/ws/viewer") as b:
+            assert json.loads(a.receive_text())["type"] == "snapshot"
+            assert json.loads(b.receive_text())["type"] == "snapshot"
+            with client.websocket_connect("/ws/viewer") as c:
+                assert json.loads(c.receive_text())["reason"] == "too_many_viewers"
+        with client.websocket_connect("/ws/station", headers=headers("WOOMERA")) as one:
+            with client.websocket_connect("/ws/station", headers=headers("WOOMERA")) as two:
+                assert "sockets open already" in json.loads(two.receive_text())["error"]
+            one.send_text(json.dumps(messages(sim)[2]))
+            assert json.loads(one.receive_text())["ok"] is True
+        with client.websocket_connect("/ws/station", headers=headers("WOOMERA")) as again:
+            again.send_text(json.dumps(messages(sim)[2]))  # closed above: a socket again
+            assert json.loads(again.receive_text())["duplicate"] is True

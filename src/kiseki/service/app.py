@@ -72,6 +72,11 @@ PAUSE_S = 0.001
 #: Acknowledgements a WebSocket station may have outstanding (it sends without waiting);
 #: beyond them its frames wait, which the station feels as back-pressure.
 WS_PIPELINE = 256
+#: Most dashboard feeds at once, and most WebSockets one station may hold open: upgraded
+#: sockets leave the h11 protocol's connection cap (service.connections) but hold a file
+#: descriptor each, so they are bounded here (within its reserve).
+MAX_VIEWERS = 64
+MAX_SOCKETS_PER_STATION = 4
 #: Heartbeat of the viewer feed when nothing changes, s.
 HEARTBEAT_S = 1.0
 #: Points of the landing track kept in a snapshot.
@@ -176,6 +181,7 @@ class Service:
         self.replayed = replayed
         self.publisher = Publisher(self.core)
         self.viewers: set[WebSocket] = set()
+        self.station_sockets: dict[str, int] = {}  # open station WebSockets per station
         self.lags_s: deque = deque(maxlen=200_000)
         self._dirty = asyncio.Event()
         self._trigger_unix_s: float | None = None
@@ -442,6 +448,14 @@ def create_app(campaign: Campaign, clock=time.time, service: Service | None = No
             await ws.send_text(dumps(r.as_json()))
             await ws.close(code=1008, reason=r.reason)
             return
+        if s.station_sockets.get(station, 0) >= MAX_SOCKETS_PER_STATION:
+            r = Refusal("too_large", f"station {station!r} has {MAX_SOCKETS_PER_STATION} "
+                                     "sockets open already; close one first")
+            s.core.refuse(r, peer)
+            await ws.send_text(dumps(r.as_json()))
+            await ws.close(code=1013, reason="too many sockets")
+            return
+        s.station_sockets[station] = s.station_sockets.get(station, 0) + 1
         # frames are taken as they come (a station may send without waiting: pipelined);
         # each acknowledgement goes back in order once the fsync covering it is done
         acks: asyncio.Queue = asyncio.Queue(WS_PIPELINE)
@@ -467,6 +481,7 @@ def create_app(campaign: Campaign, clock=time.time, service: Service | None = No
             with contextlib.suppress(Exception):
                 await ws.close(code=1011, reason="internal error")
         finally:
+            s.station_sockets[station] -= 1
             await acks.put(None)
             with contextlib.suppress(Exception):
                 await sender
@@ -478,6 +493,11 @@ def create_app(campaign: Campaign, clock=time.time, service: Service | None = No
             await ws.send_text(dumps({"type": "error", "reason": "viewer_token",
                                       "error": "a viewer token is needed"}))
             await ws.close(code=1008, reason="viewer_token")
+            return
+        if len(s.viewers) >= MAX_VIEWERS:  # an upgraded socket is no longer h11's to cap
+            await ws.send_text(dumps({"type": "error", "reason": "too_many_viewers",
+                                      "error": f"{MAX_VIEWERS} viewers are watching already"}))
+            await ws.close(code=1013, reason="too many viewers")
             return
         await ws.send_text(dumps(s.publisher.snapshot()))
         s.viewers.add(ws)
