@@ -181,10 +181,10 @@ def test_disk_full_mid_record_then_freed_then_restart(tmp_path, sim, monkeypatch
     msgs = messages(sim)
     path = write_campaign(tmp_path, sim)
     real_write = os.write
-    full = {"on": False}
+    full = {"on": False, "fd": -1}
 
-    def write(fd, data):
-        if full["on"]:
+    def write(fd, data):  # os.write is the process's: only the log's writes fail
+        if full["on"] and fd == full["fd"]:
             real_write(fd, bytes(data)[: len(data) // 2])  # half a record lands, then ENOSPC
             full["on"] = False
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
@@ -193,6 +193,7 @@ def test_disk_full_mid_record_then_freed_then_restart(tmp_path, sim, monkeypatch
     with TestClient(create_app(read_campaign(path))) as client:
         for m in msgs[:60]:
             assert _client_post(client, m).status_code == 200
+        full["fd"] = client.app.state.service.log._fd
         monkeypatch.setattr(service_log.os, "write", write)
         refused = []
         for m in msgs[60:70]:
@@ -227,11 +228,16 @@ def test_a_failed_fsync_stops_acknowledgements(tmp_path, sim, monkeypatch):
     msgs = messages(sim)
     path = write_campaign(tmp_path, sim)
 
-    def fsync(fd):
-        raise OSError(errno.EIO, os.strerror(errno.EIO))
+    real_fsync = os.fsync
+
+    def fsync(fd):  # os.fsync is the process's: only the log's fails
+        if fd == log_fd:
+            raise OSError(errno.EIO, os.strerror(errno.EIO))
+        return real_fsync(fd)
 
     with TestClient(create_app(read_campaign(path))) as client:
         assert _client_post(client, msgs[0]).status_code == 200
+        log_fd = client.app.state.service.log._fd
         monkeypatch.setattr(service_log.os, "fsync", fsync)
         for m in msgs[1:3]:
             r = _client_post(client, m)
@@ -239,7 +245,23 @@ def test_a_failed_fsync_stops_acknowledgements(tmp_path, sim, monkeypatch):
         monkeypatch.undo()
 
 
-def test_a_second_service_on_the_same_log_refuses_to_start(tmp_path, sim, capsys):
+@pytest.fixture
+def bounded():
+    """A refused start returns at once; one that was not refused would serve for ever: the
+    alarm makes that a failure, not a hang."""
+    import signal
+
+    def alarm(signum, frame):
+        raise TimeoutError("kiseki serve started instead of refusing")
+
+    previous = signal.signal(signal.SIGALRM, alarm)
+    signal.alarm(60)
+    yield
+    signal.alarm(0)
+    signal.signal(signal.SIGALRM, previous)
+
+
+def test_a_second_service_on_the_same_log_refuses_to_start(tmp_path, sim, capsys, bounded):
     path = write_campaign(tmp_path, sim)
     first = MeasurementLog.open(tmp_path / "log.jsonl")  # the running service's lock
     try:
@@ -251,7 +273,7 @@ def test_a_second_service_on_the_same_log_refuses_to_start(tmp_path, sim, capsys
 
 
 @pytest.mark.parametrize("log", ["/dev/null", "fifo", "folder"])
-def test_log_must_be_a_regular_file(tmp_path, sim, capsys, log):
+def test_log_must_be_a_regular_file(tmp_path, sim, capsys, log, bounded):
     if log == "fifo":
         os.mkfifo(tmp_path / "fifo")
     elif log == "folder":
@@ -271,7 +293,7 @@ def test_log_must_be_a_regular_file(tmp_path, sim, capsys, log):
     b"[" * 100_000 + b"\n",
     b"\xff\xfe\n",
 ])
-def test_a_fault_in_the_log_at_start_is_one_line(tmp_path, sim, capsys, line):
+def test_a_fault_in_the_log_at_start_is_one_line(tmp_path, sim, capsys, line, bounded):
     path = write_campaign(tmp_path, sim)
     (tmp_path / "log.jsonl").write_bytes(line + b'{"n":1,"event":"flush"}\n')
     assert main(["serve", str(path)]) == 2
