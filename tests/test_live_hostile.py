@@ -36,6 +36,23 @@ def sim(tmp_path_factory):
     return make_sim(tmp_path_factory.mktemp("sim"))
 
 
+@pytest.fixture
+def bounded():
+    """A test that would otherwise wait for ever (a start that was not refused serves for
+    ever; a socket or a thread that never answers) fails after 60 s instead, showing
+    where it waited."""
+    import signal
+
+    def alarm(signum, frame):
+        raise TimeoutError("kiseki serve started instead of refusing")
+
+    previous = signal.signal(signal.SIGALRM, alarm)
+    signal.alarm(60)
+    yield
+    signal.alarm(0)
+    signal.signal(signal.SIGALRM, previous)
+
+
 def _post(url: str, m: dict, timeout: float = 5.0) -> tuple[int, dict]:
     req = urllib.request.Request(url + "/api/v1/measurements", data=json.dumps(m).encode(),
                                  headers=headers(m["sensor"]), method="POST")
@@ -46,7 +63,7 @@ def _post(url: str, m: dict, timeout: float = 5.0) -> tuple[int, dict]:
         return e.code, json.loads(e.read())
 
 
-def test_idle_sockets_slow_bodies_and_bad_frames(tmp_path, sim):
+def test_idle_sockets_slow_bodies_and_bad_frames(tmp_path, sim, bounded):
     """With 512 open files (a cap of 128 connections), 400 connections that never finish
     their headers: a station is still answered at once, the idle ones are closed after
     header_timeout_s, as is a kept-alive connection whose next request never ends, nothing in
@@ -174,7 +191,8 @@ def _client_post(client, m):
                        headers=headers(m["sensor"]))
 
 
-def test_disk_full_mid_record_then_freed_then_restart(tmp_path, sim, monkeypatch, caplog):
+def test_disk_full_mid_record_then_freed_then_restart(tmp_path, sim, monkeypatch, caplog,
+                                                     bounded):
     """ENOSPC in the middle of a record: the file is cut back to the last whole record, the
     station gets 503 with a one-line reason (no traceback), the messages are accepted once
     space is back, and a restart replays the log to the uninterrupted estimate."""
@@ -222,7 +240,7 @@ def test_disk_full_mid_record_then_freed_then_restart(tmp_path, sim, monkeypatch
                                rtol=RELATIVE)
 
 
-def test_a_failed_fsync_stops_acknowledgements(tmp_path, sim, monkeypatch):
+def test_a_failed_fsync_stops_acknowledgements(tmp_path, sim, monkeypatch, bounded):
     """After an fsync fails nobody knows what the file holds: nothing more is acknowledged
     (503, saying to restart), and a restart reads what is there."""
     msgs = messages(sim)
@@ -243,22 +261,6 @@ def test_a_failed_fsync_stops_acknowledgements(tmp_path, sim, monkeypatch):
             r = _client_post(client, m)
             assert r.status_code == 503 and "restart" in r.json()["acks"][0]["error"], r.text
         monkeypatch.undo()
-
-
-@pytest.fixture
-def bounded():
-    """A refused start returns at once; one that was not refused would serve for ever: the
-    alarm makes that a failure, not a hang."""
-    import signal
-
-    def alarm(signum, frame):
-        raise TimeoutError("kiseki serve started instead of refusing")
-
-    previous = signal.signal(signal.SIGALRM, alarm)
-    signal.alarm(60)
-    yield
-    signal.alarm(0)
-    signal.signal(signal.SIGALRM, previous)
 
 
 def test_a_second_service_on_the_same_log_refuses_to_start(tmp_path, sim, capsys, bounded):
