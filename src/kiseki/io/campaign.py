@@ -19,6 +19,9 @@ One TOML file::
     max_future_s = 10.0               # refuse epochs this far ahead of the wall clock
     max_gap_s = 600.0                 # ... or this far ahead of the latest accepted epoch
     viewer_token = "..."
+    header_timeout_s = 10.0           # a connection's request headers complete within this
+    body_timeout_s = 10.0             # ... and its body
+    max_connections = 1000            # open at once (kept below the process's file limit)
 
     [landing]                         # optional: predict the landing (needs a vehicle)
     interval_s = 5.0
@@ -61,8 +64,14 @@ LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
 #: Shortest accepted secret: 16 characters (about 95 bits for random printable text).
 MIN_TOKEN_CHARS = 16
 
+#: The shortest time between two live landing predictions, s.
+MIN_LANDING_INTERVAL_S = 0.5
+#: The most Monte Carlo samples of a live landing prediction (one every interval_s).
+MAX_LANDING_SAMPLES = 10_000
+
 SERVICE_KEYS = ("host", "port", "log", "reorder_window_s", "publish_rate_hz", "idle_flush_s",
-                "max_future_s", "max_gap_s", "viewer_token")
+                "max_future_s", "max_gap_s", "viewer_token", "header_timeout_s",
+                "body_timeout_s", "max_connections")
 LANDING_KEYS = ("interval_s", "method", "samples", "ground_height_m", "drag_table",
                 "sigma_ln_cd", "canopy_height_m", "sigma_canopy_height_m", "canopy_speed_m_s",
                 "sigma_canopy_speed_m_s")
@@ -98,6 +107,9 @@ class Campaign:
     max_future_s: float = 10.0
     max_gap_s: float = 600.0
     viewer_token: str | None = None
+    header_timeout_s: float = 10.0
+    body_timeout_s: float = 10.0
+    max_connections: int = 1000
     landing: LandingSettings | None = None
     extra: dict = field(default_factory=dict)
 
@@ -108,6 +120,9 @@ class Campaign:
 
 def _secret(t: Fields, key: str) -> str:
     value = t.string(key)
+    if not all(33 <= ord(c) < 127 for c in value):  # it travels in an HTTP header
+        raise t.error(key, "a token is printable ASCII without spaces (it travels in an "
+                           "HTTP header, where other characters never match)")
     if len(value) < MIN_TOKEN_CHARS:
         raise t.error(key, f"a token needs at least {MIN_TOKEN_CHARS} characters, got "
                            f"{len(value)}")
@@ -182,7 +197,17 @@ def read_campaign(path: str | Path) -> Campaign:
         idle_flush_s=s.number("idle_flush_s", 5.0, minimum=0.0, maximum=3600.0),
         max_future_s=s.number("max_future_s", 10.0, minimum=0.0),
         max_gap_s=s.number("max_gap_s", 600.0, positive=True),
-        viewer_token=viewer, landing=landing)
+        viewer_token=viewer,
+        header_timeout_s=s.number("header_timeout_s", 10.0, positive=True, maximum=600.0),
+        body_timeout_s=s.number("body_timeout_s", 10.0, positive=True, maximum=600.0),
+        max_connections=_max_connections(s), landing=landing)
+
+
+def _max_connections(s: Fields) -> int:
+    value = s.integer("max_connections", 1000, minimum=1)
+    if value > 100_000:
+        raise s.error("max_connections", f"must be <= 100000, got {value}")
+    return value
 
 
 def _landing(t: Fields, vehicle: Vehicle | None) -> LandingSettings:
@@ -208,8 +233,16 @@ def _landing(t: Fields, vehicle: Vehicle | None) -> LandingSettings:
                           t.number("sigma_ln_cd", 0.05, minimum=0.0), recovery, vehicle.name)
     except InputError as exc:
         raise InputError(exc.message, source=t.source, field=t._name(exc.field or "")) from exc
-    return LandingSettings(t.number("interval_s", 5.0, positive=True),
-                           method, t.integer("samples", 200, minimum=2),
+    interval = t.number("interval_s", 5.0, positive=True, maximum=86400.0)
+    if interval < MIN_LANDING_INTERVAL_S:
+        raise t.error("interval_s", f"at least {MIN_LANDING_INTERVAL_S:g} s (a prediction "
+                                    f"takes 0.1 to 0.3 s; more often only spins a core), got "
+                                    f"{interval:g}")
+    samples = t.integer("samples", 200, minimum=2)
+    if samples > MAX_LANDING_SAMPLES:
+        raise t.error("samples", f"at most {MAX_LANDING_SAMPLES} for a live prediction (one "
+                                 f"runs every interval_s), got {samples}")
+    return LandingSettings(interval, method, samples,
                            t.number("ground_height_m", 0.0, minimum=-500.0, maximum=9000.0),
                            capsule)
 

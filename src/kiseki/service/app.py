@@ -5,10 +5,12 @@ Routes (see ``docs/live.md``):
 * ``POST /api/v1/measurements``: a station's messages as JSON lines (one or more); headers
   ``X-Kiseki-Station: ID`` and ``Authorization: Bearer TOKEN``. Answers one acknowledgement
   per line, ``200`` when every line was accepted (or was a duplicate), ``422`` when some
-  were refused, ``401`` for an unknown station or bad token, ``413`` for a body over
-  :data:`MAX_BODY_BYTES`.
+  were refused, ``503`` when some could not be logged (sent again), ``401`` for an unknown
+  station or bad token, ``413`` for a body over :data:`MAX_BODY_BYTES` or
+  :data:`MAX_LINES_PER_POST` lines, ``408`` for a body slower than ``body_timeout_s``.
 * ``WS /ws/station``: the same headers on the handshake, then one message per text frame and
-  one acknowledgement back for each; a bad handshake gets one refusal and close code 1008.
+  one acknowledgement back for each, in order (a station may send without waiting, up to
+  :data:`WS_PIPELINE` ahead); a bad handshake gets one refusal and close code 1008.
 * ``WS /ws/viewer``: the dashboard's feed of snapshots (:mod:`kiseki.service.publish`) after
   each update (at most ``publish_rate_hz``) and once a second regardless.
 * ``GET /api/v1/state``: the latest snapshot with the whole track; ``GET /api/v1/status``:
@@ -50,8 +52,9 @@ from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.descent.predict import predict_landing
 from kiseki.descent.start import CartesianStart
 from kiseki.io.campaign import Campaign
-from kiseki.service.core import LiveCore
-from kiseki.service.log import MeasurementLog
+from kiseki.service.connections import quiet_loop_errors
+from kiseki.service.core import Ack, LiveCore, unavailable
+from kiseki.service.log import LogUnavailable, MeasurementLog
 from kiseki.service.protocol import Refusal
 from kiseki.service.publish import Publisher
 
@@ -59,6 +62,21 @@ LOG = logging.getLogger("kiseki.service")
 STATIC = Path(__file__).parent / "static"
 #: Largest HTTP body, bytes (about 6,000 measurements).
 MAX_BODY_BYTES = 1 << 20
+#: Most lines in one POST (counted before any is parsed; a pipelined sender's batch is far
+#: smaller). Each line costs up to a few ms of filtering, so a request's work is bounded.
+MAX_LINES_PER_POST = 1000
+#: A long POST gives the event loop to the other requests and the feed after this much work,
+#: s, for :data:`PAUSE_S`.
+SLICE_S = 0.01
+PAUSE_S = 0.001
+#: Acknowledgements a WebSocket station may have outstanding (it sends without waiting);
+#: beyond them its frames wait, which the station feels as back-pressure.
+WS_PIPELINE = 256
+#: Most dashboard feeds at once, and most WebSockets one station may hold open: upgraded
+#: sockets leave the h11 protocol's connection cap (service.connections) but hold a file
+#: descriptor each, so they are bounded here (within its reserve).
+MAX_VIEWERS = 64
+MAX_SOCKETS_PER_STATION = 4
 #: Heartbeat of the viewer feed when nothing changes, s.
 HEARTBEAT_S = 1.0
 #: Points of the landing track kept in a snapshot.
@@ -129,12 +147,17 @@ class GroupCommit:
         self.durable = log.count
         self._task: asyncio.Task | None = None
 
-    async def until(self, n: int | None) -> None:
-        """Return once record ``n`` (and all before it) is on disk."""
+    async def until(self, n: int | None) -> LogUnavailable | None:
+        """Return once record ``n`` (and all before it) is on disk: None, or why it could
+        not be made durable (then it must not be acknowledged)."""
         while n is not None and self.durable <= n:
             if self._task is None:
                 self._task = asyncio.create_task(self._sync())
-            await asyncio.shield(self._task)
+            try:
+                await asyncio.shield(self._task)
+            except LogUnavailable as exc:
+                return exc
+        return None
 
     async def _sync(self) -> None:
         try:
@@ -156,10 +179,9 @@ class Service:
         self.core.log = self.log
         self.commit = GroupCommit(self.log)
         self.replayed = replayed
-        if replayed:
-            LOG.warning("replayed %d log record(s) from %s", replayed, campaign.log_path)
         self.publisher = Publisher(self.core)
         self.viewers: set[WebSocket] = set()
+        self.station_sockets: dict[str, int] = {}  # open station WebSockets per station
         self.lags_s: deque = deque(maxlen=200_000)
         self._dirty = asyncio.Event()
         self._trigger_unix_s: float | None = None
@@ -170,6 +192,9 @@ class Service:
 
     # -- background -----------------------------------------------------------------------
     async def start(self) -> None:
+        if self.replayed:
+            LOG.warning("replayed %d log record(s) from %s", self.replayed,
+                        self.campaign.log_path)
         self._dirty = asyncio.Event()
         self._tasks = [asyncio.create_task(self._publish_loop()),
                        asyncio.create_task(self._idle_loop())]
@@ -185,8 +210,16 @@ class Service:
                 await t
         if self._pool is not None:
             self._pool.shutdown(wait=False, cancel_futures=True)
-        self.log.sync()
+        with contextlib.suppress(LogUnavailable):  # said to the stations already
+            self.log.sync()
         self.log.close()
+
+    def not_durable(self, ack: Ack, exc: LogUnavailable, peer: str) -> Ack:
+        """``ack`` if it was not a record waiting for the fsync that failed, else the
+        refusal the station gets instead (it sends the message again)."""
+        if not ack.ok or ack.n is None:
+            return ack
+        return self.core.refuse(unavailable(exc), peer, ack.seq)
 
     def updated(self, received_unix_s: float) -> None:
         """New epochs were processed: publish soon (the receipt time measures the lag)."""
@@ -233,7 +266,7 @@ class Service:
                 now = self.clock()
                 if core.flush(now):
                     self.updated(now)
-                await self.commit.until(self.log.count - 1)
+                await self.commit.until(self.log.count - 1)  # a failure: said per message
 
     async def _landing_loop(self) -> None:
         settings = self.campaign.landing
@@ -274,13 +307,41 @@ class Service:
                 "filter_errors": self.core.filter_errors[-10:]}
 
 
-def create_app(campaign: Campaign, clock=time.time) -> Starlette:
-    """The Starlette application of ``campaign`` (log opened and replayed on start-up)."""
+async def _read_body(request: Request) -> bytearray | None:
+    """The body, or None once it is over :data:`MAX_BODY_BYTES`."""
+    body = bytearray()
+    async for chunk in request.stream():
+        body += chunk
+        if len(body) > MAX_BODY_BYTES:
+            return None
+    return body
+
+
+async def _send_acks(s: Service, ws: WebSocket, acks: asyncio.Queue, peer: str) -> None:
+    """A station's acknowledgements in order, each once its record is on disk."""
+    gone = False
+    while (ack := await acks.get()) is not None:
+        if gone:  # keep taking them, so that the receiving side never waits on a full queue
+            continue
+        failed = await s.commit.until(ack.n)
+        if failed is not None:
+            ack = s.not_durable(ack, failed, peer)
+        try:
+            await ws.send_text(dumps(ack.as_json()))
+        except (WebSocketDisconnect, RuntimeError, OSError):
+            gone = True  # what it did not hear it resends
+
+
+def create_app(campaign: Campaign, clock=time.time, service: Service | None = None
+               ) -> Starlette:
+    """The Starlette application of ``campaign``: ``service`` (its log opened and replayed),
+    else one made on start-up."""
     holder: dict[str, Service] = {}
 
     @contextlib.asynccontextmanager
     async def lifespan(app):
-        svc = Service(campaign, clock)
+        quiet_loop_errors(asyncio.get_running_loop())
+        svc = service if service is not None else Service(campaign, clock)
         holder["svc"] = svc
         app.state.service = svc
         await svc.start()
@@ -328,30 +389,52 @@ def create_app(campaign: Campaign, clock=time.time) -> Starlette:
             r = Refusal("too_large", f"a request body is at most {MAX_BODY_BYTES} bytes")
             s.core.refuse(r, peer)
             return JSONResponse(r.as_json(), status_code=413)
-        body = bytearray()
-        async for chunk in request.stream():
-            body += chunk
-            if len(body) > MAX_BODY_BYTES:
-                r = Refusal("too_large", f"a request body is at most {MAX_BODY_BYTES} bytes")
-                s.core.refuse(r, peer)
-                return JSONResponse(r.as_json(), status_code=413)
-        acks, updated, last = [], False, None
+        try:
+            async with asyncio.timeout(campaign.body_timeout_s):
+                body = await _read_body(request)
+        except TimeoutError:
+            r = Refusal("timeout", f"the request body did not arrive within "
+                                   f"{campaign.body_timeout_s:g} s")
+            s.core.refuse(r, peer)
+            return JSONResponse(r.as_json(), status_code=408, headers={"Connection": "close"})
+        if body is None:
+            r = Refusal("too_large", f"a request body is at most {MAX_BODY_BYTES} bytes")
+            s.core.refuse(r, peer)
+            return JSONResponse(r.as_json(), status_code=413)
+        if body.count(b"\n") >= MAX_LINES_PER_POST:  # counted before any line is parsed
+            r = Refusal("too_large", f"a request holds at most {MAX_LINES_PER_POST} lines "
+                                     "(send more requests)")
+            s.core.refuse(r, peer)
+            return JSONResponse(r.as_json(), status_code=413)
+        acks: list[Ack] = []
+        updated, last = False, None
+        slice_end = time.perf_counter() + SLICE_S
         for line in bytes(body).split(b"\n"):
             if not line.strip():
                 continue
+            if time.perf_counter() > slice_end:
+                # the loop to the others for a moment: a sleep(0) alone would let another
+                # request advance by one step per slice, and a request takes many
+                await asyncio.sleep(PAUSE_S)
+                slice_end = time.perf_counter() + SLICE_S
             ack = s.core.submit_authenticated(station, line, peer, received)
             updated |= bool(ack.updates)
             last = ack.n if ack.n is not None else last
-            acks.append(ack.as_json())
+            acks.append(ack)
         if updated:
             s.updated(received)
-        await s.commit.until(last)  # on disk before anyone hears it was accepted
+        failed = await s.commit.until(last)  # on disk before anyone hears it was accepted
+        if failed is not None:
+            acks = [s.not_durable(a, failed, peer) for a in acks]
         if not acks:
             r = Refusal("malformed", "no message in the request body")
             s.core.refuse(r, peer)
             return JSONResponse(r.as_json(), status_code=422)
-        ok = all(a["ok"] for a in acks)
-        return JSONResponse({"ok": ok, "acks": acks}, status_code=200 if ok else 422)
+        answers = [a.as_json() for a in acks]
+        ok = all(a.ok for a in acks)
+        code = (200 if ok else 503 if any(a.reason == "unavailable" for a in acks) else 422)
+        return JSONResponse({"ok": ok, "acks": answers}, status_code=code,
+                            headers={"Retry-After": "1"} if code == 503 else None)
 
     async def station_ws(ws: WebSocket) -> None:
         s = svc()
@@ -365,17 +448,43 @@ def create_app(campaign: Campaign, clock=time.time) -> Starlette:
             await ws.send_text(dumps(r.as_json()))
             await ws.close(code=1008, reason=r.reason)
             return
+        if s.station_sockets.get(station, 0) >= MAX_SOCKETS_PER_STATION:
+            r = Refusal("too_large", f"station {station!r} has {MAX_SOCKETS_PER_STATION} "
+                                     "sockets open already; close one first")
+            s.core.refuse(r, peer)
+            await ws.send_text(dumps(r.as_json()))
+            await ws.close(code=1013, reason="too many sockets")
+            return
+        s.station_sockets[station] = s.station_sockets.get(station, 0) + 1
+        # frames are taken as they come (a station may send without waiting: pipelined);
+        # each acknowledgement goes back in order once the fsync covering it is done
+        acks: asyncio.Queue = asyncio.Queue(WS_PIPELINE)
+        sender = asyncio.create_task(_send_acks(s, ws, acks, peer))
         try:
             while True:
-                text = await ws.receive_text()
+                frame = await ws.receive()
+                if frame["type"] == "websocket.disconnect":
+                    break
                 received = s.clock()
-                ack = s.core.submit_authenticated(station, text, peer, received)
+                if frame.get("text") is None:
+                    ack = s.core.refuse(Refusal("malformed", "a binary frame: send each message "
+                                                             "as a text frame (UTF-8 JSON)"), peer)
+                else:
+                    ack = s.core.submit_authenticated(station, frame["text"], peer, received)
                 if ack.updates:
                     s.updated(received)
-                await s.commit.until(ack.n)  # on disk before the acknowledgement
-                await ws.send_text(dumps(ack.as_json()))
+                await acks.put(ack)
         except (WebSocketDisconnect, RuntimeError):
-            return
+            pass
+        except Exception as exc:  # never a traceback, and a close frame for the station
+            LOG.error("station %s at %s: %s: %s", station, peer, type(exc).__name__, exc)
+            with contextlib.suppress(Exception):
+                await ws.close(code=1011, reason="internal error")
+        finally:
+            s.station_sockets[station] -= 1
+            await acks.put(None)
+            with contextlib.suppress(Exception):
+                await sender
 
     async def viewer_ws(ws: WebSocket) -> None:
         s = svc()
@@ -385,11 +494,16 @@ def create_app(campaign: Campaign, clock=time.time) -> Starlette:
                                       "error": "a viewer token is needed"}))
             await ws.close(code=1008, reason="viewer_token")
             return
+        if len(s.viewers) >= MAX_VIEWERS:  # an upgraded socket is no longer h11's to cap
+            await ws.send_text(dumps({"type": "error", "reason": "too_many_viewers",
+                                      "error": f"{MAX_VIEWERS} viewers are watching already"}))
+            await ws.close(code=1013, reason="too many viewers")
+            return
         await ws.send_text(dumps(s.publisher.snapshot()))
         s.viewers.add(ws)
         try:
-            while True:
-                await ws.receive_text()  # nothing is expected; this notices a disconnect
+            while (await ws.receive())["type"] != "websocket.disconnect":
+                pass  # nothing is expected (text or binary); this notices a disconnect
         except (WebSocketDisconnect, RuntimeError):
             pass
         finally:

@@ -7,11 +7,16 @@ a time, from one thread. :meth:`LiveCore.submit` does, in order:
    station is compared against a dummy so its timing says nothing;
 2. the message (:func:`~kiseki.service.protocol.parse_message`), then the checks that need the
    stream: the message names the token's station, its epoch is not far in the future (of the
-   wall clock, or of the latest accepted epoch), the station has no other message at that
-   epoch, and it keeps one kind of measurement (angles or bearings);
-3. a repeat of an accepted ``(sensor, seq)`` is acknowledged as a duplicate and dropped;
+   wall clock, or of the frontier, :mod:`kiseki.service.frontier`), the station has no other
+   message within 1 us of that epoch, and it keeps one kind of measurement (angles or
+   bearings);
+3. a repeat of an accepted ``(sensor, seq)`` is acknowledged as a duplicate and dropped when
+   it is the same message; a different message under an accepted seq (a station that
+   rebooted and counts from 0 again) is refused as ``seq_reused`` with ``next_seq``, never
+   acknowledged and dropped;
 4. the message is appended to the log (fsync'd), and only then acknowledged;
-5. it goes to the :class:`~kiseki.Tracker` (reorder window), whose updates are kept.
+5. it goes to the :class:`~kiseki.Tracker` (reorder window) when the frontier lets it (else
+   it is held, or at the start left out), whose updates are kept.
 
 A refused message never reaches the log or the filter; it is counted per reason and logged
 (at most :data:`LOG_REFUSALS_PER_S` lines a second, then a summary). :meth:`LiveCore.replay`
@@ -32,7 +37,8 @@ import numpy as np
 from kiseki.errors import InputError
 from kiseki.estimation.tracker import Tracker, TrackerUpdate
 from kiseki.io.campaign import Campaign
-from kiseki.service.log import MeasurementLog
+from kiseki.service.frontier import Frontier
+from kiseki.service.log import LogUnavailable, MeasurementLog
 from kiseki.service.protocol import REASONS, Message, Refusal, parse_message
 
 LOG = logging.getLogger("kiseki.service")
@@ -41,6 +47,12 @@ LOG_REFUSALS_PER_S = 10
 #: Window over which per-station message rates are measured, s.
 RATE_WINDOW_S = 10.0
 _DUMMY_TOKEN = b"\x00" * 32
+#: The frontier's window (service.frontier) is the reorder window, and at least this, s.
+MIN_FRONTIER_WINDOW_S = 1.0
+#: Most messages of one station held aside by the frontier; beyond, that station's messages
+#: that would be held are refused (``held``). They may all be filtered at once when a second
+#: station agrees (about 2 ms each), so this bounds that work too.
+MAX_HELD = 500
 
 
 @dataclass
@@ -70,10 +82,14 @@ class Ack:
     reason: str | None = None
     error: str | None = None
     updates: list[TrackerUpdate] = field(default_factory=list)
+    next_seq: int | None = None  # for seq_reused: where the station carries on
 
     def as_json(self) -> dict:
         if not self.ok:
-            return {"ok": False, "seq": self.seq, "reason": self.reason, "error": self.error}
+            out = {"ok": False, "seq": self.seq, "reason": self.reason, "error": self.error}
+            if self.next_seq is not None:
+                out["next_seq"] = self.next_seq
+            return out
         out = {"ok": True, "seq": self.seq}
         if self.duplicate:
             out["duplicate"] = True
@@ -100,14 +116,18 @@ class LiveCore:
                                       reorder_window_s=campaign.reorder_window_s)
         self._tokens = {sid: tok.encode("utf-8") for sid, tok in campaign.tokens.items()}
         self.stations = {s.id: StationStats() for s in campaign.sensors}
-        self._seen: dict[str, set[int]] = {s.id: set() for s in campaign.sensors}
+        # seq -> a fingerprint of the accepted message: a repeat is a duplicate only when it
+        # is the same message (a rebooted station that starts again from 0 is told)
+        self._seen: dict[str, dict[int, int]] = {s.id: {} for s in campaign.sensors}
         self._epochs: dict[str, dict[int, int]] = {s.id: {} for s in campaign.sensors}
         self.refused: Counter = Counter({r: 0 for r in REASONS})
         self.accepted = 0
         self.duplicates = 0
         self.excluded = 0
         self.filter_errors: list[str] = []
-        self.latest_epoch_unix_s: float | None = None
+        # one station's rogue clock cannot move where the data are (service.frontier)
+        self.frontier = Frontier(len(campaign.sensors),
+                                 max(campaign.reorder_window_s, MIN_FRONTIER_WINDOW_S))
         self.last_accept_unix_s: float | None = None
         self._log_second = 0
         self._log_count = 0
@@ -152,14 +172,19 @@ class LiveCore:
             raise Refusal("far_future", f"epoch {msg.epoch} is {msg.epoch_unix_s - now:.1f} s "
                                         f"ahead of this service's clock (at most "
                                         f"{c.max_future_s:g} s)")
-        if (self.latest_epoch_unix_s is not None
-                and msg.epoch_unix_s > self.latest_epoch_unix_s + c.max_gap_s):
-            raise Refusal("far_future", f"epoch {msg.epoch} is "
-                                        f"{msg.epoch_unix_s - self.latest_epoch_unix_s:.1f} s "
-                                        f"after the latest accepted one (at most "
+        front = self.frontier.epoch_unix_s
+        if front is not None and msg.epoch_unix_s > front + c.max_gap_s:
+            raise Refusal("far_future", f"epoch {msg.epoch} is {msg.epoch_unix_s - front:.1f} s "
+                                        f"after where the data are (at most "
                                         f"{c.max_gap_s:g} s)")
-        other = self._epochs[station].get(_epoch_key(msg))
-        if other is not None:
+        if self.frontier.would_hold(msg) and self.frontier.held_of(station) >= MAX_HELD:
+            raise Refusal("held", f"{MAX_HELD} messages of station {station!r} are held "
+                                  "already (their epochs agree with no other station's); "
+                                  "send again once other stations report")
+        key = _epoch_key(msg)
+        other = next((self._epochs[station][k] for k in (key, key - 1, key + 1)
+                      if k in self._epochs[station]), None)
+        if other is not None:  # within the tracker's 1 us: it would be the same epoch
             raise Refusal("duplicate_epoch", f"station {station!r} already sent a measurement "
                                              f"at {msg.epoch} (seq {other})")
         kind = "bearing" if msg.kind == "AZ" else "radec"
@@ -186,9 +211,18 @@ class LiveCore:
             msg = parse_message(text)
         except Refusal as r:
             return self.refuse(r, peer)
-        if msg.sensor == station and msg.seq in self._seen[station]:
-            self.duplicates += 1
-            return Ack(True, msg.seq, duplicate=True)
+        seen = self._seen.get(msg.sensor) if msg.sensor == station else None
+        if seen is not None and msg.seq in seen:
+            if seen[msg.seq] == _fingerprint(msg):
+                self.duplicates += 1
+                return Ack(True, msg.seq, duplicate=True)
+            nxt = max(seen) + 1
+            ack = self.refuse(Refusal(
+                "seq_reused", f"seq {msg.seq} of station {station!r} was accepted for another "
+                              f"measurement; after a restart a station carries on from seq "
+                              f"{nxt} (not from 0)"), peer, msg.seq)
+            ack.next_seq = nxt
+            return ack
         try:
             self._check_stream(station, msg)
         except Refusal as r:
@@ -196,8 +230,11 @@ class LiveCore:
         received = self.clock() if received_unix_s is None else received_unix_s
         n = None
         if self.log is not None:
-            n = self.log.append({"received_unix_s": received, "event": "measurement",
-                                 "message": msg.record}, sync=self.sync)
+            try:
+                n = self.log.append({"received_unix_s": received, "event": "measurement",
+                                     "message": msg.record}, sync=self.sync)
+            except LogUnavailable as exc:
+                return self.refuse(unavailable(exc), peer, msg.seq)
         updates = self._apply(msg, received)
         return Ack(True, msg.seq, n=n, updates=updates)
 
@@ -207,7 +244,12 @@ class LiveCore:
             return []
         received = self.clock() if received_unix_s is None else received_unix_s
         if self.log is not None:
-            self.log.append({"received_unix_s": received, "event": "flush"}, sync=self.sync)
+            try:
+                self.log.append({"received_unix_s": received, "event": "flush"},
+                                sync=self.sync)
+            except LogUnavailable as exc:  # not flushed: a replay must do what was logged
+                LOG.warning("the reorder window was not flushed: %s", unavailable(exc).detail)
+                return []
         return self._flush()
 
     def _flush(self) -> list[TrackerUpdate]:
@@ -245,8 +287,9 @@ class LiveCore:
         return str(self.campaign.log_path)
 
     def _apply(self, msg: Message, received_unix_s: float) -> list[TrackerUpdate]:
+        """An accepted message: counted, then to the filter when the frontier lets it."""
         st = self.stations[msg.sensor]
-        self._seen[msg.sensor].add(msg.seq)
+        self._seen[msg.sensor][msg.seq] = _fingerprint(msg)
         self._epochs[msg.sensor][_epoch_key(msg)] = msg.seq
         st.count += 1
         st.last_receipt_unix_s = received_unix_s
@@ -255,8 +298,17 @@ class LiveCore:
         st.kind = "bearing" if msg.kind == "AZ" else "radec"
         self.accepted += 1
         self.last_accept_unix_s = received_unix_s
-        if self.latest_epoch_unix_s is None or msg.epoch_unix_s > self.latest_epoch_unix_s:
-            self.latest_epoch_unix_s = msg.epoch_unix_s
+        left_out = len(self.frontier.quarantined)
+        ready = self.frontier.take(msg)
+        for m in self.frontier.quarantined[left_out:]:
+            LOG.warning("station %s's epoch %s agrees with no other station's data: left "
+                        "out of the filter (its clock?)", m.sensor, m.epoch)
+        updates: list[TrackerUpdate] = []
+        for m in ready:
+            updates += self._filter(m)
+        return updates
+
+    def _filter(self, msg: Message) -> list[TrackerUpdate]:
         if msg.exclude:
             self.excluded += 1
             return []
@@ -278,6 +330,8 @@ class LiveCore:
         """Message counts: accepted, duplicates, late, excluded and refused per reason."""
         return {"accepted": self.accepted, "duplicates": self.duplicates,
                 "late": self.tracker.late, "excluded": self.excluded,
+                "held": len(self.frontier.held),
+                "quarantined": len(self.frontier.quarantined),
                 "refused": dict(self.refused), "refused_total": sum(self.refused.values()),
                 "filter_errors": len(self.filter_errors),
                 "logged": None if self.log is None else self.log.count,
@@ -289,6 +343,19 @@ class LiveCore:
             return None
         u = self.tracker.updates[-1]
         return u.x, u.p
+
+
+def unavailable(exc: LogUnavailable) -> Refusal:
+    """The refusal of a message the log could not take (the station sends it again)."""
+    return Refusal("unavailable", f"the service cannot write its log ({exc.reason}): not "
+                                  "accepted, send it again later")
+
+
+def _fingerprint(msg: Message) -> int:
+    """What tells a resent message from a new one under the same seq: its values as read
+    (so ``1`` and ``1.0``, or an epoch with and without its ``Z``, are the same)."""
+    return hash((msg.epoch_unix_s, msg.kind, msg.angle1_deg, msg.angle2_deg,
+                 msg.sigma_arcsec, msg.frame, msg.exclude))
 
 
 def _epoch_key(msg: Message) -> int:
