@@ -103,13 +103,15 @@ def update_kernel(xp, pp, site, observed, sigma, valid, axes, about, has_about, 
     if not ok:
         return xp.copy(), pp.copy(), y, sig, nis_s, status, nis, dof, SINGULAR
     x_new = xp + mv(gain, yv)
-    # Joseph form: (I - K H) P (I - K H)^T + K R K^T, symmetrised.
+    # Joseph form: (I - K H) P (I - K H)^T + K R K^T, symmetrised. The gain's columns of
+    # unused rows are exactly zero (their rows of S and of H P were zeroed), so H needs no
+    # mask here.
     ikh = np.eye(n)
     for i in range(n):
         for j in range(cols):
             t = 0.0
             for r in range(k_rows):
-                t += gain[i, r] * hmat[r, j] * mask[r]
+                t += gain[i, r] * hmat[r, j]
             ikh[i, j] -= t
     gn = gain.copy()
     for r in range(k_rows):
