@@ -131,9 +131,11 @@ COLD_NOTICE = ("kiseki: compiling the filter kernels for this machine (once afte
 
 
 @jit(inner=True)
-def mm_first(a, b, q):
-    """``a[:, :q] @ b[:q]`` for small matrices (a sparse left factor's zeros skipped)."""
+def mm(a, b, q=-1):
+    """``a @ b`` for small matrices (loops beat a BLAS call at this size; a sparse left
+    factor's zeros skipped); with ``q >= 0``, ``a[:, :q] @ b[:q]``."""
     m, n = a.shape[0], b.shape[1]
+    q = a.shape[1] if q < 0 else q
     out = np.zeros((m, n))
     for i in range(m):
         for k in range(q):
@@ -145,15 +147,10 @@ def mm_first(a, b, q):
 
 
 @jit(inner=True)
-def mm(a, b):
-    """``a @ b`` for small matrices (loops beat a BLAS call at this size)."""
-    return mm_first(a, b, a.shape[1])
-
-
-@jit(inner=True)
-def mt_first(a, b, q):
-    """``a[:, :q] @ b[:, :q].T`` for small matrices."""
+def mt(a, b, q=-1):
+    """``a @ b.T`` for small matrices; with ``q >= 0``, ``a[:, :q] @ b[:, :q].T``."""
     m, n = a.shape[0], b.shape[0]
+    q = a.shape[1] if q < 0 else q
     out = np.empty((m, n))
     for i in range(m):
         for j in range(n):
@@ -162,12 +159,6 @@ def mt_first(a, b, q):
                 t += a[i, k] * b[j, k]
             out[i, j] = t
     return out
-
-
-@jit(inner=True)
-def mt(a, b):
-    """``a @ b.T`` for small matrices."""
-    return mt_first(a, b, a.shape[1])
 
 
 @jit(inner=True)

@@ -34,9 +34,7 @@ from kiseki.numerics import (
     finite,
     jit,
     mm,
-    mm_first,
     mt,
-    mt_first,
     mv,
     symmetric,
     wrap,
@@ -96,8 +94,8 @@ def update_kernel(xp, pp, site, observed, sigma, valid, axes, about, has_about, 
                         t += hmat[row, j] * (xp[j] - about[j])
                     y[s, c] -= t
     cols = 3 if position_only else n  # H is zero past the position: a third of the work
-    hp = mm_first(hmat, pp, cols)  # H P
-    pzz = mt_first(hp, hmat, cols)  # H P H^T
+    hp = mm(hmat, pp, cols)  # H P
+    pzz = mt(hp, hmat, cols)  # H P H^T
     gain, yv, mask, _, sig, nis_s, status, nis, dof, ok = gate_and_gain(
         y, pzz, hp, rdiag, valid, gate, dims)
     if not ok:
