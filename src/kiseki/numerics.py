@@ -14,6 +14,7 @@ from __future__ import annotations
 import hashlib
 import math
 import os
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -102,17 +103,22 @@ def cores() -> int:
     return max(1, min(usable, int(cap))) if cap.isdigit() and int(cap) > 0 else usable
 
 
+_POOLS: dict[int, ThreadPoolExecutor] = {}
+
+
 def each_run(count: int, work):
     """``work(r)`` for every run ``r < count``, on threads over the usable cores (the kernels
     release the GIL; runs are independent, so the results do not depend on the split).
-    Yields each run's result in run order as it is ready (an exception is raised here)."""
+    Yields each run's result in run order as it is ready (an exception is raised here).
+    The threads are kept for the process (a truth simulation calls this once per epoch)."""
     workers = min(count, cores())
-    if workers <= 1:
+    if workers <= 1 or threading.current_thread().name.startswith("kiseki"):  # not nested
         for r in range(count):
             yield work(r)
         return
-    with ThreadPoolExecutor(workers) as pool:
-        yield from pool.map(work, range(count))
+    if workers not in _POOLS:
+        _POOLS[workers] = ThreadPoolExecutor(workers, thread_name_prefix="kiseki")
+    yield from _POOLS[workers].map(work, range(count))
 
 
 def cold(kernel) -> bool:
