@@ -44,7 +44,7 @@ from astropy.time import Time
 
 from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.dynamics import MU_EARTH_M3_S2
-from kiseki.frames import EarthRotation
+from kiseki.frames import EarthRotation, frame_bias_matrix
 from kiseki.measurements import radec
 
 #: Heliocentric gravitational constant (m^3/s^2; IAU 2015 nominal / DE430).
@@ -111,9 +111,7 @@ CIRCULAR_FIELDS = ("radiant_apparent_ra_deg", "radiant_geocentric_ra_deg", "omeg
 
 def _bias() -> np.ndarray:
     """GCRS -> J2000 mean equator and equinox (the frame bias), ``(3, 3)``."""
-    import erfa
-
-    return np.asarray(erfa.bp06(2451545.0, 0.0)[0])
+    return frame_bias_matrix(Time(2451545.0, format="jd", scale="tt"))
 
 
 def _ra_dec_deg(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
