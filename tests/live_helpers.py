@@ -44,6 +44,17 @@ def messages(sim: Path) -> list[dict]:
     return out
 
 
+def direct_tracker(sim: Path, msgs: list[dict]):
+    """The uninterrupted estimate: a Tracker fed the messages in order."""
+    trk = kiseki.Tracker.create(kiseki.read_sensors(sim / "sensors.toml"),
+                                kiseki.read_initial(sim / "initial.toml"),
+                                kiseki.read_vehicle(sim / "vehicle.toml"), reorder_window_s=2.0)
+    for m in msgs:
+        trk.add(m["sensor"], m["epoch"], ra_deg=m["ra_deg"], dec_deg=m["dec_deg"],
+                sigma_arcsec=m["sigma_arcsec"])
+    return trk
+
+
 def headers(station: str, token: str | None = None) -> dict:
     return {"X-Kiseki-Station": station,
             "Authorization": f"Bearer {TOKENS.get(station) if token is None else token}"}

@@ -13,8 +13,15 @@ import urllib.request
 import pytest
 
 pytest.importorskip("uvicorn", reason="the serve extra is not installed")
+pytest.importorskip("starlette")
+pytest.importorskip("httpx2", reason="Starlette's TestClient needs httpx2 (live-test extra)")
 
-from live_helpers import (
+import errno  # noqa: E402
+import os  # noqa: E402
+
+import numpy as np  # noqa: E402
+from live_helpers import (  # noqa: E402
+    direct_tracker,
     free_port,
     headers,
     make_sim,
@@ -23,6 +30,14 @@ from live_helpers import (
     stop_service,
     write_campaign,
 )
+from starlette.testclient import TestClient  # noqa: E402
+
+from kiseki.cli import main  # noqa: E402
+from kiseki.io.campaign import read_campaign  # noqa: E402
+from kiseki.service import log as service_log  # noqa: E402
+from kiseki.service.app import create_app  # noqa: E402
+from kiseki.service.core import LiveCore  # noqa: E402
+from kiseki.service.log import MeasurementLog, read_records  # noqa: E402
 
 #: Open files the service gets in the fd test: few, so that the idle sockets below would
 #: exhaust it without the connection cap.
@@ -155,35 +170,8 @@ def _read_response(sock: socket.socket) -> bytes:
 
 # -- the log: whole records or nothing, a regular file, start-up faults in one line -------
 
-starlette = pytest.importorskip("starlette")
-pytest.importorskip("httpx2", reason="Starlette's TestClient needs httpx2 (live-test extra)")
-
-import errno  # noqa: E402
-import os  # noqa: E402
-
-import numpy as np  # noqa: E402
-from starlette.testclient import TestClient  # noqa: E402
-
-import kiseki  # noqa: E402
-from kiseki.cli import main  # noqa: E402
-from kiseki.io.campaign import read_campaign  # noqa: E402
-from kiseki.service import log as service_log  # noqa: E402
-from kiseki.service.app import create_app  # noqa: E402
-from kiseki.service.core import LiveCore  # noqa: E402
-from kiseki.service.log import MeasurementLog, read_records  # noqa: E402
-
 #: The replayed estimate against a Tracker fed directly (the issue asks 1e-9 relative).
 RELATIVE = 1e-9
-
-
-def _direct(sim, msgs):
-    trk = kiseki.Tracker.create(kiseki.read_sensors(sim / "sensors.toml"),
-                                kiseki.read_initial(sim / "initial.toml"),
-                                kiseki.read_vehicle(sim / "vehicle.toml"), reorder_window_s=2.0)
-    for m in msgs:
-        trk.add(m["sensor"], m["epoch"], ra_deg=m["ra_deg"], dec_deg=m["dec_deg"],
-                sigma_arcsec=m["sigma_arcsec"])
-    return trk
 
 
 def _client_post(client, m):
@@ -235,7 +223,7 @@ def test_disk_full_mid_record_then_freed_then_restart(tmp_path, sim, monkeypatch
         state = client.get("/api/v1/state").json()
     assert [r["message"] for r in read_records((tmp_path / "log.jsonl").read_bytes())[0]
             ] == msgs
-    trk = _direct(sim, msgs)
+    trk = direct_tracker(sim, msgs)
     np.testing.assert_allclose(np.array(state["estimate"]["x"]), trk.updates[-1].x,
                                rtol=RELATIVE)
 
@@ -481,7 +469,7 @@ def test_a_rogue_first_message_does_not_poison_the_campaign(tmp_path, sim, epoch
     c = core.counters()
     assert c["quarantined"] == 1 and c["held"] == 0 and c["late"] == 0
     assert c["accepted"] == len(msgs) + 1 and c["refused_total"] == 0
-    clean = _direct(sim, msgs).updates
+    clean = direct_tracker(sim, msgs).updates
     assert len(core.tracker.updates) == len(clean)
     np.testing.assert_allclose(core.tracker.updates[-1].x, clean[-1].x, rtol=RELATIVE)
     np.testing.assert_allclose(core.tracker.updates[-1].p, clean[-1].p, rtol=RELATIVE)
@@ -499,7 +487,7 @@ def test_a_message_300_s_ahead_does_not_make_the_next_ones_late(tmp_path, sim):
     core = _run(tmp_path, sim, _with_rogue(msgs, rogue, 61))
     c = core.counters()
     assert c["late"] == 0 and c["held"] == 1 and c["refused_total"] == 0
-    clean = _direct(sim, msgs).updates
+    clean = direct_tracker(sim, msgs).updates
     np.testing.assert_allclose(core.tracker.updates[-1].x, clean[-1].x, rtol=RELATIVE)
 
 

@@ -10,10 +10,17 @@ pytest.importorskip("starlette", reason="the serve extra is not installed")
 pytest.importorskip("httpx2", reason="Starlette's TestClient needs httpx2 (live-test extra)")
 
 from astropy.time import Time
-from live_helpers import TOKENS, VIEWER, headers, make_sim, messages, write_campaign
+from live_helpers import (
+    TOKENS,
+    VIEWER,
+    direct_tracker,
+    headers,
+    make_sim,
+    messages,
+    write_campaign,
+)
 from starlette.testclient import TestClient
 
-import kiseki
 from kiseki.cli import main
 from kiseki.errors import InputError
 from kiseki.frames import enu_basis, geodetic_to_itrs
@@ -38,17 +45,6 @@ def msgs(sim):
     return messages(sim)
 
 
-def _direct(sim, msgs):
-    """The uninterrupted estimate: a Tracker fed the messages in order."""
-    trk = kiseki.Tracker.create(kiseki.read_sensors(sim / "sensors.toml"),
-                                kiseki.read_initial(sim / "initial.toml"),
-                                kiseki.read_vehicle(sim / "vehicle.toml"), reorder_window_s=2.0)
-    for m in msgs:
-        trk.add(m["sensor"], m["epoch"], ra_deg=m["ra_deg"], dec_deg=m["dec_deg"],
-                sigma_arcsec=m["sigma_arcsec"])
-    return trk
-
-
 def _post(client, m, station=None, token=None):
     return client.post("/api/v1/measurements", content=json.dumps(m),
                        headers=headers(station or m["sensor"], token))
@@ -62,7 +58,7 @@ def test_stream_over_http_equals_the_tracker_and_is_logged(tmp_path, sim, msgs):
             assert r.status_code == 200 and r.json()["acks"][0]["ok"], r.text
         state = client.get("/api/v1/state").json()
         status = client.get("/api/v1/status").json()
-    trk = _direct(sim, msgs)
+    trk = direct_tracker(sim, msgs)
     x = np.array(state["estimate"]["x"])
     assert state["estimate"]["epoch_utc"] == trk.updates[-1].epoch_utc
     np.testing.assert_allclose(x, trk.updates[-1].x, rtol=RELATIVE)
@@ -183,7 +179,7 @@ def test_restart_replays_the_log_to_the_same_estimate(tmp_path, sim, msgs):
         state = client.get("/api/v1/state").json()
         counters = client.get("/api/v1/status").json()["counters"]
     assert counters["duplicates"] == 10 and counters["logged"] == len(msgs)
-    trk = _direct(sim, msgs)
+    trk = direct_tracker(sim, msgs)
     np.testing.assert_allclose(np.array(state["estimate"]["x"]), trk.updates[-1].x,
                                rtol=RELATIVE)
     assert len(read_records((tmp_path / "log.jsonl").read_bytes())[0]) == len(msgs)
