@@ -52,3 +52,8 @@ class Vehicle:
     def ballistic_coefficient_kg_m2(self) -> float:
         """``m / (C_D S)``."""
         return self.mass_kg / (self.cd * self.reference_area_m2)
+
+
+#: The object when no vehicle is given: a meteoroid of beta = 100 kg/m^2 (its ``ln(beta)``
+#: is estimated: :func:`kiseki.estimation.parameters.default_parameters`).
+FIREBALL = Vehicle(100.0, 1.0, 1.0, 0.0, "FIREBALL")

@@ -14,7 +14,7 @@ from kiseki.apps.land import check_landing_args, land_estimate
 from kiseki.errors import InputError
 from kiseki.estimation import ekf
 from kiseki.estimation.model import GATED, FilterConfig
-from kiseki.estimation.parameters import ParameterRegistry
+from kiseki.estimation.parameters import ParameterRegistry, default_parameter_name
 from kiseki.estimation.solve import Estimate, solve_series
 from kiseki.io.estimate_products import write_estimate
 from kiseki.io.formats import read_measurement_files
@@ -91,7 +91,7 @@ def run(args, command: str | None = None) -> int:
     solutions = {Path(s).name: read_dfn_solution(s) for s in args.solution or ()}
     series = read_measurement_files(args.measurements, refracted=args.refracted)
     # Ingest and solve: no files.
-    choice = args.estimate or ("log_density_scale" if vehicle is not None else "log_beta")
+    choice = args.estimate or default_parameter_name(vehicle is not None)
     names = [] if choice == "none" else [choice]
     config = FilterConfig(parameters=ParameterRegistry.of(*names),
                           gate_probability=args.gate_probability)

@@ -19,12 +19,17 @@ import numpy as np
 
 from kiseki.dynamics import ReentryDynamics
 from kiseki.estimation.consistency import chi2_quantile
-from kiseki.estimation.parameters import CLOCK, ParameterRegistry
+from kiseki.estimation.parameters import (
+    CLOCK,
+    DEFAULT_WITH_VEHICLE,
+    ParameterRegistry,
+    default_parameter_name,
+)
 from kiseki.frames import EarthRotation
 from kiseki.measurements import Measurements
 from kiseki.numerics import cholesky_solve, flat, jit
 from kiseki.propagate import DEFAULT_MAX_STEP_S, propagate
-from kiseki.vehicle import Vehicle
+from kiseki.vehicle import FIREBALL, Vehicle
 
 #: Measurement status codes, per sensor and epoch.
 ACCEPTED, ABSENT, GATED = 0, 1, 2
@@ -151,7 +156,7 @@ class FilterConfig:
     """
 
     parameters: ParameterRegistry = field(
-        default_factory=lambda: ParameterRegistry.of("log_density_scale"))
+        default_factory=lambda: ParameterRegistry.of(DEFAULT_WITH_VEHICLE))
     gate_probability: float = 0.9999
     max_step_s: float = DEFAULT_MAX_STEP_S
     acceleration_noise_m2_s3: float = 0.0
@@ -207,6 +212,24 @@ class Model:
             log_beta_index=reg.index("log_beta"),
         )
         return cls(dyn, config)
+
+    @classmethod
+    def for_object(cls, earth: EarthRotation, vehicle: Vehicle | None,
+                   config: FilterConfig | None, sensor_ids=(), clock_offsets: bool = False
+                   ) -> tuple[Model, Vehicle]:
+        """The filter model of an object seen by these sensors, and its vehicle: without a
+        vehicle the :data:`~kiseki.vehicle.FIREBALL` whose ``ln(beta)`` is estimated (unless
+        ``config`` says otherwise); ``clock_offsets`` adds a clock offset for every sensor
+        but the first (the time reference). What the batch estimate and the streaming
+        tracker both build."""
+        if config is None:
+            config = FilterConfig(parameters=ParameterRegistry.of(
+                default_parameter_name(vehicle is not None)))
+        vehicle = FIREBALL if vehicle is None else vehicle
+        if clock_offsets:
+            config = dataclasses.replace(
+                config, parameters=config.parameters.with_clocks(sensor_ids))
+        return cls.build(earth, vehicle, config), vehicle
 
     @property
     def size(self) -> int:

@@ -36,6 +36,17 @@ KNOWN = ("cd", "log_density_scale", "log_beta")
 CLOCK = "clock_offset:"
 
 
+#: The parameter estimated beside position and velocity by default: with a vehicle of known
+#: make the density scale (it absorbs density fluctuations), without one ``ln(beta)``.
+DEFAULT_WITH_VEHICLE = "log_density_scale"
+DEFAULT_WITHOUT_VEHICLE = "log_beta"
+
+
+def default_parameter_name(vehicle_known: bool) -> str:
+    """The parameter estimated when none is chosen (the one place this is decided)."""
+    return DEFAULT_WITH_VEHICLE if vehicle_known else DEFAULT_WITHOUT_VEHICLE
+
+
 def is_known(name: str) -> bool:
     return name in KNOWN or (name.startswith(CLOCK) and len(name) > len(CLOCK))
 
@@ -107,6 +118,19 @@ class ParameterRegistry:
                 p = replace(p, **overrides[name])
             params.append(p)
         return cls(tuple(params))
+
+    def with_clocks(self, sensor_ids, reference: str | None = None,
+                    prior_sigma_s: float | None = None) -> ParameterRegistry:
+        """This registry and a clock offset for every sensor but ``reference`` (default: the
+        first, the time reference), with prior 1-sigma ``prior_sigma_s`` (default: the
+        parameter's). The one place the list of clock parameters is built."""
+        ids = list(sensor_ids)
+        ref = ids[0] if reference is None and ids else reference
+        names = [CLOCK + sid for sid in ids if sid != ref]
+        over = {} if prior_sigma_s is None else {n: {"prior_sigma": prior_sigma_s}
+                                                 for n in names}
+        return ParameterRegistry(self.parameters + ParameterRegistry.of(*names, **over)
+                                 .parameters)
 
     @property
     def names(self) -> tuple[str, ...]:

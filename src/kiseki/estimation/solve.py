@@ -1,9 +1,10 @@
 """``solve``: observations in, an :class:`Estimate` out. No files.
 
-The real-time filter pass is the streaming :class:`~kiseki.estimation.tracker.Tracker` fed
-the observations epoch by epoch (so a file and a live stream go through one filter); the
-chosen estimator from the registry (default: the iterated smoother) then runs on what the
-tracker kept.
+The real-time filter pass is the EKF's arc kernel over the whole ObservationSet
+(:func:`~kiseki.estimation.ekf.run_ekf`): the same predict and update kernels the streaming
+:class:`~kiseki.estimation.tracker.Tracker` runs one epoch at a time, so a file and a live
+stream get the same numbers; the chosen estimator from the registry (default: the iterated
+smoother) then runs on that pass.
 """
 
 from __future__ import annotations
@@ -15,15 +16,15 @@ import numpy as np
 
 from kiseki.errors import InputError, NumericalError
 from kiseki.estimation.clocks import synchronise
+from kiseki.estimation.ekf import run_ekf
 from kiseki.estimation.health import check_estimate
 from kiseki.estimation.initial import initial_state_from_lines
 from kiseki.estimation.model import FilterConfig, Model
 from kiseki.estimation.noise import NoiseEstimate, solve_with_unknown_noise, unknown_noise_columns
-from kiseki.estimation.parameters import CLOCK, ParameterRegistry
+from kiseki.estimation.parameters import ParameterRegistry, default_parameter_name
 from kiseki.estimation.registry import EstimatorRun, get_estimators, run_estimators
 from kiseki.estimation.sequential import FilterResult
 from kiseki.estimation.smoother import SmootherResult
-from kiseki.estimation.tracker import Tracker
 from kiseki.ingest import ingest
 from kiseki.io.inputs import InitialState
 from kiseki.observations import ObservationSet
@@ -60,7 +61,7 @@ class Estimate:
     smoother_converged: bool | None = None
     estimator: str = DEFAULT_ESTIMATOR
     initial: InitialState | None = None
-    realtime: FilterResult | None = None  # the tracker's pass (the real-time estimate)
+    realtime: FilterResult | None = None  # the EKF pass (the real-time estimate)
     clock_search: object = None  # estimation.clocks.ClockSearch: offsets found before
     noise: object = None  # estimation.noise.NoiseEstimate: each camera's sigma and source
 
@@ -118,14 +119,14 @@ def solve(observations: ObservationSet, initial: InitialState | None = None,
         raise InputError(f"the initial state is {-height_m / 1e3:.1f} km below the WGS84 "
                          "ellipsoid; check its position, frame (GCRS) and epoch",
                          field="position_m")
-    tracker = Tracker.create(obs.sensors, initial, vehicle, config,
-                             clock_offsets=clock_offsets, earth=earth)
-    model = tracker.model
+    model, vehicle = Model.for_object(earth, vehicle, config, [s.id for s in obs.sensors],
+                                      clock_offsets)
+    model = model.for_observations(obs)
     start = model.initial_state(t0, initial.x, initial.covariance)
     passes = {}
     realtime = None
-    if est.base == "ekf":
-        realtime = feed(tracker, obs, progress)
+    if est.base == "ekf" or est.base is None:  # the batch fit reports the EKF's pass
+        realtime = run_ekf(model, obs, start, progress)
         _require_finite(realtime, obs)
         passes["ekf"] = realtime
     try:
@@ -136,8 +137,6 @@ def solve(observations: ObservationSet, initial: InitialState | None = None,
                              "covariance, the sensor sigmas and the stations") from None
     run = runs[estimator]
     result = run.filtered if run.filtered is not None else realtime
-    if result is None:  # the batch fit reports no filter pass: give it the EKF's
-        result = feed(tracker, obs)
     smoothed = run.smoothed
     if smoothed is None and est.smoothed:
         smoothed = SmootherResult(obs.t_s, run.x, run.p, run.seconds)
@@ -149,30 +148,9 @@ def solve(observations: ObservationSet, initial: InitialState | None = None,
     product = ("filtered", result.x, result.p) if smoothed is None else \
         ("smoothed", smoothed.x, smoothed.p)
     check_estimate(obs, [product])  # never a product with a NaN or non-PD covariance
-    return Estimate(model, obs, result, tracker.vehicle, smoothed, from_data,
+    return Estimate(model, obs, result, vehicle, smoothed, from_data,
                     estimator=estimator, smoother_iterations=run.iterations,
                     smoother_converged=converged, initial=initial, realtime=realtime)
-
-
-def feed(tracker: Tracker, obs: ObservationSet, progress=None) -> FilterResult:
-    """Run a started tracker over every epoch of ``obs`` (columns in the tracker's sensor
-    order) and return what it kept."""
-    columns = [tracker.sensors.index(s) for s in obs.sensors]
-    tracker.set_kinds({c: k for c, k in zip(columns, obs.sensor_kinds, strict=True)})
-    s_count = len(tracker.sensors)
-    m = obs.values_rad.shape[-1]
-    k_count = obs.t_s.size
-    for k in range(k_count):
-        values = np.zeros((s_count, m))
-        sigma = np.array([s.sigma_rad for s in tracker.sensors])
-        valid = np.zeros(s_count, dtype=bool)
-        values[columns] = np.where(obs.valid[k][:, None], obs.values_rad[k], 0.0)
-        sigma[columns] = obs.sigma_rad[k]
-        valid[columns] = obs.valid[k]
-        tracker.step(float(obs.t_s[k]), values, sigma, valid)
-        if progress is not None:
-            progress(k + 1, k_count)
-    return tracker.result()
 
 
 def estimate(measurements, sensors=(), initial: InitialState | None = None,
@@ -211,17 +189,15 @@ def solve_series(series, sensors=(), initial=None, vehicle=None,
         obs, excluded, used, search = synchronise(series, sensors, initial, reference_clock)
     else:
         obs, excluded, used = ingest(series, sensors, initial)
-    if vehicle is None and config is None:
-        config = FilterConfig(parameters=ParameterRegistry.of("log_beta"))
-    config = FilterConfig() if config is None else config
+    if config is None:
+        config = FilterConfig(parameters=ParameterRegistry.of(
+            default_parameter_name(vehicle is not None)))
     refine = search is not None and bool(search.applied_s or clock_offsets
                                          or clock_sigma_s is not None)
     if refine:
         sigma = DEFAULT_CLOCK_SIGMA_S if clock_sigma_s is None else clock_sigma_s
-        names = [CLOCK + s for s in search.sensors if s != search.reference]
-        extra = ParameterRegistry.of(*names, **{n: {"prior_sigma": sigma} for n in names})
-        config = replace(config, parameters=ParameterRegistry(
-            config.parameters.parameters + extra.parameters))
+        config = replace(config, parameters=config.parameters.with_clocks(
+            search.sensors, search.reference, sigma))
     columns = unknown_noise_columns(obs, used, [s.id for s in sensors or ()])
     est, noise = solve_with_unknown_noise(
         obs, columns, lambda o: solve(o, initial, vehicle, config, estimator=estimator,

@@ -22,7 +22,6 @@ fit of the lines of sight (:mod:`kiseki.estimation.initial`), then filters what 
 from __future__ import annotations
 
 import bisect
-import dataclasses
 import warnings
 from dataclasses import dataclass, field
 
@@ -36,7 +35,6 @@ from kiseki.estimation.ekf import predict, update
 from kiseki.estimation.health import located
 from kiseki.estimation.initial import initial_state_from_lines
 from kiseki.estimation.model import FilterConfig, GaussianState, Model
-from kiseki.estimation.parameters import CLOCK, ParameterRegistry
 from kiseki.estimation.sequential import FilterResult, filter_step, result_from_steps
 from kiseki.frames import EarthRotation
 from kiseki.ingest import EPOCH_TOLERANCE_S, measurement_values, to_observations
@@ -45,27 +43,6 @@ from kiseki.measurements import model_for_kind
 from kiseki.observations import AngleSeries, ObservationSet
 from kiseki.sensors import Sensor
 from kiseki.vehicle import Vehicle
-
-#: The default object when no vehicle is given: a meteoroid of beta = 100 kg/m^2 whose
-#: ``ln(beta)`` is estimated.
-FIREBALL = Vehicle(100.0, 1.0, 1.0, 0.0, "FIREBALL")
-
-
-def build_model(earth: EarthRotation, vehicle: Vehicle | None, config: FilterConfig | None,
-                sensor_ids, clock_offsets: bool = False) -> tuple[Model, Vehicle]:
-    """The filter model for these sensors: without a vehicle a fireball whose ``ln(beta)``
-    is estimated (unless ``config`` says otherwise); ``clock_offsets`` adds a clock offset
-    for every sensor but the first (the time reference)."""
-    if vehicle is None:
-        vehicle = FIREBALL
-        if config is None:
-            config = FilterConfig(parameters=ParameterRegistry.of("log_beta"))
-    config = FilterConfig() if config is None else config
-    if clock_offsets:
-        extra = ParameterRegistry.of(*(CLOCK + sid for sid in list(sensor_ids)[1:]))
-        config = dataclasses.replace(config, parameters=ParameterRegistry(
-            config.parameters.parameters + extra.parameters))
-    return Model.build(earth, vehicle, config), vehicle
 
 
 @dataclass(frozen=True)
@@ -161,9 +138,9 @@ class Tracker:
 
     # -- set-up ------------------------------------------------------------------------
     def _start(self, initial: InitialState) -> None:
-        self.model, self.vehicle = build_model(self.earth, self.vehicle, self.config,
-                                               [s.id for s in self.sensors],
-                                               self.clock_offsets)
+        self.model, self.vehicle = Model.for_object(self.earth, self.vehicle, self.config,
+                                                    [s.id for s in self.sensors],
+                                                    self.clock_offsets)
         t0 = float(self.earth.time_frame.from_time(initial.epoch))
         self.state = self.model.initial_state(t0, initial.x, initial.covariance)
         self._done_t = t0 - 2.0 * EPOCH_TOLERANCE_S  # a point at the initial epoch counts

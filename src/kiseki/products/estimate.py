@@ -14,11 +14,11 @@ from kiseki._version import __version__
 from kiseki.estimation.model import GATED, STATUS_NAMES
 from kiseki.estimation.parameters import CLOCK
 from kiseki.estimation.solve import Estimate
-from kiseki.estimation.tracker import FIREBALL
 from kiseki.frames import enu_basis
 from kiseki.measurements import radec
 from kiseki.orbit import sample_meteor_orbit
 from kiseki.products.compare import compare_with_solution
+from kiseki.vehicle import FIREBALL
 
 #: Draws from the first smoothed state's covariance for the orbit's uncertainties.
 ORBIT_SAMPLES = 1000
