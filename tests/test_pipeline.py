@@ -1,9 +1,13 @@
 """Estimate from files: RADEC and AZEL inputs give the same answer; EME2000 frame bias."""
 
+import dataclasses
+
+import astropy.units as u
 import numpy as np
 import pytest
 
 from kiseki.apps.estimate import estimate_files as estimate
+from kiseki.errors import InputError
 from kiseki.frames import EarthRotation
 from kiseki.ingest import eme2000_to_gcrs as _eme2000_to_gcrs
 from kiseki.ingest import to_observations as load_measurements
@@ -90,3 +94,67 @@ def test_simulated_jsonl_carries_per_point_sigma(tmp_path):
     np.testing.assert_allclose(js.values_rad, tdm.values_rad, atol=1e-10, equal_nan=True)
     ratio = js.sigma_rad[js.valid] / tdm.sigma_rad[tdm.valid]
     assert ratio.min() == pytest.approx(1.0) and ratio.max() == pytest.approx(3.0, rel=1e-3)
+
+
+def _epoch_grid_one_point_at_a_time(series, sensors, earth):
+    """The epoch grid as ingest built it before (one record per point, sorted by epoch and
+    sensor; a point within EPOCH_TOLERANCE_S of the one before shares its epoch): the
+    oracle of the vectorised grid."""
+    from kiseki.ingest import EPOCH_TOLERANCE_S
+
+    ids = [s.id for s in sensors]
+    records = []
+    for ser in series:
+        t = earth.time_frame.from_time(ser.epochs)
+        for k in range(t.size):
+            records.append((t[k], ids.index(ser.sensor_id), ser.angle_1_deg[k]))
+    records.sort(key=lambda r: (r[0], r[1]))
+    times = np.array([r[0] for r in records])
+    new = np.concatenate([[True], np.diff(times) > EPOCH_TOLERANCE_S])
+    k_of = np.cumsum(new) - 1
+    ra = np.full((int(new.sum()), len(ids)), np.nan)
+    for (_, j, a1), k in zip(records, k_of, strict=True):
+        ra[k, j] = a1
+    return times[new], ra
+
+
+def test_epoch_grid_matches_one_point_at_a_time(sim):
+    """Series split and jittered within the epoch tolerance land on the same grid as the
+    one-record-per-point construction."""
+    sensors = read_sensors(sim / "sensors.toml")
+    initial = read_initial(sim / "initial.toml")
+    earth = EarthRotation.at(initial.epoch)
+    series = read_measurement_files([sim / "measurements.tdm"])
+    rng = np.random.default_rng(5)
+    pieces = []
+    for ser in series:  # each camera in two interleaved halves, a few us of clock jitter
+        jitter = rng.uniform(0.0, 2e-6, len(ser.rows))  # later only: none before the start
+        moved = dataclasses.replace(ser, epochs=ser.epochs + jitter * u.s)
+        pieces += [moved.take(np.arange(0, len(ser.rows), 2)),
+                   moved.take(np.arange(1, len(ser.rows), 2))]
+    obs = load_measurements(pieces, sensors, earth)
+    t_s, ra = _epoch_grid_one_point_at_a_time(pieces, sensors, earth)
+    np.testing.assert_array_equal(obs.t_s, t_s)
+    ids = [s.id for s in sensors]
+    cols = [ids.index(s.id) for s in obs.sensors]
+    np.testing.assert_array_equal(obs.valid, np.isfinite(ra[:, cols]))
+    got = np.degrees(obs.values_rad[..., 0])
+    np.testing.assert_allclose(np.where(obs.valid, got, 0.0),
+                               np.where(obs.valid, ra[:, cols], 0.0), atol=1e-9)
+
+
+def test_the_same_point_twice_names_both(sim):
+    """A camera's point given again in another file: the error names the later one (in
+    epoch order) and the first."""
+    sensors = read_sensors(sim / "sensors.toml")
+    initial = read_initial(sim / "initial.toml")
+    earth = EarthRotation.at(initial.epoch)
+    series = read_measurement_files([sim / "measurements.tdm"])
+    again = dataclasses.replace(series[1].take(np.array([7, 5])), source="again.tdm",
+                                rows=np.array([40, 41]))
+    with pytest.raises(InputError) as info:
+        load_measurements(series + [again], sensors, earth)
+    msg = str(info.value)
+    assert msg.startswith("again.tdm:41")
+    assert f"sensor '{series[1].sensor_id}' has two measurements at" in msg
+    assert f"(the other: {series[1].source}:{series[1].rows[5]})" in msg

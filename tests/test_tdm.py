@@ -399,3 +399,71 @@ def test_writer_and_create_errors_are_located(tmp_path: Path) -> None:
         assert (caught.value.source, caught.value.field) == (str(path), keyword)
     with pytest.raises(InputError, match="point 1"):
         write_tdm(path, [cases["ANGLE_2"]])
+
+
+def _plain(seg: TdmSegment) -> tuple:
+    """Everything a segment holds, comparable exactly."""
+    return (seg.participant, seg.angle_type, seg.reference_frame, seg.time_system,
+            seg.epochs.jd1.tolist(), seg.epochs.jd2.tolist(), seg.angle_1_deg.tolist(),
+            None if seg.angle_2_deg is None else seg.angle_2_deg.tolist(),
+            seg.lines.tolist(), seg.metadata, seg.source)
+
+
+_VARIANTS = {
+    "as kiseki writes": BASE,
+    "tai, leading blanks, tabs": [ln.replace("UTC", "TAI") if ln.startswith("TIME") else
+                                  "  " + ln.replace(" = ", "\t=  ") if ln.startswith("ANGLE")
+                                  else ln for ln in BASE],
+    "gps": [ln.replace("UTC", "GPS") for ln in BASE],
+    "comment inside the data": BASE[:18] + ["COMMENT a star was lost"] + BASE[18:],
+    "blank line inside the data": BASE[:18] + [""] + BASE[18:],
+    "crlf": [ln + "\r" for ln in BASE],
+    "z suffix": [ln.replace(".000 ", ".000Z ") for ln in BASE],
+    "day of year": [ln.replace("2010-06-13T", "2010-164T") for ln in BASE],
+    "bearing": _azel(delete_lines(18, 20))(BASE),
+}
+
+
+@pytest.mark.parametrize("name", list(_VARIANTS))
+def test_data_blocks_read_at_once_equal_line_by_line(tmp_path: Path, monkeypatch,
+                                                     name: str) -> None:
+    """The data block read at once (one regular expression over the block) and line by line
+    give the same segments, to the bit; a file of the plain form takes the fast way."""
+    path = _write(tmp_path, _VARIANTS[name])
+    from kiseki.io import tdm
+
+    taken = []
+    fast = tdm._TdmReader._fast_segment
+
+    def spy(self, *args):
+        out = fast(self, *args)
+        taken.append(out is not None)
+        return out
+
+    monkeypatch.setattr(tdm._TdmReader, "_fast_segment", spy)
+    at_once = [_plain(s) for s in read_tdm(path)]
+    monkeypatch.setattr(tdm._TdmReader, "_fast_segment", lambda self, *a: None)
+    by_line = [_plain(s) for s in read_tdm(path)]
+    assert at_once == by_line
+    plain = name in ("as kiseki writes", "tai, leading blanks, tabs", "gps", "bearing",
+                     "crlf")
+    assert taken == [plain]
+
+
+def test_long_data_block_is_read_at_once(tmp_path: Path) -> None:
+    """100,000 points of one camera, as kiseki writes them: read in well under a second
+    (the line-by-line reading took 15 us a line; the block's line numbers stay exact)."""
+    n = 100_000
+    t = Time("2010-06-13T13:51:00", scale="utc") + TimeDelta(np.arange(n) / 1000.0,
+                                                               format="sec")
+    seg = TdmSegment("CAM-A", "RADEC", "EME2000", "UTC", t,
+                     np.linspace(0.0, 359.0, n), np.linspace(-89.0, 89.0, n), np.zeros(n, int))
+    path = tmp_path / "long.tdm"
+    write_tdm(path, [seg])
+    (back,) = read_tdm(path)
+    np.testing.assert_allclose((back.epochs - t).to_value("s"), 0.0, atol=one_microsecond)
+    np.testing.assert_allclose(back.angle_1_deg, seg.angle_1_deg, atol=one_nanodegree)
+    text = path.read_text().split("\n")
+    assert text[back.lines[-1] - 1].startswith("ANGLE_1 = ")
+    assert text[back.lines[-1]].startswith("ANGLE_2 = ")
+    assert text[back.lines[-1] + 1] == "DATA_STOP"

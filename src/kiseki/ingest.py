@@ -178,7 +178,7 @@ def to_observations(series: list[AngleSeries], sensors: tuple[Sensor, ...],
 
     Each sensor's column holds its model's measurement (``kinds``); sensors that no series
     uses are dropped. Two points of one sensor at one epoch are an error naming both."""
-    records = []  # (t_s, sensor index, values, sigma_rad, source, line)
+    parts = []  # per series: (t_s, sensor index, values, sigma_rad)
     kinds: dict[int, str] = {}
     tf = earth.time_frame
     for ser in series:
@@ -205,13 +205,18 @@ def to_observations(series: list[AngleSeries], sensors: tuple[Sensor, ...],
             k = int(np.argmax(fine))
             raise InputError(SIGMA_FLOOR_MESSAGE.format(np.degrees(sig[k]) * 3600.0),
                              source=ser.source, line=int(ser.rows[k]), field="sigma")
-        for k in range(t.size):
-            records.append((t[k], j, values[k], sig[k], ser.source, int(ser.rows[k])))
-    records.sort(key=lambda r: (r[0], r[1]))
-    times = np.array([r[0] for r in records])
+        parts.append((np.asarray(t, dtype=float), j, values, sig))
+    # Every point at once: sorted by (epoch, sensor), points within EPOCH_TOLERANCE_S of the
+    # one before share its epoch.
+    t_all = np.concatenate([q[0] for q in parts])
+    j_all = np.concatenate([np.full(q[0].size, q[1]) for q in parts])
+    order = np.lexsort((j_all, t_all))
+    times = t_all[order]
     new_epoch = np.concatenate([[True], np.diff(times) > EPOCH_TOLERANCE_S])
-    epoch_index = np.cumsum(new_epoch) - 1
+    epoch_of = np.empty(order.size, dtype=np.int64)
+    epoch_of[order] = np.cumsum(new_epoch) - 1
     t_s = times[new_epoch]
+    _refuse_twice(series, sensors, tf, t_s, epoch_of, j_all, order)
     s_count = len(sensors)
     column_kinds = tuple(kinds.get(j, "radec") for j in range(s_count))
     dim = max(model_for_kind(k).dim for k in column_kinds)
@@ -219,22 +224,43 @@ def to_observations(series: list[AngleSeries], sensors: tuple[Sensor, ...],
     sigma = np.broadcast_to(np.array([s.sigma_rad for s in sensors]),
                             (t_s.size, s_count)).copy()
     valid = np.zeros((t_s.size, s_count), dtype=bool)
-    first: dict[tuple[int, int], tuple[str, int]] = {}
-    for (_, j, val, sg, source, line), k in zip(records, epoch_index, strict=True):
-        if valid[k, j]:
-            other = first[(k, j)]
-            when = tf.to_time(t_s[k]).utc
-            when.precision = 6
-            raise InputError(f"sensor '{sensors[j].id}' has two measurements at {when.isot} "
-                             f"UTC (the other: {other[0]}:{other[1]}); the same data given "
-                             "twice?", source=source, line=line)
-        first[(k, j)] = (source, line)
-        values[k, j, :val.size] = val
+    start = 0
+    for t, j, val, sg in parts:
+        k = epoch_of[start:start + t.size]
+        start += t.size
+        values[k, j, :val.shape[-1]] = val
         sigma[k, j] = sg
         valid[k, j] = True
     used = valid.any(axis=0)
     obs = ObservationSet.at_sites(earth, sensors, t_s, values, sigma, valid, column_kinds)
     return obs.take_sensors(np.flatnonzero(used)) if not used.all() else obs
+
+
+def _refuse_twice(series, sensors, tf, t_s, epoch_of, j_all, order) -> None:
+    """Two points of one sensor at one epoch: an error naming both (the second in epoch
+    order, and the first)."""
+    key = epoch_of * len(sensors) + j_all
+    if np.unique(key).size == key.size:
+        return
+    rank = np.empty(order.size, dtype=np.int64)
+    rank[order] = np.arange(order.size)  # a point's place in epoch order
+    by_key = np.lexsort((rank, key))
+    repeat = by_key[1:][key[by_key[1:]] == key[by_key[:-1]]]
+    second = repeat[np.argmin(rank[repeat])]
+    same = np.flatnonzero(key == key[second])
+    first = same[np.argmin(rank[same])]
+    where = np.cumsum([0] + [len(s.rows) for s in series])
+
+    def located(i: int) -> tuple[str, int]:
+        s = int(np.searchsorted(where, i, side="right")) - 1
+        return series[s].source, int(series[s].rows[i - where[s]])
+
+    (source, line), other = located(int(second)), located(int(first))
+    when = tf.to_time(t_s[epoch_of[second]]).utc
+    when.precision = 6
+    raise InputError(f"sensor '{sensors[j_all[second]].id}' has two measurements at "
+                     f"{when.isot} UTC (the other: {other[0]}:{other[1]}); the same data "
+                     "given twice?", source=source, line=line)
 
 
 def ingest(series: list[AngleSeries], sensors=(), initial=None

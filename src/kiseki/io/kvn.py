@@ -94,8 +94,37 @@ class KvnLine:
     text: str
 
 
-def read_kvn_lines(path: str | PathLike[str]) -> list[KvnLine]:
+@dataclass(frozen=True)
+class RawBlock:
+    """The lines between a ``DATA_START`` and its ``DATA_STOP`` as written, unparsed (what
+    :func:`read_kvn_lines` gives with ``raw_data=True``): a reader parses them at once
+    (:mod:`kiseki.io.tdm`'s data lines) or asks for its :meth:`lines`.
+
+    ``number`` is the 1-based line number of the block's first line; ``text`` has one
+    line per ``"\\n"``."""
+
+    number: int
+    text: str
+    source: str
+    keyword = None  # not a content line: a reader that meets one out of place says so
+    value = None
+
+    def lines(self) -> list[KvnLine]:
+        """The block's content lines, exactly as :func:`read_kvn_lines` would give them."""
+        return _content_lines(self.text, self.number, self.source)
+
+
+#: A ``DATA_START`` / ``DATA_STOP`` line (blanks around the keyword allowed).
+_DATA_START_RE = re.compile(r"^[ \t]*DATA_START[ \t\r]*$", re.M)
+_DATA_STOP_RE = re.compile(r"^[ \t]*DATA_STOP[ \t\r]*$", re.M)
+
+
+def read_kvn_lines(path: str | PathLike[str], raw_data: bool = False
+                   ) -> list[KvnLine | RawBlock]:
     """Read a KVN file into its content lines, skipping blank and ``COMMENT`` lines.
+
+    With ``raw_data`` the lines between each ``DATA_START`` and its ``DATA_STOP`` come as
+    one :class:`RawBlock` (a million data lines are not a million objects).
 
     Raises
     ------
@@ -113,10 +142,40 @@ def read_kvn_lines(path: str | PathLike[str]) -> list[KvnLine]:
                          source=p) from exc
     except OSError as exc:
         raise InputError(f"cannot read file ({exc.strerror or exc})", source=p) from exc
+    if not raw_data:
+        return _content_lines(text, 1, str(p))
+    out: list[KvnLine | RawBlock] = []
+    pos, number = 0, 1
+    while True:
+        start = _DATA_START_RE.search(text, pos)
+        if start is None:
+            break
+        body = text.find("\n", start.end())
+        if body < 0:  # DATA_START on the last line
+            break
+        out += _content_lines(text[pos:body], number, str(p))
+        number += text.count("\n", pos, body) + 1
+        stop = _DATA_STOP_RE.search(text, body + 1)
+        end = len(text) if stop is None else stop.start()
+        block = text[body + 1:end]
+        if block.endswith("\n"):
+            block = block[:-1]
+        if block:
+            out.append(RawBlock(number, block, str(p)))
+        number += text.count("\n", body + 1, end)
+        pos = end
+        if stop is None:
+            return out
+    out += _content_lines(text[pos:], number, str(p))
+    return out
+
+
+def _content_lines(text: str, first: int, source: str) -> list[KvnLine]:
+    """The content lines of ``text`` whose first line is line ``first`` of ``source``."""
     out: list[KvnLine] = []
     # Split on "\n" only: str.splitlines also breaks on form feeds etc., which would make
     # line numbers disagree with what an editor shows.
-    for number, raw in enumerate(text.split("\n"), start=1):
+    for number, raw in enumerate(text.split("\n"), start=first):
         stripped = raw.strip()
         if not stripped:
             continue
@@ -129,7 +188,7 @@ def read_kvn_lines(path: str | PathLike[str]) -> list[KvnLine]:
                 raise InputError(
                     f"malformed keyword '{key}' (expected KEY = value with an upper-case "
                     "CCSDS keyword)",
-                    source=p, line=number, field=key or None,
+                    source=source, line=number, field=key or None,
                 )
             out.append(KvnLine(number, key, value.strip(), stripped))
         elif KEYWORD_RE.match(stripped):
@@ -244,17 +303,22 @@ def epochs_to_utc(
     field: str | None = None,
 ) -> Time:
     """Convert validated calendar epochs in ``time_system`` to one UTC :class:`Time` array."""
-    scale = TIME_SYSTEM_SCALES[time_system]
     try:
-        t = Time([e.isot for e in epochs], format="isot", scale=scale)
+        return isot_to_utc([e.isot for e in epochs], time_system)
     except ValueError:  # pragma: no cover - parse_epoch validates first; locate just in case
         for e, number in zip(epochs, lines, strict=True):
             try:
-                Time(e.isot, format="isot", scale=scale)
+                isot_to_utc([e.isot], time_system)
             except ValueError as exc:
                 raise InputError(f"epoch '{e.text}' cannot be read", source=source,
                                  line=number, field=field) from exc
         raise
+
+
+def isot_to_utc(isot, time_system: str) -> Time:
+    """``YYYY-MM-DDThh:mm:ss[.f]`` texts (a sequence or a string array) in ``time_system``
+    as one UTC :class:`Time`; ``ValueError`` for a text astropy cannot read."""
+    t = Time(np.asarray(isot), format="isot", scale=TIME_SYSTEM_SCALES[time_system])
     if time_system == "GPS":
         t = t + TimeDelta(-GPS_MINUS_TAI_S, format="sec")
     return t.utc

@@ -17,6 +17,7 @@ located errors) is in :mod:`kiseki.io.kvn`.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from os import PathLike
@@ -32,10 +33,12 @@ from kiseki.io.kvn import (
     CalendarEpoch,
     KvnLine,
     KvnReader,
+    RawBlock,
     check_increasing,
     check_value,
     epochs_to_utc,
     format_epochs,
+    isot_to_utc,
     parse_epoch,
     parse_number,
     read_kvn_lines,
@@ -197,6 +200,19 @@ class TdmSegment:
         )
 
 
+#: A data line's parts as the fast path reads them: a calendar epoch (seconds below 60: a
+#: leap second, a day-of-year epoch or anything unusual goes the line-by-line way) and a
+#: decimal number.
+_EPOCH = (r"\d{4}-(?:0[1-9]|1[0-2])-(?:0[1-9]|[12]\d|3[01])T(?:[01]\d|2[0-3]):[0-5]\d:"
+          r"[0-5]\d(?:\.\d+)?")
+_NUM = r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?"
+_LINE = r"^[ \t]*ANGLE_{n}[ \t]*=[ \t]*{epoch}[ \t]+({num})[ \t\r]*"
+#: Two lines of one epoch (ANGLE_1 then ANGLE_2), and one ANGLE_1 line (a bearing).
+_PAIR_RE = re.compile(_LINE.format(n=1, epoch=f"({_EPOCH})", num=_NUM) + "\n"
+                      + _LINE.format(n=2, epoch="\\1", num=_NUM) + "$", re.M)
+_SINGLE_RE = re.compile(_LINE.format(n=1, epoch=f"({_EPOCH})", num=_NUM) + "$", re.M)
+
+
 @dataclass
 class _Record:
     """One ``ANGLE_n = epoch value`` data line."""
@@ -278,6 +294,14 @@ class _TdmReader(KvnReader):
                              line=start.number, field="DATA_START")
         time_system = meta["TIME_SYSTEM"]
         angle_type = meta["ANGLE_TYPE"]
+        if i + 1 < len(lines) and isinstance(lines[i + 1], RawBlock):
+            block = lines[i + 1]
+            ended = i + 2 < len(lines) and lines[i + 2].keyword == "DATA_STOP" \
+                and lines[i + 2].value is None
+            fast = self._fast_segment(block, meta, angle_type, time_system) if ended else None
+            if fast is not None:
+                return fast, i + 3
+            lines[i + 1:i + 2] = block.lines()  # line by line: every check, located
         names = _ANGLE_NAMES[angle_type]
         points: list[tuple[_Record, _Record]] = []
         pending: _Record | None = None
@@ -336,6 +360,44 @@ class _TdmReader(KvnReader):
                 raise self._unpaired(pending)
             i += 1
         raise self.unclosed("DATA_STOP", "data", start)
+
+    def _fast_segment(self, block: RawBlock, meta: dict[str, str], angle_type: str,
+                      time_system: str) -> TdmSegment | None:
+        """The segment of a data block read at once, or ``None`` when any line is not of
+        the plain form (comments, blank lines, leap seconds, day-of-year epochs, an
+        unpaired or out-of-order line, a value out of range): the line-by-line reading then
+        finds and names it. Equal to the line-by-line reading where both apply."""
+        n_lines = block.text.count("\n") + 1
+        pairs = _PAIR_RE.findall(block.text)
+        if 2 * len(pairs) == n_lines and pairs:
+            epochs, a1, a2 = zip(*pairs, strict=True)
+            step = 2
+        elif angle_type == "AZEL" and "ANGLE_2" not in block.text:
+            singles = _SINGLE_RE.findall(block.text)
+            if len(singles) != n_lines or not singles:
+                return None
+            epochs, a1 = zip(*singles, strict=True)
+            a2, step = None, 1
+        else:
+            return None
+        v1 = np.array(a1, dtype=float) + 0.0  # -0 is 0
+        v2 = None if a2 is None else np.array(a2, dtype=float)
+        if not (np.all(np.isfinite(v1)) and np.all((v1 >= 0.0) & (v1 < 360.0))):
+            return None
+        if v2 is not None and not np.all(np.abs(v2) <= 90.0):  # NaN fails too
+            return None
+        try:
+            t = isot_to_utc(np.array(epochs), time_system)
+        except ValueError:  # a day that is not in its month
+            return None
+        if t.size > 1 and not np.all(np.diff(t.jd1) + np.diff(t.jd2) > 0.0):
+            return None
+        return TdmSegment(
+            participant=meta["PARTICIPANT_1"], angle_type=angle_type,
+            reference_frame=meta.get("REFERENCE_FRAME") if angle_type == "RADEC" else None,
+            time_system=time_system, epochs=t, angle_1_deg=v1, angle_2_deg=v2,
+            lines=block.number + step * np.arange(len(epochs)), metadata=dict(meta),
+            source=self.source)
 
     def _unpaired(self, rec: _Record) -> InputError:
         other = "ANGLE_2" if rec.keyword == "ANGLE_1" else "ANGLE_1"
@@ -422,7 +484,7 @@ def read_tdm(path: str | PathLike[str]) -> list[TdmSegment]:
         and the keyword.
     """
     source = str(path)
-    return _TdmReader(source).read(read_kvn_lines(path))
+    return _TdmReader(source).read(read_kvn_lines(path, raw_data=True))
 
 
 def _segment_lines(seg: TdmSegment, index: int) -> list[str]:
