@@ -64,9 +64,50 @@ class TimeFrame:
 
     def utc_strings(self, t_s: np.ndarray | float, precision: int = 3) -> list[str]:
         """ISO 8601 UTC strings for ``t_s``."""
-        t = self.to_time(np.atleast_1d(t_s)).utc
-        t.precision = precision
-        return list(t.isot)
+        return iso_strings(self.to_time(np.atleast_1d(t_s)).utc, precision)
+
+
+#: The Unix epoch as a Julian date (the origin of numpy's datetime64).
+_JD_1970 = 2440587.5
+#: Seconds per day and the units of numpy's datetime64 for each number of decimals.
+_DAY_S = 86400.0
+_UNITS = {0: "s", 3: "ms", 6: "us", 9: "ns"}
+
+
+def iso_strings(t: Time, precision: int = 6) -> list[str]:
+    """``YYYY-MM-DDThh:mm:ss[.f]`` of ``t`` in its own scale, ``precision`` decimals, as
+    astropy's ``isot`` gives them (rounded to the last decimal).
+
+    astropy formats about 4 us an epoch; here whole arrays go through numpy's datetime64
+    (a fifth of a microsecond) wherever that is exact: a scale without leap seconds, or UTC
+    on days without one. A UTC span that holds a leap second, and any other number of
+    decimals, are astropy's.
+    """
+    t = t if t.ndim else t.reshape((1,))
+    unit = _UNITS.get(precision)
+    if unit is None or t.size == 0 or (t.scale == "utc" and _holds_leap_second(t)):
+        shown = t.copy()
+        shown.precision = precision
+        return [str(s) for s in shown.isot]
+    scale = 10.0 ** precision
+    day = np.floor(t.jd1 - _JD_1970)
+    frac = (t.jd1 - _JD_1970 - day) + t.jd2  # exact parts first: jd1 is whole or half
+    extra = np.floor(frac)
+    ticks = np.floor((frac - extra) * (_DAY_S * scale) + 0.5).astype(np.int64)  # half up
+    per_day = int(_DAY_S * scale)
+    total = (day + extra).astype(np.int64) * per_day + ticks
+    return np.datetime_as_string(total.astype(f"datetime64[{unit}]"), unit=unit).tolist()
+
+
+def _holds_leap_second(t: Time) -> bool:
+    """True when a UTC leap second falls between the first and last day of ``t``."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", erfa.ErfaWarning)
+        mjd = np.asarray(t.mjd)
+        lo, hi = np.floor(np.min(mjd)), np.floor(np.max(mjd)) + 1.0
+        before = erfa.dat(*erfa.jd2cal(2400000.5, lo)[:3], 0.0)
+        after = erfa.dat(*erfa.jd2cal(2400000.5, hi)[:3], 0.0)
+    return bool(before != after)
 
 
 def check_iers_coverage(t: Time, *, source: str | None = None) -> None:

@@ -22,6 +22,7 @@ from astropy.table import Table
 from astropy.time import Time
 
 from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
+from kiseki.epochs import iso_strings
 from kiseki.errors import InputError
 from kiseki.io.guard import check_input_file
 
@@ -64,8 +65,7 @@ def write_fireball_ecsv(path: str | Path, epochs: Time, r_itrs: np.ndarray,
                         beta_err=None, no_cams=None) -> None:
     """Write a trajectory with DFN's solution column names (SI units)."""
     t = epochs.utc
-    t.precision = 6
-    cols = {"datetime": list(t.isot), "t_rel": np.round((t - t[0]).to_value("s"), 6)}
+    cols = {"datetime": iso_strings(t, 6), "t_rel": np.round((t - t[0]).to_value("s"), 6)}
     if no_cams is not None:
         cols["no_cams"] = np.asarray(no_cams, dtype=int)
     cols.update({"latitude": latitude_deg, "longitude": longitude_deg, "height": height_m})

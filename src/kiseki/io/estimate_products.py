@@ -23,6 +23,7 @@ from kiseki.io.kml import write_kml
 from kiseki.io.listing import KEY as LISTING_KEY
 from kiseki.io.listing import listing
 from kiseki.io.oem import OemSegment, write_oem
+from kiseki.io.rows import csv_text, rows
 from kiseki.io.summary import write_json
 from kiseki.io.tdm import TdmSegment, write_tdm
 from kiseki.io.trajectory_csv import write_trajectory_csv
@@ -81,21 +82,22 @@ def write_residuals_csv(path: Path, prod: EstimateProducts) -> None:
         header.append(f"{name}_postfit_{MODELS[kind].unit}")
     multi = len(set(kinds)) > 1
     header += (["kind", "sigma"] if multi else ["sigma_arcsec"]) + ["nis", "status"]
+    ks, js = np.nonzero(obs.valid)  # epoch by epoch, sensors in column order
+    kind_of = np.array(kinds, dtype=object)[js]
+    columns = [np.array(prod.epoch_strings, dtype=object)[ks],
+               np.array(csv_text([s.id for s in obs.sensors]), dtype=object)[js]]
+    for arr in (prod.innovation_display, prod.postfit_display):
+        for kind, _, i in cols:
+            text = np.array(rows("%.3f", arr[ks, js, i]), dtype=object)
+            columns.append(np.where(kind_of == kind, text, ""))
+    if multi:
+        columns.append(kind_of)
+    columns += [rows("%.3f", prod.noise_sigma_display[ks, js]),
+                rows("%.3f", res.nis_sensor[ks, js]),
+                [STATUS_NAMES[v] for v in res.status[ks, js].tolist()]]
+    lines = rows(",".join(["%s"] * len(columns)), *(list(c) for c in columns))
     with open(path, "w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
-        w.writerow(header)
-        for k in range(res.t_s.size):
-            for j, s in enumerate(obs.sensors):
-                if not obs.valid[k, j]:
-                    continue
-                row = [prod.epoch_strings[k], s.id]
-                for arr in (prod.innovation_display, prod.postfit_display):
-                    row += [f"{arr[k, j, i]:.3f}" if kind == kinds[j] else ""
-                            for kind, _, i in cols]
-                row += ([kinds[j]] if multi else []) + [f"{prod.noise_sigma_display[k, j]:.3f}",
-                                                        f"{res.nis_sensor[k, j]:.3f}",
-                                                        STATUS_NAMES[int(res.status[k, j])]]
-                w.writerow(row)
+        fh.write("\r\n".join([",".join(csv_text(header))] + lines) + "\r\n")
 
 
 def write_light_curves(out: Path, prod: EstimateProducts) -> list[Path]:

@@ -36,7 +36,7 @@ import numpy as np
 from astropy.time import Time, TimeDelta
 
 from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
-from kiseki import epochs as _epochs  # noqa: F401  (configures astropy offline first)
+from kiseki.epochs import iso_strings  # (configures astropy offline first)
 from kiseki.errors import InputError
 from kiseki.io.guard import check_input_file
 
@@ -331,9 +331,7 @@ def format_epochs(t: Time, time_system: str) -> list[str]:
         shown = t.tai + TimeDelta(GPS_MINUS_TAI_S, format="sec")
     else:
         shown = getattr(t, TIME_SYSTEM_SCALES[time_system])
-    shown = shown.copy()
-    shown.precision = EPOCH_DECIMALS
-    return [str(s) for s in np.atleast_1d(shown.isot)]
+    return iso_strings(shown, EPOCH_DECIMALS)
 
 
 def check_increasing(texts: Sequence[str], what: str) -> None:

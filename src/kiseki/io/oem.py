@@ -35,6 +35,7 @@ from kiseki.io.kvn import (
     read_kvn_lines,
     write_kvn,
 )
+from kiseki.io.rows import percent, rows
 
 __all__ = ["OemSegment", "read_oem", "write_oem"]
 
@@ -384,8 +385,8 @@ def read_oem(
     return reader.read(read_kvn_lines(path))
 
 
-def _fmt(values: Iterable[float]) -> str:
-    return " ".join(f"{v + 0.0:{NUMBER_FORMAT}}" for v in values)
+#: :data:`NUMBER_FORMAT` as a ``%`` template.
+_NUMBER = percent(NUMBER_FORMAT)
 
 
 def _segment_lines(seg: OemSegment, index: int) -> list[str]:
@@ -416,8 +417,9 @@ def _segment_lines(seg: OemSegment, index: int) -> list[str]:
         check_value(value, key)
         out.append(f"{key:<11} = {value}")
     out += ["META_STOP", ""]
-    for e, s in zip(epochs, states / M_PER_KM, strict=True):
-        out.append(f"{e} {_fmt(s)}")
+    km = states / M_PER_KM + 0.0  # no "-0.0"
+    out += rows(" ".join(["%s"] + [_NUMBER] * km.shape[1]), epochs,
+                *(km[:, i] for i in range(km.shape[1])))
     if seg.covariances is not None and seg.covariance_epochs is not None:
         cov = np.asarray(seg.covariances, dtype=float)
         if not np.all(np.isfinite(cov)):
@@ -427,10 +429,12 @@ def _segment_lines(seg: OemSegment, index: int) -> list[str]:
             raise InputError(f"{what}: covariances must be symmetric", field="COVARIANCE")
         cov_epochs = format_epochs(seg.covariance_epochs, seg.time_system)
         out += ["", "COVARIANCE_START"]
-        for e, c in zip(cov_epochs, cov / M2_PER_KM2, strict=True):
-            out.append(f"EPOCH = {e}")
-            out.append(f"COV_REF_FRAME = {seg.ref_frame}")
-            out += [_fmt(c[k, : k + 1]) for k in range(6)]
+        c = cov / M2_PER_KM2 + 0.0
+        triangle = [rows(" ".join([_NUMBER] * (k + 1)), *(c[:, k, i] for i in range(k + 1)))
+                    for k in range(6)]  # the lower triangle's rows, one list per row
+        heads = rows("EPOCH = %s", cov_epochs)
+        frame = [f"COV_REF_FRAME = {seg.ref_frame}"] * len(heads)
+        out += [line for block in zip(heads, frame, *triangle, strict=True) for line in block]
         out.append("COVARIANCE_STOP")
     return out
 

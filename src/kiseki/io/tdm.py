@@ -44,6 +44,7 @@ from kiseki.io.kvn import (
     read_kvn_lines,
     write_kvn,
 )
+from kiseki.io.rows import rows
 
 __all__ = ["TdmSegment", "read_tdm", "write_tdm"]
 
@@ -551,10 +552,12 @@ def _segment_lines(seg: TdmSegment, index: int) -> list[str]:
         check_value(meta[key], key)
         out.append(f"{key:<{width}} = {meta[key]}")
     out += ["META_STOP", "DATA_START"]
-    for e, v1, v2 in zip(epochs, a1, a2, strict=True):
-        out.append(f"ANGLE_1 = {e} {v1:.{ANGLE_DECIMALS}f}")
-        if not bearing:
-            out.append(f"ANGLE_2 = {e} {v2:.{ANGLE_DECIMALS}f}")
+    first = rows(f"ANGLE_1 = %s %.{ANGLE_DECIMALS}f", epochs, a1)
+    if bearing:
+        out += first
+    else:
+        second = rows(f"ANGLE_2 = %s %.{ANGLE_DECIMALS}f", epochs, a2)
+        out += [line for pair in zip(first, second, strict=True) for line in pair]
     out.append("DATA_STOP")
     return out
 

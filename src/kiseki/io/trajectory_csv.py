@@ -25,6 +25,7 @@ from kiseki.errors import InputError
 from kiseki.frames import EarthRotation
 from kiseki.io.guard import check_input_file
 from kiseki.io.listing import check_listed
+from kiseki.io.rows import csv_text, rows
 
 STATE_COLUMNS = ("x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s")
 #: The first line of older kiseki trajectory CSV files (still read, no longer written): the
@@ -52,12 +53,12 @@ def write_trajectory_csv(path: str | Path, earth: EarthRotation, t_s: np.ndarray
     cols["longitude_deg"] = np.degrees(lon)
     cols["height_m"] = h
     cols.update(extra or {})
+    template = ",".join(["%s"] + ["%.6f"] * 6 + ["%.9g"] * len(cols))
+    lines = rows(template, epochs, *(np.asarray(states[:, i], dtype=float) for i in range(6)),
+                 *(np.asarray(v, dtype=float) for v in cols.values()))
+    header = ",".join(csv_text(("epoch_utc",) + STATE_COLUMNS + tuple(cols)))
     with open(path, "w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
-        w.writerow(("epoch_utc",) + STATE_COLUMNS + tuple(cols))
-        for k in range(t_s.size):
-            w.writerow([epochs[k]] + [f"{v:.6f}" for v in states[k, :6]]
-                       + [f"{cols[c][k]:.9g}" for c in cols])
+        fh.write("\r\n".join([header] + lines) + "\r\n")  # csv's own line ends
 
 
 def read_trajectory_csv(path: str | Path, time_frame: TimeFrame | None = None):

@@ -1,0 +1,43 @@
+"""Epoch text against astropy's own ``isot``, and the row formatter against f-strings."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from astropy.time import Time, TimeDelta
+
+from kiseki.epochs import iso_strings
+from kiseki.io.rows import csv_text, rows
+
+
+@pytest.mark.parametrize("scale", ["utc", "tai", "tt"])
+@pytest.mark.parametrize("precision", [0, 3, 6])
+def test_iso_strings_equal_astropy(scale, precision):
+    """Epochs over six years (two leap seconds away) and a millisecond grid: the same text
+    as astropy's ``isot`` (erfa's d2dtf). Offsets are drawn off exact ties of the last
+    decimal, where a half may round either way by a last-bit difference."""
+    rng = np.random.default_rng(3)
+    base = Time("2010-06-13T13:51:00", scale=scale)
+    dt = np.concatenate([rng.uniform(-3e7, 3e7, 20_000), np.arange(0.0, 20.0, 1e-3) + 3e-8,
+                         np.arange(0.0, 50.0, 0.5) + 1e-4])
+    t = base + TimeDelta(dt, format="sec")
+    ref = t.copy()
+    ref.precision = precision
+    assert iso_strings(t, precision) == [str(s) for s in ref.isot]
+
+
+def test_iso_strings_across_a_leap_second():
+    """A UTC span holding the leap second of 2016-12-31 is written as astropy writes it
+    (23:59:60 included)."""
+    t = Time("2016-12-31T23:59:59.5", scale="utc") + TimeDelta([0.0, 0.5, 1.0, 1.5],
+                                                               format="sec")
+    assert iso_strings(t, 3) == ["2016-12-31T23:59:59.500", "2016-12-31T23:59:60.000",
+                                 "2016-12-31T23:59:60.500", "2017-01-01T00:00:00.000"]
+
+
+def test_rows_equal_value_by_value_formatting():
+    values = np.array([0.0, -0.0, 1.0 / 3.0, -2.5e-300, 1e300, np.nan, np.inf, 123456789.5])
+    for spec in (".6f", ".9g", " .15e", ".3f"):
+        assert rows("%" + spec, values) == [f"{v:{spec}}" for v in values.tolist()]
+    assert rows("%s,%d", ["a", "b"], np.array([1, 2])) == ["a,1", "b,2"]
+    assert csv_text(["CAM 1", "a,b", 'say "x"']) == ["CAM 1", '"a,b"', '"say ""x"""']
