@@ -41,3 +41,22 @@ def test_rows_equal_value_by_value_formatting():
         assert rows("%" + spec, values) == [f"{v:{spec}}" for v in values.tolist()]
     assert rows("%s,%d", ["a", "b"], np.array([1, 2])) == ["a,1", "b,2"]
     assert csv_text(["CAM 1", "a,b", 'say "x"']) == ["CAM 1", '"a,b"', '"say ""x"""']
+
+
+def test_ecsv_rows_are_the_text_astropy_writes(tmp_path):
+    """The ECSV writer's rows (ours) under astropy's header: the same bytes as astropy's
+    own writer, floats at full precision, text that needs quoting left to astropy."""
+    from astropy.table import Table
+
+    from kiseki.io.ecsv import write_ecsv
+
+    rng = np.random.default_rng(8)
+    x = np.concatenate([rng.normal(0.0, 1e6, 500), [0.0, -0.0, 1e-300, np.nan, np.inf, 1 / 3]])
+    for text in (["2010-06-13T13:51:00.000000"] * x.size, ["CAM 1"] * x.size):
+        table = Table({"datetime": text, "x": x, "n": np.arange(x.size)},
+                      meta={"creator": "kiseki"})
+        table["x"].unit = "m"
+        table["x"].description = "a value"
+        write_ecsv(table, tmp_path / "ours.ecsv")
+        table.write(tmp_path / "astropy.ecsv", format="ascii.ecsv", overwrite=True)
+        assert (tmp_path / "ours.ecsv").read_bytes() == (tmp_path / "astropy.ecsv").read_bytes()

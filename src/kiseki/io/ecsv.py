@@ -14,6 +14,7 @@ Output: a trajectory table with the column names of DFN's own solutions (``datet
 
 from __future__ import annotations
 
+import io
 import warnings
 from pathlib import Path
 
@@ -25,6 +26,7 @@ from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.epochs import iso_strings
 from kiseki.errors import InputError
 from kiseki.io.guard import check_input_file
+from kiseki.io.rows import Rows, write_lines
 
 
 def decode_text(path: Path) -> str:
@@ -106,4 +108,34 @@ def write_fireball_ecsv(path: str | Path, epochs: Time, r_itrs: np.ndarray,
     for c, text in described.items():
         if c in table.colnames:
             table[c].description = text
-    table.write(path, format="ascii.ecsv", overwrite=True)
+    write_ecsv(table, path)
+
+
+def write_ecsv(table: Table, path: str | Path) -> None:
+    """``table`` as ECSV, the text astropy writes: its header from astropy (a table of no
+    rows: units, descriptions, meta, datatypes), its rows a chunk at a time through
+    :class:`~kiseki.io.rows.Rows` (``repr`` of floats, as astropy writes them; astropy's own
+    writer formats a value at a time, 9 s for a trajectory of 100,000 epochs). A table with
+    text that would need quoting is astropy's to write whole."""
+    columns, cells = [], []
+    for name in table.colnames:
+        col = table[name]
+        kind = col.dtype.kind
+        if kind == "f":
+            columns.append(np.asarray(col, dtype=float))
+            cells.append("%r")
+        elif kind in "iu":
+            columns.append(np.asarray(col, dtype=np.int64))
+            cells.append("%d")
+        elif kind in "US" and not any(not v or any(c in v for c in ' "\t\r\n')
+                                      for v in col.tolist()):
+            columns.append(col.tolist())
+            cells.append("%s")
+        else:
+            table.write(path, format="ascii.ecsv", overwrite=True)
+            return
+    head = io.StringIO()
+    table[:0].write(head, format="ascii.ecsv")
+    with open(path, "w", encoding="utf-8", newline="") as fh:
+        fh.write(head.getvalue())
+        write_lines(fh, [Rows(" ".join(cells), tuple(columns))])

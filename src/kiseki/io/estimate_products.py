@@ -23,7 +23,7 @@ from kiseki.io.kml import write_kml
 from kiseki.io.listing import KEY as LISTING_KEY
 from kiseki.io.listing import listing
 from kiseki.io.oem import OemSegment, write_oem
-from kiseki.io.rows import csv_text, rows
+from kiseki.io.rows import CHUNK_ROWS, csv_text, literal, rows
 from kiseki.io.summary import write_json
 from kiseki.io.tdm import TdmSegment, write_tdm
 from kiseki.io.trajectory_csv import write_trajectory_csv
@@ -83,21 +83,28 @@ def write_residuals_csv(path: Path, prod: EstimateProducts) -> None:
     multi = len(set(kinds)) > 1
     header += (["kind", "sigma"] if multi else ["sigma_arcsec"]) + ["nis", "status"]
     ks, js = np.nonzero(obs.valid)  # epoch by epoch, sensors in column order
-    kind_of = np.array(kinds, dtype=object)[js]
-    columns = [np.array(prod.epoch_strings, dtype=object)[ks],
-               np.array(csv_text([s.id for s in obs.sensors]), dtype=object)[js]]
-    for arr in (prod.innovation_display, prod.postfit_display):
-        for kind, _, i in cols:
-            text = np.array(rows("%.3f", arr[ks, js, i]), dtype=object)
-            columns.append(np.where(kind_of == kind, text, ""))
-    if multi:
-        columns.append(kind_of)
-    columns += [rows("%.3f", prod.noise_sigma_display[ks, js]),
-                rows("%.3f", res.nis_sensor[ks, js]),
-                [STATUS_NAMES[v] for v in res.status[ks, js].tolist()]]
-    lines = rows(",".join(["%s"] * len(columns)), *(list(c) for c in columns))
+    kind_of = np.array(kinds, dtype=object)
+    epochs = np.array(prod.epoch_strings, dtype=object)
+    ids = np.array(csv_text([s.id for s in obs.sensors]), dtype=object)
+    statuses = np.array([STATUS_NAMES[c] for c in sorted(STATUS_NAMES)], dtype=object)
     with open(path, "w", newline="", encoding="utf-8") as fh:
-        fh.write("\r\n".join([",".join(csv_text(header))] + lines) + "\r\n")
+        fh.write(",".join(csv_text(header)) + "\r\n")
+        for a in range(0, ks.size, CHUNK_ROWS):
+            k, j = ks[a:a + CHUNK_ROWS], js[a:a + CHUNK_ROWS]
+            lines = np.empty(k.size, dtype=object)
+            for kind in set(kind_of[j]):  # one template per kind: the others' cells blank
+                sel = kind_of[j] == kind
+                kk, jj = k[sel], j[sel]
+                mine = [i for c, _, i in cols if c == kind]
+                cells = ["%.3f" if c == kind else "" for c, _, _ in cols]
+                template = ",".join(["%s", "%s"] + cells + cells + ([literal(kind)] if multi
+                                    else []) + ["%.3f", "%.3f", "%s"])
+                lines[sel] = rows(template, epochs[kk], ids[jj],
+                                  *(prod.innovation_display[kk, jj, i] for i in mine),
+                                  *(prod.postfit_display[kk, jj, i] for i in mine),
+                                  prod.noise_sigma_display[kk, jj], res.nis_sensor[kk, jj],
+                                  statuses[res.status[kk, jj]])
+            fh.write("\r\n".join(lines.tolist()) + "\r\n")
 
 
 def write_light_curves(out: Path, prod: EstimateProducts) -> list[Path]:

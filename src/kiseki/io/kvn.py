@@ -29,7 +29,6 @@ from datetime import date, timedelta
 from decimal import Decimal
 from functools import lru_cache
 from os import PathLike
-from pathlib import Path
 from typing import TypeVar
 
 import numpy as np
@@ -39,6 +38,7 @@ from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.epochs import iso_strings  # (configures astropy offline first)
 from kiseki.errors import InputError
 from kiseki.io.guard import check_input_file
+from kiseki.io.rows import write_lines
 
 #: GPS time runs a constant 19 s behind TAI (TAI - GPS = 19 s).
 GPS_MINUS_TAI_S = -19.0
@@ -393,7 +393,8 @@ def write_kvn(
             out += segment_lines(seg, index)
     except InputError as exc:  # located on the file being written
         raise exc.located(source=path) from None
-    Path(path).write_text("\n".join(out) + "\n", encoding="utf-8")
+    with open(path, "w", encoding="utf-8", newline="") as fh:
+        write_lines(fh, out)
 
 
 def _alternatives(options: Sequence[str]) -> str:

@@ -35,7 +35,7 @@ from kiseki.io.kvn import (
     read_kvn_lines,
     write_kvn,
 )
-from kiseki.io.rows import percent, rows
+from kiseki.io.rows import Rows, literal, percent
 
 __all__ = ["OemSegment", "read_oem", "write_oem"]
 
@@ -418,8 +418,8 @@ def _segment_lines(seg: OemSegment, index: int) -> list[str]:
         out.append(f"{key:<11} = {value}")
     out += ["META_STOP", ""]
     km = states / M_PER_KM + 0.0  # no "-0.0"
-    out += rows(" ".join(["%s"] + [_NUMBER] * km.shape[1]), epochs,
-                *(km[:, i] for i in range(km.shape[1])))
+    out.append(Rows(" ".join(["%s"] + [_NUMBER] * km.shape[1]),
+                    (epochs, *(km[:, i] for i in range(km.shape[1])))))
     if seg.covariances is not None and seg.covariance_epochs is not None:
         cov = np.asarray(seg.covariances, dtype=float)
         if not np.all(np.isfinite(cov)):
@@ -430,11 +430,11 @@ def _segment_lines(seg: OemSegment, index: int) -> list[str]:
         cov_epochs = format_epochs(seg.covariance_epochs, seg.time_system)
         out += ["", "COVARIANCE_START"]
         c = cov / M2_PER_KM2 + 0.0
-        triangle = [rows(" ".join([_NUMBER] * (k + 1)), *(c[:, k, i] for i in range(k + 1)))
-                    for k in range(6)]  # the lower triangle's rows, one list per row
-        heads = rows("EPOCH = %s", cov_epochs)
-        frame = [f"COV_REF_FRAME = {seg.ref_frame}"] * len(heads)
-        out += [line for block in zip(heads, frame, *triangle, strict=True) for line in block]
+        # One template per epoch: its EPOCH line, the frame, the lower triangle's 6 rows.
+        block = "\n".join([f"EPOCH = %s\nCOV_REF_FRAME = {literal(seg.ref_frame)}"]
+                          + [" ".join([_NUMBER] * (k + 1)) for k in range(6)])
+        out.append(Rows(block, (cov_epochs, *(c[:, k, i] for k in range(6)
+                                              for i in range(k + 1)))))
         out.append("COVARIANCE_STOP")
     return out
 

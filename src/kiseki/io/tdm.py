@@ -44,7 +44,7 @@ from kiseki.io.kvn import (
     read_kvn_lines,
     write_kvn,
 )
-from kiseki.io.rows import rows
+from kiseki.io.rows import Rows
 
 __all__ = ["TdmSegment", "read_tdm", "write_tdm"]
 
@@ -552,12 +552,12 @@ def _segment_lines(seg: TdmSegment, index: int) -> list[str]:
         check_value(meta[key], key)
         out.append(f"{key:<{width}} = {meta[key]}")
     out += ["META_STOP", "DATA_START"]
-    first = rows(f"ANGLE_1 = %s %.{ANGLE_DECIMALS}f", epochs, a1)
+    line = "ANGLE_{} = %s %.{}f"
     if bearing:
-        out += first
+        out.append(Rows(line.format(1, ANGLE_DECIMALS), (epochs, a1)))
     else:
-        second = rows(f"ANGLE_2 = %s %.{ANGLE_DECIMALS}f", epochs, a2)
-        out += [line for pair in zip(first, second, strict=True) for line in pair]
+        pair = line.format(1, ANGLE_DECIMALS) + "\n" + line.format(2, ANGLE_DECIMALS)
+        out.append(Rows(pair, (epochs, a1, epochs, a2)))
     out.append("DATA_STOP")
     return out
 

@@ -25,7 +25,7 @@ from kiseki.errors import InputError
 from kiseki.frames import EarthRotation
 from kiseki.io.guard import check_input_file
 from kiseki.io.listing import check_listed
-from kiseki.io.rows import csv_text, rows
+from kiseki.io.rows import Rows, csv_text, write_lines
 
 STATE_COLUMNS = ("x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s")
 #: The first line of older kiseki trajectory CSV files (still read, no longer written): the
@@ -54,11 +54,11 @@ def write_trajectory_csv(path: str | Path, earth: EarthRotation, t_s: np.ndarray
     cols["height_m"] = h
     cols.update(extra or {})
     template = ",".join(["%s"] + ["%.6f"] * 6 + ["%.9g"] * len(cols))
-    lines = rows(template, epochs, *(np.asarray(states[:, i], dtype=float) for i in range(6)),
-                 *(np.asarray(v, dtype=float) for v in cols.values()))
+    data = Rows(template, (epochs, *(np.asarray(states[:, i], dtype=float) for i in range(6)),
+                           *(np.asarray(v, dtype=float) for v in cols.values())))
     header = ",".join(csv_text(("epoch_utc",) + STATE_COLUMNS + tuple(cols)))
     with open(path, "w", newline="", encoding="utf-8") as fh:
-        fh.write("\r\n".join([header] + lines) + "\r\n")  # csv's own line ends
+        write_lines(fh, [header, data], end="\r\n")  # csv's own line ends
 
 
 def read_trajectory_csv(path: str | Path, time_frame: TimeFrame | None = None):
