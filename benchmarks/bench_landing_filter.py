@@ -21,7 +21,7 @@ import numpy as np
 
 from kiseki.descent import HAYABUSA_CAPSULE, Profile
 from kiseki.descent.calibration import GAUSSIAN_FRACTIONS, calibrate_against_truths
-from kiseki.descent.live import predict_from_state, start_from_state
+from kiseki.descent.landing import LandingSetup, predict_from_state, start_from_state
 from kiseki.estimation.ekf import run_ekf
 from kiseki.estimation.model import GaussianState
 from kiseki.simulation.scenario import load_scenario
@@ -71,8 +71,8 @@ def main() -> None:
         for _ in range(3):
             t = time.perf_counter()
             pr = predict_from_state(GaussianState(float(t_s[0]), x[0], p[0]), earth,
-                                    HAYABUSA_CAPSULE, profile, method=method,
-                                    samples=max(n, 2))
+                                    LandingSetup(HAYABUSA_CAPSULE, profile, method,
+                                                 max(n, 2)))
             best = min(best, time.perf_counter() - t)
         a, b, az = pr.ellipse_axes_m(3)
         print(f"one prediction from run 0's filter state, {method} ({pr.samples} samples): "

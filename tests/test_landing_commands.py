@@ -10,7 +10,7 @@ from astropy.time import Time
 
 from kiseki.cli import main
 from kiseki.descent import HAYABUSA_CAPSULE, Profile
-from kiseki.descent.live import predict_from_state, start_from_state
+from kiseki.descent.landing import LandingSetup, predict_from_state, start_from_state
 from kiseki.errors import InputError
 from kiseki.estimation.model import GaussianState
 from kiseki.frames import EarthRotation, enu_basis, geodetic_to_itrs
@@ -39,6 +39,7 @@ def _oem(path, x, cov):
 
 
 COV = np.diag([100.0] * 3 + [5.0] * 3) ** 2
+SETUP = LandingSetup(HAYABUSA_CAPSULE, Profile.standard(), samples=20)
 
 
 def test_predict_from_state_matches_the_tracker_layout():
@@ -47,8 +48,8 @@ def test_predict_from_state_matches_the_tracker_layout():
     xs = np.concatenate([x, [0.1]])
     ps = np.zeros((7, 7))
     ps[:6, :6], ps[6, 6] = COV, 0.01
-    p = predict_from_state(GaussianState(0.0, xs, ps), earth, HAYABUSA_CAPSULE,
-                           Profile.standard(top_m=40e3).with_wind_sigma(3.0))
+    p = predict_from_state(GaussianState(0.0, xs, ps), earth, LandingSetup(
+        HAYABUSA_CAPSULE, Profile.standard(top_m=40e3).with_wind_sigma(3.0), samples=200))
     assert p.method == "monte_carlo" and p.samples == 200 and p.start_epoch == EPOCH
     a, b, _ = p.ellipse_axes_m(3)
     # Under canopy from 10 km at ~6 m/s with a 3 m/s wind sigma: km-scale ellipse.
@@ -64,10 +65,10 @@ def test_predict_from_state_bad_input():
     bad = COV.copy()
     bad[0, 0] = -1.0
     with pytest.raises(InputError, match="not positive semi-definite"):
-        predict_from_state(GaussianState(0.0, x, bad), earth, HAYABUSA_CAPSULE)
+        predict_from_state(GaussianState(0.0, x, bad), earth, SETUP)
     with pytest.raises(InputError, match="not a state in the atmosphere"):
         _, high = _state(height_m=400e3)
-        predict_from_state(GaussianState(0.0, high, COV), earth, HAYABUSA_CAPSULE)
+        predict_from_state(GaussianState(0.0, high, COV), earth, SETUP)
 
 
 def test_land_from_an_oem_writes_every_product(tmp_path, capsys):

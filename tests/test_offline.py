@@ -38,13 +38,12 @@ def test_epoch_outside_bundled_tables_is_a_clear_error():
 def test_the_cli_options_match_the_registries():
     """``kiseki.apps.options`` keeps the CLI light (no astropy or scipy before a command
     runs); its copies of the estimator names, landing methods and shapes are the real ones."""
-    from kiseki.apps.options import ESTIMATOR_NAMES, LANDING_METHODS, METEORITE_SHAPES
+    from kiseki.apps.options import ESTIMATOR_NAMES
     from kiseki.descent.drag import DRAG_TABLES
-    from kiseki.descent.predict import METHODS
+    from kiseki.descent.options import METEORITE_SHAPES
     from kiseki.estimation.registry import ESTIMATORS
 
     assert ESTIMATOR_NAMES == tuple(ESTIMATORS)
-    assert LANDING_METHODS == METHODS
     assert set(METEORITE_SHAPES) <= set(DRAG_TABLES)
 
 

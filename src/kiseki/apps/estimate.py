@@ -11,6 +11,8 @@ import numpy as np
 
 from kiseki import numerics
 from kiseki.apps.land import check_landing_args, land_estimate
+from kiseki.apps.options import landing_flag
+from kiseki.descent.landing import landing_body
 from kiseki.errors import InputError
 from kiseki.estimation import ekf
 from kiseki.estimation.model import GATED, FilterConfig
@@ -80,14 +82,16 @@ def run(args, command: str | None = None) -> int:
     """The command: returns the exit code: 0 when the result is usable, 2 when it is not
     (most points rejected, or a start from the data left with one camera)."""
     t0 = time.perf_counter()
-    if getattr(args, "land", False):
-        check_landing_args(args)
+    # The landing's options, wind file and body are checked before anything is computed.
+    landing = check_landing_args(args) if getattr(args, "land", False) else None
     if numerics.cold(ekf.arc):
         print(numerics.COLD_NOTICE, file=sys.stderr)
     # Read: every input file, before any computing.
     sensors = read_sensors(args.sensors) if args.sensors else ()
     initial = read_initial(args.initial) if args.initial else None
     vehicle = read_vehicle(args.vehicle) if args.vehicle else None
+    if landing is not None:  # a body to fly: the capsule, a meteorite, or the vehicle
+        landing_body(landing[0], None, landing[1] or vehicle, landing_flag)
     solutions = {Path(s).name: read_dfn_solution(s) for s in args.solution or ()}
     series = read_measurement_files(args.measurements, refracted=args.refracted)
     # Ingest and solve: no files.
@@ -112,7 +116,7 @@ def run(args, command: str | None = None) -> int:
         written = write_estimate(prod, folder, plots=not args.no_plots)
         if getattr(args, "land", False):  # chain the landing prediction on the final state
             land_estimate(est, args, Path(folder) / "landing",
-                          shown=Path(args.out) / "landing")
+                          shown=Path(args.out) / "landing", checked=landing)
     for name, c in prod.solutions.items():
         line = f"against {name}: RMS position difference " \
                f"{c.get('rms_position_difference_m', float('nan')):.0f} m"

@@ -4,14 +4,19 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
-#: Default wind 1-sigma per component with a wind file and in still air (m/s).
-WIND_SIGMA_WITH_FILE_M_S = 2.0
-WIND_SIGMA_STILL_AIR_M_S = 5.0
-#: The landing prediction's methods and meteorite shapes (``kiseki.descent``; a test checks
-#: they are the same).
-LANDING_METHODS = ("monte_carlo", "unscented")
-METEORITE_SHAPES = ("sphere", "cube", "cylinder", "brick")
+from kiseki.descent.options import (
+    CAPSULE_SIGMA_LN_CD,
+    METEORITE_SHAPES,
+    METEORITE_SIGMA_LN_CD,
+    METHODS,
+    OPTION_NAMES,
+    WIND_SIGMA_STILL_AIR_M_S,
+    WIND_SIGMA_WITH_FILE_M_S,
+    LandingOptions,
+)
+
 #: The registry's estimators (``kiseki.estimation.registry.ESTIMATORS``; a test checks).
 ESTIMATOR_NAMES = ("ekf", "ukf", "smoother", "ukf_smoother", "iterated_smoother", "batch")
 
@@ -41,19 +46,22 @@ def add_landing_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"wind 1-sigma per component, m/s (default "
                         f"{WIND_SIGMA_WITH_FILE_M_S:g} with --wind, "
                         f"{WIND_SIGMA_STILL_AIR_M_S:g} in still air)")
-    p.add_argument("--samples", type=int, default=1000, help="Monte Carlo samples")
-    p.add_argument("--method", choices=LANDING_METHODS, default="monte_carlo",
-                   help="monte_carlo (default) or unscented (cheaper)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the Monte Carlo draws")
+    p.add_argument("--samples", type=int, default=LandingOptions.samples,
+                   help="Monte Carlo samples")
+    p.add_argument("--method", choices=METHODS, default=LandingOptions.method,
+                   help="monte_carlo or unscented (cheaper)")
+    p.add_argument("--seed", type=int, default=LandingOptions.seed,
+                   help="seed of the Monte Carlo draws")
     p.add_argument("--mass-kg", type=float, help="meteorite mass, kg")
     p.add_argument("--density-kg-m3", type=float,
                    help="meteorite bulk density, kg/m^3 (default: the end point's, or 3400)")
-    p.add_argument("--shape", choices=METEORITE_SHAPES,
-                   default="sphere", help="meteorite shape (drag table, area factor)")
-    p.add_argument("--sigma-ln-mass", type=float, default=0.0,
+    p.add_argument("--shape", choices=METEORITE_SHAPES, default=LandingOptions.shape,
+                   help="meteorite shape (drag table, area factor)")
+    p.add_argument("--sigma-ln-mass", type=float, default=LandingOptions.sigma_ln_mass,
                    help="1-sigma of ln(mass) of the meteorite")
-    p.add_argument("--sigma-ln-cd", type=float, default=0.1,
-                   help="1-sigma of the log drag scale (default 0.1)")
+    p.add_argument("--sigma-ln-cd", type=float,
+                   help=f"1-sigma of the log drag scale (default {METEORITE_SIGMA_LN_CD:g} "
+                        f"for a meteorite, {CAPSULE_SIGMA_LN_CD:g} for a capsule)")
     p.add_argument("--capsule", metavar="SCENARIO",
                    help="the object is the capsule of this scenario (embedded name or TOML): "
                         "its mass and area, the Hayabusa drag table and recovery sequence")
@@ -61,3 +69,23 @@ def add_landing_arguments(p: argparse.ArgumentParser) -> None:
                    help="capsule: ballistic to the ground (no recovery sequence)")
     p.add_argument("--ground-m", type=float,
                    help="ellipsoidal height of the ground, m (default: the end point's, or 0)")
+
+
+#: The command line's name of a landing option where it is not ``--`` and the field's name
+#: with dashes.
+_FLAGS = {"ground_height_m": "--ground-m"}
+
+
+def landing_flag(key: str) -> str:
+    """The command-line option of a :class:`LandingOptions` field (for error messages)."""
+    return _FLAGS.get(key, "--" + key.replace("_", "-"))
+
+
+def landing_options(args) -> LandingOptions:
+    """The landing options of parsed arguments, checked (:meth:`LandingOptions.check`),
+    errors named by their option (``--samples``)."""
+    values = {k: getattr(args, "ground_m" if k == "ground_height_m" else k)
+              for k in OPTION_NAMES}
+    if values["wind"] is not None:
+        values["wind"] = Path(values["wind"])
+    return LandingOptions(**values).check(landing_flag)

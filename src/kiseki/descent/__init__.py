@@ -4,39 +4,54 @@ Bottom to top: ``standard_atmosphere`` (US76), ``profile`` (air and wind along t
 ``drag`` (C_D against Mach per shape, shape factors), ``flight`` (batched ITRS dynamics with a
 ground event and a parachute switch), ``start`` (start states and DFN end points),
 ``bodies`` (meteorite, capsule), ``predict`` (Monte Carlo / unscented ->
-:class:`LandingPrediction`), ``calibration``. Readers and writers are in ``kiseki.io``
-(``wind_profile``, ``darkflight_cfg``, ``landing``). See ``docs/landing.md``.
+:class:`LandingPrediction`), ``options`` (the options of a prediction, their defaults and
+ranges), ``landing`` (the one prediction from a filter state or a start, with its checks:
+what ``kiseki land``, ``estimate --land`` and the live service call), ``calibration``.
+Readers and writers are in ``kiseki.io`` (``wind_profile``, ``darkflight_cfg``,
+``landing``). See ``docs/landing.md``.
+
+Names load on first use (PEP 562), so ``kiseki.descent.options`` (the defaults the command
+line prints) is read without astropy.
 """
 
-from kiseki.descent.bodies import (
-    HAYABUSA_CAPSULE,
-    HAYABUSA_RECOVERY,
-    Capsule,
-    Meteorite,
-    Recovery,
-)
-from kiseki.descent.drag import DRAG_TABLES, DragTable
-from kiseki.descent.flight import FlightParameters, Landing, fly
-from kiseki.descent.predict import FallLine, LandingPrediction, StrewnField, predict_landing
-from kiseki.descent.profile import Profile
-from kiseki.descent.start import CartesianStart, EndPoint
+from importlib import import_module
 
-__all__ = [
-    "DRAG_TABLES",
-    "HAYABUSA_CAPSULE",
-    "HAYABUSA_RECOVERY",
-    "Capsule",
-    "CartesianStart",
-    "DragTable",
-    "EndPoint",
-    "FallLine",
-    "FlightParameters",
-    "Landing",
-    "LandingPrediction",
-    "Meteorite",
-    "Profile",
-    "Recovery",
-    "StrewnField",
-    "fly",
-    "predict_landing",
-]
+#: Public name -> module.
+_EXPORTS = {
+    "DRAG_TABLES": "kiseki.descent.drag",
+    "DragTable": "kiseki.descent.drag",
+    "HAYABUSA_CAPSULE": "kiseki.descent.bodies",
+    "HAYABUSA_RECOVERY": "kiseki.descent.bodies",
+    "Capsule": "kiseki.descent.bodies",
+    "Meteorite": "kiseki.descent.bodies",
+    "Recovery": "kiseki.descent.bodies",
+    "FlightParameters": "kiseki.descent.flight",
+    "Landing": "kiseki.descent.flight",
+    "fly": "kiseki.descent.flight",
+    "FallLine": "kiseki.descent.predict",
+    "LandingPrediction": "kiseki.descent.predict",
+    "StrewnField": "kiseki.descent.predict",
+    "predict_landing": "kiseki.descent.predict",
+    "Profile": "kiseki.descent.profile",
+    "CartesianStart": "kiseki.descent.start",
+    "EndPoint": "kiseki.descent.start",
+    "LandingOptions": "kiseki.descent.options",
+    "LandingSetup": "kiseki.descent.landing",
+    "predict_from_state": "kiseki.descent.landing",
+    "predict_from_start": "kiseki.descent.landing",
+}
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        value = getattr(import_module(_EXPORTS[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'kiseki.descent' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))
+
+
+__all__ = sorted(_EXPORTS)

@@ -34,11 +34,11 @@ from astropy.time import Time, TimeDelta
 from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.descent.bodies import Capsule, Meteorite
 from kiseki.descent.flight import FlightParameters, fly
+from kiseki.descent.options import METHODS
 from kiseki.descent.profile import Profile
 from kiseki.errors import InputError
 from kiseki.frames import enu_basis, geodetic_to_itrs, itrs_to_geodetic
 
-METHODS = ("monte_carlo", "unscented")
 #: Default masses of a fall line, kg.
 FALL_LINE_MASSES_KG = np.logspace(-2, 1, 31)
 

@@ -23,14 +23,12 @@ One TOML file::
     body_timeout_s = 10.0             # ... and its body
     max_connections = 1000            # open at once (kept below the process's file limit)
 
-    [landing]                         # optional: predict the landing (needs a vehicle)
-    interval_s = 5.0
-    method = "unscented"              # or monte_carlo (with samples)
-    samples = 200
-    ground_height_m = 0.0
-    drag_table = "hayabusa"
-    canopy_height_m = 10000.0         # with canopy_speed_m_s; omit both for no parachute
-    canopy_speed_m_s = 6.0
+    [landing]                         # optional: predict the landing, as kiseki land does
+    interval_s = 5.0                  # the options of kiseki land, with its defaults
+    wind = "era5.nc"                  # (kiseki.descent.options): wind, wind_sigma_m_s,
+    method = "monte_carlo"            # method, samples, seed, ground_height_m, no_parachute,
+    samples = 1000                    # mass_kg, density_kg_m3, shape, sigma_ln_mass,
+                                      # sigma_ln_cd; the capsule is the campaign's vehicle
 
 Paths are relative to the campaign file. Every fault names the file and field.
 """
@@ -40,8 +38,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from kiseki.descent.bodies import Capsule, Recovery
-from kiseki.descent.drag import DRAG_TABLES
+from kiseki.descent.landing import landing_body
+from kiseki.descent.options import OPTION_NAMES, LandingOptions
 from kiseki.errors import InputError
 from kiseki.io.fields import Fields, load_toml
 from kiseki.io.inputs import (
@@ -57,6 +55,8 @@ from kiseki.io.inputs import (
     read_vehicle,
 )
 from kiseki.io.jsonl import json_objects
+from kiseki.io.landing_inputs import check_wind_file, is_weather_model
+from kiseki.io.wind_profile import read_dfn_profile
 from kiseki.sensors import Sensor
 from kiseki.vehicle import Vehicle
 
@@ -72,21 +72,23 @@ MAX_LANDING_SAMPLES = 10_000
 SERVICE_KEYS = ("host", "port", "log", "reorder_window_s", "publish_rate_hz", "idle_flush_s",
                 "max_future_s", "max_gap_s", "viewer_token", "header_timeout_s",
                 "body_timeout_s", "max_connections")
-LANDING_KEYS = ("interval_s", "method", "samples", "ground_height_m", "drag_table",
-                "sigma_ln_cd", "canopy_height_m", "sigma_canopy_height_m", "canopy_speed_m_s",
-                "sigma_canopy_speed_m_s")
+#: The [landing] table's keys: the options of ``kiseki land`` (the capsule is the
+#: campaign's vehicle, so ``capsule`` has no key) and how often.
+LANDING_KEYS = ("interval_s", *(k for k in OPTION_NAMES if k != "capsule"))
+#: How each option is typed in TOML (the rest are numbers).
+_LANDING_INTEGERS = ("samples", "seed")
+_LANDING_STRINGS = ("wind", "method", "shape")
 
 
 @dataclass(frozen=True)
 class LandingSettings:
-    """How often and how the landing is predicted: ``interval_s`` between predictions,
-    ``method`` and ``samples`` of :func:`kiseki.descent.predict_landing`, the ``capsule``."""
+    """How often and how the landing is predicted: ``interval_s`` between predictions, the
+    ``options`` of ``kiseki land`` (wind file resolved beside the campaign file), and the
+    ``vehicle`` that is the capsule (None for a meteorite)."""
 
     interval_s: float
-    method: str
-    samples: int
-    ground_height_m: float
-    capsule: Capsule
+    options: LandingOptions
+    vehicle: Vehicle | None
 
 
 @dataclass(frozen=True)
@@ -189,7 +191,7 @@ def read_campaign(path: str | Path) -> Campaign:
     log_path = Path(log_name) if Path(log_name).is_absolute() else folder / log_name
     landing = None
     if f.has("landing"):
-        landing = _landing(f.sub("landing"), vehicle)
+        landing = _landing(f.sub("landing"), vehicle, folder)
     return Campaign(
         str(path), sensors, tokens, initial, vehicle, log_path, host, port,
         reorder_window_s=s.number("reorder_window_s", 2.0, minimum=0.0, maximum=600.0),
@@ -210,41 +212,44 @@ def _max_connections(s: Fields) -> int:
     return value
 
 
-def _landing(t: Fields, vehicle: Vehicle | None) -> LandingSettings:
+def _landing(t: Fields, vehicle: Vehicle | None, folder: Path) -> LandingSettings:
+    """The [landing] table: ``kiseki land``'s options with its defaults and checks."""
     t.check_keys(LANDING_KEYS)
-    if vehicle is None:
-        raise t.error("interval_s", "a landing prediction needs the vehicle (give vehicle)")
-    method = t.string("method", "unscented")
-    if method not in ("unscented", "monte_carlo"):
-        raise t.error("method", f"expected unscented or monte_carlo, got '{method}'")
-    table = t.string("drag_table", "hayabusa")
-    if table not in DRAG_TABLES:
-        raise t.error("drag_table", f"unknown drag table '{table}' (one of "
-                                    f"{', '.join(sorted(DRAG_TABLES))})")
-    recovery = None
-    if t.has("canopy_height_m") or t.has("canopy_speed_m_s"):
-        recovery = Recovery(t.number("canopy_height_m", minimum=0.0, maximum=50e3),
-                            t.number("sigma_canopy_height_m", 0.0, minimum=0.0),
-                            t.number("canopy_speed_m_s", minimum=0.5, maximum=100.0),
-                            t.number("sigma_canopy_speed_m_s", 0.0, minimum=0.0),
-                            "parachute from the campaign file")
+    values = {}
+    for key in LANDING_KEYS[1:]:
+        if not t.has(key):
+            continue
+        if key in _LANDING_INTEGERS:
+            values[key] = t.integer(key)
+        elif key in _LANDING_STRINGS:
+            values[key] = t.string(key)
+        elif key == "no_parachute":
+            values[key] = t.boolean(key)
+        else:
+            values[key] = t.number(key)
+    if "wind" in values:
+        wind = Path(values["wind"])
+        values["wind"] = wind if wind.is_absolute() else folder / wind
+        check_wind_file(values["wind"], t._name("wind"))
+        if not is_weather_model(values["wind"]):  # a profile's faults now, not at landing
+            read_dfn_profile(values["wind"])
+    def name(key: str) -> str:  # the campaign's vehicle is the capsule
+        return "vehicle" if key == "capsule" else t._name(key)
+
+    options = LandingOptions(**values).check(name, t.source)
     try:
-        capsule = Capsule(vehicle.mass_kg, vehicle.reference_area_m2, table,
-                          t.number("sigma_ln_cd", 0.05, minimum=0.0), recovery, vehicle.name)
-    except InputError as exc:
-        raise InputError(exc.message, source=t.source, field=t._name(exc.field or "")) from exc
+        landing_body(options, None, vehicle, name)
+    except InputError as exc:  # no body, or the vehicle is not one the descent can fly
+        raise InputError(exc.message, source=t.source, field=exc.field) from exc
     interval = t.number("interval_s", 5.0, positive=True, maximum=86400.0)
     if interval < MIN_LANDING_INTERVAL_S:
         raise t.error("interval_s", f"at least {MIN_LANDING_INTERVAL_S:g} s (a prediction "
-                                    f"takes 0.1 to 0.3 s; more often only spins a core), got "
-                                    f"{interval:g}")
-    samples = t.integer("samples", 200, minimum=2)
-    if samples > MAX_LANDING_SAMPLES:
+                                    f"takes about a second; more often only spins a core), "
+                                    f"got {interval:g}")
+    if options.samples > MAX_LANDING_SAMPLES:
         raise t.error("samples", f"at most {MAX_LANDING_SAMPLES} for a live prediction (one "
-                                 f"runs every interval_s), got {samples}")
-    return LandingSettings(interval, method, samples,
-                           t.number("ground_height_m", 0.0, minimum=-500.0, maximum=9000.0),
-                           capsule)
+                                 f"runs every interval_s), got {options.samples}")
+    return LandingSettings(interval, options, vehicle)
 
 
 def read_tokens(path: str | Path) -> dict[str, str]:

@@ -22,13 +22,17 @@ import numpy as np
 from astropy.time import Time
 
 from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
+from kiseki.descent.profile import Profile
 from kiseki.descent.start import CartesianStart, EndPoint
 from kiseki.errors import InputError
+from kiseki.frames import itrs_to_geodetic
 from kiseki.io.darkflight_cfg import read_darkflight_cfg
 from kiseki.io.formats import recognise
 from kiseki.io.inputs import read_sensors
 from kiseki.io.listing import check_listed
 from kiseki.io.oem import read_oem
+from kiseki.io.weather_model import is_netcdf, read_netcdf_profile
+from kiseki.io.wind_profile import read_dfn_profile
 from kiseki.sensors import Sensor
 
 GCRS_FRAMES = ("GCRF", "ICRF", "EME2000")
@@ -117,3 +121,36 @@ def read_landing_source(path: str | PathLike[str]) -> LandingSource:
                          f"found {kind}", source=p)
     start, name = _last_covariant_state(p)
     return LandingSource(start, name, str(p))
+
+
+#: Suffixes of NetCDF files (recognised by their first bytes too).
+NETCDF_SUFFIXES = (".nc", ".nc4", ".netcdf")
+
+
+def is_weather_model(path) -> bool:
+    """A NetCDF weather-model file (by its first bytes or its suffix), not a DFN CSV."""
+    return is_netcdf(path) or Path(path).suffix.lower() in NETCDF_SUFFIXES
+
+
+def check_wind_file(path, field: str = "--wind") -> Path:
+    """The wind file ``path``, or :class:`InputError` (located at ``field``) if it is not a
+    file: checked before anything is computed."""
+    p = Path(path)
+    if not p.is_file():
+        raise InputError("file not found", source=p, field=field)
+    return p
+
+
+def read_wind(path, start, field: str = "--wind") -> Profile | None:
+    """The atmosphere and wind of a DFN profile CSV or a NetCDF weather-model file at the
+    start's point and epoch (the wind sigma is the landing setup's), or None for no file
+    (US76 in still air)."""
+    if path is None:
+        return None
+    p = check_wind_file(path, field)
+    if is_weather_model(p):
+        x = start.to_itrs(np.asarray(start.mean, dtype=float))
+        lat, lon, _ = itrs_to_geodetic(x[:3])
+        return read_netcdf_profile(p, float(np.degrees(lat)), float(np.degrees(lon)),
+                                   start.epoch)
+    return read_dfn_profile(p)

@@ -22,7 +22,7 @@ Viewer routes need the campaign's ``viewer_token`` (``Authorization: Bearer`` or
 
 One event loop runs everything that touches the tracker, so no lock is needed; a landing
 prediction runs in a worker process on a copy of the state (a thread would hold the
-interpreter lock for the 0.1-0.3 s of a prediction, and the feed's lag with it).
+interpreter lock for the second of a prediction, and the feed's lag with it).
 """
 
 from __future__ import annotations
@@ -40,7 +40,6 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
-from astropy.time import Time
 from starlette.applications import Starlette
 from starlette.requests import Request
 from starlette.responses import FileResponse, JSONResponse, Response
@@ -49,9 +48,11 @@ from starlette.staticfiles import StaticFiles
 from starlette.websockets import WebSocket, WebSocketDisconnect
 
 from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
-from kiseki.descent.predict import predict_landing
-from kiseki.descent.start import CartesianStart
-from kiseki.io.campaign import Campaign
+from kiseki.descent.landing import landing_setup, predict_from_state, start_from_state
+from kiseki.estimation.model import GaussianState
+from kiseki.frames import EarthRotation
+from kiseki.io.campaign import Campaign, LandingSettings
+from kiseki.io.landing_inputs import read_wind
 from kiseki.service.connections import quiet_loop_errors
 from kiseki.service.core import Ack, LiveCore, unavailable
 from kiseki.service.log import LogUnavailable, MeasurementLog
@@ -127,14 +128,20 @@ def landing_summary(pred, from_epoch_utc: str, seconds: float) -> dict:
             .tolist()}
 
 
-def predict_summary(settings, epoch_utc: str, x: np.ndarray, p: np.ndarray) -> dict:
-    """A landing prediction from a GCRS state ``x (6,)`` and covariance ``p (6, 6)`` at
-    ``epoch_utc``, as the dashboard shows it (runs in the worker process)."""
+def predict_summary(settings: LandingSettings, earth: EarthRotation, t_s: float,
+                    x: np.ndarray, p: np.ndarray) -> dict:
+    """The landing of the tracker's state ``x (n,)``, ``p (n, n)`` (GCRS position and
+    velocity first) at ``t_s`` after ``earth``'s reference epoch, as the dashboard shows it:
+    :func:`kiseki.descent.landing.predict_from_state` with the campaign's options, the
+    prediction ``kiseki land`` makes of the same state (runs in the worker process)."""
     t0 = time.perf_counter()
-    start = CartesianStart.from_gcrs(Time(epoch_utc, scale="utc"), x, p, "live estimate")
-    pred = predict_landing(start, settings.capsule, samples=settings.samples,
-                           method=settings.method, ground_height_m=settings.ground_height_m)
-    return landing_summary(pred, epoch_utc, time.perf_counter() - t0)
+    state = GaussianState(float(t_s), x, p)
+    start = start_from_state(state, earth, "live estimate")
+    setup = landing_setup(settings.options, start,
+                          read_wind(settings.options.wind, start, "landing.wind"),
+                          settings.vehicle)
+    pred = predict_from_state(state, earth, setup, "live estimate")
+    return landing_summary(pred, pred.start_epoch.utc.isot, time.perf_counter() - t0)
 
 
 class GroupCommit:
@@ -187,7 +194,7 @@ class Service:
         self._trigger_unix_s: float | None = None
         self._last_publish = 0.0
         self._tasks: list[asyncio.Task] = []
-        self._landing_epoch: str | None = None
+        self._landing_t_s: float | None = None
         self._pool: ProcessPoolExecutor | None = None
 
     # -- background -----------------------------------------------------------------------
@@ -272,15 +279,16 @@ class Service:
         settings = self.campaign.landing
         while True:
             await asyncio.sleep(settings.interval_s)
-            est = self.core.tracker.updates[-1] if self.core.tracker.updates else None
-            if est is None or est.epoch_utc == self._landing_epoch:
+            tracker = self.core.tracker
+            est = tracker.updates[-1] if tracker.updates else None
+            if est is None or est.t_s == self._landing_t_s:
                 continue
-            self._landing_epoch = est.epoch_utc
+            self._landing_t_s = est.t_s
             x, p = est.x[:6].copy(), est.p[:6, :6].copy()
             try:
                 loop = asyncio.get_running_loop()
                 self.publisher.landing = await loop.run_in_executor(
-                    self._pool, predict_summary, settings, est.epoch_utc, x, p)
+                    self._pool, predict_summary, settings, tracker.earth, est.t_s, x, p)
                 self.publisher.landing_error = None
             except Exception as exc:  # a state the descent model cannot fly: say so
                 self.publisher.landing_error = f"landing prediction failed: {exc}"
