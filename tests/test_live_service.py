@@ -236,7 +236,8 @@ def test_docs_campaign_example_reads(sim):
     block = re.findall(r"```toml\n(.*?)```", text, flags=re.S)[0]
     (sim / "campaign.toml").write_text(block)
     c = read_campaign(sim / "campaign.toml")
-    assert c.viewer_token and c.landing.capsule.recovery.canopy_height_m == 10000.0
+    assert c.viewer_token and c.landing.options.method == "monte_carlo"
+    assert c.landing.vehicle is not None and not c.landing.options.no_parachute
     assert set(c.tokens) == {s.id for s in c.sensors}
 
 
