@@ -2,12 +2,14 @@
 the chain from an estimate, and bad input (one line, exit 2)."""
 
 import json
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 from astropy.time import Time
 
+import kiseki.apps.estimate as estimate_app
 from kiseki.cli import main
 from kiseki.descent import HAYABUSA_CAPSULE, Profile
 from kiseki.descent.landing import LandingSetup, predict_from_state, start_from_state
@@ -185,3 +187,28 @@ def test_calibration_from_the_filter_state_small():
     assert np.all(np.isfinite(c.mahalanobis))
     # 200 runs put ~99 % inside 3 sigma; three runs with one outside would be a 3 % event.
     assert c.fractions[3] >= 2 / 3
+
+
+@pytest.mark.parametrize(("extra", "needles"), [
+    (["--wind", "no-such-wind.csv"], ("no-such-wind.csv", "--wind", "file not found")),
+    (["--samples", "1"], ("--samples", "at least 2")),
+    (["--wind-sigma-m-s", "80"], ("--wind-sigma-m-s", "0..50")),
+    (["--capsule", "no-such-scenario"], ("no-such-scenario",)),
+    ([], ("give --mass-kg",)),  # no --vehicle, no --capsule, no mass: no body to fly
+])
+def test_estimate_land_checks_its_arguments_before_estimating(tmp_path, capsys, monkeypatch,
+                                                              extra, needles):
+    """A bad landing option fails at once (exit 2, one located line), not after the
+    estimate: the solve is never reached."""
+    def never(*args, **kwargs):
+        raise AssertionError("the estimate ran before the landing options were checked")
+
+    monkeypatch.setattr(estimate_app, "solve_series", never)
+    earth, x = _state()
+    oem = _oem(tmp_path / "m.oem", x, COV)  # any file: nothing gets to read it as data
+    t0 = time.perf_counter()
+    _expect(capsys, ["estimate", str(oem), "--out", str(tmp_path / "e"), "--land", *extra],
+            *needles)
+    # Checking options and one path costs milliseconds; the second is for a loaded machine.
+    assert time.perf_counter() - t0 < 1.0
+    assert not (tmp_path / "e").exists()

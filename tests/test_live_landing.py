@@ -15,7 +15,12 @@ from live_helpers import direct_tracker, headers, make_sim, messages, write_camp
 from starlette.testclient import TestClient
 
 from kiseki.cli import main
-from kiseki.descent.options import WIND_SIGMA_STILL_AIR_M_S, LandingOptions
+from kiseki.descent.options import (
+    WIND_SIGMA_STILL_AIR_M_S,
+    WIND_SIGMA_WITH_FILE_M_S,
+    LandingOptions,
+)
+from kiseki.errors import InputError
 from kiseki.io.campaign import read_campaign
 from kiseki.io.oem import OemSegment, write_oem
 from kiseki.service.app import create_app, predict_summary
@@ -123,3 +128,29 @@ def test_the_service_worker_predicts_from_the_final_state(tmp_path, sim, final, 
     for key in ("semi_major_3sigma_m", "semi_minor_3sigma_m", "lat_deg", "lon_deg"):
         assert got[key] == pytest.approx(want[key], rel=1e-9), key
     assert got["impact_epoch_utc"] == want["impact_epoch_utc"]
+
+
+@pytest.mark.parametrize(("landing", "field", "message"), [
+    ("samples = 1", "landing.samples", "must be at least 2"),
+    ("wind_sigma_m_s = 80.0", "landing.wind_sigma_m_s", "must be within 0..50 m/s"),
+    ("ground_height_m = 1e5", "landing.ground_height_m", "within -500..9000 m"),
+    ('method = "exact"', "landing.method", "unknown method"),
+    ('wind = "no-such.csv"', "landing.wind", "file not found"),
+    ("mass_kg = 1.0\nno_parachute = 3", "landing.no_parachute", "true or false"),
+    ("drag_table = 'hayabusa'", "landing.drag_table", "unknown key"),
+])
+def test_campaign_landing_faults_are_kiseki_lands(tmp_path, sim, landing, field, message):
+    """The [landing] table is checked by the ranges kiseki land uses, located by key."""
+    with pytest.raises(InputError) as err:
+        read_campaign(write_campaign(tmp_path, sim, landing=landing))
+    assert err.value.field == field and message in str(err.value), str(err.value)
+
+
+def test_campaign_wind_file_is_beside_the_campaign(tmp_path, sim):
+    (tmp_path / "wind.csv").write_text("# Height, TempK, Press, RHum, Wind, WDir\n"
+                                       "0, 288, 101325, 10, 5, 90\n"
+                                       "1000, 281, 89876, 10, 5, 90\n")
+    opts = read_campaign(write_campaign(tmp_path, sim, landing='wind = "wind.csv"')
+                         ).landing.options
+    assert opts.wind == tmp_path / "wind.csv"
+    assert opts.wind_sigma == WIND_SIGMA_WITH_FILE_M_S  # kiseki land's default with a file
