@@ -14,6 +14,7 @@ import numpy as np
 
 from kiseki.descent.drag import DRAG_TABLES, SHAPE_FACTORS, DragTable, brick_shape_factor
 from kiseki.descent.flight import FlightParameters
+from kiseki.descent.options import CAPSULE_SIGMA_LN_CD, METEORITE_SHAPES
 from kiseki.errors import InputError
 
 #: Sides of the Murrili stone, cm (Meteoritical Bulletin): the default brick.
@@ -56,8 +57,8 @@ class Meteorite:
     def __post_init__(self):
         _check(self.mass_kg, 1e-5, 1e5, "mass_kg")
         _check(self.density_kg_m3, 500.0, 9000.0, "density_kg_m3")
-        if self.shape not in ("sphere", "cube", "cylinder", "brick"):
-            raise InputError(f"unknown shape '{self.shape}' (sphere, cube, cylinder, brick)",
+        if self.shape not in METEORITE_SHAPES:
+            raise InputError(f"unknown shape '{self.shape}' ({', '.join(METEORITE_SHAPES)})",
                              field="shape")
         for name in ("sigma_ln_mass", "sigma_density_kg_m3", "sigma_ln_cd"):
             _check(getattr(self, name), 0.0, 1e4, name)
@@ -138,7 +139,7 @@ class Capsule:
     mass_kg: float
     reference_area_m2: float
     drag_table: str = "hayabusa"
-    sigma_ln_cd: float = 0.05
+    sigma_ln_cd: float = CAPSULE_SIGMA_LN_CD
     recovery: Recovery | None = HAYABUSA_RECOVERY
     name: str = "capsule"
 

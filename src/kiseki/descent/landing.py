@@ -73,13 +73,14 @@ MAX_CLIMB_M_S = 1.0
 class LandingSetup:
     """Everything a landing prediction needs beside the start: the ``body`` (with its
     recovery sequence), the ``profile`` (atmosphere, wind and its 1-sigma), ``method``,
-    ``samples``, ``seed`` and ``ground_height_m`` (ellipsoidal)."""
+    ``samples``, ``seed`` and ``ground_height_m`` (ellipsoidal); defaults as
+    :class:`~kiseki.descent.options.LandingOptions`'."""
 
     body: Capsule | Meteorite
     profile: Profile
-    method: str = "monte_carlo"
-    samples: int = 1000
-    seed: int = 0
+    method: str = LandingOptions.method
+    samples: int = LandingOptions.samples
+    seed: int = LandingOptions.seed
     ground_height_m: float = 0.0
 
 

@@ -34,7 +34,7 @@ from astropy.time import Time, TimeDelta
 from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.descent.bodies import Capsule, Meteorite
 from kiseki.descent.flight import FlightParameters, fly
-from kiseki.descent.options import METHODS
+from kiseki.descent.options import METHODS, LandingOptions
 from kiseki.descent.profile import Profile
 from kiseki.errors import InputError
 from kiseki.frames import enu_basis, geodetic_to_itrs, itrs_to_geodetic
@@ -236,7 +236,8 @@ def _ellipse(mean, cov, k, points=72):
 
 
 def predict_landing(start, body: Meteorite | Capsule, profile: Profile | None = None, *,
-                    samples: int = 1000, method: str = "monte_carlo", seed=0,
+                    samples: int = LandingOptions.samples,
+                    method: str = LandingOptions.method, seed=LandingOptions.seed,
                     ground_height_m: float = 0.0, fall_line_masses_kg=FALL_LINE_MASSES_KG,
                     grid_cells: int = 81, max_step_s: float = 4.0) -> LandingPrediction:
     """Predict where ``body`` lands from an uncertain ``start``.
