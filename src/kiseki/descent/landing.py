@@ -35,7 +35,7 @@ Example
 >>> m = earth.itrs_to_gcrs(0.0)
 >>> x = np.concatenate([m @ r, m @ v + np.cross(earth.omega_gcrs_rad_s, m @ r)])
 >>> state = GaussianState(0.0, x, np.diag([100.0] * 3 + [5.0] * 3) ** 2)
->>> capsule = Vehicle(16.7, np.pi * 0.2**2, name="Hayabusa SRC")
+>>> capsule = Vehicle(16.7, np.pi * 0.2**2, 1.14, name="Hayabusa SRC")
 >>> setup = landing_setup(LandingOptions(samples=200), vehicle=capsule)
 >>> p = predict_from_state(state, earth, setup)
 >>> bool(p.ellipse_axes_m(3)[0] > 0.0), p.method, p.samples
