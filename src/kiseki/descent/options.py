@@ -37,6 +37,7 @@ DEFAULT_DENSITY_KG_M3 = 3400.0
 #: sigmas are of natural logs: 3 is a factor of 20, beyond any stated uncertainty.
 RANGES = {
     "samples": (2, None),
+    "seed": (0, None),  # numpy's generators take no negative seed
     "wind_sigma_m_s": (0.0, 50.0),
     "mass_kg": (1e-5, 1e5),
     "density_kg_m3": (500.0, 9000.0),
