@@ -84,8 +84,6 @@ def run(args, command: str | None = None) -> int:
     t0 = time.perf_counter()
     # The landing's options, wind file and body are checked before anything is computed.
     landing = check_landing_args(args) if getattr(args, "land", False) else None
-    if numerics.cold(ekf.arc):
-        print(numerics.COLD_NOTICE, file=sys.stderr)
     # Read: every input file, before any computing.
     sensors = read_sensors(args.sensors) if args.sensors else ()
     initial = read_initial(args.initial) if args.initial else None
@@ -100,6 +98,8 @@ def run(args, command: str | None = None) -> int:
     config = FilterConfig(parameters=ParameterRegistry.of(*names),
                           gate_probability=args.gate_probability)
     estimator = "ekf" if args.no_smoother else args.estimator
+    if numerics.cold(ekf.arc):  # after the checks: a refused input says nothing else
+        print(numerics.COLD_NOTICE, file=sys.stderr)
     # Solve, derive and write into a folder that replaces --out only when complete.
     with staged_folder(args.out, command, getattr(args, "force", False)) as folder:
         try:
