@@ -238,3 +238,31 @@ def test_a_failure_names_the_epoch_and_the_sensors(case):
     text = str(err.value)
     assert "measurement update failed" in text and "singular" in text
     assert err.value.epoch_utc is not None and err.value.sensors
+
+
+@pytest.mark.parametrize("failing_call", [2, 3])
+def test_a_failed_pass_keeps_the_one_before(case, monkeypatch, failing_call):
+    """The iterated smoother lets the previous pass go while the next runs; when the next
+    fails it runs the previous one again: the same numbers as stopping before it."""
+    from kiseki.errors import NumericalError
+    from kiseki.estimation import smoother
+
+    went = failing_call - 2  # iterated passes that went through before the failing one
+    want = iterated_smooth(case.model, case.observations, case.initial, max_iterations=went,
+                           tolerance_sigma=0.0, tolerance_m=0.0)
+    calls = []
+
+    def flaky(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == failing_call:
+            raise NumericalError("planted failure", t_s=None)
+        return run_ekf(*args, **kwargs)
+
+    monkeypatch.setattr(smoother, "run_ekf", flaky)
+    got = iterated_smooth(case.model, case.observations, case.initial, max_iterations=5,
+                          tolerance_sigma=0.0, tolerance_m=0.0)
+    assert got.iterations == went + 1  # the failed one counted
+    assert not np.any(got.converged)
+    for name in ("x", "p", "x_pred", "p_pred", "cross", "innovation", "status"):
+        np.testing.assert_array_equal(getattr(got.result, name), getattr(want.result, name))
+    np.testing.assert_array_equal(got.smoothed.x, want.smoothed.x)

@@ -258,7 +258,7 @@ def iterated_smooth(model, observations, initial, first: FilterResult | None = N
     the last pass. Passes stop when every run has converged, after ``max_iterations``, or
     when a pass goes non-finite or fails numerically (the previous pass is kept).
     """
-    result = run_ekf(model, observations, initial) if first is None else first
+    result = _first_pass(model, observations, initial, first)
     smoothed = rts_smooth(result)
     t_first = float(result.t_s[0])
     same = float(initial.t_s) == t_first
@@ -267,21 +267,37 @@ def iterated_smooth(model, observations, initial, first: FilterResult | None = N
     converged = np.zeros(batch, dtype=bool)
     change = np.full(batch, np.inf)
     done = 0
+    # The pass behind ``smoothed`` is let go while the next one runs (two passes of a long
+    # arc are hundreds of MB); it is run again, about the same trajectory, only when the
+    # next pass fails and it is the answer.
+    about_before = None  # what ``result`` was linearised about (None: the first pass)
     while done < max_iterations and not np.all(converged):
         done += 1
+        status_before = result.status
+        about = (x_init, smoothed.x)
+        result = None
         try:
-            new_result = run_ekf(model, observations, initial, about=(x_init, smoothed.x))
+            new_result = run_ekf(model, observations, initial, about=about)
+            new = rts_smooth(new_result)
         except NumericalError:
-            break  # a pass that fails numerically: keep the last one, "not converged"
-        new = rts_smooth(new_result)
-        if not np.all(np.isfinite(new.x)):
-            break  # keep the last finite pass; its runs stay "not converged"
+            new = None  # a pass that fails numerically: keep the last one, "not converged"
+        if new is None or not np.all(np.isfinite(new.x)):
+            # keep the last finite pass; its runs stay "not converged"
+            result = (_first_pass(model, observations, initial, first) if about_before
+                      is None else run_ekf(model, observations, initial, about=about_before))
+            break
         moved = np.linalg.norm(new.x[..., 0:3] - smoothed.x[..., 0:3], axis=-1)
         sigma = np.sqrt(np.trace(new.p[..., 0:3, 0:3], axis1=-2, axis2=-1))
         small = (moved <= tolerance_m) | (moved <= tolerance_sigma * sigma)
-        same_gate = np.all(new_result.status == result.status, axis=(-2, -1))
+        same_gate = np.all(new_result.status == status_before, axis=(-2, -1))
         converged = np.all(small, axis=-1) & same_gate
         change = np.max(moved / sigma, axis=-1)
-        result, smoothed = new_result, new
+        result, smoothed, about_before = new_result, new, about
+        del new_result
         x_init = _smoothed_initial(result, smoothed, initial.x, same)
     return IteratedSmoothing(result, smoothed, x_init, done, converged, change)
+
+
+def _first_pass(model, observations, initial, first: FilterResult | None) -> FilterResult:
+    """The iteration's first pass: the one given, else the EKF's own."""
+    return run_ekf(model, observations, initial) if first is None else first
