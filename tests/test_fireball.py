@@ -231,10 +231,12 @@ def test_jsonl_round_trip(tmp_path):
     assert got.kind == "AZEL" and len(got.epochs) == len(s.epochs)
     np.testing.assert_allclose(got.angle_2_deg, s.angle_2_deg)
     p.write_text(lines[0] + "\n" + lines[0] + "\n")
-    with pytest.raises(InputError, match="two measurements"):
-        read_jsonl(p)
+    with pytest.warns(UserWarning, match=r"live.jsonl:2: .*already has a measurement.*line 1"):
+        (got,) = read_jsonl(p)  # the repeat dropped (the service: duplicate_epoch)
+    assert list(got.rows) == [1]
     p.write_text('{"epoch": "2014-11-25T15:21:15Z", "sensor": "A", "ra_deg": 1}\n')
-    with pytest.raises(InputError, match="live.jsonl:1"):
+    with pytest.warns(UserWarning, match="live.jsonl:1"), pytest.raises(
+            InputError, match="live.jsonl: no usable"):
         read_jsonl(p)
 
 
@@ -346,7 +348,8 @@ def test_points_flagged_exclude_are_left_out_and_counted(tmp_path):
     assert stats["DFNSMALL36"]["measurements"] == 184
     bad = tmp_path / "bad.jsonl"
     bad.write_text(lines[0].replace('"flag": "M"', '"flag": 3') + "\n")
-    with pytest.raises(InputError, match="bad.jsonl:1.*flag"):
+    with pytest.warns(UserWarning, match="bad.jsonl:1"), pytest.raises(
+            InputError, match="bad.jsonl: no usable.*flag"):
         read_jsonl(bad)
 
 

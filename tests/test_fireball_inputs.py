@@ -149,13 +149,16 @@ def test_jsonl_conventions_per_sensor_types_and_bom(tmp_path):
     p = tmp_path / "a.jsonl"
     p.write_text(json.dumps(rec) + "\n" + json.dumps(
         {"epoch": "2014-11-25T15:21:16Z", "sensor": "A", "ra_deg": 1.0, "dec_deg": 2.0}) + "\n")
-    with pytest.raises(InputError, match="a.jsonl:2.*mixed angle conventions"):
-        read_jsonl(p)
+    with pytest.warns(UserWarning, match="a.jsonl:2: sensor 'A' gives RADEC here and AZEL on "
+                                         "line 1"):
+        (kept,) = read_jsonl(p)  # the line is dropped (the service: wrong_kind), line 1 kept
+    assert kept.kind == "AZEL" and list(kept.rows) == [1]
     p.write_text(json.dumps({**rec, "el_deg": True}) + "\n")
-    with pytest.raises(InputError, match="field 'el_deg'.*expected a number"):
+    with pytest.warns(UserWarning, match="a.jsonl:1"), pytest.raises(
+            InputError, match="no usable.*field 'el_deg'.*expected a finite number"):
         read_jsonl(p)
     p.write_text(json.dumps({**rec, "sensor": ["a"]}) + "\n")
-    with pytest.raises(InputError, match="field 'sensor'"):
+    with pytest.warns(UserWarning), pytest.raises(InputError, match="field 'sensor'"):
         read_jsonl(p)
     p.write_bytes(b"\xef\xbb\xbf" + json.dumps(rec).encode() + b"\n")
     from kiseki.io.formats import read_measurement_files

@@ -8,8 +8,11 @@ they are safe for integration; UTC only appears at the edges (files, plots), whe
 
 from __future__ import annotations
 
+import functools
+import re
 import warnings
 from dataclasses import dataclass
+from datetime import datetime
 
 import erfa
 import numpy as np
@@ -18,28 +21,99 @@ from astropy.time import Time, TimeDelta
 from kiseki import _offline  # astropy offline before it is used; its EOP table
 from kiseki.errors import InputError
 
+#: The one accepted form of an epoch: ISO 8601 UTC, ``YYYY-MM-DDTHH:MM:SS`` with up to nine
+#: decimals of the second and an optional ``Z``. Forms astropy or :mod:`datetime` would also
+#: guess (``20100613T135156``, ``2010-06-13T13``, ``2010-06-13 13:51:56``, a comma decimal,
+#: ``J2010.5``) are refused everywhere alike.
+EPOCH_FORM = re.compile(r"\d{4}-\d{2}-\d{2}T\d{2}:\d{2}:\d{2}(\.\d{1,9})?Z?", re.ASCII)
+#: Longest accepted epoch text (characters).
+MAX_EPOCH_CHARS = 40
+#: MJD of the POSIX epoch 1970-01-01.
+_MJD_UNIX = 40587.0
+
+
+class EpochOutOfRange(InputError):
+    """An epoch outside the bundled Earth orientation tables (an :class:`InputError`)."""
+
+
+@dataclass(frozen=True)
+class UtcEpoch:
+    """A checked UTC epoch: ``iso`` (astropy ``isot``, without the ``Z``) and ``unix_s``
+    (POSIX seconds: for ordering and the service's clocks, to about 0.2 us; the filter
+    takes :meth:`time`, exact)."""
+
+    iso: str
+    unix_s: float
+
+    def time(self) -> Time:
+        """The epoch as an astropy Time (UTC)."""
+        with warnings.catch_warnings():
+            # far-future epochs: "dubious year"; check_iers_coverage gives the real message
+            warnings.simplefilter("ignore", erfa.ErfaWarning)
+            return Time(self.iso, format="isot", scale="utc")
+
+
+def _utc_time(iso: str, text, source, field) -> Time:
+    """astropy's reading of an epoch of the accepted form: a second 60 only where UTC has a
+    leap second, a day or hour that does not exist refused."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", erfa.ErfaWarning)  # "time is after end of day"
+        try:
+            return Time(iso, format="isot", scale="utc")
+        except (ValueError, erfa.ErfaWarning) as exc:
+            raise InputError(f"{text!r} is not a UTC epoch ({exc})".split("\n")[0],
+                             source=source, field=field) from exc
+
+
+def parse_epoch(text, *, source: str | None = None, field: str | None = None,
+                covered: bool = True) -> UtcEpoch:
+    """The one reader of an epoch in a measurement record, a message, a file's time column
+    or a TOML ``epoch_utc``: text of :data:`EPOCH_FORM` (ISO 8601 UTC, ``Z`` optional,
+    surrounding spaces ignored) naming an instant UTC has, else :class:`InputError`;
+    ``covered``: also inside the bundled Earth orientation tables, else
+    :class:`EpochOutOfRange`.
+
+    The common form goes through :mod:`datetime` (an astropy parse costs about ten times
+    more per message); a second 60 through astropy, which knows the leap seconds."""
+    if not isinstance(text, str) or len(text) > MAX_EPOCH_CHARS:
+        raise InputError(f"expected an ISO 8601 UTC epoch (text such as "
+                         f"2010-06-13T13:51:00.000Z), got {_short(text)}", source=source,
+                         field=field)
+    cleaned = text.strip()
+    if not EPOCH_FORM.fullmatch(cleaned):
+        raise InputError(f"{text!r} is not an ISO 8601 UTC epoch (expected e.g. "
+                         "2010-06-13T13:51:00.000)", source=source, field=field)
+    iso = cleaned[:-1] if cleaned.endswith("Z") else cleaned
+    try:
+        dt = datetime.fromisoformat(iso)  # naive: the form has no offset
+        unix_s = (dt - datetime(1970, 1, 1)).total_seconds()
+    except ValueError:  # second 60, or a day that does not exist: astropy decides
+        unix_s = float(_utc_time(iso, text, source, field).unix)
+    if covered:
+        lo, hi = iers_mjd_range()
+        if not lo <= unix_s / 86400.0 + _MJD_UNIX <= hi:
+            raise EpochOutOfRange(
+                f"epoch {iso} UTC is outside the bundled Earth orientation tables (MJD "
+                f"{lo:.0f} to {hi:.0f}); update the astropy-iers-data package",
+                source=source, field=field)
+    return UtcEpoch(iso, unix_s)
+
+
+def _short(v) -> str:
+    text = repr(v)
+    return text if len(text) <= 40 else text[:37] + "..."
+
 
 def parse_utc(text: str, *, source: str | None = None, field: str | None = None) -> Time:
-    """Parse an ISO 8601 UTC string (``2010-06-13T13:51:00`` or with a trailing ``Z``)."""
-    cleaned = str(text).strip()
-    if cleaned.endswith("Z"):
-        cleaned = cleaned[:-1]
-    with warnings.catch_warnings():
-        # Far-future epochs: "dubious year"; check_iers_coverage gives the real message.
-        warnings.simplefilter("ignore", erfa.ErfaWarning)
-        try:
-            t = Time(cleaned, format="isot", scale="utc")
-        except ValueError:
-            try:
-                t = Time(cleaned, scale="utc")
-            except ValueError as exc:
-                raise InputError(
-                    f"'{text}' is not an ISO 8601 UTC epoch (expected e.g. "
-                    "2010-06-13T13:51:00.000)",
-                    source=source,
-                    field=field,
-                ) from exc
-    return t
+    """An epoch (:func:`parse_epoch`, the one reader; no coverage check) as astropy Time."""
+    return parse_epoch(text, source=source, field=field, covered=False).time()
+
+
+@functools.cache
+def iers_mjd_range() -> tuple[float, float]:
+    """First and last MJD of the bundled Earth orientation table."""
+    table = _offline.earth_orientation_table()
+    return float(table["MJD"][0].value), float(table["MJD"][-1].value)
 
 
 @dataclass(frozen=True)
@@ -75,8 +149,7 @@ def check_iers_coverage(t: Time, *, source: str | None = None) -> None:
     kiseki never downloads tables; ``astropy-iers-data`` ships them. Update that package to
     process epochs after its release date.
     """
-    table = _offline.earth_orientation_table()
-    lo, hi = float(table["MJD"][0].value), float(table["MJD"][-1].value)
+    lo, hi = iers_mjd_range()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", erfa.ErfaWarning)
         mjd = np.atleast_1d(t.utc.mjd)
@@ -84,7 +157,7 @@ def check_iers_coverage(t: Time, *, source: str | None = None) -> None:
         if not np.any(bad):
             return
         first = Time(mjd[bad][0], format="mjd", scale="utc").isot
-    raise InputError(
+    raise EpochOutOfRange(
         f"epoch {first} UTC is outside the bundled Earth orientation tables "
         f"(MJD {lo:.0f} to {hi:.0f}); update the astropy-iers-data package",
         source=source,

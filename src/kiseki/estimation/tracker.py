@@ -30,7 +30,7 @@ import numpy as np
 from astropy.time import Time
 
 from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
-from kiseki.epochs import TimeFrame, check_iers_coverage, parse_utc
+from kiseki.epochs import TimeFrame, UtcEpoch, check_iers_coverage, parse_epoch
 from kiseki.errors import InputError, NumericalError
 from kiseki.estimation.ekf import predict, update
 from kiseki.estimation.health import located
@@ -66,6 +66,32 @@ def build_model(earth: EarthRotation, vehicle: Vehicle | None, config: FilterCon
         config = dataclasses.replace(config, parameters=ParameterRegistry(
             config.parameters.parameters + extra.parameters))
     return Model.build(earth, vehicle, config), vehicle
+
+
+def point_series(sensor_id: str, epoch, *, ra_deg=None, dec_deg=None, az_deg=None,
+                 el_deg=None, sigma_arcsec=None, frame: str = "GCRS", refracted: bool = False,
+                 source: str = "<stream>", row: int = 0) -> AngleSeries:
+    """One measurement as the series of one point that :meth:`Tracker.add` takes: RA/Dec
+    (``frame`` GCRS or EME2000), Az/El, or a bearing (``az_deg`` alone). ``epoch`` an astropy
+    Time, a :class:`~kiseki.epochs.UtcEpoch` or an ISO 8601 UTC string (read by
+    :func:`~kiseki.epochs.parse_epoch`, as files and the service read it)."""
+    if isinstance(epoch, str):
+        epoch = parse_epoch(epoch, source=source, field="epoch")
+    epochs = (epoch.time() if isinstance(epoch, UtcEpoch) else Time(epoch)).reshape((1,))
+    if ra_deg is not None and dec_deg is not None:
+        kind, a1, a2 = "RADEC", ra_deg, dec_deg
+    elif az_deg is not None and el_deg is not None:
+        kind, a1, a2 = "AZEL", az_deg, el_deg
+    elif az_deg is not None:
+        kind, a1, a2 = "AZ", az_deg, None
+    else:
+        raise InputError("a measurement needs ra_deg and dec_deg, az_deg and el_deg, or "
+                         "az_deg alone (a bearing)", source=source, line=row)
+    return AngleSeries(sensor_id, kind, epochs, np.array([float(a1)]),
+                       None if a2 is None else np.array([float(a2)]),
+                       None if sigma_arcsec is None else np.array([float(sigma_arcsec)]),
+                       np.array([row]), source, frame=frame, refracted=refracted,
+                       id_field="sensor")
 
 
 @dataclass(frozen=True)
@@ -198,25 +224,12 @@ class Tracker:
     def add(self, sensor_id: str, epoch, *, ra_deg=None, dec_deg=None, az_deg=None,
             el_deg=None, sigma_arcsec=None, frame: str = "GCRS", refracted: bool = False,
             source: str = "<stream>", row: int = 0) -> list[TrackerUpdate]:
-        """Take one measurement: RA/Dec (``frame`` GCRS or EME2000), Az/El, or a bearing
-        (``az_deg`` alone). ``epoch`` an astropy Time or an ISO 8601 UTC string."""
-        epochs = (Time([parse_utc(epoch, source=source, field="epoch")])
-                  if isinstance(epoch, str) else Time(epoch).reshape((1,)))
-        if ra_deg is not None and dec_deg is not None:
-            kind, a1, a2 = "RADEC", ra_deg, dec_deg
-        elif az_deg is not None and el_deg is not None:
-            kind, a1, a2 = "AZEL", az_deg, el_deg
-        elif az_deg is not None:
-            kind, a1, a2 = "AZ", az_deg, None
-        else:
-            raise InputError("a measurement needs ra_deg and dec_deg, az_deg and el_deg, or "
-                             "az_deg alone (a bearing)", source=source, line=row)
-        ser = AngleSeries(sensor_id, kind, epochs, np.array([float(a1)]),
-                          None if a2 is None else np.array([float(a2)]),
-                          None if sigma_arcsec is None else np.array([float(sigma_arcsec)]),
-                          np.array([row]), source, frame=frame, refracted=refracted,
-                          id_field="sensor")
-        return self.add_series(ser)
+        """Take one measurement (:func:`point_series`): RA/Dec (``frame`` GCRS or
+        EME2000), Az/El, or a bearing (``az_deg`` alone)."""
+        return self.add_series(point_series(
+            sensor_id, epoch, ra_deg=ra_deg, dec_deg=dec_deg, az_deg=az_deg, el_deg=el_deg,
+            sigma_arcsec=sigma_arcsec, frame=frame, refracted=refracted, source=source,
+            row=row))
 
     def flush(self) -> list[TrackerUpdate]:
         """Process everything still waiting in the reorder window."""

@@ -56,7 +56,7 @@ from kiseki.io.inputs import (
     read_sensors,
     read_vehicle,
 )
-from kiseki.io.jsonl import json_objects
+from kiseki.io.jsonl import read_records
 from kiseki.sensors import Sensor
 from kiseki.vehicle import Vehicle
 
@@ -256,18 +256,13 @@ def read_tokens(path: str | Path) -> dict[str, str]:
 
 
 def read_message_lines(paths) -> list[dict]:
-    """The JSON objects of measurement JSON-lines files (``kiseki simulate``'s
-    ``measurements.jsonl``, a station's recording), in file order, with ``_source`` (file)
-    and ``_line``; each needs ``sensor`` and ``epoch``."""
+    """The measurement records of JSON-lines files (``kiseki simulate``'s
+    ``measurements.jsonl``, a station's recording), in file order, each as given plus
+    ``_source`` (file) and ``_line``. Each line goes through the one
+    record parser (:func:`kiseki.io.jsonl.read_records`): a line the service would refuse
+    is dropped with a warning naming it, not sent."""
     out = []
     for p in paths:
-        p = Path(p)
-        for i, rec in json_objects(p):
-            for key in ("sensor", "epoch"):
-                if not isinstance(rec.get(key), str):
-                    raise InputError("missing (expected a string)", source=p, line=i,
-                                     field=key)
-            out.append({**rec, "_source": str(p), "_line": i})
-    if not out:
-        raise InputError("no measurements in the file(s)", source=", ".join(map(str, paths)))
+        for i, r in read_records(p):
+            out.append({**r.fields, "_source": str(p), "_line": i})
     return out

@@ -18,16 +18,9 @@ from kiseki.errors import InputError
 from kiseki.frames import itrs_to_geodetic
 from kiseki.io.fields import Fields, load_toml
 from kiseki.io.tracks import read_track
+from kiseki.records import MIN_SIGMA_ARCSEC, SIGMA_FLOOR_MESSAGE
 from kiseki.sensors import Sensor, geodetic_of_track
 from kiseki.vehicle import Vehicle
-
-#: The finest angle noise accepted (arcsec): 1 mas, far below what any camera on the ground
-#: measures; a sigma of 1e-6 arcsec against a prior of a kilometre asks the filter for a
-#: gain conditioned beyond double precision (an overflow, or a singular matrix).
-MIN_SIGMA_ARCSEC = 1e-3
-SIGMA_FLOOR_MESSAGE = ("sigma {:g} arcsec is below 0.001 arcsec (1 mas): no camera on the "
-                       "ground measures that finely and the filter's arithmetic cannot carry "
-                       "it; give the real 1-sigma")
 
 
 def parse_sensors(fields: Fields, folder: Path | None = None) -> tuple[Sensor, ...]:

@@ -1,124 +1,118 @@
 """One JSON object per line: the form a live station streams.
 
-Each line: ``{"epoch": "2014-11-25T15:21:15.386Z", "sensor": "DFNSMALL36",
-"ra_deg": 123.4, "dec_deg": -12.3, "sigma_arcsec": 90}`` or with ``az_deg`` / ``el_deg``
-instead (azimuth east of north), or ``az_deg`` alone: the bearing of a radio beacon from a
-direction-finding station (its sigma as ``sigma_deg`` or ``sigma_arcsec``);
-``sigma_arcsec`` is optional (the sensor's then), and so is ``flag`` (``"exclude"`` leaves the
-point out). Blank lines are skipped; every fault names the line.
+Each line is a measurement record (:mod:`kiseki.records`, the one parser the live service
+uses too): ``{"epoch": "2014-11-25T15:21:15.386Z", "sensor": "DFNSMALL36",
+"ra_deg": 123.4, "dec_deg": -12.3, "sigma_arcsec": 90}`` (``"frame": "EME2000"`` for J2000
+mean axes), or with ``az_deg`` / ``el_deg`` instead (azimuth east of north), or ``az_deg``
+alone: the bearing of a radio beacon from a direction-finding station (its sigma as
+``sigma_deg`` or ``sigma_arcsec``); ``sigma_arcsec`` is optional (the sensor's then), and so
+are ``flag`` (``"exclude"`` leaves the point out) and ``seq``. Blank lines are skipped.
+
+A line the service would refuse (not JSON, an unknown key, a sensor id that is not text,
+an angle or sigma out of range, a bad epoch), a sensor's second measurement within 1 us of
+an epoch it already has, or a sensor changing its angle convention, is dropped: one warning
+per file names each such line (``file:line``) and the reason, and the rest of the file is
+read. A file with nothing usable left is an error.
 """
 
 from __future__ import annotations
 
 import json
-import math
+import warnings
 from pathlib import Path
 
 import numpy as np
 from astropy.time import Time
 
 from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
-from kiseki.epochs import parse_utc
 from kiseki.errors import InputError
+from kiseki.ingest import EPOCH_TOLERANCE_S
 from kiseki.io.guard import check_input_file
 from kiseki.observations import AngleSeries
+from kiseki.records import Record, Refusal, parse_record
+
+#: Dropped lines a warning lists by name (the rest are counted).
+LISTED_DROPS = 5
 
 
-def json_objects(path: str | Path):
-    """``(line number, object)`` for each non-blank line of a JSON-lines file (UTF-8, a BOM
-    allowed); a line that is not a JSON object is an error naming it."""
+def _warn_dropped(path: Path, dropped: list[tuple[int, str]]) -> None:
+    if not dropped:
+        return
+    named = "; ".join(f"{path}:{i}: {why}" for i, why in dropped[:LISTED_DROPS])
+    more = (f"; and {len(dropped) - LISTED_DROPS} more" if len(dropped) > LISTED_DROPS
+            else "")
+    warnings.warn(f"{path}: {len(dropped)} line(s) dropped, the rest read: {named}{more}",
+                  stacklevel=3)
+
+
+def read_records(path: str | Path) -> list[tuple[int, Record]]:
+    """``(line number, record)`` for each usable line of a JSON-lines file (UTF-8, a BOM
+    allowed), each through :func:`kiseki.records.parse_record`; a refused line is dropped
+    and named in one warning. :class:`InputError` for a file that cannot be read or has no
+    usable line."""
     path = check_input_file(Path(path))
     try:
         text = path.read_text(encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"cannot read file ({exc})", source=path) from exc
+    out, dropped = [], []
     for i, line in enumerate(text.splitlines(), start=1):
         if not line.strip():
             continue
         try:
-            rec = json.loads(line)
-        except json.JSONDecodeError as exc:
-            raise InputError(f"not JSON ({exc.msg})", source=path, line=i) from exc
-        if not isinstance(rec, dict):
-            raise InputError("expected a JSON object", source=path, line=i)
-        yield i, rec
+            out.append((i, parse_record(line)))
+        except Refusal as r:
+            dropped.append((i, str(r)))
+    _warn_dropped(path, dropped)
+    if not out:
+        first = f" (line {dropped[0][0]}: {dropped[0][1]})" if dropped else ""
+        raise InputError(f"no usable measurements in the file{first}", source=path)
+    return out
 
 
 def read_jsonl(path: str | Path) -> list[AngleSeries]:
-    """Read angle lines, grouped into one series per (sensor, convention)."""
+    """Read measurement lines, grouped into one series per (sensor, convention, frame)."""
     path = Path(path)
-    groups: dict[tuple[str, str], list] = {}
+    groups: dict[tuple[str, str, str], list[tuple[int, Record]]] = {}
     conventions: dict[str, tuple[str, int]] = {}
-    for i, rec in json_objects(path):
-        for key in ("epoch", "sensor"):
-            if key not in rec:
-                raise InputError("missing", source=path, line=i, field=key)
-        if {"ra_deg", "dec_deg"} <= rec.keys():
-            kind, k1, k2 = "RADEC", "ra_deg", "dec_deg"
-        elif {"az_deg", "el_deg"} <= rec.keys():
-            kind, k1, k2 = "AZEL", "az_deg", "el_deg"
-        elif "az_deg" in rec and not {"ra_deg", "dec_deg"} & rec.keys():
-            kind, k1, k2 = "AZ", "az_deg", None  # a bearing: azimuth alone
-        else:
-            raise InputError("expected ra_deg/dec_deg, az_deg/el_deg, or az_deg alone (a "
-                             "bearing)", source=path, line=i)
-        if kind == "RADEC" and {"az_deg", "el_deg"} & rec.keys():
-            raise InputError("mixed angle conventions in one line", source=path, line=i)
-        sensor = rec["sensor"]
-        if not isinstance(sensor, (str, int)) or isinstance(sensor, bool) or sensor == "":
-            raise InputError(f"expected a sensor id (text), got {sensor!r}", source=path,
-                             line=i, field="sensor")
-        sensor = str(sensor)
-        if conventions.setdefault(sensor, (kind, i))[0] != kind:
-            raise InputError(f"mixed angle conventions: sensor '{sensor}' gives {kind} here "
-                             f"and {conventions[sensor][0]} on line {conventions[sensor][1]}; "
-                             "keep one per sensor", source=path, line=i, field=k1)
-        for key in (k1, k2 or k1, "sigma_arcsec"):
-            v = rec.get(key, 0.0)
-            if isinstance(v, bool) or not isinstance(v, (int, float)):
-                raise InputError(f"expected a number, got {v!r}", source=path, line=i,
-                                 field=key)
-        a1, a2 = float(rec[k1]), (0.0 if k2 is None else float(rec[k2]))
-        sig = float(rec["sigma_arcsec"]) if "sigma_arcsec" in rec else math.nan
-        if kind == "AZ" and "sigma_deg" in rec:  # a bearing's sigma, in degrees
-            v = rec["sigma_deg"]
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
-                raise InputError(f"expected a number > 0, got {v!r}", source=path, line=i,
-                                 field="sigma_deg")
-            sig = float(v) * 3600.0
-        if not (math.isfinite(a1) and math.isfinite(a2) and abs(a2) <= 90.0
-                and abs(a1) <= 720.0):
-            raise InputError(f"angles out of range: {a1}, {a2}", source=path, line=i,
-                             field=k2)
-        if "sigma_arcsec" in rec and not (sig > 0):
-            raise InputError(f"must be > 0, got {sig}", source=path, line=i,
-                             field="sigma_arcsec")
-        epoch = parse_utc(str(rec["epoch"]), source=f"{path}:{i}", field="epoch")
-        flag = rec.get("flag")
-        if flag is not None and not isinstance(flag, str):
-            raise InputError(f"expected a string, got {flag!r}", source=path, line=i,
-                             field="flag")
-        groups.setdefault((sensor, kind), []).append(
-            (epoch, a1, a2, sig, i, flag or ""))
-    if not groups:
-        raise InputError("no measurements in the file", source=path)
+    dropped = []
+    for i, r in read_records(path):
+        kind, first = conventions.setdefault(r.sensor, (r.kind, i))
+        if kind != r.kind:
+            dropped.append((i, f"sensor '{r.sensor}' gives {r.kind} here and {kind} on line "
+                               f"{first}: one angle convention per sensor"))
+            continue
+        groups.setdefault((r.sensor, r.kind, r.frame), []).append((i, r))
     out = []
-    for (sensor, kind), recs in groups.items():
-        recs.sort(key=lambda r: r[0].jd)
-        epochs = Time([r[0] for r in recs])
-        dt = np.diff((epochs - epochs[0]).to_value("s"))
-        dup = np.flatnonzero(dt < 1e-6)
-        if dup.size:
-            raise InputError(f"sensor '{sensor}' has two measurements at "
-                             f"{epochs[dup[0] + 1].isot}", source=path,
-                             line=recs[dup[0] + 1][4])
-        sig = np.array([r[3] for r in recs])
-        flags = np.array([r[5] for r in recs], dtype=object)
-        out.append(AngleSeries(sensor, kind, epochs, np.mod([r[1] for r in recs], 360.0),
-                               None if kind == "AZ" else np.array([r[2] for r in recs]),
+    for (sensor, kind, frame), recs in groups.items():
+        epochs = Time([r.epoch.iso for _, r in recs], format="isot", scale="utc")
+        t = (epochs - epochs[0]).to_value("s")
+        order = np.argsort(t, kind="stable")
+        epochs, recs, t = epochs[order], [recs[k] for k in order], t[order]
+        # a second measurement within 1 us of one the sensor has: dropped, as the service
+        # refuses it (duplicate_epoch); the first one kept
+        keep = np.ones(len(recs), dtype=bool)
+        last = 0
+        for k in range(1, len(recs)):
+            if t[k] - t[last] < EPOCH_TOLERANCE_S:
+                keep[k] = False
+                dropped.append((recs[k][0], f"sensor '{sensor}' already has a measurement "
+                                            f"at {recs[last][1].epoch.iso} UTC (line "
+                                            f"{recs[last][0]})"))
+            else:
+                last = k
+        epochs, recs = epochs[keep], [q for q, k in zip(recs, keep, strict=True) if k]
+        sig = np.array([np.nan if r.sigma_arcsec is None else r.sigma_arcsec
+                        for _, r in recs])
+        flags = np.array([r.flag for _, r in recs], dtype=object)
+        out.append(AngleSeries(sensor, kind, epochs,
+                               np.array([r.angle1_deg for _, r in recs]),
+                               None if kind == "AZ" else np.array([r.angle2_deg
+                                                                   for _, r in recs]),
                                None if np.all(np.isnan(sig)) else sig,
-                               np.array([r[4] for r in recs]), str(path),
+                               np.array([i for i, _ in recs]), str(path), frame=frame,
                                flags=flags if any(flags) else None, id_field="sensor"))
+    _warn_dropped(path, sorted(dropped))
     return out
 
 

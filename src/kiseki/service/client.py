@@ -20,10 +20,8 @@ from dataclasses import dataclass, field
 from urllib.parse import urlsplit
 
 import numpy as np
-from astropy.time import Time
 
-from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
-from kiseki.epochs import parse_utc
+from kiseki.epochs import parse_epoch
 from kiseki.errors import InputError
 
 #: A batch spans at most this much data time, s (less than any reorder window in use).
@@ -74,9 +72,9 @@ def parse_speed(text: str) -> float:
 
 def schedule(records: list[dict]) -> Scheduled:
     """Sort by epoch (stable), number each station's messages from 0, offsets in s."""
-    epochs = Time([parse_utc(r["epoch"], source=f"{r.get('_source')}:{r.get('_line')}",
-                             field="epoch") for r in records])
-    t = (epochs - epochs.min()).to_value("s")
+    unix_s = np.array([parse_epoch(r["epoch"], source=f"{r.get('_source')}:{r.get('_line')}",
+                                   field="epoch").unix_s for r in records])
+    t = unix_s - unix_s.min()
     order = np.argsort(t, kind="stable")
     seqs: Counter = Counter()
     out = []
