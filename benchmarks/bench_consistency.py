@@ -25,7 +25,7 @@ from kiseki.estimation import ekf
 from kiseki.estimation.consistency import mean_chi2_band, nees
 from kiseki.estimation.sequential import run_filter
 from kiseki.estimation.ukf import run_ukf
-from kiseki.simulation.scenario import load_scenario
+from kiseki.io.scenario import load_scenario
 from kiseki.simulation.simulate import simulate_case
 
 

@@ -21,7 +21,7 @@ from kiseki.estimation.batch import run_batch
 from kiseki.estimation.ekf import run_ekf
 from kiseki.estimation.smoother import rts_smooth
 from kiseki.estimation.ukf import run_ukf
-from kiseki.simulation.scenario import load_scenario
+from kiseki.io.scenario import load_scenario
 from kiseki.simulation.simulate import simulate_case
 
 

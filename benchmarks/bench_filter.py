@@ -20,7 +20,7 @@ import time
 import numpy as np
 
 from kiseki.estimation.ekf import run_ekf
-from kiseki.simulation.scenario import load_scenario
+from kiseki.io.scenario import load_scenario
 from kiseki.simulation.simulate import simulate_case
 from kiseki.simulation.study import run_study
 

@@ -23,9 +23,9 @@ from astropy.time import TimeDelta
 from kiseki.descent import HAYABUSA_CAPSULE, CartesianStart, Meteorite, Profile, predict_landing
 from kiseki.descent.calibration import GAUSSIAN_FRACTIONS, calibrate
 from kiseki.io.darkflight_cfg import read_darkflight_cfg
+from kiseki.io.scenario import load_scenario
 from kiseki.io.wind_profile import read_dfn_profile
 from kiseki.propagate import descend_to_height
-from kiseki.simulation.scenario import load_scenario
 from kiseki.simulation.simulate import nominal_dynamics
 
 MURRILI = Path(__file__).parents[2] / "shared" / "data" / "dfn-murrili-darkflight"

@@ -24,7 +24,7 @@ from kiseki.descent.calibration import GAUSSIAN_FRACTIONS, calibrate_against_tru
 from kiseki.descent.live import predict_from_state, start_from_state
 from kiseki.estimation.ekf import run_ekf
 from kiseki.estimation.model import GaussianState
-from kiseki.simulation.scenario import load_scenario
+from kiseki.io.scenario import load_scenario
 from kiseki.simulation.simulate import simulate_case
 
 START_HEIGHT_M = 35e3

@@ -45,10 +45,10 @@ import psutil
 from websockets.sync.client import connect
 
 import kiseki
+from kiseki.apps.simulate import simulate_files
 from kiseki.frames import EarthRotation
 from kiseki.io.campaign import read_campaign
 from kiseki.io.inputs import read_initial
-from kiseki.io.simulation_products import write_simulation
 from kiseki.io.trajectory_csv import read_trajectory_csv
 from kiseki.service.core import LiveCore
 from kiseki.service.log import read_records
@@ -72,7 +72,7 @@ def make_data(folder: Path, stations: int, rate_hz: float, seconds: float, seed:
     scenario = scenario.replace("end_height_m = 35000.0", "end_height_m = 28000.0")
     (folder / "scenario.toml").write_text(scenario)
     sim = folder / "sim"
-    write_simulation(kiseki.load_scenario(folder / "scenario.toml"), sim, run=0,
+    simulate_files(kiseki.load_scenario(folder / "scenario.toml"), sim, run=0,
                      rate_hz=rate_hz)
     epochs, x, _ = read_trajectory_csv(sim / "truth.csv")
     initial = read_initial(sim / "initial.toml")

@@ -39,7 +39,7 @@ from live_helpers import (  # noqa: E402
 )
 
 import kiseki  # noqa: E402
-from kiseki.io.simulation_products import write_simulation  # noqa: E402
+from kiseki.apps.simulate import simulate_files  # noqa: E402
 
 
 def post(url: str, body: bytes, station: str) -> float:
@@ -62,7 +62,7 @@ def main() -> None:
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="bench-hostile-"))
     sim = tmp / "sim"
-    write_simulation(kiseki.load_scenario("hayabusa"), sim, run=0, rate_hz=20.0)
+    simulate_files(kiseki.load_scenario("hayabusa"), sim, run=0, rate_hz=20.0)
     msgs = messages(sim)
     port = free_port()
     campaign = write_campaign(tmp, sim, service=f"port = {port}")

@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 case, repeats = sys.argv[1], int(sys.argv[2])
 if case == "study":
-    from kiseki.simulation.scenario import load_scenario
+    from kiseki.io.scenario import load_scenario
     from kiseki.simulation.study import run_study
     sc = load_scenario("hayabusa")
     def work():
@@ -56,7 +56,7 @@ elif case == "estimate":
 else:
     from kiseki.estimation.ekf import run_ekf
     from kiseki.estimation.smoother import iterated_smooth, rts_smooth
-    from kiseki.simulation.scenario import load_scenario
+    from kiseki.io.scenario import load_scenario
     from kiseki.simulation.simulate import simulate_case
     c = simulate_case(load_scenario("hayabusa"), 20.0, np.arange(1), rate_index=1,
                       single=True)

@@ -38,8 +38,8 @@ from bench_filter import machine
 from kiseki.estimation.consistency import mean_chi2_band
 from kiseki.estimation.ekf import run_ekf
 from kiseki.estimation.smoother import iterated_smooth, rts_smooth
+from kiseki.io.scenario import load_scenario
 from kiseki.numerics import cores
-from kiseki.simulation.scenario import load_scenario
 from kiseki.simulation.simulate import simulate_case
 from kiseki.simulation.study import run_study
 

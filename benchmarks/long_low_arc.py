@@ -27,11 +27,11 @@ from pathlib import Path
 import numpy as np
 
 import kiseki
+from kiseki.apps.simulate import simulate_files
 from kiseki.cli import main as kiseki_main
 from kiseki.estimation.health import CONDITION_FLOOR, smallest_correlation_eigenvalue
-from kiseki.io.simulation_products import write_simulation
+from kiseki.io.scenario import load_scenario
 from kiseki.io.trajectory_csv import read_trajectory_csv
-from kiseki.simulation.scenario import load_scenario
 
 LOW_END_M = 2000.0
 
@@ -57,7 +57,7 @@ def quiet(argv: list[str]) -> tuple[int, str]:
 
 def one(scenario, folder: Path, rate_hz: float, run: int) -> str:
     sim = folder / f"sim-{rate_hz:g}-{run}"
-    write_simulation(scenario, sim, run=run, rate_hz=rate_hz)
+    simulate_files(scenario, sim, run=run, rate_hz=rate_hz)
     est_dir, cmp_dir = folder / f"est-{rate_hz:g}-{run}", folder / f"cmp-{rate_hz:g}-{run}"
     t = time.perf_counter()
     code, last = quiet(["estimate", "--sensors", str(sim / "sensors.toml"), "--initial",

@@ -71,6 +71,7 @@ from astropy.time import Time
 from bench_filter import machine
 
 from kiseki.apps.estimate import estimate_files as estimate
+from kiseki.apps.simulate import simulate_files
 from kiseki.atmosphere import (
     BASE_DENSITY_KG_M3,
     BASE_HEIGHT_M,
@@ -85,10 +86,9 @@ from kiseki.estimation.parameters import ParameterRegistry
 from kiseki.estimation.ukf import run_ukf
 from kiseki.frames import WGS84_A_M, WGS84_F
 from kiseki.io.inputs import read_initial, read_sensors, read_vehicle
-from kiseki.io.simulation_products import write_simulation
+from kiseki.io.scenario import load_scenario
 from kiseki.io.tdm import read_tdm
 from kiseki.io.trajectory_csv import read_trajectory_csv
-from kiseki.simulation.scenario import load_scenario
 
 RATE_HZ = 1.0
 SITES = 3
@@ -109,7 +109,7 @@ class Case:
     run: int
     tdm_path: Path
     sensors: tuple
-    initial: object  # kiseki.io.inputs.InitialState
+    initial: object  # kiseki.estimation.initial.InitialState
     vehicle: object  # kiseki.vehicle.Vehicle
     segments: list  # kiseki.io.tdm.TdmSegment per sensor
     truth_t_s: np.ndarray  # truth epochs, s after the initial epoch
@@ -154,7 +154,7 @@ def read_epochs_exactly(path: Path) -> Time:
 
 
 def make_case(scenario, out_dir: Path, run: int) -> Case:
-    write_simulation(scenario, out_dir, run=run, rate_hz=RATE_HZ, sites=SITES)
+    simulate_files(scenario, out_dir, run=run, rate_hz=RATE_HZ, sites=SITES)
     initial = read_initial(out_dir / "initial.toml")
     _, states, _ = read_trajectory_csv(out_dir / "truth.csv")
     epochs = read_epochs_exactly(out_dir / "truth.csv")

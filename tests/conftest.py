@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from kiseki.simulation.scenario import load_scenario
+from kiseki.io.scenario import load_scenario
 
 
 @pytest.fixture(scope="session")

@@ -7,7 +7,7 @@ import socket
 from pathlib import Path
 
 import kiseki
-from kiseki.io.simulation_products import write_simulation
+from kiseki.apps.simulate import simulate_files
 
 TOKENS = {"COOBER_PEDY": "coober-pedy-token-0001", "TARCOOLA": "tarcoola-token-00000002",
           "WOOMERA": "woomera-token-000000003"}
@@ -16,7 +16,7 @@ VIEWER = "viewer-token-0000000004"
 
 def make_sim(folder: Path) -> Path:
     """``kiseki simulate hayabusa`` (run 0, 1 Hz) into ``folder``."""
-    write_simulation(kiseki.load_scenario("hayabusa"), folder, run=0, rate_hz=1.0)
+    simulate_files(kiseki.load_scenario("hayabusa"), folder, run=0, rate_hz=1.0)
     return folder
 
 

@@ -466,9 +466,8 @@ def test_iterated_smoother_obeys_the_dynamics(fireball):
 def test_iterated_smoother_relinearises_the_step_from_an_earlier_initial_epoch():
     """An initial state 10 s before the first measurement: the smoothed initial state,
     propagated to the first epoch, lands on the smoothed trajectory there."""
-    from kiseki.estimation.initial import initial_state_from_lines
+    from kiseki.estimation.initial import InitialState, initial_state_from_lines
     from kiseki.estimation.smoother import iterated_smooth
-    from kiseki.io.inputs import InitialState
     from kiseki.propagate import propagate_stm
 
     base = estimate(None, None, None, FILES)

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 import kiseki
+from kiseki.apps.simulate import simulate_files
 from kiseki.cli import main
 from kiseki.errors import InputError, NumericalError
 from kiseki.estimation import solve as solve_module
@@ -28,7 +29,6 @@ from kiseki.estimation.model import GaussianState
 from kiseki.estimation.sequential import filter_step, run_filter
 from kiseki.estimation.smoother import iterated_smooth, rts, rts_smooth, smoother_gains
 from kiseki.estimation.ukf import SigmaPoints
-from kiseki.io.simulation_products import write_simulation
 from kiseki.simulation.simulate import simulate_case
 
 #: Rounding of a covariance rebuilt from its eigenbasis, relative to the floor it was held to.
@@ -236,7 +236,7 @@ def test_solve_refuses_a_product_that_is_not_a_covariance(monkeypatch, hayabusa,
         return {"smoother": dataclasses.replace(run, p=p, smoothed=sm)}
 
     monkeypatch.setattr(solve_module, "run_estimators", broken)
-    init = kiseki.io.inputs.InitialState(
+    init = kiseki.InitialState(
         case.observations.earth.time_frame.to_time(case.initial.t_s), case.initial.x[:6],
         case.initial.p[:6, :6])
     with pytest.raises(NumericalError, match="smoothed covariance is not finite"):
@@ -246,7 +246,7 @@ def test_solve_refuses_a_product_that_is_not_a_covariance(monkeypatch, hayabusa,
 @pytest.fixture(scope="module")
 def two_cameras(tmp_path_factory, hayabusa):
     out = tmp_path_factory.mktemp("two")
-    write_simulation(hayabusa, out, run=0, rate_hz=1.0, sites=2)
+    simulate_files(hayabusa, out, run=0, rate_hz=1.0, sites=2)
     return out
 
 

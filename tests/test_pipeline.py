@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 
 from kiseki.apps.estimate import estimate_files as estimate
+from kiseki.apps.simulate import simulate_files
 from kiseki.frames import EarthRotation
 from kiseki.ingest import eme2000_to_gcrs as _eme2000_to_gcrs
 from kiseki.ingest import to_observations as load_measurements
 from kiseki.io.formats import read_measurement_files
 from kiseki.io.inputs import read_initial, read_sensors, read_vehicle
-from kiseki.io.simulation_products import write_simulation
 from kiseki.io.tdm import TdmSegment, read_tdm, write_tdm
 from kiseki.measurements import radec_to_azel
 
@@ -19,7 +19,7 @@ twenty_mas_rad = np.radians(0.02 / 3600.0)
 @pytest.fixture(scope="module")
 def sim(tmp_path_factory, hayabusa):
     out = tmp_path_factory.mktemp("sim")
-    write_simulation(hayabusa, out, run=1)
+    simulate_files(hayabusa, out, run=1)
     return out
 
 
@@ -76,10 +76,10 @@ def _unit(rd):
 def test_simulated_jsonl_carries_per_point_sigma(tmp_path):
     """Stardust's blooming triples the noise at the end: the JSON lines carry it, the TDM
     (no per-point sigma in CCSDS TDM) cannot; the same points either way."""
-    from kiseki.simulation.scenario import load_scenario
+    from kiseki.io.scenario import load_scenario
 
     sim = tmp_path / "sd"
-    write_simulation(load_scenario("stardust"), sim, run=0)
+    simulate_files(load_scenario("stardust"), sim, run=0)
     sensors = read_sensors(sim / "sensors.toml")
     initial = read_initial(sim / "initial.toml")
     earth = EarthRotation.at(initial.epoch)

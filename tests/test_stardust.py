@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from kiseki.cli import main
-from kiseki.simulation.scenario import load_scenario
+from kiseki.io.scenario import load_scenario
 from kiseki.simulation.study import run_study
 
 

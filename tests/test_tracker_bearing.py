@@ -10,12 +10,12 @@ from astropy import units as u
 from astropy.coordinates import AltAz, EarthLocation
 
 import kiseki
+from kiseki.apps.simulate import simulate_files
 from kiseki.estimation.consistency import mean_chi2_band, nees
 from kiseki.estimation.ekf import run_ekf
 from kiseki.estimation.model import ACCEPTED
 from kiseki.io.formats import read_measurement_files
 from kiseki.io.inputs import read_initial, read_sensors, read_vehicle
-from kiseki.io.simulation_products import write_simulation
 from kiseki.io.tdm import TdmSegment, write_tdm
 from kiseki.measurements import Measurements, bearing_and_jacobian
 from kiseki.observations import ObservationSet
@@ -29,7 +29,7 @@ RELATIVE = 1e-9
 @pytest.fixture(scope="module")
 def simulated(tmp_path_factory):
     out = tmp_path_factory.mktemp("sim")
-    write_simulation(kiseki.load_scenario("hayabusa"), out, run=2, rate_hz=5.0)
+    simulate_files(kiseki.load_scenario("hayabusa"), out, run=2, rate_hz=5.0)
     return out
 
 

@@ -24,8 +24,9 @@ import numpy as np
 from kiseki.epochs import check_iers_coverage
 from kiseki.errors import InputError
 from kiseki.frames import EarthRotation, frame_bias_matrix, geodetic_to_itrs
-from kiseki.io.inputs import MIN_SIGMA_ARCSEC, SIGMA_FLOOR_MESSAGE, require_known_sensor
 from kiseki.measurements import (
+    MIN_SIGMA_ARCSEC,
+    SIGMA_FLOOR_MESSAGE,
     azel_to_radec,
     model_for_kind,
     radec,
@@ -33,7 +34,7 @@ from kiseki.measurements import (
     unit_vector,
 )
 from kiseki.observations import AngleSeries, ObservationSet
-from kiseki.sensors import Sensor
+from kiseki.sensors import Sensor, require_known_sensor
 from kiseki.time_sanity import check_workload, drop_isolated
 
 #: Epochs closer than this are one epoch (s).

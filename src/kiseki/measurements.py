@@ -238,6 +238,14 @@ def radec_to_azel(radec_rad, lat_rad, lon_rad, earth: EarthRotation, t_s) -> np.
 
 ARCSEC_PER_RAD = np.degrees(1.0) * 3600.0
 
+#: The finest angle noise accepted (arcsec): 1 mas, far below what any camera on the ground
+#: measures; a sigma of 1e-6 arcsec against a prior of a kilometre asks the filter for a
+#: gain conditioned beyond double precision (an overflow, or a singular matrix).
+MIN_SIGMA_ARCSEC = 1e-3
+SIGMA_FLOOR_MESSAGE = ("sigma {:g} arcsec is below 0.001 arcsec (1 mas): no camera on the "
+                       "ground measures that finely and the filter's arithmetic cannot carry "
+                       "it; give the real 1-sigma")
+
 
 @dataclass(frozen=True)
 class RaDecModel:

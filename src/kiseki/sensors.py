@@ -161,3 +161,15 @@ def geodetic_of_track(track: Track) -> tuple[float, float, float]:
     """WGS84 latitude, longitude (deg) and height (m) of a track's first point."""
     lat, lon, h = itrs_to_geodetic(track.r_itrs_m[0])
     return float(np.degrees(lat)), float(np.degrees(lon)), float(h)
+
+
+def require_known_sensor(sensor_id: str, sensors, source: str, line: int | None = None,
+                         field: str = "PARTICIPANT_1") -> int:
+    """Column index of ``sensor_id``; an unknown id is an :class:`InputError`."""
+    for i, s in enumerate(sensors):
+        if s.id == sensor_id:
+            return i
+    known = ", ".join(s.id for s in sensors) or "none"
+    raise InputError(f"unknown sensor id '{sensor_id}' (known sensors: {known}; give its "
+                     "station in a sensors file, --sensors FILE)",
+                     source=source, line=line, field=field)

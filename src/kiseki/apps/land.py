@@ -29,11 +29,11 @@ from kiseki.estimation.model import GaussianState
 from kiseki.frames import enu_basis, itrs_to_geodetic
 from kiseki.io.landing_inputs import read_landing_source
 from kiseki.io.landing_products import write_landing
+from kiseki.io.scenario import load_scenario
 from kiseki.io.staging import staged_folder
 from kiseki.io.summary import run_header
 from kiseki.io.weather_model import is_netcdf, read_netcdf_profile
 from kiseki.io.wind_profile import read_dfn_profile
-from kiseki.simulation.scenario import load_scenario
 
 #: Wind 1-sigma per component (m/s) when none is given: with a wind file (the forecast's
 #: error) and without one (still air stands in for the unknown wind: an assumption).

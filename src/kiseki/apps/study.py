@@ -9,10 +9,10 @@ from pathlib import Path
 from kiseki import numerics
 from kiseki.errors import InputError
 from kiseki.estimation import ekf
+from kiseki.io.scenario import load_scenario
 from kiseki.io.staging import staged_folder
 from kiseki.io.study_products import write_study
 from kiseki.io.summary import run_header
-from kiseki.simulation.scenario import load_scenario
 from kiseki.simulation.study import run_study
 from kiseki.simulation.workload import check_study
 

@@ -20,12 +20,27 @@ the speed sigma a tenth of the speed.
 from __future__ import annotations
 
 import warnings
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from kiseki.errors import InputError
 from kiseki.measurements import radec, unit_vector, wrap_angle
 from kiseki.observations import ObservationSet
+
+if TYPE_CHECKING:
+    from astropy.time import Time
+
+
+@dataclass(frozen=True)
+class InitialState:
+    """A Gaussian initial state in GCRS: epoch, mean ``(6,)`` (m, m/s), covariance ``(6, 6)``
+    (what ``io.inputs.read_initial`` reads and what a start from the data gives)."""
+
+    epoch: Time
+    x: np.ndarray
+    covariance: np.ndarray
 
 #: Seconds of data used for the initial speed.
 SPEED_WINDOW_S = 1.5

@@ -16,7 +16,7 @@ import numpy as np
 from kiseki.errors import InputError, NumericalError
 from kiseki.estimation.clocks import synchronise
 from kiseki.estimation.health import check_estimate
-from kiseki.estimation.initial import initial_state_from_lines
+from kiseki.estimation.initial import InitialState, initial_state_from_lines
 from kiseki.estimation.model import FilterConfig, Model
 from kiseki.estimation.noise import NoiseEstimate, solve_with_unknown_noise, unknown_noise_columns
 from kiseki.estimation.parameters import CLOCK, ParameterRegistry
@@ -25,7 +25,6 @@ from kiseki.estimation.sequential import FilterResult
 from kiseki.estimation.smoother import SmootherResult
 from kiseki.estimation.tracker import Tracker
 from kiseki.ingest import ingest
-from kiseki.io.inputs import InitialState
 from kiseki.observations import ObservationSet
 from kiseki.vehicle import Vehicle
 

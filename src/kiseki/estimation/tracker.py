@@ -34,16 +34,15 @@ from kiseki.epochs import TimeFrame, check_iers_coverage, parse_utc
 from kiseki.errors import InputError, NumericalError
 from kiseki.estimation.ekf import predict, update
 from kiseki.estimation.health import located
-from kiseki.estimation.initial import initial_state_from_lines
+from kiseki.estimation.initial import InitialState, initial_state_from_lines
 from kiseki.estimation.model import FilterConfig, GaussianState, Model
 from kiseki.estimation.parameters import CLOCK, ParameterRegistry
 from kiseki.estimation.sequential import FilterResult, filter_step, result_from_steps
 from kiseki.frames import EarthRotation
 from kiseki.ingest import EPOCH_TOLERANCE_S, measurement_values, to_observations
-from kiseki.io.inputs import InitialState, require_known_sensor
 from kiseki.measurements import model_for_kind
 from kiseki.observations import AngleSeries, ObservationSet
-from kiseki.sensors import Sensor
+from kiseki.sensors import Sensor, require_known_sensor
 from kiseki.vehicle import Vehicle
 
 #: The default object when no vehicle is given: a meteoroid of beta = 100 kg/m^2 whose

@@ -43,12 +43,12 @@ from pathlib import Path
 from kiseki.descent.bodies import Capsule, Recovery
 from kiseki.descent.drag import DRAG_TABLES
 from kiseki.errors import InputError
+from kiseki.estimation.initial import InitialState
 from kiseki.io.fields import Fields, load_toml
 from kiseki.io.inputs import (
     INITIAL_KEYS,
     SENSOR_KEYS,
     VEHICLE_KEYS,
-    InitialState,
     parse_initial,
     parse_sensors,
     parse_vehicle,

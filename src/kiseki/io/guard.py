@@ -9,6 +9,7 @@ import stat
 from pathlib import Path
 
 from kiseki.errors import InputError
+from kiseki.resources import available_memory_bytes, gigabytes
 
 #: Memory a reader needs per byte of input text (measured: reading a 26 MB TDM of 250 000
 #: angle pairs peaks at 22 times its size under tracemalloc; ``benchmarks/bench_safety.py``).
@@ -16,26 +17,6 @@ READ_BYTES_PER_BYTE = 22
 #: Largest input file read whatever the machine (bytes): 2 million angle pairs of TDM are
 #: about 200 MB, so this leaves ten times that room.
 MAX_INPUT_BYTES = 2 * 1024**3
-
-
-def available_memory_bytes() -> int:
-    """Memory this process may still use (bytes): ``MemAvailable`` from ``/proc/meminfo``,
-    else the physical memory, else 4 GiB when neither can be found."""
-    try:
-        with open("/proc/meminfo", encoding="ascii") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        pass
-    try:
-        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
-    except (ValueError, OSError, AttributeError):
-        return 4 * 1024**3
-
-
-def gigabytes(n: float) -> str:
-    return f"{n / 1e9:.3g} GB"
 
 
 def check_input_file(path: str | os.PathLike[str], what: str = "file") -> Path:

@@ -6,28 +6,19 @@ so ``kiseki simulate`` and ``kiseki estimate`` round-trip.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from astropy.time import Time
 
 from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.epochs import parse_utc
-from kiseki.errors import InputError
+from kiseki.estimation.initial import InitialState
 from kiseki.frames import itrs_to_geodetic
 from kiseki.io.fields import Fields, load_toml
 from kiseki.io.tracks import read_track
+from kiseki.measurements import MIN_SIGMA_ARCSEC, SIGMA_FLOOR_MESSAGE
 from kiseki.sensors import Sensor, geodetic_of_track
 from kiseki.vehicle import Vehicle
-
-#: The finest angle noise accepted (arcsec): 1 mas, far below what any camera on the ground
-#: measures; a sigma of 1e-6 arcsec against a prior of a kilometre asks the filter for a
-#: gain conditioned beyond double precision (an overflow, or a singular matrix).
-MIN_SIGMA_ARCSEC = 1e-3
-SIGMA_FLOOR_MESSAGE = ("sigma {:g} arcsec is below 0.001 arcsec (1 mas): no camera on the "
-                       "ground measures that finely and the filter's arithmetic cannot carry "
-                       "it; give the real 1-sigma")
 
 
 def parse_sensors(fields: Fields, folder: Path | None = None) -> tuple[Sensor, ...]:
@@ -106,15 +97,6 @@ def read_vehicle(path: str | Path) -> Vehicle:
     if t.has("reference_area_m2") and t.has("diameter_m"):
         raise t.error("diameter_m", "give reference_area_m2 or diameter_m, not both")
     return parse_vehicle(t)
-
-
-@dataclass(frozen=True)
-class InitialState:
-    """A Gaussian initial state in GCRS: epoch, mean ``(6,)`` (m, m/s), covariance ``(6, 6)``."""
-
-    epoch: Time
-    x: np.ndarray
-    covariance: np.ndarray
 
 
 def parse_initial(t: Fields) -> InitialState:
@@ -224,15 +206,3 @@ def write_initial(path: str | Path, initial: InitialState) -> None:
     lines[-1:] = ["covariance = ["] + [f"  {_fmt(list(row))}," for row in initial.covariance] \
         + ["]", ""]
     Path(path).write_text("\n".join(lines), encoding="utf-8")
-
-
-def require_known_sensor(sensor_id: str, sensors, source: str, line: int | None = None,
-                         field: str = "PARTICIPANT_1") -> int:
-    """Column index of ``sensor_id``; an unknown id is an :class:`InputError`."""
-    for i, s in enumerate(sensors):
-        if s.id == sensor_id:
-            return i
-    known = ", ".join(s.id for s in sensors) or "none"
-    raise InputError(f"unknown sensor id '{sensor_id}' (known sensors: {known}; give its "
-                     "station in a sensors file, --sensors FILE)",
-                     source=source, line=line, field=field)

@@ -10,7 +10,6 @@ extra (spiceypy); the paper compared with JPL's Stardust trajectory from NAIF.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -24,34 +23,10 @@ from kiseki.io.ecsv import read_ecsv_table
 from kiseki.io.formats import recognise
 from kiseki.io.oem import read_oem
 from kiseki.io.trajectory_csv import read_trajectory_csv
+from kiseki.products.compare import ReferenceTrajectory
 
 #: J2000.0 (TDB) as an astropy Time: the origin of SPICE ephemeris time.
 J2000_TDB = Time("2000-01-01T12:00:00", scale="tdb")
-
-
-@dataclass(frozen=True)
-class ReferenceTrajectory:
-    """GCRS states ``(N, 6)`` at epochs ``(N,)``."""
-
-    epochs: Time
-    states: np.ndarray
-    source: str
-
-    def at(self, epochs: Time) -> np.ndarray:
-        """States at ``epochs`` ``(K,)`` by cubic Hermite interpolation: ``(K, 6)``."""
-        t = (self.epochs - self.epochs[0]).to_value("s")
-        tk = np.atleast_1d((epochs - self.epochs[0]).to_value("s"))
-        if tk.min() < t[0] - 1e-3 or tk.max() > t[-1] + 1e-3:  # 1 ms: file rounding
-            raise InputError(
-                f"the reference ({self.epochs[0].utc.isot} to {self.epochs[-1].utc.isot} UTC) "
-                "does not cover the estimate's epochs", source=self.source)
-        from scipy.interpolate import CubicHermiteSpline  # 0.3 s to import: when used
-
-        pos = CubicHermiteSpline(t, self.states[:, 0:3], self.states[:, 3:6], axis=0)
-        # Velocities: Hermite on velocity with the position spline's second derivative.
-        acc = pos.derivative(2)(t)
-        vel = CubicHermiteSpline(t, self.states[:, 3:6], acc, axis=0)
-        return np.hstack([pos(tk), vel(tk)])
 
 
 def _frame_bias(states: np.ndarray, epochs: Time) -> np.ndarray:

@@ -9,7 +9,32 @@ import numpy as np
 from astropy.time import Time
 
 from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
-from kiseki.io.reference import ReferenceTrajectory
+from kiseki.errors import InputError
+
+
+@dataclass(frozen=True)
+class ReferenceTrajectory:
+    """GCRS states ``(N, 6)`` at epochs ``(N,)``."""
+
+    epochs: Time
+    states: np.ndarray
+    source: str
+
+    def at(self, epochs: Time) -> np.ndarray:
+        """States at ``epochs`` ``(K,)`` by cubic Hermite interpolation: ``(K, 6)``."""
+        t = (self.epochs - self.epochs[0]).to_value("s")
+        tk = np.atleast_1d((epochs - self.epochs[0]).to_value("s"))
+        if tk.min() < t[0] - 1e-3 or tk.max() > t[-1] + 1e-3:  # 1 ms: file rounding
+            raise InputError(
+                f"the reference ({self.epochs[0].utc.isot} to {self.epochs[-1].utc.isot} UTC) "
+                "does not cover the estimate's epochs", source=self.source)
+        from scipy.interpolate import CubicHermiteSpline  # 0.3 s to import: when used
+
+        pos = CubicHermiteSpline(t, self.states[:, 0:3], self.states[:, 3:6], axis=0)
+        # Velocities: Hermite on velocity with the position spline's second derivative.
+        acc = pos.derivative(2)(t)
+        vel = CubicHermiteSpline(t, self.states[:, 3:6], acc, axis=0)
+        return np.hstack([pos(tk), vel(tk)])
 
 
 def rsw_axes(states: np.ndarray) -> np.ndarray:

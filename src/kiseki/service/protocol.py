@@ -30,7 +30,7 @@ from datetime import datetime
 from kiseki import _offline  # astropy offline before it is used; its EOP table
 from kiseki.epochs import check_iers_coverage, parse_utc
 from kiseki.errors import InputError
-from kiseki.io.inputs import MIN_SIGMA_ARCSEC, SIGMA_FLOOR_MESSAGE
+from kiseki.measurements import MIN_SIGMA_ARCSEC, SIGMA_FLOOR_MESSAGE
 
 #: Longest accepted message, bytes (a measurement is about 150).
 MAX_MESSAGE_BYTES = 4096

@@ -17,8 +17,9 @@ import numpy as np
 from kiseki.atmosphere import interpolate_walk, pack_walk
 from kiseki.dynamics import ReentryDynamics
 from kiseki.errors import InputError
+from kiseki.estimation.initial import InitialState
 from kiseki.estimation.model import Model
-from kiseki.frames import EarthRotation
+from kiseki.frames import EarthRotation, itrs_to_geodetic
 from kiseki.measurements import radec, radec_to_azel
 from kiseki.observations import ObservationSet
 from kiseki.propagate import descend_to_height, propagate
@@ -189,3 +190,52 @@ def simulate_case(scenario: Scenario, rate_hz: float, runs, rate_index: int = 0,
                                   valid=obs.valid[0])
         x0 = x0[0]
     return Case(model, obs, model.initial_state(float(epochs[0]), x0, p0), truth)
+
+
+@dataclass(frozen=True)
+class SimulatedRun:
+    """One run of a scenario as ``kiseki simulate`` writes it (``io.simulation_products``
+    only formats it): the truth at the observation epochs, one run's measurements of the
+    first ``sites`` sensors, the filter's initial estimate and every moving sensor's track
+    as epochs and WGS84 latitude, longitude (deg) and height (m)."""
+
+    scenario: Scenario
+    run: int
+    rate_hz: float
+    sites: int
+    earth: EarthRotation
+    t_s: np.ndarray  # (K,) seconds from the entry epoch (earth's reference)
+    truth_x: np.ndarray  # (K, n) true states
+    truth_log_density_scale: np.ndarray  # (K,)
+    observations: ObservationSet  # one run: values (K, S, M), no run axis
+    initial: InitialState
+    track_geodetic: dict[str, tuple]  # id -> (epochs Time, lat deg, lon deg, height m)
+
+
+def simulate_run(scenario: Scenario, run: int = 0, rate_hz: float | None = None,
+                 sites: int | None = None) -> SimulatedRun:
+    """Run ``run`` of ``scenario`` at ``rate_hz`` (default: its first rate) seen by its
+    first ``sites`` sensors (default: all)."""
+    rate = scenario.rates_hz[0] if rate_hz is None else rate_hz
+    sites = len(scenario.sensors) if sites is None else sites
+    if not 1 <= sites <= len(scenario.sensors):
+        raise InputError(f"scenario '{scenario.name}' has {len(scenario.sensors)} sensor(s), "
+                         f"asked for {sites}", field="--sites")
+    earth = scenario.earth()
+    t_start, t_end = observation_window(scenario, earth)
+    epochs = epoch_grid(t_start, t_end, rate)
+    runs = np.array([run])
+    truth = simulate_truth(scenario, earth, epochs, runs)
+    rate_index = scenario.rates_hz.index(rate) if rate in scenario.rates_hz else 0
+    obs = simulate_observations(scenario, truth, epochs, rate_index).take_sensors(range(sites))
+    obs = dataclasses.replace(obs, values_rad=obs.values_rad[0], sigma_rad=obs.sigma_rad[0],
+                              valid=obs.valid[0])
+    x0, p0 = initial_estimates(scenario, truth.x[:, 0], runs)
+    tracks = {}
+    for s in obs.sensors:
+        if s.track is not None:
+            lat, lon, h = itrs_to_geodetic(s.track.r_itrs_m)
+            tracks[s.id] = (s.track.epochs, np.degrees(lat), np.degrees(lon), h)
+    return SimulatedRun(scenario, run, rate, sites, earth, epochs, truth.x[0],
+                        truth.log_density_scale[0], obs,
+                        InitialState(earth.time_frame.to_time(epochs[0]), x0[0], p0), tracks)

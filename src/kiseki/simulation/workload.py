@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 
 from kiseki.errors import InputError
-from kiseki.io.guard import available_memory_bytes, gigabytes
+from kiseki.resources import available_memory_bytes, gigabytes
 from kiseki.simulation.scenario import Scenario
 from kiseki.simulation.simulate import TRUTH_STEP_S, observation_window
 from kiseki.simulation.study import DEFAULT_CHUNK_RUNS
