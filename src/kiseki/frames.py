@@ -174,6 +174,34 @@ def frame_bias_matrix(epoch_tt) -> np.ndarray:
                       (3, 3))
 
 
+def j2000_to_gcrs(vectors, epoch_tt) -> np.ndarray:
+    """EME2000 (J2000 mean) vectors ``(..., 3)`` to GCRS axes: ``v_gcrs = rb^T v_j2000``
+    (rows as vectors: ``v @ rb``), the 23 mas frame bias."""
+    return np.asarray(vectors, dtype=float) @ frame_bias_matrix(epoch_tt)
+
+
+def gcrs_to_j2000(vectors, epoch_tt) -> np.ndarray:
+    """GCRS vectors ``(..., 3)`` to EME2000 (J2000 mean) axes: ``v_j2000 = rb v_gcrs``."""
+    return np.asarray(vectors, dtype=float) @ frame_bias_matrix(epoch_tt).T
+
+
+def unit_vector(ra_rad, dec_rad) -> np.ndarray:
+    """The unit vector ``(..., 3)`` of right ascension and declination (rad), in the axes
+    they are measured in: the inverse of ``measurements.radec`` on the unit sphere."""
+    ra, dec = np.asarray(ra_rad, dtype=float), np.asarray(dec_rad, dtype=float)
+    return np.stack([np.cos(dec) * np.cos(ra), np.cos(dec) * np.sin(ra), np.sin(dec)], axis=-1)
+
+
+def enu_direction(azimuth_rad, elevation_rad) -> np.ndarray:
+    """Local east, north, up components ``(..., 3)`` of the unit direction at ``azimuth``
+    (east of north) and ``elevation`` (above the horizon), in radians; a velocity's heading
+    and flight-path angle give its direction the same way."""
+    az = np.asarray(azimuth_rad, dtype=float)
+    el = np.asarray(elevation_rad, dtype=float)
+    ce = np.cos(el)
+    return np.stack(np.broadcast_arrays(ce * np.sin(az), ce * np.cos(az), np.sin(el)), axis=-1)
+
+
 def rotation_z(angle_rad) -> np.ndarray:
     """Frame rotation R3(angle) (IERS sign convention), shape ``(..., 3, 3)``."""
     a = np.asarray(angle_rad, dtype=float)

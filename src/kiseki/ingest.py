@@ -23,7 +23,7 @@ import numpy as np
 
 from kiseki.epochs import check_iers_coverage
 from kiseki.errors import InputError
-from kiseki.frames import EarthRotation, frame_bias_matrix, geodetic_to_itrs
+from kiseki.frames import EarthRotation, geodetic_to_itrs, j2000_to_gcrs, unit_vector
 from kiseki.measurements import (
     MIN_SIGMA_ARCSEC,
     SIGMA_FLOOR_MESSAGE,
@@ -31,7 +31,6 @@ from kiseki.measurements import (
     model_for_kind,
     radec,
     radec_to_azel,
-    unit_vector,
 )
 from kiseki.observations import AngleSeries, ObservationSet
 from kiseki.sensors import Sensor, require_known_sensor
@@ -47,9 +46,7 @@ def eme2000_to_gcrs(radec_rad: np.ndarray, epoch_tt) -> np.ndarray:
     """Apply the 23 mas frame bias: EME2000 (J2000 mean) directions to GCRS axes.
 
     ``u_gcrs = rb^T u_j2000`` with ``rb`` ERFA's frame-bias matrix (``bp06``)."""
-    rb = frame_bias_matrix(epoch_tt)
-    u = unit_vector(radec_rad[..., 0], radec_rad[..., 1])
-    return radec(u @ rb)  # u_gcrs = rb^T u_j2000 (rows as vectors)
+    return radec(j2000_to_gcrs(unit_vector(radec_rad[..., 0], radec_rad[..., 1]), epoch_tt))
 
 
 def bennett_refraction_deg(apparent_elevation_deg) -> np.ndarray:

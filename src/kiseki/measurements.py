@@ -18,7 +18,7 @@ from functools import cached_property
 
 import numpy as np
 
-from kiseki.frames import EarthRotation, enu_basis, enu_to_itrs
+from kiseki.frames import EarthRotation, enu_basis, enu_direction, enu_to_itrs, unit_vector
 from kiseki.numerics import flat, jit, wrap
 
 #: Kind codes of the kernels.
@@ -207,24 +207,13 @@ def bearing_and_jacobian(rho_m: np.ndarray, axes: np.ndarray) -> tuple[np.ndarra
 
 def azel_to_direction_itrs(az_rad, el_rad, lat_rad, lon_rad) -> np.ndarray:
     """Unit line of sight in ITRS from azimuth (east of north) and elevation at a site."""
-    az = np.asarray(az_rad, dtype=float)
-    el = np.asarray(el_rad, dtype=float)
-    ce = np.cos(el)
-    enu = np.stack(np.broadcast_arrays(ce * np.sin(az), ce * np.cos(az), np.sin(el)), axis=-1)
-    return enu_to_itrs(lat_rad, lon_rad, enu)
+    return enu_to_itrs(lat_rad, lon_rad, enu_direction(az_rad, el_rad))
 
 
 def azel_to_radec(az_rad, el_rad, lat_rad, lon_rad, earth: EarthRotation, t_s) -> np.ndarray:
     """Topocentric ``[alpha, delta]`` in GCRS axes from azimuth/elevation at times ``t_s``."""
     u = azel_to_direction_itrs(az_rad, el_rad, lat_rad, lon_rad)
     return radec(earth.to_gcrs(u, t_s))
-
-
-def unit_vector(ra_rad, dec_rad) -> np.ndarray:
-    """The unit vector ``(..., 3)`` of right ascension and declination (rad): the inverse
-    of :func:`radec` on the unit sphere."""
-    ra, dec = np.asarray(ra_rad, dtype=float), np.asarray(dec_rad, dtype=float)
-    return np.stack([np.cos(dec) * np.cos(ra), np.cos(dec) * np.sin(ra), np.sin(dec)], axis=-1)
 
 
 def radec_to_azel(radec_rad, lat_rad, lon_rad, earth: EarthRotation, t_s) -> np.ndarray:

@@ -34,7 +34,7 @@ from astropy.time import Time
 
 from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.dynamics import ReentryDynamics
-from kiseki.frames import EarthRotation, enu_basis, geodetic_to_itrs
+from kiseki.frames import EarthRotation, enu_basis, enu_direction, geodetic_to_itrs
 from kiseki.geoid import geoid_height_m
 from kiseki.io.gfe import write_gfe
 from kiseki.io.trajectory_csv import write_trajectory_csv
@@ -157,8 +157,7 @@ def entry_state_gcrs(entry: FireballEntry, earth) -> np.ndarray:
     lat, lon = np.radians(entry.latitude_deg), np.radians(entry.longitude_deg)
     r_itrs = geodetic_to_itrs(lat, lon, entry.height_m)
     az, slope = np.radians(entry.azimuth_deg), np.radians(entry.slope_deg)
-    enu = entry.speed_m_s * np.array([np.cos(slope) * np.sin(az),
-                                      np.cos(slope) * np.cos(az), -np.sin(slope)])
+    enu = entry.speed_m_s * enu_direction(az, -slope)  # descending: elevation -slope
     v_itrs = enu @ enu_basis(lat, lon)
     r = earth.to_gcrs(r_itrs, 0.0)
     v = earth.to_gcrs(v_itrs, 0.0) + np.cross(earth.omega_gcrs_rad_s, r)

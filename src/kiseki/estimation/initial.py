@@ -26,7 +26,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from kiseki.errors import InputError
-from kiseki.measurements import radec, unit_vector, wrap_angle
+from kiseki.frames import unit_vector
+from kiseki.measurements import radec, wrap_angle
 from kiseki.observations import ObservationSet
 
 if TYPE_CHECKING:

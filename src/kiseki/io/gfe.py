@@ -63,7 +63,7 @@ from astropy.time import Time, TimeDelta
 from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki._version import __version__
 from kiseki.errors import InputError
-from kiseki.frames import EarthRotation, frame_bias_matrix
+from kiseki.frames import EarthRotation, gcrs_to_j2000, j2000_to_gcrs, unit_vector
 from kiseki.geoid import INSTALL_HINT, geoid_height_m, msl_to_ellipsoidal_m
 from kiseki.io.ecsv import read_ecsv_table
 from kiseki.measurements import (
@@ -71,7 +71,6 @@ from kiseki.measurements import (
     azel_to_radec,
     radec,
     radec_to_azel,
-    unit_vector,
 )
 from kiseki.observations import AngleSeries
 from kiseki.sensors import Sensor
@@ -405,9 +404,7 @@ def _sigma_arcsec(t, g: _Group, radec: bool, a2: np.ndarray, path: Path,
 
 
 def _j2000_to_gcrs_unit(ra_deg, dec_deg, epochs: Time) -> np.ndarray:
-    rb = frame_bias_matrix(epochs[:1].tt)
-    u = unit_vector(np.radians(ra_deg), np.radians(dec_deg))
-    return u @ rb  # rb maps GCRS to J2000 mean: u_gcrs = rb^T u_j2000
+    return j2000_to_gcrs(unit_vector(np.radians(ra_deg), np.radians(dec_deg)), epochs[:1].tt)
 
 
 def check_azalt_against_radec(s: AngleSeries, azimuth_deg: np.ndarray,
@@ -526,10 +523,6 @@ def gfe_file_name(first_epoch: Time, software: str, station: str) -> str:
     return f"{stamp}_{clean[0]}_{clean[1]}.ecsv"
 
 
-def _gcrs_to_j2000(u_gcrs: np.ndarray, epoch: Time) -> np.ndarray:
-    return u_gcrs @ frame_bias_matrix(epoch.tt).T
-
-
 def _columns_of(s: AngleSeries, earth, t_s: np.ndarray) -> dict[str, np.ndarray]:
     """ra, dec (J2000), azimuth, altitude (of date, refraction-free) of one series (deg)."""
 
@@ -550,7 +543,7 @@ def _columns_of(s: AngleSeries, earth, t_s: np.ndarray) -> dict[str, np.ndarray]
         u_gcrs = u
         aa = radec_to_azel(radec(u_gcrs), lat, lon, earth, t_s)
         az, alt = aa[..., 0], aa[..., 1]
-    rd = radec(_gcrs_to_j2000(u_gcrs, s.epochs[:1]))
+    rd = radec(gcrs_to_j2000(u_gcrs, s.epochs[:1].tt))
     return {"ra": np.degrees(rd[..., 0]), "dec": np.degrees(rd[..., 1]),
             "azimuth": np.degrees(az), "altitude": np.degrees(alt)}
 

@@ -18,7 +18,7 @@ from astropy.time import Time, TimeDelta
 from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.epochs import parse_utc
 from kiseki.errors import InputError
-from kiseki.frames import frame_bias_matrix
+from kiseki.frames import j2000_to_gcrs
 from kiseki.io.ecsv import read_ecsv_table
 from kiseki.io.formats import recognise
 from kiseki.io.oem import read_oem
@@ -31,8 +31,8 @@ J2000_TDB = Time("2000-01-01T12:00:00", scale="tdb")
 
 def _frame_bias(states: np.ndarray, epochs: Time) -> np.ndarray:
     """EME2000 (J2000 mean) to GCRS: ``x_gcrs = rb^T x_j2000``."""
-    rb = frame_bias_matrix(epochs[0].tt)
-    return np.hstack([states[:, 0:3] @ rb, states[:, 3:6] @ rb])
+    tt = epochs[0].tt
+    return np.hstack([j2000_to_gcrs(states[:, 0:3], tt), j2000_to_gcrs(states[:, 3:6], tt)])
 
 
 def read_reference(path: str | Path, body: int | None = None) -> ReferenceTrajectory:

@@ -13,7 +13,7 @@ from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.atmosphere import DensityPerturbation
 from kiseki.estimation.model import FilterConfig
 from kiseki.estimation.parameters import Parameter, ParameterRegistry, default_parameter
-from kiseki.frames import EarthRotation, enu_basis, geodetic_to_itrs
+from kiseki.frames import EarthRotation, enu_basis, enu_direction, geodetic_to_itrs
 from kiseki.sensors import Sensor, Track
 from kiseki.vehicle import Vehicle
 
@@ -35,8 +35,7 @@ class Entry:
         lat, lon = np.radians(self.latitude_deg), np.radians(self.longitude_deg)
         g, az = np.radians(self.flight_path_angle_deg), np.radians(self.heading_deg)
         r_itrs = geodetic_to_itrs(lat, lon, self.height_m)
-        v_enu = self.speed_m_s * np.array(
-            [np.cos(g) * np.sin(az), np.cos(g) * np.cos(az), np.sin(g)])
+        v_enu = self.speed_m_s * enu_direction(az, g)
         v_itrs = v_enu @ enu_basis(lat, lon)
         t0 = float(earth.time_frame.from_time(self.epoch))
         return np.concatenate([earth.to_gcrs(r_itrs, t0), earth.to_gcrs(v_itrs, t0)])
