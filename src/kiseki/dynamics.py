@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from kiseki.atmosphere import ATMOSPHERE, NO_WALK, density
-from kiseki.frames import EarthRotation, geodetic_parts
+from kiseki.frames import WGS84_A_M, EarthRotation, geodetic_parts
 from kiseki.numerics import arg, flat, jit, mm
 from kiseki.vehicle import Vehicle
 
@@ -40,8 +40,8 @@ from kiseki.vehicle import Vehicle
 MU_EARTH_M3_S2 = 3.986004418e14
 #: Second zonal harmonic (EGM2008, unnormalised).
 J2_EARTH = 1.0826358e-3
-#: Reference radius for J2, m.
-R_EARTH_M = 6378137.0
+#: Reference radius for J2, m (the WGS84 semi-major axis).
+R_EARTH_M = WGS84_A_M
 
 # Layout of the float constants of the dynamics (ReentryDynamics.f): Q row-major, omega in
 # GCRS, S / (2 m), -1.5 J2 mu R^2, ln(beta_0), C_D, C_L, J2 on (1) or off (0), a constant

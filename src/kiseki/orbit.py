@@ -44,7 +44,7 @@ from astropy.time import Time
 
 from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.dynamics import MU_EARTH_M3_S2
-from kiseki.frames import EarthRotation, frame_bias_matrix
+from kiseki.frames import SECONDS_PER_DAY, EarthRotation, frame_bias_matrix
 from kiseki.measurements import radec
 
 #: Heliocentric gravitational constant (m^3/s^2; IAU 2015 nominal / DE430).
@@ -54,7 +54,6 @@ AU_M = 149_597_870_700.0
 #: Jupiter's semimajor axis for the Tisserand parameter (AU; Standish's J2000 mean
 #: elements, JPL "Keplerian elements for approximate positions of the major planets").
 A_JUPITER_AU = 5.20288700
-_DAY_S = 86400.0
 
 
 @dataclass(frozen=True)
@@ -159,7 +158,7 @@ def earth_heliocentric_ecliptic(epoch: Time) -> tuple[np.ndarray, np.ndarray]:
     pvh, _ = erfa.epv00(tdb.jd1, tdb.jd2)
     m = np.asarray(erfa.ecm06(2451545.0, 0.0))
     pos = np.asarray(pvh["p"]) * AU_M
-    vel = np.asarray(pvh["v"]) * AU_M / _DAY_S
+    vel = np.asarray(pvh["v"]) * AU_M / SECONDS_PER_DAY
     return pos @ m.T, vel @ m.T
 
 

@@ -18,6 +18,7 @@ from astropy.time import Time
 
 from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.errors import InputError
+from kiseki.frames import SECONDS_PER_DAY
 from kiseki.observations import AngleSeries
 from kiseki.propagate import DEFAULT_MAX_STEP_S
 
@@ -135,7 +136,7 @@ def check_workload(series: list[AngleSeries], reference: Time,
     at_b = f"line {line_b}" if src_b == src_a else (f"{src_b}:{line_b}" if line_b else src_b)
     hours = steps * RK4_STM_STEP_S / 3600.0
     raise InputError(
-        f"the epochs span {(t[-1] - t[0]) / 86400.0:.3g} days for {epochs} measurement "
+        f"the epochs span {(t[-1] - t[0]) / SECONDS_PER_DAY:.3g} days for {epochs} measurement "
         f"epochs: {steps:.3g} integration steps of {max_step_s:g} s, at least "
         f"{hours:.3g} h of computing; the largest gap is {np.diff(t)[k]:.6g} s, between "
         f"{at_a} and {at_b} (a mistyped epoch, or an initial state far from the "
