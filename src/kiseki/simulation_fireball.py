@@ -40,6 +40,7 @@ from kiseki.io.gfe import write_gfe
 from kiseki.io.trajectory_csv import write_trajectory_csv
 from kiseki.measurements import radec, radec_to_azel
 from kiseki.observations import AngleSeries
+from kiseki.products.trajectory import trajectory_table
 from kiseki.propagate import descend_to_height, propagate
 from kiseki.sensors import Sensor
 from kiseki.vehicle import Vehicle
@@ -276,8 +277,8 @@ def write_five_network_event(event: FireballEvent, folder: str | Path) -> list[P
             path.write_text("\n".join(lines) + "\n")
         paths.append(path)
     earth = EarthRotation.at(event.epochs[0])
-    write_trajectory_csv(folder / "truth.csv", earth,
-                         earth.time_frame.from_time(event.epochs), event.state_gcrs)
+    write_trajectory_csv(folder / "truth.csv", trajectory_table(
+        earth, earth.time_frame.from_time(event.epochs), event.state_gcrs))
     lines = ["camera_id,file,latitude_deg,longitude_deg,height_m,height_msl_m,sigma_arcsec,"
              "rate_hz,clock_offset_s,writes_errors,stale_frames,duplicated_rows"]
     for cam, sen, p in zip(event.cameras, event.sensors, paths, strict=True):

@@ -6,7 +6,6 @@ a fireball's ``report.txt`` and plots."""
 from __future__ import annotations
 
 import csv
-import dataclasses
 import re
 import warnings
 from pathlib import Path
@@ -15,7 +14,6 @@ import numpy as np
 
 from kiseki.errors import InputError
 from kiseki.estimation.model import GATED, STATUS_NAMES
-from kiseki.ingest import geometric_angle_2_deg
 from kiseki.io.ecsv import write_fireball_ecsv
 from kiseki.io.gfe import write_gfe
 from kiseki.io.inputs import write_sensors
@@ -41,12 +39,12 @@ def _tdm_frame(frame: str) -> str:
 
 def write_measurements_tdm(path: str | Path, series: list[AngleSeries],
                            object_name: str = "UNKNOWN") -> None:
-    """The measurements an estimate used as one CCSDS TDM, a segment per file and sensor,
-    in their own convention (Az/El refraction-free, RA/Dec in the frame the input named,
-    bearings as ``ANGLE_1`` alone)."""
+    """The measurements an estimate used (``EstimateProducts.series_used``: elevations
+    refraction-free) as one CCSDS TDM, a segment per file and sensor, in their own
+    convention (RA/Dec in the frame the input named, bearings as ``ANGLE_1`` alone)."""
     segs = [TdmSegment.create(
         s.sensor_id, "AZEL" if s.kind == "AZ" else s.kind, s.epochs, s.angle_1_deg,
-        geometric_angle_2_deg(s),
+        s.angle_2_deg,
         reference_frame=None if s.kind in ("AZEL", "AZ") else _tdm_frame(s.frame),
         metadata={"PARTICIPANT_2": object_name}) for s in series]
     write_tdm(path, segs, comments=(
@@ -123,17 +121,14 @@ def _safe(name: str) -> str:
 
 
 def write_measurements_gfe(out: Path, series) -> list[Path]:
-    """The measurements used as GFE v1.2 files in ``out`` (one per camera, fragments and
-    velocity picks beside it; epochs on the reference clock, as the estimate used them).
-    Apparent elevations are written refraction-free, as the estimate used them. Cameras
+    """The measurements used (``EstimateProducts.series_used``: elevations refraction-free,
+    as the estimate used them) as GFE v1.2 files in ``out`` (one per camera, fragments and
+    velocity picks beside it; epochs on the reference clock, as the estimate used them). Cameras
     without a still station (TDM or JSON lines without one) are left out; one that cannot
     be written (no geoid extra for heights above mean sea level) is a warning."""
     cameras: dict[str, list] = {}
     for s in series:
         if s.sensor is not None and not s.sensor.moving and s.kind != "AZ":
-            if s.refracted:  # GFE altitudes are refraction-free: as the estimate used them
-                s = dataclasses.replace(s, angle_2_deg=geometric_angle_2_deg(s),
-                                        refracted=False)
             cameras.setdefault(s.sensor.id, []).append(s)
     if not cameras:
         return []
@@ -162,11 +157,10 @@ def write_estimate(prod: EstimateProducts, out: str | Path, plots: bool = True) 
     out.mkdir(parents=True, exist_ok=True)
     est = prod.estimate
     obs, res = est.observations, est.result
-    earth = obs.earth
     x, p = est.x, est.p
     written = []
     path = out / "trajectory.csv"
-    write_trajectory_csv(path, earth, res.t_s, x[:, :6], p, prod.parameters)
+    write_trajectory_csv(path, prod.trajectory)
     written.append(path)
     path = out / "trajectory.oem"
     write_oem(path, [OemSegment(
@@ -179,8 +173,8 @@ def write_estimate(prod: EstimateProducts, out: str | Path, plots: bool = True) 
     path = out / "trajectory.ecsv"
     write_fireball_ecsv(path, prod.epochs, prod.r_itrs_m, prod.v_itrs_m_s, x[:, 0:3],
                         x[:, 3:6], prod.latitude_deg, prod.longitude_deg, prod.height_m,
-                        np.sqrt(np.trace(p[:, 0:3, 0:3], axis1=1, axis2=2)),
-                        prod.speed_sigma_m_s, prod.beta_kg_m2, beta_err=prod.beta_sigma_kg_m2,
+                        prod.position_sigma_m, prod.speed_sigma_m_s, prod.beta_kg_m2,
+                        beta_err=prod.beta_sigma_kg_m2,
                         no_cams=obs.valid.sum(axis=1),
                         meta={"creator": "kiseki", "estimate": est.kind,
                               "frames": "geo: ITRS (WGS84); eci: GCRS"})
@@ -192,22 +186,18 @@ def write_estimate(prod: EstimateProducts, out: str | Path, plots: bool = True) 
     path = out / "residuals.csv"
     write_residuals_csv(path, prod)
     written.append(path)
-    if est.series:
+    if prod.series_used:
         # The inputs as CCSDS TDM (+ the stations, when all are fixed): re-runnable anywhere.
         path = out / "measurements_used.tdm"
-        write_measurements_tdm(path, list(est.series), est.vehicle.name)
+        write_measurements_tdm(path, list(prod.series_used), est.vehicle.name)
         written.append(path)
-        if all(s.track is None for s in obs.sensors):
-            # TDM carries no per-point sigma: each sensor gets its mean quoted one.
-            mean_sigma = [float(np.degrees(np.mean(obs.sigma_rad[obs.valid[:, j], j]))
-                                * 3600.0) for j in range(len(obs.sensors))]
+        if prod.sensors_used is not None:
             path = out / "sensors_used.toml"
-            write_sensors(path, [dataclasses.replace(s, sigma_arcsec=g) for s, g in
-                                 zip(obs.sensors, mean_sigma, strict=True)])
+            write_sensors(path, prod.sensors_used)
             written.append(path)
     written += write_light_curves(out, prod)
-    if est.series:
-        written += write_measurements_gfe(out / "measurements_used_gfe", est.series)
+    if prod.series_used:
+        written += write_measurements_gfe(out / "measurements_used_gfe", prod.series_used)
     if prod.report:
         path = out / "report.txt"
         path.write_text(prod.report)
@@ -216,8 +206,7 @@ def write_estimate(prod: EstimateProducts, out: str | Path, plots: bool = True) 
         t = res.t_s - res.t_s[0]
         event = f"{est.vehicle.name}, {prod.epoch_strings[0][:19]} UTC"
         written += estimate_plots(
-            t, np.sqrt(np.trace(p[:, 0:3, 0:3], axis1=1, axis2=2)),
-            np.sqrt(np.trace(p[:, 3:6, 3:6], axis1=1, axis2=2)), prod.innovation_display,
+            t, prod.position_sigma_m, prod.velocity_sigma_m_s, prod.innovation_display,
             prod.innovation_sigma_display, prod.noise_sigma_display, res.status == GATED,
             [s.id for s in obs.sensors], prod.height_m, out,
             postfit_arcsec=prod.postfit_display, kinds=obs.sensor_kinds, event=event)

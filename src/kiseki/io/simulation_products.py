@@ -30,8 +30,7 @@ def write_simulation(sim: SimulatedRun, out) -> list:
     tf = sim.earth.time_frame
     written = [out / n for n in ("truth.csv", "measurements.tdm", "sensors.toml",
                                  "initial.toml", "vehicle.toml", "measurements.jsonl")]
-    write_trajectory_csv(written[0], sim.earth, epochs, sim.truth_x,
-                         extra={"log_density_scale": sim.truth_log_density_scale})
+    write_trajectory_csv(written[0], sim.truth)
     segments = []
     for j, s in enumerate(obs.sensors):
         ok = obs.valid[:, j]

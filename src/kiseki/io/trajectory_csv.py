@@ -22,41 +22,23 @@ import numpy as np
 
 from kiseki.epochs import TimeFrame, parse_utc
 from kiseki.errors import InputError
-from kiseki.frames import EarthRotation
 from kiseki.io.guard import check_input_file
 from kiseki.io.listing import check_listed
+from kiseki.products.trajectory import STATE_COLUMNS, TrajectoryTable
 
-STATE_COLUMNS = ("x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s")
 #: The first line of older kiseki trajectory CSV files (still read, no longer written): the
 #: row count that follows.
 _COUNT_RE = re.compile(r"#\s*kiseki trajectory CSV, (\d+) rows\s*$")
 
 
-def write_trajectory_csv(path: str | Path, earth: EarthRotation, t_s: np.ndarray,
-                         states: np.ndarray, covariances: np.ndarray | None = None,
-                         extra: dict[str, np.ndarray] | None = None) -> None:
-    """Write states ``(K, 6)`` at ``t_s`` (seconds from ``earth``'s reference).
-
-    With ``covariances`` ``(K, n, n)`` the 1-sigma of each state element is added as
-    ``sigma_<column>``; latitude, longitude and height above WGS84 always follow.
-    """
-    t_s = np.asarray(t_s, dtype=float)
-    epochs = earth.time_frame.utc_strings(t_s, precision=6)
-    lat, lon, h = earth.geodetic(states[:, 0:3], t_s)
-    cols: dict[str, np.ndarray] = {}
-    if covariances is not None:
-        sig = np.sqrt(np.diagonal(covariances, axis1=-2, axis2=-1))[:, :6]
-        for i, name in enumerate(STATE_COLUMNS):
-            cols[f"sigma_{name}"] = sig[:, i]
-    cols["latitude_deg"] = np.degrees(lat)
-    cols["longitude_deg"] = np.degrees(lon)
-    cols["height_m"] = h
-    cols.update(extra or {})
+def write_trajectory_csv(path: str | Path, table: TrajectoryTable) -> None:
+    """Write a trajectory's rows (:func:`kiseki.products.trajectory.trajectory_table`)."""
+    cols = table.columns
     with open(path, "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
         w.writerow(("epoch_utc",) + STATE_COLUMNS + tuple(cols))
-        for k in range(t_s.size):
-            w.writerow([epochs[k]] + [f"{v:.6f}" for v in states[k, :6]]
+        for k in range(len(table.epoch_utc)):
+            w.writerow([table.epoch_utc[k]] + [f"{v:.6f}" for v in table.states[k, :6]]
                        + [f"{cols[c][k]:.9g}" for c in cols])
 
 

@@ -16,9 +16,12 @@ from kiseki.estimation.parameters import CLOCK
 from kiseki.estimation.solve import Estimate
 from kiseki.estimation.tracker import FIREBALL
 from kiseki.frames import enu_basis
+from kiseki.ingest import geometric_angle_2_deg
 from kiseki.measurements import radec
+from kiseki.observations import AngleSeries
 from kiseki.orbit import sample_meteor_orbit
 from kiseki.products.compare import compare_with_solution
+from kiseki.products.trajectory import TrajectoryTable, trajectory_table
 
 #: Draws from the first smoothed state's covariance for the orbit's uncertainties.
 ORBIT_SAMPLES = 1000
@@ -56,6 +59,15 @@ class EstimateProducts:
     fireball: dict | None = None  # speeds, radiants, orbit with sigmas (fireballs only)
     light_curves: dict = field(default_factory=dict)  # sensor id -> columns (see below)
     report: str = ""  # report.txt
+    trajectory: TrajectoryTable | None = None  # trajectory.csv's rows
+    position_sigma_m: np.ndarray | None = None  # (K,) sqrt of the position covariance's trace
+    velocity_sigma_m_s: np.ndarray | None = None  # (K,) the same of the velocity
+    #: The measurements used as files give them back: elevations refraction-free (as the
+    #: estimate used them), points flagged exclude left out.
+    series_used: tuple = ()
+    #: The sensors with each one's mean quoted sigma (TDM carries no per-point sigma);
+    #: ``None`` when a sensor moves (its track is not a sensors file's).
+    sensors_used: tuple | None = None
 
 
 #: More than this share of all points rejected by the gate: the estimate is not usable.
@@ -342,9 +354,35 @@ def derive(est: Estimate, solutions: dict | None = None, command: str | None = N
     fireball = fireball_orbit(est)
     if fireball is not None:
         summary["fireball"] = fireball
+    series_used = tuple(refraction_free(s) for s in est.series)
     return replace(products, summary=summary, fireball=fireball,
                    light_curves=light_curves(est, res.t_s, h),
-                   report=report_text(summary) if fireball else "")
+                   report=report_text(summary) if fireball else "",
+                   trajectory=trajectory_table(earth, res.t_s, x[:, :6], p, params,
+                                               (np.degrees(lat), np.degrees(lon), h)),
+                   position_sigma_m=np.sqrt(np.trace(p[:, 0:3, 0:3], axis1=1, axis2=2)),
+                   velocity_sigma_m_s=np.sqrt(np.trace(p[:, 3:6, 3:6], axis1=1, axis2=2)),
+                   series_used=series_used, sensors_used=sensors_used(est))
+
+
+def refraction_free(ser: AngleSeries) -> AngleSeries:
+    """``ser`` with apparent elevations turned geometric (refraction removed, as the
+    estimate used them); any other series as it is."""
+    if not ser.refracted:
+        return ser
+    return replace(ser, angle_2_deg=geometric_angle_2_deg(ser), refracted=False)
+
+
+def sensors_used(est: Estimate) -> tuple | None:
+    """Every sensor with the mean of its quoted per-point sigmas (arcsec) over the points
+    it gave, or ``None`` when one moves."""
+    obs = est.observations
+    if any(s.track is not None for s in obs.sensors):
+        return None
+    mean_sigma = [float(np.degrees(np.mean(obs.sigma_rad[obs.valid[:, j], j])) * 3600.0)
+                  for j in range(len(obs.sensors))]
+    return tuple(replace(s, sigma_arcsec=g) for s, g in zip(obs.sensors, mean_sigma,
+                                                             strict=True))
 
 
 def estimate_summary(prod: EstimateProducts, command: str | None = None) -> dict:

@@ -22,6 +22,7 @@ from kiseki.estimation.model import Model
 from kiseki.frames import EarthRotation, itrs_to_geodetic
 from kiseki.measurements import radec, radec_to_azel
 from kiseki.observations import ObservationSet
+from kiseki.products.trajectory import TrajectoryTable, trajectory_table
 from kiseki.propagate import descend_to_height, propagate
 from kiseki.simulation.scenario import Scenario
 
@@ -205,8 +206,7 @@ class SimulatedRun:
     sites: int
     earth: EarthRotation
     t_s: np.ndarray  # (K,) seconds from the entry epoch (earth's reference)
-    truth_x: np.ndarray  # (K, n) true states
-    truth_log_density_scale: np.ndarray  # (K,)
+    truth: TrajectoryTable  # the true states and density scale, as truth.csv holds them
     observations: ObservationSet  # one run: values (K, S, M), no run axis
     initial: InitialState
     track_geodetic: dict[str, tuple]  # id -> (epochs Time, lat deg, lon deg, height m)
@@ -236,6 +236,7 @@ def simulate_run(scenario: Scenario, run: int = 0, rate_hz: float | None = None,
         if s.track is not None:
             lat, lon, h = itrs_to_geodetic(s.track.r_itrs_m)
             tracks[s.id] = (s.track.epochs, np.degrees(lat), np.degrees(lon), h)
-    return SimulatedRun(scenario, run, rate, sites, earth, epochs, truth.x[0],
-                        truth.log_density_scale[0], obs,
+    table = trajectory_table(earth, epochs, truth.x[0],
+                             extra={"log_density_scale": truth.log_density_scale[0]})
+    return SimulatedRun(scenario, run, rate, sites, earth, epochs, table, obs,
                         InitialState(earth.time_frame.to_time(epochs[0]), x0[0], p0), tracks)
