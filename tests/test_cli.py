@@ -21,7 +21,7 @@ def test_study_small(tmp_path, capsys):
     assert [c["sites"] for c in configs] == [1, 3]
     for c in configs:
         assert c["rate_hz"] == 1.0 and c["runs"] == 3
-        assert len(c["t_s"]) == len(c["rms_position_m"]) == len(c["rms_velocity_m_s"])
+        assert len(c["since_first_s"]) == len(c["rms_position_m"]) == len(c["rms_velocity_m_s"])
         assert 0.0 <= c["nees_in_band_fraction"] <= 1.0
         assert "rejected_measurements" in c and "wall_time_s" in c
     for name in ("single_run.png", "rms_1hz.png", "nees_1hz.png", "density_scale.png",

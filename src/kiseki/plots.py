@@ -87,7 +87,7 @@ def single_run(config, out: Path, run: int = 0, event: str = "") -> Path:
     """Position and velocity error per axis of one run with the filter's +-3 sigma (Fig. 4)."""
     plt = _pyplot()
     fig, axes = plt.subplots(2, 3, figsize=(12, 6), sharex=True)
-    t = config.t_s
+    t = config.since_first_s
     labels = ("x", "y", "z")
     for row, (err, sig, unit, name) in enumerate((
         (config.position_error_m, config.sigma_position_m, "m", "position"),
@@ -116,12 +116,12 @@ def rms_errors(configs, out: Path, rate_hz: float, labels=None, event: str = "")
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), sharex=True)
     labels = labels or [f"{c.sites} site(s)" for c in configs]
     for c, label in zip(configs, labels, strict=True):
-        line, = axes[0].semilogy(c.t_s, c.rms_position_m, label=label)
+        line, = axes[0].semilogy(c.since_first_s, c.rms_position_m, label=label)
         sp = np.sqrt(np.mean(np.sum(c.sigma_position_m**2, axis=-1), axis=0))
-        axes[0].semilogy(c.t_s, sp, ls="--", color=line.get_color(), lw=0.8)
-        line, = axes[1].semilogy(c.t_s, c.rms_velocity_m_s, label=label)
+        axes[0].semilogy(c.since_first_s, sp, ls="--", color=line.get_color(), lw=0.8)
+        line, = axes[1].semilogy(c.since_first_s, c.rms_velocity_m_s, label=label)
         sv = np.sqrt(np.mean(np.sum(c.sigma_velocity_m_s**2, axis=-1), axis=0))
-        axes[1].semilogy(c.t_s, sv, ls="--", color=line.get_color(), lw=0.8)
+        axes[1].semilogy(c.since_first_s, sv, ls="--", color=line.get_color(), lw=0.8)
     axes[0].set_ylabel("RMS position error [m]")
     axes[1].set_ylabel("RMS velocity error [m/s]")
     for ax in axes:
@@ -142,7 +142,7 @@ def nees_plot(configs, out: Path, rate_hz: float, labels=None, event: str = "") 
     ax.axhspan(lo, hi, color="tab:green", alpha=0.15, label="95 % band of the mean")
     labels = labels or [f"{c.sites} site(s)" for c in configs]
     for c, label in zip(configs, labels, strict=True):
-        ax.plot(c.t_s, c.mean_nees, lw=0.9,
+        ax.plot(c.since_first_s, c.mean_nees, lw=0.9,
                 label=f"{label}: {100 * np.mean(c.nees_in_band):.0f} % in band")
     ax.axhline(6.0, color="k", lw=0.5)
     ax.set_xlabel("time from first observation [s]")
@@ -161,7 +161,7 @@ def cd_plot(config, out: Path, tag: str, run: int = 0, table=None, event: str = 
     ``(t_s, cd)`` pair of predicted values."""
     plt = _pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), sharex=True)
-    t = config.t_s
+    t = config.since_first_s
     for e in config.estimators.values():
         cd, sig = config.cd_equivalent(e)
         line, = axes[0].plot(t, cd[run], lw=1.0, label=e.name)
@@ -263,7 +263,7 @@ def study_residuals(config, out: Path, tag: str, run: int = 0, event: str = "") 
     scale = np.where(present[..., None], e.display_scale[run], np.nan)
     noise = np.full(present.shape, np.nan)  # the study's sigma is in the innovation band
     return innovation_figure(
-        config.t_s, e.innovation[run] * scale,
+        config.since_first_s, e.innovation[run] * scale,
         e.innovation_sigma[run] * scale, noise, e.status[run] == 2,
         config.sensor_ids, _titled(event, f"innovations (observed - predicted before "
                                           f"update), run {run} ({e.name}): {config.label}"),
@@ -276,11 +276,11 @@ def density_scale(config, index: int, out: Path, run: int = 0, event: str = "") 
     est = config.x[run, :, index]
     sig = np.sqrt(config.variance[run, :, index])
     fig, ax = plt.subplots(figsize=(8, 4.5))
-    ax.fill_between(config.t_s, est - 3 * sig, est + 3 * sig, color="tab:blue", alpha=0.2,
+    ax.fill_between(config.since_first_s, est - 3 * sig, est + 3 * sig, color="tab:blue", alpha=0.2,
                     label="estimate ±3σ")
-    ax.plot(config.t_s, est, color="tab:blue", label="estimate")
+    ax.plot(config.since_first_s, est, color="tab:blue", label="estimate")
     if config.truth_log_density_scale is not None:
-        ax.plot(config.t_s, config.truth_log_density_scale[run], color="k", lw=0.8,
+        ax.plot(config.since_first_s, config.truth_log_density_scale[run], color="k", lw=0.8,
                 label="truth")
     ax.set_xlabel("time from first observation [s]")
     ax.set_ylabel("ln(ρ / ρ_model)")
@@ -295,7 +295,7 @@ def comparison(config, out: Path, tag: str, event: str = "") -> Path:
     """RMS errors of every estimator beside the Cramer-Rao bound (filtered and smoothed)."""
     plt = _pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), sharex=True)
-    t = config.t_s
+    t = config.since_first_s
     b = config.bound
     for ax, rms_name, bf, bs, unit in (
         (axes[0], "rms_position_m", b.position_m(), b.position_m(True), "m"),

@@ -42,13 +42,13 @@ def write_study(result: StudyResult, out: str | Path, plots: bool = True,
         p = out / f"errors_{_tag(c, many)}.csv"
         b = c.bound
         cols = {
-            "t_s": (c.t_s, 3),
+            "since_first_s": (c.since_first_s, 3),
             "bound_position_m": (b.position_m(), 4),
             "bound_velocity_m_s": (b.velocity_m_s(), 5),
             "smoothed_bound_position_m": (b.position_m(True), 4),
             "smoothed_bound_velocity_m_s": (b.velocity_m_s(True), 5),
-            "nees_band_low": (np.full(c.t_s.size, c.primary.nees_band[0]), 4),
-            "nees_band_high": (np.full(c.t_s.size, c.primary.nees_band[1]), 4),
+            "nees_band_low": (np.full(c.since_first_s.size, c.primary.nees_band[0]), 4),
+            "nees_band_high": (np.full(c.since_first_s.size, c.primary.nees_band[1]), 4),
         }
         for e in c.estimators.values():
             sp = np.sqrt(np.mean(np.sum(e.sigma_position_m**2, axis=-1), axis=0))
@@ -61,7 +61,7 @@ def write_study(result: StudyResult, out: str | Path, plots: bool = True,
         with open(p, "w", newline="", encoding="utf-8") as fh:
             w = csv.writer(fh)
             w.writerow(list(cols))
-            for k in range(c.t_s.size):
+            for k in range(c.since_first_s.size):
                 w.writerow([f"{v[k]:.{d}f}" for v, d in cols.values()])
         written.append(p)
     if plots and not plotting_available():

@@ -50,7 +50,7 @@ class EstimatorResult:
     sites: int
     rate_hz: float
     runs: int
-    t_s: np.ndarray  # seconds from the first observation
+    since_first_s: np.ndarray  # seconds from the first observation (not t_s: see Conventions)
     x: np.ndarray = field(repr=False)  # (runs, K, n)
     variance: np.ndarray = field(repr=False)  # (runs, K, n): the covariance diagonal
     p_final: np.ndarray = field(repr=False)  # (runs, n, n): the covariance at the end
@@ -103,7 +103,7 @@ class EstimatorResult:
         return np.count_nonzero(self.status == GATED, axis=(0, 1))
 
     def final_window(self) -> np.ndarray:
-        return self.t_s >= self.t_s[-1] - FINAL_WINDOW_S
+        return self.since_first_s >= self.since_first_s[-1] - FINAL_WINDOW_S
 
     def diverged_runs(self) -> np.ndarray:
         """Runs whose final position error exceeds 5x their own reported 1-sigma."""
@@ -176,7 +176,7 @@ class ConfigurationResult:
     sensor_ids: tuple[str, ...]
     rate_hz: float
     runs: int
-    t_s: np.ndarray
+    since_first_s: np.ndarray  # seconds from the first observation
     estimators: dict[str, EstimatorResult]
     bound: BoundSummary
     measurements: int
@@ -242,7 +242,8 @@ class ConfigurationResult:
     def summary(self) -> dict:
         prim = self.primary
         s = {"sites": self.sites, "sensor_ids": list(self.sensor_ids), "rate_hz": self.rate_hz,
-             "runs": self.runs, "t_s": self.t_s.tolist(), "primary_estimator": prim.name}
+             "runs": self.runs, "since_first_s": self.since_first_s.tolist(),
+             "primary_estimator": prim.name}
         s.update(prim.summary(self.bound))
         s["rejected_measurements"] = {
             sid: int(c) for sid, c in zip(self.sensor_ids, prim.rejected, strict=False)}
@@ -353,7 +354,8 @@ def run_configurations(scenario: Scenario, truth: Truth, epochs: np.ndarray, rat
     for g, sites in enumerate(counts):
         sl = slice(g * runs, (g + 1) * runs)
         measurements = int(np.count_nonzero(valid[sl]))
-        common = {"sites": sites, "rate_hz": rate_hz, "runs": runs, "t_s": epochs - epochs[0],
+        common = {"sites": sites, "rate_hz": rate_hz, "runs": runs,
+                  "since_first_s": epochs - epochs[0],
                   "nees_band": band, "measurements": measurements,
                   "truth_log_density_scale": s_true}
         results = {}
@@ -377,7 +379,7 @@ def run_configurations(scenario: Scenario, truth: Truth, epochs: np.ndarray, rat
         own = BoundSummary(bound.t_s, bound.trace_filter[sl], bound.trace_smooth[sl])
         configs.append(ConfigurationResult(
             sites=sites, sensor_ids=tuple(s.id for s in obs.sensors[:sites]), rate_hz=rate_hz,
-            runs=runs, t_s=epochs - epochs[0], estimators=results, bound=own,
+            runs=runs, since_first_s=epochs - epochs[0], estimators=results, bound=own,
             measurements=measurements, wall_time_s=share, formulation=formulation,
             cd_truth=scenario.vehicle.cd, cd_index=reg.index("cd"),
             scale_index=reg.index("log_density_scale")))
