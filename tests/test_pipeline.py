@@ -5,13 +5,16 @@ import pytest
 
 from kiseki.apps.estimate import estimate_files as estimate
 from kiseki.apps.simulate import simulate_files
+from kiseki.errors import InputError
 from kiseki.frames import EarthRotation
 from kiseki.ingest import eme2000_to_gcrs as _eme2000_to_gcrs
 from kiseki.ingest import to_observations as load_measurements
 from kiseki.io.formats import read_measurement_files
 from kiseki.io.inputs import read_initial, read_sensors, read_vehicle
 from kiseki.io.tdm import TdmSegment, read_tdm, write_tdm
+from kiseki.io.trajectory_csv import read_trajectory_csv
 from kiseki.measurements import radec_to_azel
+from kiseki.simulation.simulate import simulate_run
 
 twenty_mas_rad = np.radians(0.02 / 3600.0)
 
@@ -21,6 +24,22 @@ def sim(tmp_path_factory, hayabusa):
     out = tmp_path_factory.mktemp("sim")
     simulate_files(hayabusa, out, run=1)
     return out
+
+
+def test_the_simulated_run_is_data_and_the_files_print_it(sim, hayabusa):
+    """simulation.simulate_run computes the run (no files); the writer prints it: truth.csv
+    holds the run's table (6 decimals: micrometres), initial.toml its initial state."""
+    run = simulate_run(hayabusa, run=1)
+    epochs, states, extra = read_trajectory_csv(sim / "truth.csv")
+    assert len(epochs) == len(run.truth.epoch_utc) == run.t_s.size
+    np.testing.assert_allclose(states, run.truth.states, atol=1e-6, rtol=0)
+    np.testing.assert_allclose(extra["height_m"], run.truth.columns["height_m"], rtol=1e-8)
+    initial = read_initial(sim / "initial.toml")
+    np.testing.assert_allclose(initial.x, run.initial.x, atol=1e-6, rtol=0)
+    assert abs((initial.epoch - run.initial.epoch).to_value("s")) < 1e-6
+    assert run.observations.values_rad.ndim == 3  # one run: no run axis
+    with pytest.raises(InputError, match="asked for 9"):
+        simulate_run(hayabusa, sites=9)
 
 
 def test_azel_input_matches_radec(sim, tmp_path):

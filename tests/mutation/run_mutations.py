@@ -86,6 +86,17 @@ MUTATIONS: tuple[Mutation, ...] = (
        "return np.asarray(vectors, dtype=float) @ frame_bias_matrix(epoch_tt)\n",
        "return np.asarray(vectors, dtype=float) @ frame_bias_matrix(epoch_tt).T\n",
        "tests/test_authority_angles.py", "EME2000 frame bias applied backwards"),
+    # Issue 19: layers that only point down; writers that only format.
+    _m("domain_imports_io", "sensors.py",
+       '    """WGS84 latitude, longitude (deg) and height (m) of a track\'s first point."""',
+       '    """WGS84 latitude, longitude (deg) and height (m) of a track\'s first point."""\n'
+       "    from kiseki.io.inputs import read_sensors  # noqa: F401",
+       "tests/test_layers.py", "a domain module importing a reader (an import up a layer)"),
+    _m("refraction_kept_for_writers", "products/estimate.py",
+       "    if not ser.refracted:\n        return ser\n",
+       "    if ser.refracted:\n        return ser\n",
+       "tests/test_fireball.py",
+       "the series handed to the writers keep apparent elevations"),
     _m("refraction_added", "ingest.py",
        "return ser.angle_2_deg - bennett_refraction_deg(ser.angle_2_deg)",
        "return ser.angle_2_deg + bennett_refraction_deg(ser.angle_2_deg)",

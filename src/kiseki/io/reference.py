@@ -2,10 +2,11 @@
 and fireball-network ECSV (DFN solutions, kiseki's trajectory.ecsv: their ``*_eci`` columns,
 which are GCRS; DFN's are astropy's GCRS, checked to millimetres).
 
-Every reader returns a :class:`ReferenceTrajectory`: epochs and GCRS states (m, m/s),
-Hermite-interpolated to any epoch inside its span. EME2000 / SPICE ``J2000`` states get
-the frame bias to GCRS (23 mas: 0.7 m at the Earth's radius). SPK needs the ``spice``
-extra (spiceypy); the paper compared with JPL's Stardust trajectory from NAIF.
+Every reader returns a :class:`~kiseki.products.compare.ReferenceTrajectory`: epochs and
+GCRS states (m, m/s), Hermite-interpolated to any epoch inside its span. EME2000 / SPICE
+``J2000`` states get the frame bias to GCRS (23 mas: 0.7 m at the Earth's radius). SPK
+needs the ``spice`` extra (spiceypy); the paper compared with JPL's Stardust trajectory
+from NAIF.
 """
 
 from __future__ import annotations
