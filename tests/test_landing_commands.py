@@ -2,15 +2,17 @@
 the chain from an estimate, and bad input (one line, exit 2)."""
 
 import json
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 from astropy.time import Time
 
+import kiseki.apps.estimate as estimate_app
 from kiseki.cli import main
 from kiseki.descent import HAYABUSA_CAPSULE, Profile
-from kiseki.descent.live import predict_from_state, start_from_state
+from kiseki.descent.landing import LandingSetup, predict_from_state, start_from_state
 from kiseki.errors import InputError
 from kiseki.estimation.model import GaussianState
 from kiseki.frames import EarthRotation, enu_basis, geodetic_to_itrs
@@ -39,6 +41,7 @@ def _oem(path, x, cov):
 
 
 COV = np.diag([100.0] * 3 + [5.0] * 3) ** 2
+SETUP = LandingSetup(HAYABUSA_CAPSULE, Profile.standard(), samples=20)
 
 
 def test_predict_from_state_matches_the_tracker_layout():
@@ -47,8 +50,8 @@ def test_predict_from_state_matches_the_tracker_layout():
     xs = np.concatenate([x, [0.1]])
     ps = np.zeros((7, 7))
     ps[:6, :6], ps[6, 6] = COV, 0.01
-    p = predict_from_state(GaussianState(0.0, xs, ps), earth, HAYABUSA_CAPSULE,
-                           Profile.standard(top_m=40e3).with_wind_sigma(3.0))
+    p = predict_from_state(GaussianState(0.0, xs, ps), earth, LandingSetup(
+        HAYABUSA_CAPSULE, Profile.standard(top_m=40e3).with_wind_sigma(3.0), samples=200))
     assert p.method == "monte_carlo" and p.samples == 200 and p.start_epoch == EPOCH
     a, b, _ = p.ellipse_axes_m(3)
     # Under canopy from 10 km at ~6 m/s with a 3 m/s wind sigma: km-scale ellipse.
@@ -64,10 +67,10 @@ def test_predict_from_state_bad_input():
     bad = COV.copy()
     bad[0, 0] = -1.0
     with pytest.raises(InputError, match="not positive semi-definite"):
-        predict_from_state(GaussianState(0.0, x, bad), earth, HAYABUSA_CAPSULE)
+        predict_from_state(GaussianState(0.0, x, bad), earth, SETUP)
     with pytest.raises(InputError, match="not a state in the atmosphere"):
         _, high = _state(height_m=400e3)
-        predict_from_state(GaussianState(0.0, high, COV), earth, HAYABUSA_CAPSULE)
+        predict_from_state(GaussianState(0.0, high, COV), earth, SETUP)
 
 
 def test_land_from_an_oem_writes_every_product(tmp_path, capsys):
@@ -184,3 +187,29 @@ def test_calibration_from_the_filter_state_small():
     assert np.all(np.isfinite(c.mahalanobis))
     # 200 runs put ~99 % inside 3 sigma; three runs with one outside would be a 3 % event.
     assert c.fractions[3] >= 2 / 3
+
+
+@pytest.mark.parametrize(("extra", "needles"), [
+    (["--wind", "no-such-wind.csv"], ("no-such-wind.csv", "--wind", "file not found")),
+    (["--samples", "1"], ("--samples", "at least 2")),
+    (["--seed", "-3"], ("--seed", "at least 0")),
+    (["--wind-sigma-m-s", "80"], ("--wind-sigma-m-s", "0..50")),
+    (["--capsule", "no-such-scenario"], ("no-such-scenario",)),
+    ([], ("give --mass-kg",)),  # no --vehicle, no --capsule, no mass: no body to fly
+])
+def test_estimate_land_checks_its_arguments_before_estimating(tmp_path, capsys, monkeypatch,
+                                                              extra, needles):
+    """A bad landing option fails at once (exit 2, one located line), not after the
+    estimate: the solve is never reached."""
+    def never(*args, **kwargs):
+        raise AssertionError("the estimate ran before the landing options were checked")
+
+    monkeypatch.setattr(estimate_app, "solve_series", never)
+    earth, x = _state()
+    oem = _oem(tmp_path / "m.oem", x, COV)  # any file: nothing gets to read it as data
+    t0 = time.perf_counter()
+    _expect(capsys, ["estimate", str(oem), "--out", str(tmp_path / "e"), "--land", *extra],
+            *needles)
+    # Checking options and one path costs milliseconds; the second is for a loaded machine.
+    assert time.perf_counter() - t0 < 1.0
+    assert not (tmp_path / "e").exists()

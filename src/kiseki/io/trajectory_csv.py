@@ -24,6 +24,7 @@ from kiseki.epochs import TimeFrame, parse_utc
 from kiseki.errors import InputError
 from kiseki.io.guard import check_input_file
 from kiseki.io.listing import check_listed
+from kiseki.io.rows import Rows, csv_text, write_lines
 from kiseki.products.trajectory import STATE_COLUMNS, TrajectoryTable
 
 #: The first line of older kiseki trajectory CSV files (still read, no longer written): the
@@ -34,12 +35,13 @@ _COUNT_RE = re.compile(r"#\s*kiseki trajectory CSV, (\d+) rows\s*$")
 def write_trajectory_csv(path: str | Path, table: TrajectoryTable) -> None:
     """Write a trajectory's rows (:func:`kiseki.products.trajectory.trajectory_table`)."""
     cols = table.columns
+    template = ",".join(["%s"] + ["%.6f"] * 6 + ["%.9g"] * len(cols))
+    data = Rows(template, (table.epoch_utc,
+                           *(np.asarray(table.states[:, i], dtype=float) for i in range(6)),
+                           *(np.asarray(v, dtype=float) for v in cols.values())))
+    header = ",".join(csv_text(("epoch_utc",) + STATE_COLUMNS + tuple(cols)))
     with open(path, "w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
-        w.writerow(("epoch_utc",) + STATE_COLUMNS + tuple(cols))
-        for k in range(len(table.epoch_utc)):
-            w.writerow([table.epoch_utc[k]] + [f"{v:.6f}" for v in table.states[k, :6]]
-                       + [f"{cols[c][k]:.9g}" for c in cols])
+        write_lines(fh, [header, data], end="\r\n")  # csv's own line ends
 
 
 def read_trajectory_csv(path: str | Path, time_frame: TimeFrame | None = None):

@@ -14,7 +14,6 @@ from kiseki._version import __version__
 from kiseki.estimation.model import GATED, STATUS_NAMES
 from kiseki.estimation.parameters import CLOCK
 from kiseki.estimation.solve import Estimate
-from kiseki.estimation.tracker import FIREBALL
 from kiseki.frames import enu_basis
 from kiseki.ingest import geometric_angle_2_deg
 from kiseki.measurements import radec
@@ -22,6 +21,7 @@ from kiseki.observations import AngleSeries
 from kiseki.orbit import sample_meteor_orbit
 from kiseki.products.compare import compare_with_solution
 from kiseki.products.trajectory import TrajectoryTable, trajectory_table
+from kiseki.vehicle import FIREBALL
 
 #: Draws from the first smoothed state's covariance for the orbit's uncertainties.
 ORBIT_SAMPLES = 1000
