@@ -37,8 +37,10 @@ WGS84_E2 = WGS84_F * (2.0 - WGS84_F)
 _EP2 = WGS84_E2 / (1.0 - WGS84_E2)
 _A_OVER_B = WGS84_A_M / WGS84_B_M
 
+#: Seconds in a day (ERFA's ``DAYSEC``: the day of Julian dates and of the rotation rate).
+SECONDS_PER_DAY = erfa.DAYSEC
 #: Rate of the Earth rotation angle, rad per SI second of UT1 (IERS Conventions eq. 5.15).
-ERA_RATE_RAD_S = 2.0 * np.pi * 1.00273781191135448 / 86400.0
+ERA_RATE_RAD_S = 2.0 * np.pi * 1.00273781191135448 / SECONDS_PER_DAY
 
 
 def geodetic_to_itrs(lat_rad, lon_rad, height_m) -> np.ndarray:
@@ -172,6 +174,34 @@ def frame_bias_matrix(epoch_tt) -> np.ndarray:
     directions in the EME2000 (J2000 mean) frame; it is constant (23 mas)."""
     return np.reshape(erfa.bp06(np.ravel(epoch_tt.jd1)[0], np.ravel(epoch_tt.jd2)[0])[0],
                       (3, 3))
+
+
+def j2000_to_gcrs(vectors, epoch_tt) -> np.ndarray:
+    """EME2000 (J2000 mean) vectors ``(..., 3)`` to GCRS axes: ``v_gcrs = rb^T v_j2000``
+    (rows as vectors: ``v @ rb``), the 23 mas frame bias."""
+    return np.asarray(vectors, dtype=float) @ frame_bias_matrix(epoch_tt)
+
+
+def gcrs_to_j2000(vectors, epoch_tt) -> np.ndarray:
+    """GCRS vectors ``(..., 3)`` to EME2000 (J2000 mean) axes: ``v_j2000 = rb v_gcrs``."""
+    return np.asarray(vectors, dtype=float) @ frame_bias_matrix(epoch_tt).T
+
+
+def unit_vector(ra_rad, dec_rad) -> np.ndarray:
+    """The unit vector ``(..., 3)`` of right ascension and declination (rad), in the axes
+    they are measured in: the inverse of ``measurements.radec`` on the unit sphere."""
+    ra, dec = np.asarray(ra_rad, dtype=float), np.asarray(dec_rad, dtype=float)
+    return np.stack([np.cos(dec) * np.cos(ra), np.cos(dec) * np.sin(ra), np.sin(dec)], axis=-1)
+
+
+def enu_direction(azimuth_rad, elevation_rad) -> np.ndarray:
+    """Local east, north, up components ``(..., 3)`` of the unit direction at ``azimuth``
+    (east of north) and ``elevation`` (above the horizon), in radians; a velocity's heading
+    and flight-path angle give its direction the same way."""
+    az = np.asarray(azimuth_rad, dtype=float)
+    el = np.asarray(elevation_rad, dtype=float)
+    ce = np.cos(el)
+    return np.stack(np.broadcast_arrays(ce * np.sin(az), ce * np.cos(az), np.sin(el)), axis=-1)
 
 
 def rotation_z(angle_rad) -> np.ndarray:

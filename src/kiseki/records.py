@@ -40,18 +40,12 @@ from dataclasses import dataclass
 
 from kiseki.epochs import EpochOutOfRange, UtcEpoch, parse_epoch
 from kiseki.errors import InputError
+from kiseki.measurements import MIN_SIGMA_ARCSEC, SIGMA_FLOOR_MESSAGE
 
 #: Longest accepted record, bytes (a measurement is about 150).
 MAX_RECORD_BYTES = 4096
 #: Largest accepted sigma, arcsec (10 degrees: beyond that a point carries nothing).
 MAX_SIGMA_ARCSEC = 36000.0
-#: The finest angle noise accepted (arcsec): 1 mas, far below what any camera on the ground
-#: measures; a sigma of 1e-6 arcsec against a prior of a kilometre asks the filter for a
-#: gain conditioned beyond double precision (an overflow, or a singular matrix).
-MIN_SIGMA_ARCSEC = 1e-3
-SIGMA_FLOOR_MESSAGE = ("sigma {:g} arcsec is below 0.001 arcsec (1 mas): no camera on the "
-                       "ground measures that finely and the filter's arithmetic cannot carry "
-                       "it; give the real 1-sigma")
 #: Largest sequence number (JSON integers beyond 2^53 do not survive every client).
 MAX_SEQ = 2**53
 #: Longest sensor id and flag (characters).

@@ -34,12 +34,13 @@ from astropy.time import Time
 
 from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.dynamics import ReentryDynamics
-from kiseki.frames import EarthRotation, enu_basis, geodetic_to_itrs
+from kiseki.frames import EarthRotation, enu_basis, enu_direction, geodetic_to_itrs
 from kiseki.geoid import geoid_height_m
 from kiseki.io.gfe import write_gfe
 from kiseki.io.trajectory_csv import write_trajectory_csv
 from kiseki.measurements import radec, radec_to_azel
 from kiseki.observations import AngleSeries
+from kiseki.products.trajectory import trajectory_table
 from kiseki.propagate import descend_to_height, propagate
 from kiseki.sensors import Sensor
 from kiseki.vehicle import Vehicle
@@ -157,8 +158,7 @@ def entry_state_gcrs(entry: FireballEntry, earth) -> np.ndarray:
     lat, lon = np.radians(entry.latitude_deg), np.radians(entry.longitude_deg)
     r_itrs = geodetic_to_itrs(lat, lon, entry.height_m)
     az, slope = np.radians(entry.azimuth_deg), np.radians(entry.slope_deg)
-    enu = entry.speed_m_s * np.array([np.cos(slope) * np.sin(az),
-                                      np.cos(slope) * np.cos(az), -np.sin(slope)])
+    enu = entry.speed_m_s * enu_direction(az, -slope)  # descending: elevation -slope
     v_itrs = enu @ enu_basis(lat, lon)
     r = earth.to_gcrs(r_itrs, 0.0)
     v = earth.to_gcrs(v_itrs, 0.0) + np.cross(earth.omega_gcrs_rad_s, r)
@@ -277,8 +277,8 @@ def write_five_network_event(event: FireballEvent, folder: str | Path) -> list[P
             path.write_text("\n".join(lines) + "\n")
         paths.append(path)
     earth = EarthRotation.at(event.epochs[0])
-    write_trajectory_csv(folder / "truth.csv", earth,
-                         earth.time_frame.from_time(event.epochs), event.state_gcrs)
+    write_trajectory_csv(folder / "truth.csv", trajectory_table(
+        earth, earth.time_frame.from_time(event.epochs), event.state_gcrs))
     lines = ["camera_id,file,latitude_deg,longitude_deg,height_m,height_msl_m,sigma_arcsec,"
              "rate_hz,clock_offset_s,writes_errors,stale_frames,duplicated_rows"]
     for cam, sen, p in zip(event.cameras, event.sensors, paths, strict=True):

@@ -27,9 +27,9 @@ from kiseki.errors import InputError
 from kiseki.estimation.model import GaussianState
 from kiseki.io.landing_inputs import check_wind_file, read_landing_source, read_wind
 from kiseki.io.landing_products import write_landing
+from kiseki.io.scenario import load_scenario
 from kiseki.io.staging import staged_folder
 from kiseki.io.summary import run_header
-from kiseki.simulation.scenario import load_scenario
 from kiseki.vehicle import Vehicle
 
 

@@ -18,7 +18,7 @@ from kiseki.errors import InputError, NumericalError
 from kiseki.estimation.clocks import synchronise
 from kiseki.estimation.ekf import run_ekf
 from kiseki.estimation.health import check_estimate
-from kiseki.estimation.initial import initial_state_from_lines
+from kiseki.estimation.initial import InitialState, initial_state_from_lines
 from kiseki.estimation.model import FilterConfig, Model
 from kiseki.estimation.noise import NoiseEstimate, solve_with_unknown_noise, unknown_noise_columns
 from kiseki.estimation.parameters import ParameterRegistry, default_parameter_name
@@ -26,7 +26,6 @@ from kiseki.estimation.registry import EstimatorRun, get_estimators, run_estimat
 from kiseki.estimation.sequential import FilterResult
 from kiseki.estimation.smoother import SmootherResult
 from kiseki.ingest import ingest
-from kiseki.io.inputs import InitialState
 from kiseki.observations import ObservationSet
 from kiseki.vehicle import Vehicle
 

@@ -41,12 +41,12 @@ from pathlib import Path
 from kiseki.descent.landing import landing_body
 from kiseki.descent.options import OPTION_NAMES, LandingOptions
 from kiseki.errors import InputError
+from kiseki.estimation.initial import InitialState
 from kiseki.io.fields import Fields, load_toml
 from kiseki.io.inputs import (
     INITIAL_KEYS,
     SENSOR_KEYS,
     VEHICLE_KEYS,
-    InitialState,
     parse_initial,
     parse_sensors,
     parse_vehicle,

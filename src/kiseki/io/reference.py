@@ -2,15 +2,15 @@
 and fireball-network ECSV (DFN solutions, kiseki's trajectory.ecsv: their ``*_eci`` columns,
 which are GCRS; DFN's are astropy's GCRS, checked to millimetres).
 
-Every reader returns a :class:`ReferenceTrajectory`: epochs and GCRS states (m, m/s),
-Hermite-interpolated to any epoch inside its span. EME2000 / SPICE ``J2000`` states get
-the frame bias to GCRS (23 mas: 0.7 m at the Earth's radius). SPK needs the ``spice``
-extra (spiceypy); the paper compared with JPL's Stardust trajectory from NAIF.
+Every reader returns a :class:`~kiseki.products.compare.ReferenceTrajectory`: epochs and
+GCRS states (m, m/s), Hermite-interpolated to any epoch inside its span. EME2000 / SPICE
+``J2000`` states get the frame bias to GCRS (23 mas: 0.7 m at the Earth's radius). SPK
+needs the ``spice`` extra (spiceypy); the paper compared with JPL's Stardust trajectory
+from NAIF.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -19,45 +19,21 @@ from astropy.time import Time, TimeDelta
 from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.epochs import parse_utc
 from kiseki.errors import InputError
-from kiseki.frames import frame_bias_matrix
+from kiseki.frames import j2000_to_gcrs
 from kiseki.io.ecsv import read_ecsv_table
 from kiseki.io.formats import recognise
 from kiseki.io.oem import read_oem
 from kiseki.io.trajectory_csv import read_trajectory_csv
+from kiseki.products.compare import ReferenceTrajectory
 
 #: J2000.0 (TDB) as an astropy Time: the origin of SPICE ephemeris time.
 J2000_TDB = Time("2000-01-01T12:00:00", scale="tdb")
 
 
-@dataclass(frozen=True)
-class ReferenceTrajectory:
-    """GCRS states ``(N, 6)`` at epochs ``(N,)``."""
-
-    epochs: Time
-    states: np.ndarray
-    source: str
-
-    def at(self, epochs: Time) -> np.ndarray:
-        """States at ``epochs`` ``(K,)`` by cubic Hermite interpolation: ``(K, 6)``."""
-        t = (self.epochs - self.epochs[0]).to_value("s")
-        tk = np.atleast_1d((epochs - self.epochs[0]).to_value("s"))
-        if tk.min() < t[0] - 1e-3 or tk.max() > t[-1] + 1e-3:  # 1 ms: file rounding
-            raise InputError(
-                f"the reference ({self.epochs[0].utc.isot} to {self.epochs[-1].utc.isot} UTC) "
-                "does not cover the estimate's epochs", source=self.source)
-        from scipy.interpolate import CubicHermiteSpline  # 0.3 s to import: when used
-
-        pos = CubicHermiteSpline(t, self.states[:, 0:3], self.states[:, 3:6], axis=0)
-        # Velocities: Hermite on velocity with the position spline's second derivative.
-        acc = pos.derivative(2)(t)
-        vel = CubicHermiteSpline(t, self.states[:, 3:6], acc, axis=0)
-        return np.hstack([pos(tk), vel(tk)])
-
-
 def _frame_bias(states: np.ndarray, epochs: Time) -> np.ndarray:
     """EME2000 (J2000 mean) to GCRS: ``x_gcrs = rb^T x_j2000``."""
-    rb = frame_bias_matrix(epochs[0].tt)
-    return np.hstack([states[:, 0:3] @ rb, states[:, 3:6] @ rb])
+    tt = epochs[0].tt
+    return np.hstack([j2000_to_gcrs(states[:, 0:3], tt), j2000_to_gcrs(states[:, 3:6], tt)])
 
 
 def read_reference(path: str | Path, body: int | None = None) -> ReferenceTrajectory:
