@@ -28,7 +28,7 @@ from bench_filter import machine
 
 from kiseki.estimation.ekf import run_ekf
 from kiseki.estimation.tracker import Tracker
-from kiseki.simulation.scenario import load_scenario
+from kiseki.io.scenario import load_scenario
 from kiseki.simulation.simulate import simulate_case
 
 HERE = Path(__file__).resolve().parent

@@ -27,6 +27,7 @@ def test_ci_runs_the_readme_test_command():
     ("bench_filter.py", ("updates/s", "default study")),
     ("bench_estimators.py", ("smoother", "per measurement", "batch least squares")),
     ("bench_video_rate.py", ("updates/s", "one pass", "arc mean NEES")),
+    ("bench_one_path.py", ("arc kernel", "tracker stepped", "end to end")),
 ])
 def test_benchmark_smoke(capsys, script, needles):
     import runpy
