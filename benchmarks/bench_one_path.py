@@ -91,7 +91,8 @@ def estimate(rate_hz: float | None, repeats: int, tmp: Path) -> None:
             "--initial", str(sim / "initial.toml"), "--vehicle", str(sim / "vehicle.toml"),
             "--no-plots", "--force", "--out"]
     kiseki(*args, str(tmp / "warm"))  # the kernels compiled and cached
-    pairs = sum(1 for line in (sim / "measurements.tdm").open() if line.startswith("ANGLE_1"))
+    with (sim / "measurements.tdm").open(encoding="utf-8") as fh:
+        pairs = sum(1 for line in fh if line.startswith("ANGLE_1"))
     runs = [kiseki(*args, str(tmp / f"est{i}")) for i in range(repeats)]
     wall = statistics.median(r[0] for r in runs)
     peak = statistics.median(r[1] for r in runs)
