@@ -170,12 +170,25 @@ def smallest_correlation_eigenvalue(p: np.ndarray) -> np.ndarray:
     return out
 
 
+#: Covariances checked at a time (a long arc's temporaries stay a few MB).
+DIAGNOSE_CHUNK = 8192
+
+
 def diagnose(p: np.ndarray) -> np.ndarray:
     """Why each covariance ``(..., n, n)`` is unusable, as a predicate ``(...)`` ("is not
     symmetric"; '' when healthy):
     finite, every variance positive, symmetric to :data:`SYMMETRY_TOLERANCE` and smallest
-    correlation eigenvalue above :data:`PD_TOLERANCE`."""
+    correlation eigenvalue above :data:`PD_TOLERANCE`. Checked :data:`DIAGNOSE_CHUNK` at a
+    time."""
     p = np.asarray(p, dtype=float)
+    flat_p = p.reshape((-1,) + p.shape[-2:])
+    reason = np.empty(flat_p.shape[0], dtype=object)
+    for a in range(0, flat_p.shape[0], DIAGNOSE_CHUNK):
+        reason[a:a + DIAGNOSE_CHUNK] = _diagnose(flat_p[a:a + DIAGNOSE_CHUNK])
+    return reason.reshape(p.shape[:-2])
+
+
+def _diagnose(p: np.ndarray) -> np.ndarray:
     finite = np.all(np.isfinite(p), axis=(-2, -1))
     var = np.diagonal(p, axis1=-2, axis2=-1)
     positive = np.all(var > 0.0, axis=-1)

@@ -13,6 +13,7 @@ working precision (``docs/numerics.md``); the steps themselves are not changed.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 
@@ -29,7 +30,8 @@ class FilterResult:
     """Every epoch of a sequential pass; arrays are ``(..., K, ...)`` (batch first).
 
     ``x_pred``/``p_pred`` are the predicted moments at each epoch, ``cross`` the covariance
-    of the previous posterior with the prediction, ``x``/``p`` the filtered moments.
+    of the previous posterior with the prediction (the three ``None`` in a pass kept for its
+    filtered moments alone: :meth:`filtered_only`), ``x``/``p`` the filtered moments.
     ``status``, ``innovation``, ``innovation_sigma`` and ``nis_sensor`` are per sensor;
     ``nis`` and ``dof`` per epoch; ``seconds`` the wall time of the pass.
     """
@@ -47,6 +49,11 @@ class FilterResult:
     nis: np.ndarray
     dof: np.ndarray
     seconds: float = 0.0
+
+    def filtered_only(self) -> FilterResult:
+        """This pass without its predicted moments and cross covariances: what is kept of a
+        pass once a smoother has used it (two thirds of a long arc's memory)."""
+        return dataclasses.replace(self, x_pred=None, p_pred=None, cross=None)
 
     def rejected_counts(self) -> np.ndarray:
         """Gated measurements per sensor, summed over epochs: ``(..., S)``."""

@@ -139,6 +139,14 @@ def solve(observations: ObservationSet, initial: InitialState | None = None,
     smoothed = run.smoothed
     if smoothed is None and est.smoothed:
         smoothed = SmootherResult(obs.t_s, run.x, run.p, run.seconds)
+    if run.smoothed is not None:
+        # The passes have served the smoother: their filtered moments are what is kept
+        # (the predicted moments and cross covariances are two thirds of a long arc's).
+        same = realtime is result
+        result = result.filtered_only()
+        realtime = result if same else None if realtime is None else realtime.filtered_only()
+    passes.clear()
+    runs.clear()
     converged = None if run.converged is None else bool(np.all(run.converged))
     if converged is False:
         warnings.warn(f"the iterated smoother stopped after {run.iterations} passes before "
