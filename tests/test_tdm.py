@@ -19,6 +19,7 @@ from kvn_helpers import (
     write_lines,
 )
 
+from kiseki.errors import InputError
 from kiseki.io.tdm import TdmSegment, read_tdm, write_tdm
 
 one_microsecond = 1e-6  # s
@@ -467,3 +468,73 @@ def test_long_data_block_is_read_at_once(tmp_path: Path) -> None:
     assert text[back.lines[-1] - 1].startswith("ANGLE_1 = ")
     assert text[back.lines[-1]].startswith("ANGLE_2 = ")
     assert text[back.lines[-1] + 1] == "DATA_STOP"
+
+
+def _with_meta(*lines: str) -> list[str]:
+    """BASE with metadata lines before META_STOP (line 15)."""
+    return BASE[:14] + list(lines) + BASE[14:]
+
+
+def test_angle_corrections_not_applied_are_added(tmp_path: Path) -> None:
+    """CCSDS 503.0-B-2 3.3.4: CORRECTION_ANGLE_n is the correction "that has been added or
+    should be added to the ANGLE_n data"; CORRECTIONS_APPLIED says which. Added once: the
+    segment then says YES and reads back the same."""
+    (plain,) = read_tdm(_write(tmp_path, BASE, "plain.tdm"))
+    added = _with_meta("CORRECTION_ANGLE_1 = 0.06", "CORRECTION_ANGLE_2 = -0.03",
+                       "CORRECTIONS_APPLIED = NO")
+    (seg,) = read_tdm(_write(tmp_path, added, "no.tdm"))
+    np.testing.assert_allclose(seg.angle_1_deg, plain.angle_1_deg + 0.06, atol=one_nanodegree)
+    np.testing.assert_allclose(seg.angle_2_deg, plain.angle_2_deg - 0.03, atol=one_nanodegree)
+    assert seg.metadata["CORRECTIONS_APPLIED"] == "YES"
+    write_tdm(tmp_path / "again.tdm", [seg])
+    (back,) = read_tdm(tmp_path / "again.tdm")
+    np.testing.assert_allclose(back.angle_1_deg, seg.angle_1_deg, atol=one_nanodegree)
+    already = [ln.replace("= NO", "= YES") for ln in added]
+    (seg,) = read_tdm(_write(tmp_path, already, "yes.tdm"))
+    np.testing.assert_allclose(seg.angle_1_deg, plain.angle_1_deg, atol=one_nanodegree)
+
+
+def test_integration_reference_moves_epochs_to_mid_integration(tmp_path: Path) -> None:
+    """An angle integrated over INTEGRATION_INTERVAL belongs to its middle: a START tag is
+    half an interval early, an END tag half an interval late."""
+    (plain,) = read_tdm(_write(tmp_path, BASE, "plain.tdm"))
+    for ref, shift in (("START", 0.02), ("MIDDLE", 0.0), ("END", -0.02)):
+        lines = _with_meta("INTEGRATION_INTERVAL = 0.04", f"INTEGRATION_REF = {ref}")
+        (seg,) = read_tdm(_write(tmp_path, lines, f"{ref}.tdm"))
+        np.testing.assert_allclose((seg.epochs - plain.epochs).to_value("s"), shift,
+                                   atol=one_microsecond)
+        assert seg.metadata["INTEGRATION_REF"] == "MIDDLE"
+
+
+@pytest.mark.parametrize("extra, field, needle", [
+    (("TIMETAG_REF = TRANSMIT",), "TIMETAG_REF", "received"),
+    (("TIMETAG_REF = END",), "TIMETAG_REF", "expected TRANSMIT or RECEIVE"),
+    (("RECEIVE_DELAY_1 = 0.001",), "RECEIVE_DELAY_1", "delays"),
+    (("CORRECTION_ANGLE_1 = 0.06",), "CORRECTION_ANGLE_1", "CORRECTIONS_APPLIED"),
+    (("CORRECTION_ANGLE_1 = 0.06", "CORRECTIONS_APPLIED = MAYBE"), "CORRECTIONS_APPLIED",
+     "YES or NO"),
+    (("CORRECTION_ABERRATION_YEARLY = 0.005", "CORRECTIONS_APPLIED = NO"),
+     "CORRECTION_ABERRATION_YEARLY", "aberration"),
+    (("INTEGRATION_INTERVAL = 0.04", "INTEGRATION_REF = LATE"), "INTEGRATION_REF",
+     "START, MIDDLE or END"),
+    (("CORRECTION_ANGLE_2 = 1.0", "CORRECTIONS_APPLIED = NO"), None, "[-90, 90]"),
+])
+def test_value_changing_keywords_kiseki_cannot_apply_are_refused(tmp_path, extra, field,
+                                                                 needle) -> None:
+    lines = _with_meta(*extra)
+    if field is None:  # Dec of 89.5 + 1: out of range once corrected
+        lines = [ln.replace("-30.25", "89.5") for ln in lines]
+        field = "CORRECTION_ANGLE_2"
+    line = 15 + [e.split(" =")[0] for e in extra].index(field)
+    with pytest.raises(InputError) as info:
+        read_tdm(_write(tmp_path, lines))
+    assert info.value.line == line and info.value.field == field
+    assert needle in str(info.value)
+
+
+def test_zero_delays_and_receive_tags_are_read(tmp_path: Path) -> None:
+    (plain,) = read_tdm(_write(tmp_path, BASE, "plain.tdm"))
+    lines = _with_meta("TIMETAG_REF = RECEIVE", "RECEIVE_DELAY_1 = 0.0",
+                       "TRANSMIT_DELAY_2 = 0", "CORRECTION_RANGE = 12.0")
+    (seg,) = read_tdm(_write(tmp_path, lines))
+    np.testing.assert_array_equal(seg.angle_1_deg, plain.angle_1_deg)

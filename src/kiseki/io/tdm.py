@@ -17,13 +17,14 @@ located errors) is in :mod:`kiseki.io.kvn`.
 
 from __future__ import annotations
 
+import dataclasses
 import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from os import PathLike
 
 import numpy as np
-from astropy.time import Time
+from astropy.time import Time, TimeDelta
 
 from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki import epochs as _epochs  # noqa: F401  (configures astropy offline first)
@@ -201,6 +202,9 @@ class TdmSegment:
         )
 
 
+#: The corrections that change angle data (the others are of range, Doppler, frequency).
+_ANGLE_CORRECTIONS = ("CORRECTION_ANGLE_1", "CORRECTION_ANGLE_2",
+                      "CORRECTION_ABERRATION_YEARLY", "CORRECTION_ABERRATION_DIURNAL")
 #: A data line's parts as the fast path reads them: a calendar epoch (seconds below 60: a
 #: leap second, a day-of-year epoch or anything unusual goes the line-by-line way) and a
 #: decimal number.
@@ -235,9 +239,9 @@ class _TdmReader(KvnReader):
             ln = lines[i]
             if ln.keyword == "META_START" and ln.value is None:
                 in_header = False
-                meta, i = self._metadata(lines, i)
+                meta, where, i = self._metadata(lines, i)
                 segment, i = self._data(lines, i, meta)
-                segments.append(segment)
+                segments.append(self._applied(segment, where))
                 continue
             if in_header and self.header_line(ln, HEADER_KEYWORDS):
                 i += 1
@@ -256,12 +260,88 @@ class _TdmReader(KvnReader):
                              "DATA_START ... DATA_STOP)")
         return segments
 
-    def _metadata(self, lines: list[KvnLine], i: int) -> tuple[dict[str, str], int]:
-        """Read from META_START at ``i`` to META_STOP; return metadata and the next index."""
+    def _metadata(self, lines: list[KvnLine], i: int
+                  ) -> tuple[dict[str, str], dict[str, int], int]:
+        """Read from META_START at ``i`` to META_STOP; return metadata, the line of each
+        keyword and the next index."""
         meta, where, i = self.metadata_block(lines, i,
                                              ends=("META_START", "DATA_START", "DATA_STOP"))
         self._check_metadata(meta, where, lines[i].number)
-        return meta, i + 1
+        return meta, where, i + 1
+
+    def _number(self, meta: dict[str, str], where: dict[str, int], key: str) -> float:
+        return parse_number(meta[key], what=key, source=self.source, line=where[key],
+                            field=key)
+
+    def _applied(self, seg: TdmSegment, where: dict[str, int]) -> TdmSegment:
+        """The segment with what its metadata says about its values applied, or a located
+        refusal of what kiseki cannot apply (CCSDS 503.0-B-2 section 3.3.4):
+
+        - ``CORRECTION_ANGLE_1/2`` with ``CORRECTIONS_APPLIED = NO``: added to the angles
+          (``YES``: already in them);
+        - ``INTEGRATION_INTERVAL`` with ``INTEGRATION_REF = START`` or ``END``: the epochs
+          moved to the middle of the integration, where an angle averaged over it belongs;
+        - ``TIMETAG_REF = TRANSMIT``, a transmit or receive delay, an aberration correction
+          not applied: refused (kiseki reads receive-time tags of corrected angles).
+
+        The segment's metadata then says what its values are (``CORRECTIONS_APPLIED = YES``,
+        ``INTEGRATION_REF = MIDDLE``), so that it is written back as it now reads."""
+        meta = dict(seg.metadata)
+
+        def refuse(key: str, why: str) -> InputError:
+            return self.error(f"{key} = {meta[key]}: {why}", line=where[key], field=key)
+
+        for key in meta:
+            if (key.startswith(("TRANSMIT_DELAY_", "RECEIVE_DELAY_"))
+                    and self._number(meta, where, key) != 0.0):
+                raise refuse(key, "kiseki does not apply signal delays to the time tags; "
+                             "give the epochs at the camera (delays folded in) and 0 here")
+        if meta.get("TIMETAG_REF", "RECEIVE") != "RECEIVE":
+            raise refuse("TIMETAG_REF", "kiseki reads angles tagged when the light is "
+                         "received (RECEIVE, the default)" if meta["TIMETAG_REF"] ==
+                         "TRANSMIT" else "expected TRANSMIT or RECEIVE")
+        given = [k for k in _ANGLE_CORRECTIONS if k in meta
+                 and self._number(meta, where, k) != 0.0]
+        if given and "CORRECTIONS_APPLIED" not in meta:
+            raise refuse(given[0], "a correction without CORRECTIONS_APPLIED (YES: it is in "
+                         "the angles, NO: kiseki adds it)")
+        applied = meta.get("CORRECTIONS_APPLIED", "YES")
+        if applied not in ("YES", "NO"):
+            raise refuse("CORRECTIONS_APPLIED", "expected YES or NO")
+        a1, a2 = seg.angle_1_deg, seg.angle_2_deg
+        if applied == "NO":
+            for key in ("CORRECTION_ABERRATION_YEARLY", "CORRECTION_ABERRATION_DIURNAL"):
+                if key in meta and self._number(meta, where, key) != 0.0:
+                    raise refuse(key, "an aberration correction not yet applied: kiseki "
+                                 "does not apply it (give corrected angles and "
+                                 "CORRECTIONS_APPLIED = YES)")
+            if "CORRECTION_ANGLE_1" in meta:
+                a1 = np.mod(a1 + self._number(meta, where, "CORRECTION_ANGLE_1"), 360.0)
+            if "CORRECTION_ANGLE_2" in meta:
+                if a2 is None:
+                    raise refuse("CORRECTION_ANGLE_2", "a correction of ANGLE_2 in a "
+                                 "segment without ANGLE_2 data")
+                a2 = a2 + self._number(meta, where, "CORRECTION_ANGLE_2")
+                if np.any(np.abs(a2) > 90.0):
+                    raise refuse("CORRECTION_ANGLE_2", "the corrected ANGLE_2 leaves "
+                                 "[-90, 90] deg")
+            meta["CORRECTIONS_APPLIED"] = "YES"
+        epochs = seg.epochs
+        if "INTEGRATION_INTERVAL" in meta:
+            interval = self._number(meta, where, "INTEGRATION_INTERVAL")
+            ref = meta.get("INTEGRATION_REF", "MIDDLE")
+            shift = {"START": 0.5, "MIDDLE": 0.0, "END": -0.5}.get(ref)
+            if shift is None:
+                raise refuse("INTEGRATION_REF", "expected START, MIDDLE or END")
+            if not 0.0 <= interval <= 3600.0:
+                raise refuse("INTEGRATION_INTERVAL", "expected 0 to 3600 s")
+            if shift:
+                epochs = epochs + TimeDelta(shift * interval, format="sec")
+                meta["INTEGRATION_REF"] = "MIDDLE"
+        if a1 is seg.angle_1_deg and a2 is seg.angle_2_deg and epochs is seg.epochs:
+            return seg
+        return dataclasses.replace(seg, epochs=epochs, angle_1_deg=a1 + 0.0, angle_2_deg=a2,
+                                   metadata=meta)
 
     def _check_metadata(self, meta: dict[str, str], where: dict[str, int], stop_line: int
                         ) -> None:
