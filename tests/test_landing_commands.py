@@ -191,7 +191,8 @@ def test_calibration_from_the_filter_state_small():
 
 @pytest.mark.parametrize(("extra", "needles"), [
     (["--wind", "no-such-wind.csv"], ("no-such-wind.csv", "--wind", "file not found")),
-    (["--samples", "1"], ("--samples", "at least 2")),
+    (["--samples", "1"], ("--samples", "at least 20")),
+    (["--samples", "5000000000"], ("--samples", "GB available")),
     (["--seed", "-3"], ("--seed", "at least 0")),
     (["--wind-sigma-m-s", "80"], ("--wind-sigma-m-s", "0..50")),
     (["--capsule", "no-such-scenario"], ("no-such-scenario",)),

@@ -131,7 +131,7 @@ def test_the_service_worker_predicts_from_the_final_state(tmp_path, sim, final, 
 
 
 @pytest.mark.parametrize(("landing", "field", "message"), [
-    ("samples = 1", "landing.samples", "must be at least 2"),
+    ("samples = 1", "landing.samples", "must be at least 20"),
     ("seed = -1", "landing.seed", "must be at least 0"),
     ("wind_sigma_m_s = 80.0", "landing.wind_sigma_m_s", "must be within 0..50 m/s"),
     ("ground_height_m = 1e5", "landing.ground_height_m", "within -500..9000 m"),

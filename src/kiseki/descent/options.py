@@ -16,6 +16,7 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 
 from kiseki.errors import InputError
+from kiseki.resources import available_memory_bytes, gigabytes
 
 #: Wind 1-sigma per component (m/s) when none is given: with a wind file (the forecast's
 #: error) and without one (still air stands in for the unknown wind: an assumption).
@@ -33,10 +34,18 @@ CAPSULE_SIGMA_LN_CD = 0.05
 #: gives one, kg/m^3.
 DEFAULT_DENSITY_KG_M3 = 3400.0
 
+#: The fewest Monte Carlo samples of a landing: the ellipse of N draws has its axes
+#: uncertain by about 1/sqrt(2 N) (16 % at 20); 2 draws give a covariance of rank 1 (a
+#: semi-minor axis of 0) and, rounded, a negative eigenvalue.
+MIN_SAMPLES = 20
+#: Memory a Monte Carlo sample holds while it falls (bytes, measured: 5,000,000 samples
+#: reached 8.2 GB), against which ``samples`` is checked before anything is flown.
+BYTES_PER_SAMPLE = 1700
+
 #: Inclusive ranges of the numeric options (None: unbounded). The drag-scale and mass
 #: sigmas are of natural logs: 3 is a factor of 20, beyond any stated uncertainty.
 RANGES = {
-    "samples": (2, None),
+    "samples": (MIN_SAMPLES, None),
     "seed": (0, None),  # numpy's generators take no negative seed
     "wind_sigma_m_s": (0.0, 50.0),
     "mass_kg": (1e-5, 1e5),
@@ -114,6 +123,13 @@ class LandingOptions:
                 span = (f"at least {lo:g}" if hi is None else f"within {lo:g}..{hi:g}{unit}")
                 raise InputError(f"must be {span}{_HINTS.get(key, '')}, got {v:g}",
                                  source=source, field=name(key))
+        need = self.samples * BYTES_PER_SAMPLE if self.method == "monte_carlo" else 0
+        have = available_memory_bytes()
+        if need > 0.5 * have:
+            raise InputError(f"{self.samples} samples need about {gigabytes(need)}, "
+                             f"more than half of the {gigabytes(have)} available; give "
+                             f"fewer (the ellipse's axes are known to 1/sqrt(2 N))",
+                             source=source, field=name("samples"))
         if self.method not in METHODS:
             raise InputError(f"unknown method '{self.method}' (one of {', '.join(METHODS)})",
                              source=source, field=name("method"))

@@ -34,7 +34,7 @@ from astropy.time import Time, TimeDelta
 from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.descent.bodies import Capsule, Meteorite
 from kiseki.descent.flight import FlightParameters, fly
-from kiseki.descent.options import METHODS, LandingOptions
+from kiseki.descent.options import METHODS, MIN_SAMPLES, LandingOptions
 from kiseki.descent.profile import Profile
 from kiseki.errors import InputError
 from kiseki.frames import enu_basis, geodetic_to_itrs, itrs_to_geodetic
@@ -268,8 +268,8 @@ def predict_landing(start, body: Meteorite | Capsule, profile: Profile | None = 
     if method not in METHODS:
         raise InputError(f"unknown method '{method}' (one of {', '.join(METHODS)})",
                          field="method")
-    if int(samples) < 2:
-        raise InputError(f"need at least 2 samples, got {samples}", field="samples")
+    if method == "monte_carlo" and int(samples) < MIN_SAMPLES:
+        raise InputError(f"need at least {MIN_SAMPLES} samples, got {samples}", field="samples")
     profile = Profile.standard() if profile is None else profile
     setup = _setup(start, body, profile)
     theta, w = _draw(setup, method, int(samples), seed)

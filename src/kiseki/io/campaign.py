@@ -236,6 +236,10 @@ def _landing(t: Fields, vehicle: Vehicle | None, folder: Path) -> LandingSetting
     def name(key: str) -> str:  # the campaign's vehicle is the capsule
         return "vehicle" if key == "capsule" else t._name(key)
 
+    samples = values.get("samples")
+    if isinstance(samples, int | float) and samples > MAX_LANDING_SAMPLES:
+        raise t.error("samples", f"at most {MAX_LANDING_SAMPLES} for a live prediction (one "
+                                 f"runs every interval_s), got {samples:g}")
     options = LandingOptions(**values).check(name, t.source)
     try:
         landing_body(options, None, vehicle, name)
@@ -246,9 +250,6 @@ def _landing(t: Fields, vehicle: Vehicle | None, folder: Path) -> LandingSetting
         raise t.error("interval_s", f"at least {MIN_LANDING_INTERVAL_S:g} s (a prediction "
                                     f"takes about a second; more often only spins a core), "
                                     f"got {interval:g}")
-    if options.samples > MAX_LANDING_SAMPLES:
-        raise t.error("samples", f"at most {MAX_LANDING_SAMPLES} for a live prediction (one "
-                                 f"runs every interval_s), got {options.samples}")
     return LandingSettings(interval, options, vehicle)
 
 
