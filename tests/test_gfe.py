@@ -125,11 +125,13 @@ def test_ansi_text_odd_units_any_order_and_extra_columns(tmp_path):
     # with alt the file's altitude: none here, so the measured declination stands in.
     cos_dec = np.cos(np.radians(s.angle_2_deg))
     np.testing.assert_allclose(s.sigma_arcsec, np.sqrt((30.0**2 + (30.0 * cos_dec) ** 2) / 2))
-    bad = tmp_path / "bad_unit.ecsv"
-    bad.write_text(_gfe_text(STATION, "datetime,ra,dec", rows[:1] and
+    odd = tmp_path / "odd_unit.ecsv"
+    odd.write_text(_gfe_text(STATION, "datetime,ra,dec",
                              ["2020-01-01T00:00:00.000,1.0,2.0"], {"ra": "m"}))
-    with pytest.raises(InputError, match="bad_unit.ecsv, field 'ra': unit 'm' is not an angle"):
-        read_gfe(bad)
+    with pytest.warns(UserWarning, match=r"odd_unit.ecsv: column 'ra' has unit 'm', which "
+                                         r"is not an angle; read as decimal degrees"):
+        (got,) = read_gfe(odd)
+    assert got.angle_1_deg[0] == 1.0
 
 
 def test_fragments_and_velocity_picks_are_separate_series(tmp_path):
@@ -287,3 +289,88 @@ def test_meta_checks_and_a_grossly_inconsistent_file(tmp_path):
                                          r"7, 8, 9, 10 \(up to 720 arcsec"):
         (got,) = read_gfe(tmp_path / "blank.ecsv", heights="ellipsoid")
     assert len(got.rows) == 10
+
+
+# --- files as other software writes them ------------------------------------------------
+
+def _edited(src: Path, dest: Path, *pairs: tuple[str, str]) -> Path:
+    """A copy of a real file with text replaced (each replacement must apply)."""
+    text = src.read_text(encoding="utf-8")
+    for old, new in pairs:
+        assert old in text, old
+        text = text.replace(old, new)
+    dest.write_text(text, encoding="utf-8")
+    return dest
+
+
+def test_a_unit_that_is_not_an_angle_is_read_as_the_standard_says(tmp_path):
+    """The standard's example as one network writes it, ``unit: deg2`` on ra and dec (the
+    values plainly degrees): read as degrees, the unit GFE fixes, one warning per column
+    naming the file; with no unit tags at all, degrees and no warning."""
+    (want,) = _quiet_read(EXAMPLE)
+    deg2 = _edited(EXAMPLE, tmp_path / "deg2.ecsv",
+                   ("{name: ra, unit: deg,", "{name: ra, unit: deg2,"),
+                   ("{name: dec, unit: deg,", "{name: dec, unit: deg2,"))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        (got,) = read_gfe(deg2)
+    units = [str(w.message) for w in caught if "not an angle" in str(w.message)]
+    assert units == [f"{deg2}: column '{c}' has unit 'deg2', which is not an angle; read as "
+                     "decimal degrees, the unit GFE fixes for it" for c in ("ra", "dec")]
+    np.testing.assert_array_equal(got.angle_1_deg, want.angle_1_deg)
+    np.testing.assert_array_equal(got.angle_2_deg, want.angle_2_deg)
+    bare = _edited(EXAMPLE, tmp_path / "bare.ecsv",
+                   *[(f"{{name: {c}, unit: deg,", f"{{name: {c},")
+                     for c in ("ra", "dec", "azimuth", "altitude")])
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        (got,) = read_gfe(bare)
+    assert not [w for w in caught if "not an angle" in str(w.message)]
+    np.testing.assert_array_equal(got.angle_1_deg, want.angle_1_deg)
+    np.testing.assert_array_equal(got.angle_2_deg, want.angle_2_deg)
+
+
+def test_heights_by_the_datum_of_the_format_not_the_origin(tmp_path):
+    """GFE heights are above mean sea level whoever wrote the file: the standard's example
+    with DFN as its ``origin``, and a DFN file marked GFE as DFN's own converter marks it
+    (``file_standard: GFE_1.2``, its de Bruijn columns carried along), are both turned into
+    ellipsoidal heights through the geoid. A file in DFN's native format (de Bruijn timing
+    columns, Az/Alt only) keeps DFN's ellipsoidal heights, whatever its ``origin`` says."""
+    geoid_ex = float(geoid_height_m(51.637402, -0.1692))
+    dfn_origin = _edited(EXAMPLE, tmp_path / "dfn_origin.ecsv",
+                         ("{origin: UFOAnalyzer_Ver_224}", "{origin: Desert Fireball Network}"))
+    (s,) = _quiet_read(dfn_origin)
+    assert s.sensor.height_m == pytest.approx(86.0 + geoid_ex)  # 46.4 m of geoid
+    native = read_fireball_ecsv(DFN[0])
+    assert native.sensor.height_m == 149.1
+    renamed = _edited(DFN[0], tmp_path / "native_other_origin.ecsv",
+                      ("{origin: Desert Fireball Network}", "{origin: raw_to_fits}"))
+    assert read_fireball_ecsv(renamed).sensor.height_m == 149.1
+    as_gfe = _edited(DFN[0], tmp_path / "dfn_as_gfe.ecsv",
+                     ("# - {origin: Desert Fireball Network}",
+                      "# - {origin: Desert Fireball Network}\n# - {file_standard: GFE_1.2}"))
+    geoid_dfn = float(geoid_height_m(native.sensor.latitude_deg, native.sensor.longitude_deg))
+    assert read_fireball_ecsv(as_gfe).sensor.height_m == pytest.approx(149.1 + geoid_dfn)
+    assert abs(geoid_dfn) > 3.0  # -3.8 m at Mulgathing: well beyond approx's 1e-6 (0.1 mm)
+
+
+def test_no_light_curve_from_a_column_that_holds_no_data(tmp_path):
+    """``mag_label: no_mag_data`` (GFE Appendix 3), its column of zeros as such software
+    writes it: no light curve. The same with the column still called ``mag``."""
+    zeros = EXAMPLE.read_text(encoding="utf-8")
+    for v in ("0.16", "0.11", "-0.04", "-0.34", "-0.48", "-0.64", "-0.52", "-0.53", "-0.78",
+              "-0.9"):
+        zeros = zeros.replace(f",{v},0.0,0.0", ",0.0,0.0,0.0", 1)
+    base = tmp_path / "zeros.ecsv"
+    base.write_text(zeros, encoding="utf-8")
+    renamed = _edited(base, tmp_path / "no_mag_data.ecsv",
+                      ("{mag_label: mag}", "{mag_label: no_mag_data}"),
+                      ("{name: mag,", "{name: no_mag_data,"),
+                      ("altitude,mag,x_image", "altitude,no_mag_data,x_image"))
+    (s,) = _quiet_read(renamed)
+    assert s.magnitude is None and s.magnitude_label is None
+    kept_name = _edited(base, tmp_path / "none.ecsv", ("{mag_label: mag}", "{mag_label: None}"))
+    (s,) = _quiet_read(kept_name)
+    assert s.magnitude is None
+    (s,) = _quiet_read(EXAMPLE)  # a real label keeps its light curve
+    assert s.magnitude_label == "mag" and s.magnitude[0] == 0.16

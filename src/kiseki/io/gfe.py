@@ -28,26 +28,32 @@ degrees). What is read, and how (docs/gfe.md says the same for users):
   depend on the frame, so Az/Alt errors serve an RA/Dec measurement too.
 - **Light curve**: the column named by ``mag_label`` (default ``mag``, else ``FLUX_AUTO``)
   with ``err_minus_<label>`` / ``err_plus_<label>``, carried on the series
-  (``magnitude``, ``magnitude_label``, ``magnitude_sigma``).
+  (``magnitude``, ``magnitude_label``, ``magnitude_sigma``). A ``mag_label`` that says
+  there is none (``no_mag_data``, GFE Appendix 3, or ``none``, ``n/a``, ``no data``): no
+  light curve, whatever the column holds (such files write zeros).
 - **Metadata**: the whole table meta is kept on the series (``metadata``), among it
   ``isodate_calib`` and ``exposure_time``, which are checked (ISO 8601, a number) and
   warned about when malformed.
 - **Heights**: ``obs_elevation`` is above mean sea level in GFE (Appendix 2) and is
   converted to the WGS84 ellipsoid with the EGM2008 geoid (:mod:`kiseki.geoid`, the
   ``geoid`` extra; without it reading a GFE file is an error saying what to install, or
-  pass ``heights="ellipsoid"`` to take them as they are). DFN's own files (``origin`` the
-  Desert Fireball Network, or a ``dfn_camera_codename``) keep kiseki's long-standing
-  reading: heights above the ellipsoid.
+  pass ``heights="ellipsoid"`` to take them as they are). Files in DFN's own format
+  (:func:`is_dfn_native`: DFN's de Bruijn timing columns or code-name meta, and no RA/Dec)
+  keep DFN's convention, heights above the ellipsoid; a GFE file is read by the standard
+  whoever wrote it (an ``origin`` naming the Desert Fireball Network decides nothing).
 - **Bad data, named and dropped** (never fatal while points remain): duplicated epochs (the
   later copies of an identical row; every row of an epoch given with different angles) and
   stale frames (a point whose both angles repeat the previous point's to 0.5e-6 deg, half
   the last of the six decimals the standard asks for: a stuck frame grabber).
 - **Tolerated**: absent non-essential items, extra columns and meta, any order, UTF-8 or
   ANSI (cp1252 / latin-1) text, unit labels ``deg``/``degree(s)``/``arcsec``/``rad``/
-  ``hourangle`` (RA) on angle and error columns, a space instead of ``T`` in epochs.
+  ``hourangle`` (RA) on angle and error columns, a space instead of ``T`` in epochs. A
+  unit that is not an angle (``deg2``, ``m``) on a column whose unit the standard fixes
+  (the angles and their errors): read as decimal degrees, the standard's unit, with a
+  warning naming the file and column; no unit tag: degrees.
 - **Refused** with a message naming file, row or field: no station, no ``datetime``, an
   angle pair half present, non-numeric or out-of-range angles of the main series, epochs
-  that are not ISO 8601, a unit that is not an angle.
+  that are not ISO 8601.
 """
 
 from __future__ import annotations
@@ -57,6 +63,7 @@ import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
+from astropy import units as apu
 import numpy as np
 from astropy.time import Time, TimeDelta
 
@@ -117,9 +124,38 @@ class _Group:
         return f"{quantity}{tail}"
 
 
-def _is_dfn(meta: dict) -> bool:
-    origin = str(meta.get("origin", "")).lower()
-    return "desert fireball" in origin or "dfn_camera_codename" in meta
+#: Columns and meta items of DFN's own point-picking / astrometry tables (de Bruijn shutter
+#: timing, DFN's camera code name): what marks a file in DFN's native format.
+DFN_NATIVE_COLUMNS = ("de_bruijn_sequence_element_index", "dash_start_end")
+DFN_NATIVE_META = ("dfn_camera_codename", "timing_de_bruijn_encoding_type")
+
+
+def is_dfn_native(meta: dict, colnames) -> bool:
+    """Whether a table is in DFN's own format (heights above the ellipsoid), not GFE.
+
+    Decided by the format, not by who wrote it: DFN's native tables carry its de Bruijn
+    timing columns or code-name meta and no RA/Dec. A GFE file (``ra``/``dec``, the
+    standard's mandatory columns, or ``file_standard`` naming GFE, as DFN's own converter
+    writes) is read as the standard says even when its ``origin`` is the Desert Fireball
+    Network and DFN's columns are carried along.
+    """
+    names = set(colnames)
+    if str(meta.get("file_standard", "")).strip().upper().startswith("GFE"):
+        return False
+    if names & {"ra", "ra0", "dec", "dec0"}:
+        return False
+    return bool(names & set(DFN_NATIVE_COLUMNS)) or any(k in meta for k in DFN_NATIVE_META)
+
+
+#: ``mag_label`` values (lower case, separators removed) that say the file has no light
+#: curve: GFE Appendix 3 names ``no_mag_data``; ``none``, ``n/a``, ``no data`` alike.
+_NO_DATA_LABEL = re.compile(r"(no|none|null|nil|na|nan|without)"
+                            r"(mag\w*|magnitudes?|data|flux\w*|photometry|lightcurve)*")
+
+
+def holds_no_data(label: str) -> bool:
+    """Whether a ``mag_label`` says its column holds no light curve (``no_mag_data``)."""
+    return _NO_DATA_LABEL.fullmatch(re.sub(r"[\s_\-/.]", "", label.lower())) is not None
 
 
 def _float_meta(meta: dict, key: str, source: Path):
@@ -164,7 +200,7 @@ def read_gfe(path: str | Path, *, default_sigma_arcsec: float = 120.0,
         raise InputError(f"station position out of range: {lat}, {lon}, {h}", source=path,
                          field="obs_latitude")
     if heights is None:
-        heights = "ellipsoid" if _is_dfn(meta) else "msl"
+        heights = "ellipsoid" if is_dfn_native(meta, t.colnames) else "msl"
     if heights not in ("msl", "ellipsoid"):
         raise InputError(f"heights must be 'msl' or 'ellipsoid', not '{heights}'",
                          source=path, field="obs_elevation")
@@ -197,6 +233,9 @@ def read_gfe(path: str | Path, *, default_sigma_arcsec: float = 120.0,
     sensor = Sensor(camera, lat, lon, h, default_sigma_arcsec)
     label = str(meta.get("mag_label") or "").strip() or next(
         (c for c in ("mag", "FLUX_AUTO") if c in t.colnames), "mag")
+    if holds_no_data(label):
+        label = None
+    _units_as_the_standard_says(t, path)
     out = []
     for g in groups:
         s = _series(t, g, epochs, path, camera, sensor, meta, label, default_sigma_arcsec,
@@ -270,12 +309,14 @@ def _epochs(t, path: Path) -> Time:
                          source=path, field="datetime") from None
 
 
-def _unit_deg(t, name: str, path: Path, hours_ok: bool = False) -> float:
-    """Degrees per unit of a column: no unit is degrees (GFE); odd labels are mapped."""
-    unit = getattr(t[name], "unit", None)
-    if unit is None:
-        return 1.0
-    text = str(unit).strip().lower()
+#: Columns whose unit the standard fixes (decimal degrees: Appendix 3 and its Note 2): the
+#: angles of every fragment and pick, and their errors (RA/Dec errors read alike).
+_FIXED_DEGREES = re.compile(r"^(err_(minus|plus)_)?(ra|dec|azimuth|altitude)\d*V?$")
+
+
+def _degrees_per(unit, hours_ok: bool) -> float | None:
+    """Degrees per ``unit`` (no unit: degrees, as GFE fixes), or None: not an angle."""
+    text = "" if unit is None else str(unit).strip().lower()
     if text in ("", "none"):
         return 1.0
     if text in _UNIT_ALIASES:
@@ -283,12 +324,36 @@ def _unit_deg(t, name: str, path: Path, hours_ok: bool = False) -> float:
     if hours_ok and text in _HOUR_UNITS:
         return 15.0
     try:
-        import astropy.units as u
-
-        return float(u.Unit(text).to(u.deg))
+        return float(apu.Unit(text).to(apu.deg))
     except Exception:  # astropy raises ValueError / UnitConversionError / TypeError
+        return None
+
+
+def _units_as_the_standard_says(t, path: Path) -> None:
+    """A unit that is not an angle (``deg2``, ``m``, a typo) on a column whose unit GFE
+    fixes is read as the standard says, decimal degrees: one warning names the file and
+    the column, and the label is dropped from the table read (an angle unit such as
+    ``arcsec`` or ``rad`` is honoured: it says what the numbers are)."""
+    for name in t.colnames:
+        if not _FIXED_DEGREES.match(name):
+            continue
+        unit = getattr(t[name], "unit", None)
+        hours_ok = name.rstrip("V").rstrip("0123456789").endswith("ra")
+        if _degrees_per(unit, hours_ok) is None:
+            warnings.warn(f"{path}: column '{name}' has unit '{unit}', which is not an "
+                          "angle; read as decimal degrees, the unit GFE fixes for it",
+                          stacklevel=3)
+            t[name].unit = None
+
+
+def _unit_deg(t, name: str, path: Path, hours_ok: bool = False) -> float:
+    """Degrees per unit of a column: no unit is degrees (GFE); odd labels are mapped."""
+    unit = getattr(t[name], "unit", None)
+    factor = _degrees_per(unit, hours_ok)
+    if factor is None:
         raise InputError(f"unit '{unit}' is not an angle (expected deg)", source=path,
-                         field=name) from None
+                         field=name)
+    return factor
 
 
 def numbers(t, name: str, source: Path) -> np.ndarray:
@@ -323,7 +388,7 @@ def _error_deg(t, g: _Group, q: str, path: Path) -> np.ndarray | None:
 
 
 def _series(t, g: _Group, epochs: Time, path: Path, camera: str, sensor: Sensor, meta: dict,
-            label: str, default_sigma_arcsec: float, strict: bool,
+            label: str | None, default_sigma_arcsec: float, strict: bool,
             id_field: str) -> AngleSeries | None:
     """One group's series; ``strict`` (a file with one series): a blank angle is an
     error, else a point where that fragment or pick was not seen."""
@@ -350,12 +415,13 @@ def _series(t, g: _Group, epochs: Time, path: Path, camera: str, sensor: Sensor,
     az_alt = None
     if radec and "azimuth" in g.columns:
         az_alt = (_angle(t, g, "azimuth", path), _angle(t, g, "altitude", path))
-    mag = msig = None
+    mag = msig = mag_name = None
     tail = str(g.fragment) if g.fragment else ""
-    names = [label + tail + "V", label + tail] if g.velocity else [label + tail]
-    if g.fragment == 0:
-        names += [label + "0"]
-    mag_name = next((c for c in names if c in t.colnames), None)
+    if label is not None:  # None: mag_label says the file has no light curve
+        names = [label + tail + "V", label + tail] if g.velocity else [label + tail]
+        if g.fragment == 0:
+            names += [label + "0"]
+        mag_name = next((c for c in names if c in t.colnames), None)
     if mag_name is not None:
         mag = numbers(t, mag_name, path)
         parts = [np.abs(numbers(t, c, path)) for c in (f"err_minus_{mag_name}",
