@@ -1,6 +1,6 @@
 """The one place that recognises a file's format, by content, and the measurement readers
-behind it: CCSDS TDM and OEM (KVN), astropy ECSV (DFN / GFE), JSON lines, trajectory CSV,
-NAIF SPK."""
+behind it: CCSDS TDM and OEM (KVN), astropy ECSV (DFN / GFE), CMN INF (``M_*.txt``, by
+its six-line header), JSON lines, trajectory CSV, NAIF SPK."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from kiseki.errors import InputError
+from kiseki.io.cmn import looks_like_cmn, read_cmn
 from kiseki.io.gfe import read_fireball_ecsv
 from kiseki.io.guard import check_input_file
 from kiseki.io.jsonl import read_jsonl
@@ -22,8 +23,9 @@ HEAD_CHARS = 400
 
 
 def recognise(path: str | Path) -> str:
-    """``"tdm"``, ``"oem"``, ``"ecsv"``, ``"jsonl"``, ``"spk"``, ``"binary"`` or ``"csv"``
-    (anything else that is text) for the file at ``path``."""
+    """``"tdm"``, ``"oem"``, ``"ecsv"``, ``"cmn"``, ``"jsonl"``, ``"spk"``, ``"binary"`` or
+    ``"csv"`` (anything else that is text) for the file at ``path``, by content (a CMN INF
+    file by its header, whatever its name)."""
     path = Path(path)
     check_input_file(path)
     if path.suffix.lower() in (".bsp", ".spk"):
@@ -45,6 +47,8 @@ def recognise(path: str | Path) -> str:
         return "oem"
     if text.startswith("{"):
         return "jsonl"
+    if looks_like_cmn(head):
+        return "cmn"
     return "csv"
 
 
@@ -60,11 +64,12 @@ def tdm_series(path) -> list[AngleSeries]:
 
 #: Measurement readers by format.
 MEASUREMENT_READERS = {"ecsv": lambda p: [read_fireball_ecsv(p)], "tdm": tdm_series,
-                       "jsonl": read_jsonl}
+                       "jsonl": read_jsonl, "cmn": lambda p: [read_cmn(p)]}
 
 
 def read_measurement_files(paths, refracted=()) -> list[AngleSeries]:
-    """Any mix of CCSDS TDM, fireball-network ECSV and JSON-lines files, by content.
+    """Any mix of CCSDS TDM, fireball-network ECSV, CMN INF and JSON-lines files, by
+    content.
 
     ``refracted`` is a per-file setting: the files named in it hold Az/El whose elevations
     are apparent (refraction included), which is removed (Bennett 1982) at ingest;
@@ -86,7 +91,8 @@ def read_measurement_files(paths, refracted=()) -> list[AngleSeries]:
         kind = recognise(p)
         if kind not in MEASUREMENT_READERS:
             raise InputError("not a recognised measurement file (expected CCSDS TDM in KVN, "
-                             "astropy ECSV, or one JSON object per line)", source=p)
+                             "astropy ECSV, a CMN INF file, or one JSON object per line)",
+                             source=p)
         got = MEASUREMENT_READERS[kind](p)
         if p.resolve() in marked:
             if refracted is not True and not any(s.kind == "AZEL" for s in got):

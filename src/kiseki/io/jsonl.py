@@ -35,7 +35,9 @@ from kiseki.records import Record, Refusal, parse_record
 LISTED_DROPS = 5
 
 
-def _warn_dropped(path: Path, dropped: list[tuple[int, str]]) -> None:
+def warn_dropped(path: Path, dropped: list[tuple[int, str]]) -> None:
+    """One warning naming each dropped line (``file:line: reason``, the first few) of a
+    file whose other lines are read."""
     if not dropped:
         return
     named = "; ".join(f"{path}:{i}: {why}" for i, why in dropped[:LISTED_DROPS])
@@ -63,7 +65,7 @@ def read_records(path: str | Path) -> list[tuple[int, Record]]:
             out.append((i, parse_record(line)))
         except Refusal as r:
             dropped.append((i, str(r)))
-    _warn_dropped(path, dropped)
+    warn_dropped(path, dropped)
     if not out:
         first = f" (line {dropped[0][0]}: {dropped[0][1]})" if dropped else ""
         raise InputError(f"no usable measurements in the file{first}", source=path)
@@ -112,7 +114,7 @@ def read_jsonl(path: str | Path) -> list[AngleSeries]:
                                None if np.all(np.isnan(sig)) else sig,
                                np.array([i for i, _ in recs]), str(path), frame=frame,
                                flags=flags if any(flags) else None, id_field="sensor"))
-    _warn_dropped(path, sorted(dropped))
+    warn_dropped(path, sorted(dropped))
     return out
 
 
