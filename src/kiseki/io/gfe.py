@@ -63,8 +63,8 @@ import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
-from astropy import units as apu
 import numpy as np
+from astropy import units as apu
 from astropy.time import Time, TimeDelta
 
 from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
