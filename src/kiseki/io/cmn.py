@@ -47,9 +47,8 @@ from astropy.time import Time
 
 from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.errors import InputError
-from kiseki.geoid import INSTALL_HINT, msl_to_ellipsoidal_m
 from kiseki.io.ecsv import decode_text
-from kiseki.io.gfe import drop_repeated
+from kiseki.io.gfe import drop_repeated, height_above_ellipsoid
 from kiseki.io.jsonl import warn_dropped
 from kiseki.observations import AngleSeries
 from kiseki.sensors import Sensor
@@ -106,17 +105,9 @@ def _station(h: dict[str, str], path: Path, heights: str) -> Sensor:
     if m is None:
         raise InputError(f"'{h['Height']}' is not a height in metres", source=path, line=6,
                          field="Height")
-    height = float(m.group(1))
-    if heights not in ("msl", "ellipsoid"):
-        raise InputError(f"heights must be 'msl' or 'ellipsoid', not '{heights}'",
-                         source=path, field="Height")
-    if heights == "msl":
-        try:
-            height = float(msl_to_ellipsoidal_m(lat, lon, height))
-        except InputError as exc:
-            raise InputError("the station height is above mean sea level (CMN) and "
-                             f"converting it needs the geoid model: {INSTALL_HINT}",
-                             source=path, line=6, field="Height") from exc
+    height = height_above_ellipsoid(lat, lon, float(m.group(1)), heights,
+                                    "the station height is above mean sea level (CMN)",
+                                    source=path, line=6, field="Height")
     code = h["Station_Code"].strip()
     if not code:
         raise InputError("no station code", source=path, line=3, field="Station_Code")

@@ -165,6 +165,25 @@ def _float_meta(meta: dict, key: str, source: Path):
         raise InputError(f"'{meta[key]}' is not a number", source=source, field=key) from exc
 
 
+def height_above_ellipsoid(lat: float, lon: float, height_m: float, heights: str,
+                           what: str, *, source, field: str, line: int | None = None) -> float:
+    """A station height as kiseki's sites take it, above the WGS84 ellipsoid: ``heights``
+    ``"msl"`` (through the EGM2008 geoid; without the ``geoid`` extra an
+    :class:`InputError` located at ``source``/``line``/``field`` saying ``what`` and what to
+    install) or ``"ellipsoid"`` (as it is)."""
+    if heights not in ("msl", "ellipsoid"):
+        raise InputError(f"heights must be 'msl' or 'ellipsoid', not '{heights}'",
+                         source=source, line=line, field=field)
+    if heights == "ellipsoid":
+        return float(height_m)
+    try:
+        return float(msl_to_ellipsoidal_m(lat, lon, height_m))
+    except InputError as exc:
+        raise InputError(f"{what} and converting it needs the geoid model: {INSTALL_HINT}; "
+                         "or read with heights='ellipsoid' to take it as ellipsoidal (errors "
+                         "up to about 100 m)", source=source, line=line, field=field) from exc
+
+
 def read_gfe(path: str | Path, *, default_sigma_arcsec: float = 120.0,
              heights: str | None = None) -> list[AngleSeries]:
     """Every series of one GFE or DFN ECSV file (see the module notes for what is read).
@@ -201,18 +220,8 @@ def read_gfe(path: str | Path, *, default_sigma_arcsec: float = 120.0,
                          field="obs_latitude")
     if heights is None:
         heights = "ellipsoid" if is_dfn_native(meta, t.colnames) else "msl"
-    if heights not in ("msl", "ellipsoid"):
-        raise InputError(f"heights must be 'msl' or 'ellipsoid', not '{heights}'",
-                         source=path, field="obs_elevation")
-    if heights == "msl":
-
-        try:
-            h = float(msl_to_ellipsoidal_m(lat, lon, h))
-        except InputError as exc:
-            raise InputError("obs_elevation is above mean sea level (GFE) and converting it "
-                             f"needs the geoid model: {INSTALL_HINT}; or read with "
-                             "heights='ellipsoid' to take it as ellipsoidal (errors up to "
-                             "about 100 m)", source=path, field="obs_elevation") from exc
+    h = height_above_ellipsoid(lat, lon, h, heights, "obs_elevation is above mean sea level "
+                               "(GFE)", source=path, field="obs_elevation")
     id_field = next((k for k in ("camera_id", "telescope") if meta.get(k)), "file name")
     camera = str(meta.get("camera_id") or meta.get("telescope") or path.stem).strip()
     _check_meta(meta, path)
