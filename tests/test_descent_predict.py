@@ -181,3 +181,16 @@ def test_products_are_well_formed():
             if "_CONFIDENCE =" in ln]
     assert conf == sorted(conf) and len(conf) == 3  # 3.5.16: increasing
     assert keys.index("IMPACT_REF_FRAME") < keys.index("NOMINAL_IMPACT_LON")
+
+
+def test_a_start_at_or_below_the_ground_is_refused():
+    """A DFN end point below its own ground level flew for 0 s and reported a landing:
+    refused, naming the two heights."""
+    from kiseki.descent.landing import LandingSetup, predict_from_start
+    from kiseki.errors import InputError
+
+    body = Meteorite(1.0, 3400.0, "sphere", sigma_ln_cd=0.1)
+    setup = LandingSetup(body, Profile.standard(top_m=25e3), samples=20,
+                         ground_height_m=18_500.0)
+    with pytest.raises(InputError, match="18017 m, at or below the ground at 18500 m"):
+        predict_from_start(_end_point(), setup, source="end.cfg")

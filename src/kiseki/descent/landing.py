@@ -189,6 +189,13 @@ def predict_from_start(start: CartesianStart | EndPoint, setup: LandingSetup,
         raise InputError("the start state is not finite", source=source, field="state")
     if not isinstance(start, EndPoint):  # an end point's height is DFN's, checked there
         check_start_height(start, source)
+    x = start.to_itrs(np.asarray(start.mean, dtype=float))
+    h = float(itrs_to_geodetic(x[:3])[2])
+    if h <= setup.ground_height_m:
+        raise InputError(f"the start is at {h:.0f} m, at or below the ground at "
+                         f"{setup.ground_height_m:.0f} m: there is no fall to predict (check "
+                         "the end point's height and the ground height)", source=source,
+                         field="ground_height_m")
     check_descends(start, setup.body, source)
     return predict_landing(start, setup.body, setup.profile, samples=setup.samples,
                            method=setup.method, seed=setup.seed,
