@@ -1,5 +1,6 @@
 """US76 against ambiance, the profile's interpolation and extension, and the DFN reader."""
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -120,3 +121,33 @@ def test_reads_the_murrili_profile():
     assert prof.height_m.size == 59 and prof.height_m[-1] == pytest.approx(30726.79)
     # Density within 3 % of US76 near the ground on a hot day (301 K vs 288 K: about -4 %).
     assert prof.density_kg_m3[0] / us76(17.71)[2] == pytest.approx(0.96, abs=0.02)
+
+
+def test_a_profile_that_starts_high_is_continued_down_with_us76():
+    """US76 cut at 15 km and continued down: below the cut it is US76 again (matched at a
+    level where the ratio is 1), not the 15 km air held to the ground."""
+    full = Profile.standard(top_m=40e3)
+    keep = full.height_m >= 15e3
+    cut = dataclasses.replace(full, **{f: getattr(full, f)[keep] for f in (
+        "height_m", "density_kg_m3", "temperature_k", "pressure_pa", "wind_east_m_s",
+        "wind_north_m_s", "wind_sigma_m_s")})
+    down = cut.extended_down_to(-500.0)
+    assert down.height_m[0] <= -500.0 and np.all(np.diff(down.height_m) > 0)
+    h = np.array([0.0, 5e3, 14e3])
+    np.testing.assert_allclose(down.at(h).density_kg_m3, us76(h)[2], rtol=1e-9)
+    assert "below its lowest level 15000 m" in down.description
+
+
+def test_a_dense_profile_is_resampled_for_the_fall():
+    """25,000 levels (a 25,000 x 25,000 wind covariance before) fall on 1,000 evenly
+    spaced ones; the air between them is the profile's to its interpolation error."""
+    from kiseki.descent.profile import MAX_LEVELS
+
+    fine = Profile.standard(top_m=25e3, step_m=1.04).with_wind_sigma(2.0)
+    assert fine.height_m.size > 24_000
+    coarse = fine.resampled()
+    assert coarse.height_m.size == MAX_LEVELS
+    h = np.linspace(0.0, 24e3, 97)
+    np.testing.assert_allclose(coarse.at(h).density_kg_m3, fine.at(h).density_kg_m3,
+                               rtol=1e-4)  # log-linear over 26 m against 1 m: 1e-5
+    assert coarse.wind_error_modes().shape[1] == MAX_LEVELS

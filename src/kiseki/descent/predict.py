@@ -26,6 +26,7 @@ True
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -183,10 +184,21 @@ class _Setup:
     profile: Profile
 
 
-def _setup(start, body, profile: Profile) -> _Setup:
+#: A profile whose lowest level lies this far above the ground is said to be extended.
+GAP_WARNING_M = 1000.0
+
+
+def _setup(start, body, profile: Profile, ground_height_m: float = 0.0) -> _Setup:
     x0 = start.to_itrs(np.asarray(start.mean, dtype=float))
     h0 = float(itrs_to_geodetic(x0[:3])[2])
-    prof = profile.extended_to(h0 + 2000.0)
+    low = float(profile.height_m[0])
+    if low - ground_height_m > GAP_WARNING_M:
+        warnings.warn(f"the atmosphere and wind profile starts at {low:.0f} m, "
+                      f"{(low - ground_height_m) / 1e3:.1f} km above the ground: below it "
+                      "US76 matched at that level, the wind held at its lowest value",
+                      stacklevel=3)
+    prof = profile.resampled().extended_to(h0 + 2000.0).extended_down_to(
+        ground_height_m - 500.0)
     modes = prof.wind_error_modes()
     k = modes.shape[0]
     bm, bc = body.parameter_mean(), body.parameter_covariance()
@@ -271,7 +283,7 @@ def predict_landing(start, body: Meteorite | Capsule, profile: Profile | None = 
     if method == "monte_carlo" and int(samples) < MIN_SAMPLES:
         raise InputError(f"need at least {MIN_SAMPLES} samples, got {samples}", field="samples")
     profile = Profile.standard() if profile is None else profile
-    setup = _setup(start, body, profile)
+    setup = _setup(start, body, profile, float(ground_height_m))
     theta, w = _draw(setup, method, int(samples), seed)
     x0, fp = _flight(setup, start, body, theta)
     landing = fly(x0, fp, setup.profile, body.drag, ground_height_m=ground_height_m,

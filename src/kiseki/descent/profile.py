@@ -25,6 +25,9 @@ import numpy as np
 
 from kiseki.descent.standard_atmosphere import R_DRY_AIR_J_KG_K, speed_of_sound_m_s, us76
 
+#: Most levels a fall samples: a denser profile is resampled evenly (100 m over 100 km,
+#: finer than the wind correlation length).
+MAX_LEVELS = 1000
 #: Specific gas constant of water vapour, J/(kg K).
 R_VAPOUR_J_KG_K = 461.5
 
@@ -137,6 +140,57 @@ class Profile:
             wind_north_m_s=cat(self.wind_north_m_s, self.wind_north_m_s[-1] * ones),
             wind_sigma_m_s=cat(self.wind_sigma_m_s, self.wind_sigma_m_s[-1] * ones),
             description=text)
+
+    def extended_down_to(self, bottom_m: float) -> Profile:
+        """This profile, continued below its lowest level down to ``bottom_m`` if it starts
+        above: US76 matched at the lowest level as :meth:`extended_to` matches it at the top
+        (holding the lowest level's air to the ground made the air ever thinner than it
+        is: a fall from a profile starting at 15 km took 809 s instead of 1,460 s)."""
+        low = float(self.height_m[0])
+        if low <= bottom_m:
+            return self
+        h_new = np.arange(low - 500.0, bottom_m - 500.0, -500.0)[::-1]
+        t0, p0, rho0 = us76(low)
+        t, p, rho = us76(h_new)
+        t = t + (self.temperature_k[0] - t0)
+        p = p * (self.pressure_pa[0] / p0)
+        rho = rho * (self.density_kg_m3[0] / rho0)
+        ones = np.ones_like(h_new)
+
+        def cat(a, b):
+            return np.concatenate([a, b])
+
+        text = (f"{self.description}; below its lowest level {low:.0f} m: US Standard "
+                f"Atmosphere 1976 matched at that level (density "
+                f"x{self.density_kg_m3[0] / rho0:.3f}, temperature "
+                f"{self.temperature_k[0] - t0:+.1f} K), wind held at its lowest value")
+        return replace(
+            self, height_m=cat(h_new, self.height_m), density_kg_m3=cat(rho, self.density_kg_m3),
+            temperature_k=cat(t, self.temperature_k), pressure_pa=cat(p, self.pressure_pa),
+            wind_east_m_s=cat(self.wind_east_m_s[0] * ones, self.wind_east_m_s),
+            wind_north_m_s=cat(self.wind_north_m_s[0] * ones, self.wind_north_m_s),
+            wind_sigma_m_s=cat(self.wind_sigma_m_s[0] * ones, self.wind_sigma_m_s),
+            description=text)
+
+    def resampled(self, max_levels: int = MAX_LEVELS) -> Profile:
+        """This profile on at most ``max_levels`` evenly spaced heights (interpolated as
+        :meth:`at` does), when it has more: the fall samples one wind error per level and
+        sample, and 25,000 levels built a 25,000 x 25,000 covariance (9.9 GB)."""
+        if self.height_m.size <= max_levels:
+            return self
+        h = np.linspace(self.height_m[0], self.height_m[-1], max_levels)
+        i, f = self.locate(h)
+
+        def lin(q):
+            return q[i] * (1.0 - f) + q[i + 1] * f
+
+        rho = np.exp(lin(np.log(self.density_kg_m3)))
+        return replace(self, height_m=h, density_kg_m3=rho, temperature_k=lin(self.temperature_k),
+                       pressure_pa=lin(self.pressure_pa), wind_east_m_s=lin(self.wind_east_m_s),
+                       wind_north_m_s=lin(self.wind_north_m_s),
+                       wind_sigma_m_s=lin(self.wind_sigma_m_s),
+                       description=f"{self.description}; resampled from {self.height_m.size} "
+                                   f"to {max_levels} levels")
 
     def locate(self, height_m) -> tuple[np.ndarray, np.ndarray]:
         """Level index ``i`` and weight ``f`` so a quantity is ``q[i] (1 - f) + q[i+1] f``."""
