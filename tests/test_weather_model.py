@@ -148,6 +148,10 @@ def test_profile_ending_below_the_start_is_extended_and_says_so(tmp_path):
     ({"z": lambda a: a.assign_attrs(units="m")}, "z", "geopotential"),
     ({"z": lambda a: a.where(a.pressure_level != a.pressure_level[3], a[:, 1])}, "z",
      "do not increase"),
+    # hPa values labelled Pa: against US76 at each level's height, a factor of 100
+    ({"pressure_level": lambda a: a.assign_attrs(units="Pa")}, "z", "pressure units"),
+    # geopotential height in metres with no units: heights 9.8 times too low
+    ({"z": lambda a: (a / G0_M_S2).assign_attrs(units="")}, "z", "not geopotential height"),
 ])
 def test_era5_bad_input(tmp_path, changes, field, needle):
     path = _era5(tmp_path / "bad.nc", **changes)
@@ -166,3 +170,19 @@ def test_point_and_time_outside_the_file(tmp_path):
     notnc.write_text("not netcdf")
     with pytest.raises(InputError, match="cannot open as NetCDF"):
         read_netcdf_profile(notnc, -29.5, 136.5, EPOCH)
+
+
+def test_a_file_of_one_time_far_from_the_event_is_refused(tmp_path):
+    """One analysis time a year before the fall was used silently; one time is checked as
+    several are."""
+    with xr.open_dataset(_era5(tmp_path / "two.nc")) as ds:
+        one = ds.isel(valid_time=[0]).load()
+    one = one.assign_coords(valid_time=np.array(["2014-11-27T10:00"], dtype="datetime64[ns]"))
+    one.to_netcdf(tmp_path / "one.nc")
+    with pytest.raises(InputError, match="more than 3 h") as e:
+        read_netcdf_profile(tmp_path / "one.nc", -29.5, 136.5, EPOCH)
+    assert e.value.field == "valid_time"
+    near = one.assign_coords(valid_time=np.array(["2015-11-27T10:00"],
+                                                 dtype="datetime64[ns]"))
+    near.to_netcdf(tmp_path / "near.nc")
+    assert read_netcdf_profile(tmp_path / "near.nc", -29.5, 136.5, EPOCH).height_m.size > 5

@@ -36,7 +36,12 @@ from astropy.time import Time
 
 from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.descent.profile import Profile, moist_air_density
-from kiseki.descent.standard_atmosphere import G0_M_S2, R0_GEOPOTENTIAL_M, R_DRY_AIR_J_KG_K
+from kiseki.descent.standard_atmosphere import (
+    G0_M_S2,
+    R0_GEOPOTENTIAL_M,
+    R_DRY_AIR_J_KG_K,
+    us76,
+)
 from kiseki.errors import InputError
 
 #: R/c_p of dry air as WRF uses it (R_d = 287, c_p = 7 R_d / 2).
@@ -55,6 +60,25 @@ def geometric_height_m(geopotential_m2_s2) -> np.ndarray:
     """Geometric height (m) of a geopotential (m^2/s^2): US76 eq. 18 inverted."""
     h_geo = np.asarray(geopotential_m2_s2, dtype=float) / G0_M_S2
     return R0_GEOPOTENTIAL_M * h_geo / (R0_GEOPOTENTIAL_M - h_geo)
+
+
+#: A level's pressure may differ from US76's at its height by at most this factor: real
+#: weather stays within 15 % below 30 km; Pa read as hPa is a factor of 100, geopotential
+#: height in metres read as geopotential a factor of 9.8 in height (tens in pressure).
+MAX_PRESSURE_RATIO = 2.0
+
+
+def _check_pressure_against_height(pressure_pa, height_m, path, hname: str) -> None:
+    """Each level's pressure against the US76 pressure at its height (the hydrostatic
+    authority): a unit read wrong on either puts them a factor of tens apart."""
+    ratio = np.asarray(pressure_pa) / us76(np.asarray(height_m))[1]
+    k = int(np.argmax(np.abs(np.log(ratio))))
+    if not 1.0 / MAX_PRESSURE_RATIO <= ratio[k] <= MAX_PRESSURE_RATIO:
+        raise InputError(
+            f"a level at {pressure_pa[k]:.0f} Pa has a height of {height_m[k]:.0f} m, where "
+            f"the standard atmosphere has {us76(height_m[k])[1]:.0f} Pa (x{ratio[k]:.3g}): "
+            "check the pressure units (hPa or Pa) and that the height is geopotential in "
+            "m**2 s**-2 (not geopotential height in metres)", source=path, field=hname)
 
 
 def _open(path: Path):
@@ -122,10 +146,10 @@ def _era5(ds, path: Path, lat: float, lon: float, epoch: Time, name: str):
     sel = {}
     tname = "valid_time" if "valid_time" in ds.coords else "time" if "time" in ds.coords \
         else None
-    if tname is not None and ds[tname].size > 1:
-        sel[tname] = _nearest_time(ds[tname].values, epoch, path, tname)
-    elif tname is not None and ds[tname].ndim == 1:
-        sel[tname] = 0
+    if tname is not None and ds[tname].ndim == 1:  # one time or several: the nearest,
+        sel[tname] = _nearest_time(ds[tname].values, epoch, path, tname)  # if near enough
+    elif tname is not None:  # a scalar time: how near it is checked all the same
+        _nearest_time(np.atleast_1d(ds[tname].values), epoch, path, tname)
     for extra in ("number", "expver"):
         if extra in ds.dims:
             sel[extra] = 0
@@ -162,9 +186,9 @@ def _era5(ds, path: Path, lat: float, lon: float, epoch: Time, name: str):
 
 def _wrf(ds, path: Path, lat: float, lon: float, epoch: Time, name: str):
     k = 0
-    if "XTIME" in ds and ds["XTIME"].size > 1:
+    if "XTIME" in ds and ds["XTIME"].size >= 1:  # one time too: near enough, or refused
         k = _nearest_time(ds["XTIME"].values, epoch, path, "XTIME")
-    elif "Times" in ds and ds["Times"].size > 1:
+    elif "Times" in ds and ds["Times"].size >= 1:
         raw = [b"".join(np.atleast_1d(r)).decode() if np.asarray(r).dtype.kind == "S"
                else str(r) for r in ds["Times"].values]
         iso = np.array([s.replace("_", "T") for s in raw], dtype="datetime64[ns]")
@@ -249,6 +273,7 @@ def read_netcdf_profile(path: str | PathLike[str], latitude_deg: float, longitud
                          source=p, field="t" if hname != "PH" else "T")
     if np.any(np.hypot(east, north) > 200.0):
         raise InputError("wind speeds above 200 m/s", source=p, field="u")
+    _check_pressure_against_height(pr, h, p, hname)
     sigma = np.full(h.shape, float(wind_sigma_m_s))
     return Profile(h, rho, t, pr, east, north, sigma,
                    f"{text} ({h.size} levels, {h[0]:.0f}-{h[-1]:.0f} m above MSL taken as "
