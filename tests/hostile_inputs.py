@@ -94,6 +94,22 @@ def _sigma_tiny(sim, est, work):
     return estimate_args(sim, work / "out", sim / "measurements.tdm", sensors=s)
 
 
+def _sigma_400_digits(sim, est, work):
+    s = _sensors_with(sim, work, "sigma_arcsec = 72.0", "sigma_arcsec = " + "7" * 400)
+    return estimate_args(sim, work / "out", sim / "measurements.tdm", sensors=s)
+
+
+def _sensors_nested_deep(sim, est, work):
+    s = _sensors_with(sim, work, "sigma_arcsec = 72.0",
+                      "sigma_arcsec = " + "[" * 20_000 + "]" * 20_000)
+    return estimate_args(sim, work / "out", sim / "measurements.tdm", sensors=s)
+
+
+def _sensor_id_with_a_line_break(sim, est, work):
+    s = _sensors_with(sim, work, 'id = "COOBER_PEDY"', 'id = "COOBER\\nPEDY"')
+    return estimate_args(sim, work / "out", sim / "measurements.tdm", sensors=s)
+
+
 def _initial_with(sim: Path, work: Path, edit: Callable[[str], str]) -> Path:
     path = work / "initial.toml"
     path.write_text(edit((sim / "initial.toml").read_text()))
@@ -225,6 +241,9 @@ CATALOGUE: dict[str, Builder] = {
     "scenario max_stp_s": _scenario_key("max_step_s", "max_stp_s"),
     "scenario site_counts 1.7": _scenario_key("site_counts = [1, 2, 3]", "site_counts = [1.7]"),
     "sensor sigma 1e-6": _sigma_tiny,
+    "sensor sigma of 400 digits": _sigma_400_digits,
+    "sensors TOML nested 20,000 deep": _sensors_nested_deep,
+    "sensor id with a line break": _sensor_id_with_a_line_break,
     "initial covariance 1e-20": _initial_covariance_tiny,
     "initial 70 km underground": _initial_underground,
     "TDM last pair an hour late": _hour_typo,

@@ -11,6 +11,9 @@ from __future__ import annotations
 
 from os import PathLike
 
+#: Control characters as they would be written in Python text: an error is one line.
+_ONE_LINE = {c: repr(chr(c))[1:-1] for c in (*range(0, 32), 127)}
+
 
 class InputError(ValueError):
     """Bad user input: names the source (file), the place in it (line, field) and the fault.
@@ -50,7 +53,8 @@ class InputError(ValueError):
         if self.field is not None:
             where.append(f"field '{self.field}'")
         prefix = ", ".join(where)
-        return f"{prefix}: {self.message}" if prefix else self.message
+        text = f"{prefix}: {self.message}" if prefix else self.message
+        return text.translate(_ONE_LINE)  # a sensor id with a line break stays on one line
 
     def located(
         self,

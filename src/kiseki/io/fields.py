@@ -32,6 +32,9 @@ def load_toml(path: str | Path) -> dict[str, Any]:
 def loads_toml(text: str, source: str) -> dict[str, Any]:
     try:
         return tomllib.loads(text)
+    except RecursionError:
+        raise InputError("malformed TOML: arrays or tables nested too deep to read (thousands "
+                         "of levels)", source=source) from None
     except tomllib.TOMLDecodeError as exc:
         text = str(exc)
         found = re.search(r"\(at line (\d+), column (\d+)\)", text)
@@ -40,6 +43,20 @@ def loads_toml(text: str, source: str) -> dict[str, Any]:
         if found:
             msg += f" (column {found.group(2)})"
         raise InputError(f"malformed TOML: {msg}", source=source, line=line) from exc
+
+
+def _as_float(value) -> float | None:
+    """``value`` as a float, or None for an integer too large for a double."""
+    try:
+        return float(value)
+    except OverflowError:
+        return None
+
+
+def _shown(value, limit: int = 60) -> str:
+    """A value as an error shows it: its repr, cut to ``limit`` characters."""
+    text = repr(value)
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
 
 
 class Fields:
@@ -91,8 +108,11 @@ class Fields:
         if value is _MISSING:
             raise self.error(key, "missing (expected a number)")
         if isinstance(value, bool) or not isinstance(value, int | float):
-            raise self.error(key, f"expected a number, got {value!r}")
-        value = float(value)
+            raise self.error(key, f"expected a number, got {_shown(value)}")
+        value = _as_float(value)
+        if value is None:
+            raise self.error(key, "expected a number, got an integer beyond the range of a "
+                                  "double (more than 308 digits)")
         if not math.isfinite(value):
             raise self.error(key, f"expected a finite number, got {value}")
         if positive and value <= 0:
@@ -108,7 +128,7 @@ class Fields:
         if value is _MISSING:
             raise self.error(key, "missing (expected an integer)")
         if isinstance(value, bool) or not isinstance(value, int):
-            raise self.error(key, f"expected an integer, got {value!r}")
+            raise self.error(key, f"expected an integer, got {_shown(value)}")
         if minimum is not None and value < minimum:
             raise self.error(key, f"must be >= {minimum}, got {value}")
         return int(value)
@@ -118,13 +138,13 @@ class Fields:
         if value is _MISSING:
             raise self.error(key, "missing (expected a string)")
         if not isinstance(value, str) or not value.strip():
-            raise self.error(key, f"expected a non-empty string, got {value!r}")
+            raise self.error(key, f"expected a non-empty string, got {_shown(value)}")
         return value.strip()
 
     def boolean(self, key: str, default: Any = _MISSING) -> bool:
         value = self.table.get(key, default)
         if value is _MISSING or not isinstance(value, bool):
-            raise self.error(key, f"expected true or false, got {value!r}")
+            raise self.error(key, f"expected true or false, got {_shown(value)}")
         return value
 
     def numbers(self, key: str, length: int | None = None, default: Any = _MISSING
@@ -133,10 +153,10 @@ class Fields:
         if value is _MISSING:
             raise self.error(key, "missing (expected a list of numbers)")
         if not isinstance(value, list) or any(
-            isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v)
-            for v in value
+            isinstance(v, bool) or not isinstance(v, int | float) or _as_float(v) is None
+            or not math.isfinite(_as_float(v)) for v in value
         ):
-            raise self.error(key, f"expected a list of finite numbers, got {value!r}")
+            raise self.error(key, f"expected a list of finite numbers, got {_shown(value)}")
         if length is not None and len(value) != length:
             raise self.error(key, f"expected {length} numbers, got {len(value)}")
         return [float(v) for v in value]
