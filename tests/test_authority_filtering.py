@@ -21,6 +21,7 @@ from scipy.linalg import expm
 
 from kiseki.estimation.consistency import chi2_quantile, divergence_flags, mean_chi2_band
 from kiseki.estimation.model import FilterConfig, Model
+from kiseki.estimation.noise import TRUNCATED_VARIANCE_3, _robust_abs
 from kiseki.estimation.parameters import ParameterRegistry
 from kiseki.frames import EarthRotation
 from kiseki.vehicle import Vehicle
@@ -100,3 +101,22 @@ def test_divergence_flag_at_the_windowed_chi_square_quantile():
     nis[12], dof_gap[12] = 1e6, 0
     gap = divergence_flags(_result(nis, dof_gap), window=10, probability=0.99)
     assert not gap.any()
+
+
+def test_robust_sigma_constants_and_a_normal_sample_with_wild_points():
+    """1.4826 is 1 / Phi^-1(3/4) (the MAD of a unit normal); 0.97333 the variance of a unit
+    normal truncated at +-3 (scipy's truncnorm); a normal sample of known sigma with 1 % of
+    points 50 sigma off gives that sigma back."""
+    from scipy.special import ndtri
+    from scipy.stats import truncnorm
+
+    assert 1.4826 == pytest.approx(1.0 / ndtri(0.75), rel=5e-5)
+    assert TRUNCATED_VARIANCE_3 == pytest.approx(truncnorm(-3, 3).var(), abs=1e-5)  # 5 digits
+    rng = np.random.default_rng(24)
+    sigma = 2.5e-4
+    x = sigma * rng.standard_normal(400_000)
+    x[::100] = 50 * sigma * rng.choice([-1.0, 1.0], x[::100].size)
+    # 396,000 good values: their RMS is known to 1/sqrt(2 N) = 0.11 %; the wild points
+    # widen the MAD's cut a little (0.1 %): 0.5 % holds both (a truncation left
+    # uncorrected is 1.3 % low).
+    assert _robust_abs(x) == pytest.approx(sigma, rel=0.005)
