@@ -21,6 +21,7 @@ from starlette.testclient import TestClient
 
 from kiseki.io.campaign import read_campaign
 from kiseki.service.app import create_app
+from kiseki.service.core import LiveCore
 from kiseki.service.log import MeasurementLog
 
 
@@ -87,3 +88,25 @@ def test_a_sync_counts_only_what_was_written_before_it(tmp_path, monkeypatch):
     monkeypatch.setattr(os, "fsync", meanwhile)
     assert log.sync() == 1 and log.count == 2
     log.close()
+
+
+def test_a_duplicate_is_the_same_message_under_its_own_stations_seq(tmp_path, sim):
+    """docs/live.md: a repeat of an accepted message under its ``(sensor, seq)`` is a
+    duplicate; the same seq with any value changed (here only the sigma) is not, and each
+    station counts its own seq."""
+    msgs = messages(sim)
+    core = LiveCore(read_campaign(write_campaign(tmp_path, sim)),
+                    MeasurementLog.open(tmp_path / "log.jsonl"))
+
+    def submit(m):
+        return core.submit(m["sensor"], headers(m["sensor"])["Authorization"][7:],
+                           json.dumps(m))
+
+    a, b = msgs[0], msgs[1]  # two stations, both at seq 0
+    assert a["seq"] == b["seq"] == 0 and a["sensor"] != b["sensor"]
+    assert submit(a).ok and not submit(b).duplicate
+    assert submit(a).duplicate
+    changed = submit({**a, "sigma_arcsec": a["sigma_arcsec"] + 1.0})
+    assert not changed.ok and changed.reason == "seq_reused"
+    assert core.log.count == 2 and core.duplicates == 1
+    core.log.close()

@@ -286,6 +286,10 @@ MUTATIONS: tuple[Mutation, ...] = (
        "np.sqrt(np.mean(inner**2) / TRUNCATED_VARIANCE_3)", "np.sqrt(np.mean(inner**2))",
        "tests/test_authority_filtering.py",
        "the clipped RMS not corrected for the truncation at 3 sigma"),
+    _m("dedupe_ignores_sigma", "service/core.py",
+       "msg.sigma_arcsec, msg.frame, msg.exclude", "msg.frame, msg.exclude",
+       "tests/test_authority_service.py",
+       "a message with another sigma under an accepted seq taken as its duplicate"),
 )
 
 
