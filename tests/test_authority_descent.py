@@ -8,6 +8,7 @@
   ``[lon, lat]``; KML 2.2 ``lon,lat,alt``; gpxpy for GPX ``lat=`` / ``lon=``), turned into
   east-north metres with astropy's WGS84 geodetic-to-Cartesian conversion, lie at
   Mahalanobis distance ``k`` of the prediction's mean and covariance.
+* A trajectory's KML read by fastkml: ``lon,lat,alt`` with altitudes above the geoid.
 """
 
 import io
@@ -22,6 +23,7 @@ import pytest
 from astropy import units as u
 from astropy.coordinates import EarthLocation
 from astropy.time import Time
+from fastkml import kml
 
 from kiseki.descent.bodies import Meteorite
 from kiseki.descent.drag import DRAG_TABLES
@@ -30,7 +32,10 @@ from kiseki.descent.predict import predict_landing
 from kiseki.descent.profile import Profile
 from kiseki.descent.start import EndPoint
 from kiseki.frames import ERA_RATE_RAD_S, enu_basis, geodetic_to_itrs
+from kiseki.geoid import geoid_height_m
+from kiseki.io.kml import kml_text
 from kiseki.io.landing import to_geojson, to_gpx, to_kmz
+from kiseki.sensors import Sensor
 
 
 def test_drag_in_a_uniform_wind_is_still_air_drag_of_the_air_relative_velocity():
@@ -120,3 +125,20 @@ def test_kml_and_gpx_ellipses_at_k_sigma(prediction):
                     np.array([q.longitude for q in pts]))
     assert json.loads(to_geojson(p))["features"][0]["geometry"]["coordinates"] == [
         p.point_lon_deg, p.point_lat_deg]
+
+
+def test_trajectory_kml_positions_are_lon_lat_alt_above_the_geoid():
+    """KML 2.2 (OGC 07-147r2, 9.8): ``lon,lat,alt``, altitudes in ``absolute`` mode above
+    mean sea level: the ellipsoidal height less the geoid height (EGM2008)."""
+    lat, lon, h = np.array([-30.1, -30.4]), np.array([136.2, 136.9]), np.array([60e3, 35e3])
+    site = Sensor("WOOMERA", -31.2, 136.8, 160.0, 60.0)
+    doc = kml.KML.from_string(kml_text("X", lat, lon, h, (site,)).encode()).features[0]
+    marks = {f.name: f for f in doc.features}
+    coords = np.array(list(marks["X trajectory (kiseki)"].geometry.coords))
+    np.testing.assert_allclose(coords[:, 0], lon, atol=1e-7)  # written to 7 decimals
+    np.testing.assert_allclose(coords[:, 1], lat, atol=1e-7)
+    n = geoid_height_m(lat, lon)
+    assert np.all(np.abs(n) > 1.0)  # the test tells h - N from h + N only where N is not 0
+    np.testing.assert_allclose(coords[:, 2], h - n, atol=0.05)  # altitudes to 0.1 m
+    point = list(marks["WOOMERA"].geometry.coords)[0]
+    assert point[:2] == pytest.approx((136.8, -31.2), abs=1e-7)

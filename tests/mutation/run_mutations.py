@@ -290,6 +290,17 @@ MUTATIONS: tuple[Mutation, ...] = (
        "msg.sigma_arcsec, msg.frame, msg.exclude", "msg.frame, msg.exclude",
        "tests/test_authority_service.py",
        "a message with another sigma under an accepted seq taken as its duplicate"),
+    _m("kml_track_lat_lon", "io/kml.py",
+       'f"{lo:.7f},{la:.7f},{h:.1f}" for la, lo, h in',
+       'f"{lo:.7f},{la:.7f},{h:.1f}" for lo, la, h in',
+       "tests/test_authority_descent.py", "a trajectory KML written lat,lon"),
+    _m("kml_station_lat_lon", "io/kml.py",
+       ("<coordinates>{s.longitude_deg:.7f},", 'f"{s.latitude_deg:.7f},0</coordinates>'),
+       ("<coordinates>{s.latitude_deg:.7f},", 'f"{s.longitude_deg:.7f},0</coordinates>'),
+       "tests/test_authority_descent.py", "KML station placemarks written lat,lon"),
+    _m("kml_geoid_added", "io/kml.py",
+       "return h - n, MSL_NOTE", "return h + n, MSL_NOTE",
+       "tests/test_authority_descent.py", "KML altitudes with the geoid height added"),
 )
 
 
