@@ -374,3 +374,32 @@ def test_no_light_curve_from_a_column_that_holds_no_data(tmp_path):
     assert s.magnitude is None
     (s,) = _quiet_read(EXAMPLE)  # a real label keeps its light curve
     assert s.magnitude_label == "mag" and s.magnitude[0] == 0.16
+
+
+def _example_with(tmp_path, old: str, new: str):
+    text = EXAMPLE.read_text()
+    assert old in text
+    path = tmp_path / "edited.ecsv"
+    path.write_text(text.replace(old, new, 1))
+    return path
+
+
+def test_a_station_key_given_twice_is_refused(tmp_path):
+    """YAML readers keep the last of two equal keys silently; the header is checked first."""
+    path = _example_with(tmp_path, "# - {obs_longitude: -0.1692}\n",
+                   "# - {obs_longitude: -0.1692}\n# - {obs_latitude: 52.0}\n")
+    with pytest.raises(InputError) as info:
+        read_fireball_ecsv(path)
+    assert info.value.line == 16 and info.value.field == "obs_latitude"
+    assert "first on line 14" in str(info.value)
+
+
+def test_a_yaml_alias_bomb_in_the_header_is_refused_at_once(tmp_path):
+    """A "billion laughs" header (nine levels of ten aliases) grew 40 MB/s in astropy's
+    reader; aliases are refused before any is expanded."""
+    bomb = "# - {origin: &a0 lol}\n" + "".join(
+        f"# - {{l{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 10)}]}}\n" for i in range(1, 10))
+    path = _example_with(tmp_path, "# - {origin: UFOAnalyzer_Ver_224}\n", bomb)
+    with pytest.raises(InputError, match="YAML alias") as info:
+        read_fireball_ecsv(path)
+    assert info.value.line == 18

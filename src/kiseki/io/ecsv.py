@@ -19,6 +19,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+import yaml
 from astropy.table import Table
 from astropy.time import Time
 
@@ -47,10 +48,55 @@ def decode_text(path: Path) -> str:
     return raw.decode("latin-1")
 
 
+def check_header(text: str, path) -> None:
+    """What astropy's YAML reading of an ECSV header would not say: an alias (``*name``),
+    which can expand without bound (a "billion laughs" header hung the reader, growing
+    40 MB/s), and a key given twice in one mapping (YAML readers keep the last, silently: a
+    station's latitude given twice). Both refused, naming the line."""
+    lines = text.splitlines()
+    header = []
+    for line in lines:
+        if not line.startswith("#"):
+            break
+        header.append(line[2:] if line.startswith("# ") else line[1:])
+    body = "\n".join(header)
+    try:
+        for token in yaml.scan(body):
+            if isinstance(token, yaml.AliasToken):
+                raise InputError(f"the header uses a YAML alias (*{token.value}); aliases are "
+                                 "not read (one can expand without bound)", source=path,
+                                 line=token.start_mark.line + 1)
+        node = yaml.compose(body)
+    except yaml.YAMLError:
+        return  # astropy says what is wrong with it
+    stack = [] if node is None else [node]
+    while stack:
+        n = stack.pop()
+        pairs = []
+        if isinstance(n, yaml.MappingNode):
+            pairs = n.value
+        elif isinstance(n, yaml.SequenceNode) and n.tag.endswith(":omap"):
+            # an ordered map (astropy's meta): one key per item, unique across the items
+            pairs = [kv for item in n.value if isinstance(item, yaml.MappingNode)
+                     for kv in item.value]
+        elif isinstance(n, yaml.SequenceNode):
+            stack += n.value
+        seen: dict[str, int] = {}
+        for key, value in pairs:
+            name = str(getattr(key, "value", ""))
+            if name in seen:
+                raise InputError(f"'{name}' is given twice in one table of the header "
+                                 f"(first on line {seen[name]}); which one is meant?",
+                                 source=path, line=key.start_mark.line + 1, field=name)
+            seen[name] = key.start_mark.line + 1
+            stack.append(value)
+
+
 def read_ecsv_table(path: str | Path, hint: str = "") -> Table:
     """An astropy ECSV table from UTF-8 or ANSI (cp1252 / latin-1) text; an unreadable file
     is an :class:`InputError` (first line of astropy's complaint, then ``hint``)."""
     text = decode_text(Path(path))
+    check_header(text, path)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
