@@ -403,3 +403,15 @@ def test_a_yaml_alias_bomb_in_the_header_is_refused_at_once(tmp_path):
     with pytest.raises(InputError, match="YAML alias") as info:
         read_fireball_ecsv(path)
     assert info.value.line == 18
+
+
+@pytest.mark.parametrize("old, new, field, needle", [
+    ("{obs_elevation: 86.0}", "{obs_elevation: 1e308}", "obs_elevation", "outside -500..20000"),
+    ("{obs_latitude: 51.637402}", "{obs_latitude: " + "9" * 400 + "}", "obs_latitude",
+     "(400 characters)' is not a number"),
+    ("{obs_longitude: -0.1692}", "{obs_longitude: .nan}", "obs_longitude", "outside"),
+])
+def test_station_meta_out_of_range_names_its_field(tmp_path, old, new, field, needle):
+    with pytest.raises(InputError) as info:
+        read_fireball_ecsv(_example_with(tmp_path, old, new))
+    assert info.value.field == field and needle in str(info.value)

@@ -158,11 +158,23 @@ def holds_no_data(label: str) -> bool:
     return _NO_DATA_LABEL.fullmatch(re.sub(r"[\s_\-/.]", "", label.lower())) is not None
 
 
+#: The station's meta within these (degrees, degrees, metres): the lowest land is 430 m
+#: below sea level, a camera flies below 20 km.
+STATION_RANGES = {"obs_latitude": (-90.0, 90.0), "obs_longitude": (-360.0, 360.0),
+                  "obs_elevation": (-500.0, 20000.0)}
+
+
 def _float_meta(meta: dict, key: str, source: Path):
+    shown = str(meta[key])
+    shown = shown if len(shown) <= 40 else f"{shown[:40]}... ({len(shown)} characters)"
     try:
-        return float(meta[key])
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"'{meta[key]}' is not a number", source=source, field=key) from exc
+        value = float(meta[key])
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise InputError(f"'{shown}' is not a number", source=source, field=key) from exc
+    lo, hi = STATION_RANGES.get(key, (-np.inf, np.inf))
+    if not lo <= value <= hi:  # NaN fails too
+        raise InputError(f"{shown} is outside {lo:g}..{hi:g}", source=source, field=key)
+    return value
 
 
 def height_above_ellipsoid(lat: float, lon: float, height_m: float, heights: str,
@@ -215,9 +227,6 @@ def read_gfe(path: str | Path, *, default_sigma_arcsec: float = 120.0,
         raise InputError("station position missing from the table meta (expected "
                          + ", ".join(STATION_KEYS) + ")", source=path, field=missing[0])
     lat, lon, h = (_float_meta(meta, k, path) for k in STATION_KEYS)
-    if not (-90 <= lat <= 90 and -360 <= lon <= 360 and np.isfinite(h)):
-        raise InputError(f"station position out of range: {lat}, {lon}, {h}", source=path,
-                         field="obs_latitude")
     if heights is None:
         heights = "ellipsoid" if is_dfn_native(meta, t.colnames) else "msl"
     h = height_above_ellipsoid(lat, lon, h, heights, "obs_elevation is above mean sea level "
