@@ -319,22 +319,24 @@ def comparison(config, out: Path, tag: str, event: str = "") -> Path:
 def estimate_plots(t_s, sigma_position_m, sigma_velocity_m_s, residual_arcsec,
                    innovation_sigma_arcsec, noise_sigma_arcsec, rejected, sensor_ids,
                    heights_m, out: Path, postfit_arcsec=None, kinds=None,
-                   event: str = "") -> list[Path]:
+                   event: str = "", track_t_s=None) -> list[Path]:
     """Plots for ``kiseki estimate``: reported 1-sigma, innovations per sensor
     (``innovations.png``), post-fit residuals per sensor (``residuals.png``), height.
 
     ``residual_arcsec`` (the filter's innovations), ``innovation_sigma_arcsec`` and
     ``postfit_arcsec`` are ``(K, S, M)`` in each kind's display unit (arcsec on the sky for
     cameras, RA scaled by cos Dec; degrees for bearings), NaN where absent; ``rejected``
-    ``(K, S)`` marks gated points; ``kinds`` each sensor's measurement kind.
+    ``(K, S)`` marks gated points; ``kinds`` each sensor's measurement kind. The sigmas
+    and heights are at the product rows ``track_t_s`` (default ``t_s``).
     """
+    track_t_s = t_s if track_t_s is None else track_t_s
     noise_sigma_arcsec = np.broadcast_to(noise_sigma_arcsec, residual_arcsec.shape[:-1])
     plt = _pyplot()
     paths = []
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), sharex=True)
-    axes[0].semilogy(t_s, sigma_position_m)
+    axes[0].semilogy(track_t_s, sigma_position_m)
     axes[0].set_ylabel("position 1σ [m] (sqrt trace)")
-    axes[1].semilogy(t_s, sigma_velocity_m_s)
+    axes[1].semilogy(track_t_s, sigma_velocity_m_s)
     axes[1].set_ylabel("velocity 1σ [m/s] (sqrt trace)")
     for ax in axes:
         ax.set_xlabel("time from first measurement [s]")
@@ -356,7 +358,7 @@ def estimate_plots(t_s, sigma_position_m, sigma_velocity_m_s, residual_arcsec,
             "time from first measurement [s]", kinds))
 
     fig, ax = plt.subplots(figsize=(6, 4.5))
-    ax.plot(t_s, heights_m / 1e3)
+    ax.plot(track_t_s, heights_m / 1e3)
     ax.set_xlabel("time from first measurement [s]")
     ax.set_ylabel("height above WGS84 [km]")
     ax.grid(alpha=0.3)

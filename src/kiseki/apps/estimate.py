@@ -65,7 +65,11 @@ def estimate_files(sensors, initial, vehicle, paths, config: FilterConfig | None
 def warn_clocks(est: Estimate) -> None:
     """A warning per camera whose clock is more than 0.1 s off the reference."""
     for sid, c in clock_offsets(est).items():
-        if isinstance(c, dict) and abs(c["offset_s"]) > CLOCK_WARNING_S:
+        if isinstance(c, dict) and not c.get("determined", True):
+            warnings.warn(f"camera '{sid}': the filter could not determine its clock "
+                          f"({c['not_determined_because']}); its epochs keep the search's "
+                          f"shift ({c['offset_s']:+.3f} s)", stacklevel=2)
+        elif isinstance(c, dict) and abs(c["offset_s"]) > CLOCK_WARNING_S:
             warnings.warn(f"camera '{sid}': its clock is {c['offset_s']:+.3f} s "
                           f"(+- {c['sigma_s']:.3f} s) off the reference camera's "
                           f"('{est.clock_search.reference}'); corrected in every product",

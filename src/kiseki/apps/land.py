@@ -24,12 +24,12 @@ from kiseki.descent.landing import (
 from kiseki.descent.options import LandingOptions
 from kiseki.descent.predict import LandingPrediction
 from kiseki.errors import InputError
-from kiseki.estimation.model import GaussianState
 from kiseki.io.landing_inputs import check_wind_file, read_landing_source, read_wind
 from kiseki.io.landing_products import write_landing
 from kiseki.io.scenario import load_scenario
 from kiseki.io.staging import staged_folder
 from kiseki.io.summary import run_header
+from kiseki.products.estimate import final_state
 from kiseki.vehicle import Vehicle
 
 
@@ -91,7 +91,7 @@ def land_estimate(est, args, out, shown=None, checked=None) -> list[Path]:
     options, vehicle = check_landing_args(args) if checked is None else checked
     if vehicle is None and args.vehicle is not None:
         vehicle = est.vehicle  # the estimate's vehicle is the capsule
-    state = GaussianState(float(est.result.t_s[-1]), est.x[-1], est.p[-1])
+    state = final_state(est)  # the last product row: the last accepted data
     earth = est.observations.earth
     description = f"final state of the {est.estimator} estimate"
     setup = setup_for(options, start_from_state(state, earth, description), vehicle)

@@ -37,8 +37,15 @@ from astropy import units as u
 
 from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.errors import InputError
-from kiseki.estimation.initial import along_track, camera_directions, straight_line_fit
+from kiseki.estimation.initial import (
+    along_track,
+    camera_directions,
+    miss_distances,
+    straight_line_fit,
+)
+from kiseki.frames import unit_vector
 from kiseki.ingest import ingest
+from kiseki.measurements import radec
 from kiseki.observations import AngleSeries, ObservationSet
 
 #: Offsets searched (s): a camera further off than this is refused as unsynchronised.
@@ -87,6 +94,8 @@ class ClockSearch:
         Each camera's robust along-track scatter ``(S,)`` (m).
     points:
         Points of each camera used ``(S,)``.
+    scanned:
+        Cameras given up by the first guesses whose offset the coarse scan found.
     """
 
     sensors: tuple[str, ...]
@@ -98,6 +107,8 @@ class ClockSearch:
     points: np.ndarray
     off_line: tuple[str, ...] = ()
     applied_s: dict = field(default_factory=dict)  # sensor id -> shift applied (s)
+    #: Cameras whose offset the coarse scan found (after the first guesses had none).
+    scanned: tuple[str, ...] = ()
 
     def significant(self) -> dict[str, float]:
         """The offsets worth applying before the filter: beyond 0.25 s and 3 sigma."""
@@ -124,6 +135,31 @@ def _robust_scale(x: np.ndarray) -> float:
     return 1.4826 * float(np.median(np.abs(x - np.median(x)))) if x.size else np.inf
 
 
+def earth_fixed(obs: ObservationSet) -> ObservationSet:
+    """The observations with every site and camera line of sight turned into ITRS axes at
+    its tagged epoch: what the search fits its line in.
+
+    In GCRS a site at a tag ``dt`` off its true epoch is where Earth rotation put it ``dt``
+    later (``|omega x r|``: 465 m/s at the equator, ~300 m/s at 50 deg), so a camera seconds
+    off misses the others' line by kilometres and the 500 m gates throw it out before its
+    offset is found (issue 20). Earth-fixed, the site does not move with the tag: a line of
+    sight measured in local axes (Az/El) is then free of the clock, and one measured
+    against the stars (RA/Dec) is turned by ``omega dt`` about the pole, which moves the
+    point it sees by ``omega dt`` times its range (7.3e-5 rad/s: 15 m per second of error at
+    200 km). Over seconds the track is as straight Earth-fixed as inertially: the Coriolis
+    term bends it by ``omega v t^2`` (100 m over 10 s at 14 km/s), inside the line's own
+    gravity sag (490 m over 10 s), which the along-track cubic and the 500 m gates allow."""
+    m = obs.earth.gcrs_to_itrs(obs.t_s)  # (K, 3, 3)
+    site = np.einsum("kij,ksj->ksi", m, obs.site_m)
+    cameras = np.array([k == "radec" for k in obs.sensor_kinds])
+    values = np.array(obs.values_rad, dtype=float, copy=True)
+    seen = obs.valid & cameras
+    k, j = np.nonzero(seen)
+    d = unit_vector(values[k, j, 0], values[k, j, 1])
+    values[k, j, :2] = radec(np.einsum("kij,kj->ki", m[k], d))
+    return replace(obs, site_m=site, values_rad=values)
+
+
 def off_line_cameras(obs: ObservationSet) -> list[int]:
     """Columns of cameras whose lines of sight miss the common line far more than the
     others' do: the median miss beyond 500 m and five times the median camera's, one at a
@@ -146,21 +182,60 @@ def off_line_cameras(obs: ObservationSet) -> list[int]:
 
 
 def along_track_points(obs: ObservationSet, skip=()) -> tuple[np.ndarray, np.ndarray,
-                                                              np.ndarray]:
+                                                              np.ndarray, tuple]:
     """Epochs ``(N,)`` (s, as tagged), camera column ``(N,)`` and along-track position
     ``(N,)`` (m) of every camera point near the straight line (robust to wild points),
-    leaving out the columns ``skip``."""
+    leaving out the columns ``skip``; and the line ``(point, direction)`` they were fitted
+    to."""
     keep = [j for j in range(len(obs.sensors)) if j not in set(skip)]
     sub = obs.take_sensors(keep)
     point, u_line, miss = straight_line_fit(sub)
     t, j, sites, d = camera_directions(sub)
-    near = np.zeros(t.size, dtype=bool)
+    near = _near(j, miss)
+    ell = along_track(point, u_line, sites[near], d[near])
+    return t[near], np.asarray(keep)[j[near]], ell, (point, u_line)
+
+
+def _near(j: np.ndarray, miss: np.ndarray) -> np.ndarray:
+    """Points within five robust sigmas of their camera's misses of the line, or 500 m."""
+    near = np.zeros(miss.size, dtype=bool)
     for s in np.unique(j):
         m = j == s
-        scale = _robust_scale(miss[m])
-        near[m] = np.abs(miss[m]) <= max(5.0 * scale, 500.0)
-    ell = along_track(point, u_line, sites[near], d[near])
-    return t[near], np.asarray(keep)[j[near]], ell
+        near[m] = np.abs(miss[m]) <= max(5.0 * _robust_scale(miss[m]), OFF_LINE_M)
+    return near
+
+
+#: Step of the coarse scan of a camera's offset over +-10 s (s): 0.02 s moves a 15 km/s
+#: object 300 m along its track, under the 500 m a line of sight may miss it by, so the
+#: best step lies within one step of the truth for the joint fit to refine.
+SCAN_STEP_S = 0.02
+
+
+def scan_offset(obs: ObservationSet, column: int, line: tuple, cubic: np.ndarray,
+                span: tuple[float, float], centre: float) -> tuple[float, float]:
+    """A camera's offset by brute force: ``(offset_s, median miss m)``.
+
+    Every trial offset ``dt`` over +-10 s (0.02 s steps) puts the object, on the others'
+    trajectory (``line`` and their along-track ``cubic`` in true time, valid over ``span``),
+    where it was at each of the camera's tags less ``dt``; the trial's score is the median
+    distance of those points from the camera's lines of sight, over the points whose true
+    epochs fall inside ``span`` (six at least, else no score). NaN when no trial scores."""
+    point, u_line = line
+    t, _, sites, d = camera_directions(obs.take_sensors([column]))
+    grid = np.arange(-MAX_OFFSET_S, MAX_OFFSET_S + 0.5 * SCAN_STEP_S, SCAN_STEP_S)
+    best = (np.inf, np.nan)
+    for dt in grid:
+        tt = t - dt
+        inside = (tt >= span[0]) & (tt <= span[1])
+        if np.count_nonzero(inside) < MIN_POINTS:
+            continue
+        w = point + np.polyval(cubic, tt[inside] - centre)[:, None] * u_line - sites[inside]
+        along = np.einsum("ki,ki->k", w, d[inside])
+        miss = np.linalg.norm(w - along[:, None] * d[inside], axis=-1)
+        score = float(np.median(miss))
+        if score < best[0]:
+            best = (score, float(dt))
+    return best[1], best[0]
 
 
 def _cubic(t: np.ndarray, ell: np.ndarray, centre: float) -> np.ndarray:
@@ -240,17 +315,16 @@ def find_clock_offsets(obs: ObservationSet, reference: str | None = None
     if reference is not None and reference not in ids:
         raise InputError(f"no camera '{reference}' among {', '.join(ids)}",
                          field="--reference-clock")
+    obs = earth_fixed(obs)
     off_line = off_line_cameras(obs)
-    t, j, ell = along_track_points(obs, off_line)
+    t, j, ell, line = along_track_points(obs, off_line)
     s_count = len(ids)
     counts = np.bincount(j, minlength=s_count)
     centre = float(np.median(t))
     scale = np.full(s_count, np.nan)
     for s in range(s_count):
-        m = j == s
         if counts[s] >= MIN_POINTS:
-            c = _cubic(t[m], ell[m], centre)
-            scale[s] = max(_robust_scale(ell[m] - np.polyval(c, t[m] - centre)), 1.0)
+            scale[s] = _own_scale(t[j == s], ell[j == s], centre)
     usable = np.isfinite(scale)
     if np.count_nonzero(usable) < 2:
         return None
@@ -267,13 +341,41 @@ def find_clock_offsets(obs: ObservationSet, reference: str | None = None
     usable &= ~far
     if np.count_nonzero(usable) < 2:
         return None  # nothing agrees with the best camera: no clock can be judged
-    if far.any():
+    off0_first = off0.copy()
+    off0[far] = np.nan
+    # Before a camera is given up (off the line, too few points on it, or no first guess
+    # within 10 s): the coarse scan against the others' trajectory.
+    points = _camera_points(obs)
+    candidates = [s for s in range(s_count) if not usable[s] and points[s] >= MIN_POINTS]
+    rescued = []
+    if candidates:
+        off_p, _, cubic = _joint_fit(t, j, ell, np.where(usable, scale, 1.0), off0, best,
+                                     centre)
+        tt = t - np.where(usable, off_p, np.nan)[j]
+        known = (float(np.nanmin(tt)), float(np.nanmax(tt)))
+        for s in candidates:
+            dt, score = scan_offset(obs, s, line, cubic, known, centre)
+            mine = _points_on(obs, s, line)
+            if not score <= OFF_LINE_M or mine[0].size < MIN_POINTS:
+                continue
+            t, j, ell = (np.concatenate([t, mine[0]]), np.concatenate([j, np.full(
+                mine[0].size, s)]), np.concatenate([ell, mine[1]]))
+            scale[s] = _own_scale(mine[0], mine[1], centre)
+            off0[s] = dt + off_p[best]
+            usable[s] = True
+            rescued.append(s)
+        counts = np.bincount(j, minlength=s_count)
+        off_line = [s for s in off_line if s not in rescued]
+    lost = [s for s in candidates if not usable[s]]
+    if lost:
+        guess = np.where(far, off0_first, np.nan)
         warnings.warn("clock search: " + ", ".join(
-            f"camera '{ids[s]}' " + (f"{off0[s]:+.0f} s" if np.isfinite(off0[s]) else
-                                     "with no overlap") for s in np.flatnonzero(far))
-            + f" from the best camera '{ids[best]}', beyond the {MAX_OFFSET_S:g} s searched; "
-            "its clock is left as it is (check its time zone and date)", stacklevel=3)
-        off0[far] = np.nan
+            f"camera '{ids[s]}'" + (f" (first guess {guess[s]:+.0f} s)" if np.isfinite(
+                guess[s]) else "") for s in lost)
+            + f": no offset within +-{MAX_OFFSET_S:g} s puts its lines of sight on the "
+            f"trajectory of the others (best camera '{ids[best]}'), so its offset lies "
+            f"beyond the {MAX_OFFSET_S:g} s searched or its station or angles are wrong; its "
+            "clock is left as it is (check its time zone and date)", stacklevel=3)
     off, sig, _ = _joint_fit(t, j, ell, np.where(usable, scale, 1.0), off0, best, centre)
     chosen_by = "user"
     if reference is None:
@@ -292,7 +394,28 @@ def find_clock_offsets(obs: ObservationSet, reference: str | None = None
         off, sig, _ = _joint_fit(t, j, ell, np.where(usable, scale, 1.0), off - off[ref],
                                  ref, centre)
     return ClockSearch(ids, off, sig, ids[ref], chosen_by, scale, counts,
-                       tuple(ids[s] for s in off_line))
+                       tuple(ids[s] for s in off_line), scanned=tuple(ids[s] for s in rescued))
+
+
+def _own_scale(t: np.ndarray, ell: np.ndarray, centre: float) -> float:
+    """A camera's robust along-track scatter about a cubic in its own time (m, 1 m least)."""
+    c = _cubic(t, ell, centre)
+    return max(_robust_scale(ell - np.polyval(c, t - centre)), 1.0)
+
+
+def _camera_points(obs: ObservationSet) -> np.ndarray:
+    """Points per column of a camera (lines of sight), ``(S,)``."""
+    cameras = np.array([k == "radec" for k in obs.sensor_kinds])
+    return np.count_nonzero(obs.valid & cameras, axis=0)
+
+
+def _points_on(obs: ObservationSet, column: int, line: tuple) -> tuple[np.ndarray, np.ndarray]:
+    """Tags ``(N,)`` and along-track positions ``(N,)`` of one camera's points near a line
+    fitted without it."""
+    t, j, sites, d = camera_directions(obs.take_sensors([column]))
+    point, u_line = line
+    near = _near(j, miss_distances(point, u_line, sites, d))
+    return t[near], along_track(point, u_line, sites[near], d[near])
 
 
 def shift_series(series, offsets_s: dict[str, float]) -> list[AngleSeries]:

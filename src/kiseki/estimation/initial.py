@@ -70,7 +70,7 @@ def _camera_valid(obs: ObservationSet) -> np.ndarray:
     return obs.valid & cameras
 
 
-def _miss(point, u, sites, d):
+def miss_distances(point, u, sites, d):
     """Distances between the line (point, u) and the rays (site, d)."""
     n = np.cross(u, d)
     nn = np.linalg.norm(n, axis=-1)
@@ -119,13 +119,13 @@ def straight_line_fit(obs: ObservationSet) -> tuple[np.ndarray, np.ndarray, np.n
     # Robust (soft L1 beyond 300 m): a few wild points must not drag the line away.
     from scipy.optimize import least_squares  # 0.2 s to import: when used
 
-    fit = least_squares(lambda q: _miss(*unpack(q), sites, d), q0, x_scale="jac",
+    fit = least_squares(lambda q: miss_distances(*unpack(q), sites, d), q0, x_scale="jac",
                         loss="soft_l1", f_scale=300.0)
     point, u = unpack(fit.x)
     ell = along_track(point, u, sites, d)
     if np.polyfit(t, ell, 1)[0] < 0:
         u = -u
-    return point, u, _miss(point, u, sites, d)
+    return point, u, miss_distances(point, u, sites, d)
 
 
 def along_track(point, u, sites, d) -> np.ndarray:

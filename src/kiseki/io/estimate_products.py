@@ -67,7 +67,9 @@ def _residual_columns(kinds) -> list[tuple[str, str, int]]:
 
 def write_residuals_csv(path: Path, prod: EstimateProducts) -> None:
     """Per measurement: innovation (before the filter's update) and post-fit residual
-    against the written trajectory, per value in its kind's unit, with sigma, NIS, status."""
+    against the written trajectory, per value in its kind's unit, with sigma, NIS, status;
+    every measurement, rejected ones too (this is where a rejection is seen), at its epoch
+    on the reference clock (``EstimateProducts.measurement_epoch_utc``)."""
     est = prod.estimate
     obs, res = est.observations, est.result
     kinds = obs.sensor_kinds
@@ -82,7 +84,7 @@ def write_residuals_csv(path: Path, prod: EstimateProducts) -> None:
     header += (["kind", "sigma"] if multi else ["sigma_arcsec"]) + ["nis", "status"]
     ks, js = np.nonzero(obs.valid)  # epoch by epoch, sensors in column order
     kind_of = np.array(kinds, dtype=object)
-    epochs = np.array(prod.epoch_strings, dtype=object)
+    epochs = prod.measurement_epoch_utc  # each on the reference clock, refinements applied
     ids = np.array(csv_text([s.id for s in obs.sensors]), dtype=object)
     statuses = np.array([STATUS_NAMES[c] for c in sorted(STATUS_NAMES)], dtype=object)
     with open(path, "w", newline="", encoding="utf-8") as fh:
@@ -97,7 +99,7 @@ def write_residuals_csv(path: Path, prod: EstimateProducts) -> None:
                 cells = ["%.3f" if c == kind else "" for c, _, _ in cols]
                 template = ",".join(["%s", "%s"] + cells + cells + ([literal(kind)] if multi
                                     else []) + ["%.3f", "%.3f", "%s"])
-                lines[sel] = rows(template, epochs[kk], ids[jj],
+                lines[sel] = rows(template, epochs[a:a + CHUNK_ROWS][sel], ids[jj],
                                   *(prod.innovation_display[kk, jj, i] for i in mine),
                                   *(prod.postfit_display[kk, jj, i] for i in mine),
                                   prod.noise_sigma_display[kk, jj], res.nis_sensor[kk, jj],
@@ -166,7 +168,7 @@ def write_estimate(prod: EstimateProducts, out: str | Path, plots: bool = True) 
     out.mkdir(parents=True, exist_ok=True)
     est = prod.estimate
     obs, res = est.observations, est.result
-    x, p = est.x, est.p
+    x, p = prod.x, prod.p  # the product rows: the span of the accepted data
     written = []
     path = out / "trajectory.csv"
     write_trajectory_csv(path, prod.trajectory)
@@ -184,7 +186,7 @@ def write_estimate(prod: EstimateProducts, out: str | Path, plots: bool = True) 
                         x[:, 3:6], prod.latitude_deg, prod.longitude_deg, prod.height_m,
                         prod.position_sigma_m, prod.speed_sigma_m_s, prod.beta_kg_m2,
                         beta_err=prod.beta_sigma_kg_m2,
-                        no_cams=obs.valid.sum(axis=1),
+                        no_cams=prod.no_cams,
                         meta={"creator": "kiseki", "estimate": est.kind,
                               "frames": "geo: ITRS (WGS84); eci: GCRS"})
     written.append(path)
@@ -212,13 +214,14 @@ def write_estimate(prod: EstimateProducts, out: str | Path, plots: bool = True) 
         path.write_text(prod.report)
         written.append(path)
     if plots and plotting_available():
-        t = res.t_s - res.t_s[0]
+        t = prod.t_s - res.t_s[0]
         event = f"{est.vehicle.name}, {prod.epoch_strings[0][:19]} UTC"
         written += estimate_plots(
-            t, prod.position_sigma_m, prod.velocity_sigma_m_s, prod.innovation_display,
-            prod.innovation_sigma_display, prod.noise_sigma_display, res.status == GATED,
-            [s.id for s in obs.sensors], prod.height_m, out,
-            postfit_arcsec=prod.postfit_display, kinds=obs.sensor_kinds, event=event)
+            res.t_s - res.t_s[0], prod.position_sigma_m, prod.velocity_sigma_m_s,
+            prod.innovation_display, prod.innovation_sigma_display, prod.noise_sigma_display,
+            res.status == GATED, [s.id for s in obs.sensors], prod.height_m, out,
+            postfit_arcsec=prod.postfit_display, kinds=obs.sensor_kinds, event=event,
+            track_t_s=t)
         written += fireball_plots(t, prod.latitude_deg, prod.longitude_deg, prod.height_m,
                                   np.linalg.norm(prod.v_earth_relative_gcrs_m_s, axis=1),
                                   prod.speed_sigma_m_s, prod.beta_kg_m2,

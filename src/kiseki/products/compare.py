@@ -87,18 +87,20 @@ def compare(epochs: Time, states: np.ndarray, reference: ReferenceTrajectory,
     return Comparison(epochs, d[:, 0:3], d[:, 3:6], dr, dv, sig)
 
 
-def compare_with_solution(est, solution: dict) -> dict:
+def compare_with_solution(est, solution: dict, rows=None) -> dict:
     """An :class:`~kiseki.estimation.solve.Estimate` against a published solution, over their common
     time span: position differences (ITRS), speed at the first and last common epochs, and
-    the radiant (the direction the object comes from, Earth-relative) at the first."""
+    the radiant (the direction the object comes from, Earth-relative) at the first.
+    ``rows``: the estimate's epochs to use (default all; the products give theirs)."""
     earth = est.observations.earth
-    t_est = est.result.t_s
+    rows = np.arange(est.result.t_s.size) if rows is None else np.asarray(rows)
+    t_est = est.result.t_s[rows]
     t_sol = earth.time_frame.from_time(solution["epochs"])
     common = (t_sol >= t_est[0] - 1e-6) & (t_sol <= t_est[-1] + 1e-6)
     if not np.any(common):
         return {"common_epochs": 0}
     ts = t_sol[common]
-    x = est.x
+    x = est.x[rows]
     from scipy.interpolate import CubicHermiteSpline  # 0.3 s to import: when used
 
     pos = CubicHermiteSpline(t_est, x[:, 0:3], x[:, 3:6], axis=0)

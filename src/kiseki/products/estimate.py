@@ -11,7 +11,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from kiseki._version import __version__
-from kiseki.estimation.model import GATED, STATUS_NAMES
+from kiseki.estimation.clocks import shift_series
+from kiseki.estimation.model import GATED, STATUS_NAMES, GaussianState
 from kiseki.estimation.parameters import CLOCK
 from kiseki.estimation.solve import Estimate
 from kiseki.frames import enu_basis
@@ -31,9 +32,12 @@ ORBIT_SAMPLES = 1000
 class EstimateProducts:
     """Everything written for one estimate, computed once.
 
-    Arrays are per epoch ``(K, ...)``; residuals ``(K, S, M)`` are in each measurement
-    kind's display unit (arcsec on the sky for cameras, degrees for bearings), NaN where a
-    sensor has no measurement."""
+    The trajectory's arrays are per product row ``(R, ...)``: the estimate's epochs that
+    the accepted data span (:func:`product_rows`; ``rows`` their indices). Residuals
+    ``(K, S, M)`` are over every epoch, in each measurement kind's display unit (arcsec on
+    the sky for cameras, degrees for bearings), NaN where a sensor has no measurement;
+    ``measurement_epoch_utc`` gives each measurement's epoch (``np.nonzero(valid)``
+    order) on the reference clock, with the filter's clock refinement applied."""
 
     estimate: Estimate
     epochs: object  # astropy Time (K,)
@@ -68,6 +72,12 @@ class EstimateProducts:
     #: The sensors with each one's mean quoted sigma (TDM carries no per-point sigma);
     #: ``None`` when a sensor moves (its track is not a sensors file's).
     sensors_used: tuple | None = None
+    rows: np.ndarray | None = None  # (R,) indices of the product rows in the estimate's epochs
+    t_s: np.ndarray | None = None  # (R,) their epochs
+    x: np.ndarray | None = None  # (R, n) the reported states there
+    p: np.ndarray | None = None  # (R, n, n)
+    no_cams: np.ndarray | None = None  # (R,) cameras with an accepted point at each row
+    measurement_epoch_utc: np.ndarray | None = None  # (N,) per measurement, valid order
 
 
 #: More than this share of all points rejected by the gate: the estimate is not usable.
@@ -187,14 +197,86 @@ def usable(est: Estimate, rejected: int | None = None) -> bool:
             and cameras >= (2 if est.initial_from_data else 1))
 
 
+def product_rows(est: Estimate) -> np.ndarray:
+    """The epochs that become product rows (indices into the estimate's epochs): those
+    from the first accepted measurement to the last at which a camera that kept any point
+    measured. The one place the products' span is decided: an epoch only a rejected camera
+    measured (its clock or station wrong) or one beyond the last accepted point is a
+    prediction, not a result (issue 20: a rejected camera's tags ran the trajectory on 4 km
+    below the end of the luminous flight). Every epoch when nothing was accepted (the
+    products are then for inspection only, and say so)."""
+    obs, res = est.observations, est.result
+    accepted = obs.valid & (res.status != GATED)
+    k_acc = np.flatnonzero(accepted.any(axis=1))
+    if k_acc.size == 0:
+        return np.arange(obs.t_s.size)
+    inside = np.zeros(obs.t_s.size, dtype=bool)
+    inside[k_acc[0]:k_acc[-1] + 1] = True
+    kept = (obs.valid & accepted.any(axis=0)).any(axis=1)
+    return np.flatnonzero(inside & kept)
+
+
+def final_state(est: Estimate) -> GaussianState:
+    """The reported state at the last product row: where ``--land`` starts."""
+    k = int(product_rows(est)[-1])
+    return GaussianState(float(est.result.t_s[k]), est.x[k], est.p[k])
+
+
+#: A filter's clock offset whose posterior sigma is still above this share of its prior
+#: was not determined by the data (its variance fell by under a fifth).
+UNDETERMINED_SHARE = 0.9
+
+
+def clock_refinements(est: Estimate) -> dict[str, dict]:
+    """Per camera with a ``clock_offset:<id>`` parameter: the filter's refinement of its
+    clock (camera clock minus the reference, s, beyond what the search applied) with its
+    sigma, and whether the data determined it: not when every point of the camera was
+    rejected, nor when the posterior sigma is still 90 % of the prior's (then the value is
+    the prior's, reported as not determined and applied nowhere)."""
+    obs, res = est.observations, est.result
+    reg = est.model.config.parameters
+    accepted = np.count_nonzero(obs.valid & (res.status != GATED), axis=0)
+    ids = [s.id for s in obs.sensors]
+    out = {}
+    for par in reg.parameters:
+        if not par.name.startswith(CLOCK):
+            continue
+        sid, i = par.name[len(CLOCK):], reg.index(par.name)
+        # The filter's parameter is "true time = tag + dt": the clock is dt behind.
+        sigma = float(np.sqrt(est.p[-1, i, i]))
+        n = int(accepted[ids.index(sid)]) if sid in ids else 0
+        why = ("every point rejected" if n == 0 else "the data do not constrain it"
+               if sigma > UNDETERMINED_SHARE * float(par.prior_sigma or np.inf) else "")
+        out[sid] = {"refined_s": -float(est.x[-1, i]) if not why else 0.0,
+                    "sigma_s": sigma, "determined": not why, "why": why}
+    return out
+
+
+def corrected_series(est: Estimate) -> list[AngleSeries]:
+    """The series used with the filter's determined clock refinements applied to their
+    epochs (the search's shifts are in them already): every product's epochs."""
+    return shift_series(est.series, {sid: r["refined_s"]
+                                     for sid, r in clock_refinements(est).items()
+                                     if r["determined"]})
+
+
+def measurement_epochs(est: Estimate) -> np.ndarray:
+    """Each measurement's epoch on the reference clock ``(K, S)`` (s): its epoch less the
+    filter's determined refinement of its camera's clock."""
+    obs = est.observations
+    ref = clock_refinements(est)
+    shift = np.array([ref[s.id]["refined_s"] if s.id in ref else 0.0 for s in obs.sensors])
+    return obs.t_s[:, None] - shift[None, :]
+
+
 def clock_offsets(est: Estimate) -> dict:
     """Each camera's clock offset with its sigma (s), as the products use it: the shift the
     search applied before the filter (only beyond 0.25 s) plus what the filter refined
     (``clock_offset:<id>``, its smoothed sigma); beside it what the search measured
     (``search_offset_s``, applied or not). Convention: camera clock minus the reference
-    camera's (a camera's time tags are the true epochs plus ``offset_s``)."""
-    x, p = est.x, est.p
-    reg = est.model.config.parameters
+    camera's (a camera's time tags are the true epochs plus ``offset_s``). A refinement
+    the data did not determine (:func:`clock_refinements`) is marked ``determined: false``
+    with why, and the offset is the search's alone."""
     search = est.clock_search
     out = {}
     if search is not None:
@@ -209,56 +291,64 @@ def clock_offsets(est: Estimate) -> dict:
                         "applied_before_filter": sid in applied,
                         "search_offset_s": float(search.offset_s[i]),
                         "search_sigma_s": float(search.sigma_s[i])}
-    for name in reg.names:
-        if not name.startswith(CLOCK):
-            continue
-        sid, i = name[len(CLOCK):], reg.index(name)
-        # The filter's parameter is "true time = tag + dt": the clock is dt behind.
-        refined = -float(x[-1, i])
+    for sid, r in clock_refinements(est).items():
         base = float(search.applied_s.get(sid, 0.0)) if search is not None else 0.0
         out.setdefault(sid, {})
-        out[sid].update({"offset_s": base + refined, "sigma_s": float(np.sqrt(p[-1, i, i])),
-                         "filter_refinement_s": refined})
+        if not r["determined"]:  # the prior is no result: say so, keep the search's
+            out[sid].update({"determined": False, "not_determined_because": r["why"],
+                             "offset_s": base, "filter_refinement_s": None})
+            continue
+        out[sid].update({"offset_s": base + r["refined_s"], "sigma_s": r["sigma_s"],
+                         "filter_refinement_s": r["refined_s"], "determined": True})
     return out
 
 
-def fireball_orbit(est: Estimate) -> dict | None:
+def fireball_orbit(est: Estimate, k: int = 0) -> dict | None:
     """For a fireball (no vehicle given): the initial (pre-atmospheric) speed, the apparent
     and geocentric radiants (J2000), the geocentric speed and the heliocentric orbit of the
-    first point of the reported trajectory, each with its 1-sigma from 1000 states drawn
-    from that point's (smoothed) covariance (:func:`kiseki.orbit.sample_meteor_orbit`);
-    ``None`` for a vehicle."""
+    first point of the reported trajectory (epoch ``k``: the first product row), each with
+    its 1-sigma from 1000 states drawn from that point's (smoothed) covariance
+    (:func:`kiseki.orbit.sample_meteor_orbit`); ``None`` for a vehicle."""
     if est.vehicle is not FIREBALL:
         return None
     obs = est.observations
-    epoch = obs.earth.time_frame.to_time(float(obs.t_s[0]))
-    got = sample_meteor_orbit(epoch, est.x[0], est.p[0], samples=ORBIT_SAMPLES, seed=0)
-    return {"epoch_utc": obs.earth.time_frame.utc_strings(float(obs.t_s[0]), precision=6)[0],
+    epoch = obs.earth.time_frame.to_time(float(obs.t_s[k]))
+    got = sample_meteor_orbit(epoch, est.x[k], est.p[k], samples=ORBIT_SAMPLES, seed=0)
+    return {"epoch_utc": obs.earth.time_frame.utc_strings(float(obs.t_s[k]), precision=6)[0],
             "from": f"the first point of the {est.kind} trajectory; sigmas from "
                     f"{ORBIT_SAMPLES} draws of its covariance",
             **{name: {"value": value, "sigma": got.sigma[name]}
                for name, value in got.nominal.as_dict().items()}}
 
 
-def light_curves(est: Estimate, t_track_s: np.ndarray, height_m: np.ndarray) -> dict:
-    """Each camera's light curve as used (epochs on the reference clock): ``epoch_utc``,
+def light_curves(est: Estimate, t_track_s: np.ndarray, height_m: np.ndarray,
+                 series=None) -> dict:
+    """Each camera's light curve as used (``series``: default the series used with the
+    clock refinements applied, so epochs on the reference clock): ``epoch_utc``,
     ``height_m`` (the trajectory's, interpolated), ``magnitude`` and its sigma, and the
-    file's label for it (``mag`` or a network's own, e.g. ``FLUX_AUTO``); cameras whose
-    files have none are left out."""
+    file's label for it (``mag`` or a network's own, e.g. ``FLUX_AUTO``), over the product
+    rows' span ``t_track_s``; cameras whose files have none, and cameras rejected entirely
+    (their epochs are not on the reference clock), are left out."""
     tf = est.observations.earth.time_frame
+    rejected = rejected_cameras(est)
     out = {}
-    for s in est.series:
+    for s in corrected_series(est) if series is None else series:
         if s.magnitude is None or not np.any(np.isfinite(s.magnitude)):
             continue
+        if s.sensor_id in rejected or s.sensor_id.split(".")[0] in rejected:
+            continue
         t = np.asarray(tf.from_time(s.epochs), dtype=float)
-        inside = (t >= t_track_s[0]) & (t <= t_track_s[-1])
+        inside = (t >= t_track_s[0] - 1e-6) & (t <= t_track_s[-1] + 1e-6)
+        if not inside.any():
+            continue
+        t = t[inside]
         out[s.sensor_id] = {
             "label": s.magnitude_label or "mag",
             "epoch_utc": tf.utc_strings(t, precision=6),
-            "height_m": np.where(inside, np.interp(t, t_track_s, height_m), np.nan),
-            "magnitude": np.asarray(s.magnitude, dtype=float),
+            "height_m": np.interp(t, t_track_s, height_m),
+            "magnitude": np.asarray(s.magnitude, dtype=float)[inside],
             "magnitude_sigma": (np.full(t.size, np.nan) if s.magnitude_sigma is None
-                                else np.asarray(s.magnitude_sigma, dtype=float)),
+                                else np.asarray(s.magnitude_sigma, dtype=float)[inside]),
         }
     return out
 
@@ -266,6 +356,16 @@ def light_curves(est: Estimate, t_track_s: np.ndarray, height_m: np.ndarray) -> 
 def _pm(d: dict, name: str, fmt: str, scale: float = 1.0) -> str:
     v, g = d[name]["value"] * scale, d[name]["sigma"] * scale
     return f"{v:{fmt}} +- {g:{fmt}}"
+
+
+def _clock_text(c: dict) -> str:
+    """A camera's clock in the report: the offset with its sigma, or that the filter could
+    not determine it (never its prior as if it were a result)."""
+    if c.get("determined", True):
+        return f", clock {c['offset_s']:+.3f} +- {c['sigma_s']:.3f} s"
+    searched = (f" (search applied {c['offset_s']:+.3f} s)"
+                if c.get("applied_before_filter") else "")
+    return f", clock not determined ({c['not_determined_because']}){searched}"
 
 
 def report_text(summary: dict) -> str:
@@ -300,8 +400,7 @@ def report_text(summary: dict) -> str:
     for sid, st in summary["sensors"].items():
         n = noise.get(sid, {})
         c = clocks.get(sid)
-        clock = "" if not isinstance(c, dict) else \
-            f", clock {c['offset_s']:+.3f} +- {c['sigma_s']:.3f} s"
+        clock = "" if not isinstance(c, dict) else _clock_text(c)
         sigma = "" if not n else f", sigma {n['sigma_arcsec']:.0f}\" ({n['from']})"
         lines.append(f"  {sid}: {st['measurements']} points, {st['rejected']} rejected"
                      f"{sigma}{clock}")
@@ -316,23 +415,26 @@ def report_text(summary: dict) -> str:
 def derive(est: Estimate, solutions: dict | None = None, command: str | None = None
            ) -> EstimateProducts:
     """Every product of an estimate as data; ``solutions`` maps names to reference
-    trajectories (published solutions) to compare with."""
+    trajectories (published solutions) to compare with. The trajectory's products are at
+    :func:`product_rows` (the span of the accepted data); residuals at every measurement."""
     obs, res, model = est.observations, est.result, est.model
     earth = obs.earth
-    x, p = est.x, est.p
+    rows = product_rows(est)
+    t = res.t_s[rows]
+    x, p = est.x[rows], est.p[rows]
     reg = model.config.parameters
     params = {}
     for name in reg.names:
         i = reg.index(name)
         params[name] = x[:, i]
         params[f"sigma_{name}"] = np.sqrt(p[:, i, i])
-    epochs = earth.time_frame.to_time(res.t_s)
-    strings = earth.time_frame.utc_strings(res.t_s, precision=6)
-    m = earth.gcrs_to_itrs(res.t_s)
+    epochs = earth.time_frame.to_time(t)
+    strings = earth.time_frame.utc_strings(t, precision=6)
+    m = earth.gcrs_to_itrs(t)
     r_itrs = np.einsum("kij,kj->ki", m, x[:, 0:3])
     v_er = x[:, 3:6] - np.cross(earth.omega_gcrs_rad_s, x[:, 0:3])
     v_itrs = np.einsum("kij,kj->ki", m, v_er)
-    lat, lon, h = earth.geodetic(x[:, 0:3], res.t_s)
+    lat, lon, h = earth.geodetic(x[:, 0:3], t)
     along = v_er / np.linalg.norm(v_er, axis=1)[:, None]
     speed_err = np.sqrt(np.einsum("ki,kij,kj->k", along, p[:, 3:6, 3:6], along))
     ib = reg.index("log_beta")
@@ -344,25 +446,41 @@ def derive(est: Estimate, solutions: dict | None = None, command: str | None = N
     meas = model.for_observations(obs).measurement
     noise = obs.sigma_rad * meas.sigma_scales(len(obs.sensors))
     stats = residual_statistics(est, post)
-    comparisons = {name: compare_with_solution(est, ref)
+    comparisons = {name: compare_with_solution(est, ref, rows)
                    for name, ref in (solutions or {}).items()}
+    accepted = obs.valid & (res.status != GATED)
+    corrected = corrected_series(est)
     products = EstimateProducts(
         est, epochs, strings, r_itrs, v_itrs, v_er, np.degrees(lat), np.degrees(lon), h,
         speed_err, beta, beta_sig, params, scale, res.innovation * present,
-        res.innovation_sigma * present, post, noise, stats, {}, comparisons)
+        res.innovation_sigma * present, post, noise, stats, {}, comparisons,
+        rows=rows, t_s=t, x=x, p=p, no_cams=accepted[rows].sum(axis=1),
+        measurement_epoch_utc=_measurement_strings(est))
     summary = estimate_summary(products, command)
-    fireball = fireball_orbit(est)
+    fireball = fireball_orbit(est, int(rows[0]))
     if fireball is not None:
         summary["fireball"] = fireball
-    series_used = tuple(refraction_free(s) for s in est.series)
+    series_used = tuple(refraction_free(s) for s in corrected)
     return replace(products, summary=summary, fireball=fireball,
-                   light_curves=light_curves(est, res.t_s, h),
+                   light_curves=light_curves(est, t, h, corrected),
                    report=report_text(summary) if fireball else "",
-                   trajectory=trajectory_table(earth, res.t_s, x[:, :6], p, params,
+                   trajectory=trajectory_table(earth, t, x[:, :6], p, params,
                                                (np.degrees(lat), np.degrees(lon), h)),
                    position_sigma_m=np.sqrt(np.trace(p[:, 0:3, 0:3], axis1=1, axis2=2)),
                    velocity_sigma_m_s=np.sqrt(np.trace(p[:, 3:6, 3:6], axis1=1, axis2=2)),
                    series_used=series_used, sensors_used=sensors_used(est))
+
+
+def _measurement_strings(est: Estimate) -> np.ndarray:
+    """UTC strings of every measurement's epoch on the reference clock, in
+    ``np.nonzero(valid)`` order (one string per epoch when no clock was refined)."""
+    obs = est.observations
+    tf = obs.earth.time_frame
+    ks, js = np.nonzero(obs.valid)
+    t = measurement_epochs(est)
+    if np.array_equal(t, np.broadcast_to(obs.t_s[:, None], t.shape)):
+        return np.array(tf.utc_strings(obs.t_s, precision=6), dtype=object)[ks]
+    return np.array(tf.utc_strings(t[ks, js], precision=6), dtype=object)
 
 
 def refraction_free(ser: AngleSeries) -> AngleSeries:
@@ -390,9 +508,9 @@ def estimate_summary(prod: EstimateProducts, command: str | None = None) -> dict
     est = prod.estimate
     obs, res = est.observations, est.result
     earth = obs.earth
-    x, p = est.x, est.p
+    x, p, t = prod.x, prod.p, prod.t_s
     reg = est.model.config.parameters
-    flat, fln, fh = earth.geodetic(x[-1, 0:3], res.t_s[-1])
+    flat, fln, fh = earth.geodetic(x[-1, 0:3], t[-1])
     clocks = clock_offsets(est)
     rejected = int(np.count_nonzero(res.status == GATED))
     out = {
@@ -414,8 +532,11 @@ def estimate_summary(prod: EstimateProducts, command: str | None = None) -> dict
         "measurements": obs.count,
         "rejected_measurements": rejected,
         "sensors": prod.sensor_statistics,
-        "first_point": first_point(earth, res.t_s[0], x[0], p[0], prod.v_itrs_m_s[0],
+        "first_point": first_point(earth, t[0], x[0], p[0], prod.v_itrs_m_s[0],
                                    prod.epoch_strings[0]),
+        "product_rows": {"rows": int(t.size), "of_epochs": int(res.t_s.size),
+                         "span": "from the first accepted measurement to the last, at "
+                                 "epochs of cameras that kept points"},
         **({"clock_offsets": {
             "convention": "offset_s = camera clock minus the reference camera's clock: "
                           "true time = time tag - offset_s",
