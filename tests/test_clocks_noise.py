@@ -173,6 +173,17 @@ def test_a_camera_rejected_entirely_is_named_in_the_summary_and_the_exit_code_sa
     assert summary["usable"] is True
     assert list(summary["rejected_cameras"]) == ["DFNSMALL36"]
     assert "186 of 186 points rejected" in summary["rejected_cameras"]["DFNSMALL36"]
+    # Products span the accepted data (issue 20): the rejected camera's tags, a minute after
+    # every accepted point, make no trajectory row, final state or light curve; its points
+    # stay in residuals.csv, where their rejection is seen.
+    with open(tmp_path / "o" / "trajectory.csv") as f:
+        epochs = [r[0] for r in csv.reader(f) if r and r[0][:2] == "20"]
+    assert epochs[-1].startswith("2014-11-25T15:21:") and (summary["product_rows"]["rows"]
+                                                         < summary["product_rows"]["of_epochs"])
+    assert summary["final_state"]["epoch_utc"] == epochs[-1]
+    assert not list((tmp_path / "o").glob("lightcurve_DFNSMALL36*"))
+    with open(tmp_path / "o" / "residuals.csv") as f:
+        assert sum(r["sensor"] == "DFNSMALL36" for r in csv.DictReader(f)) == 186
 
 
 def test_fireball_products(event, tmp_path):
@@ -214,7 +225,8 @@ def test_fireball_products(event, tmp_path):
     assert 19e3 < heights.min() and heights.max() < 91e3 and np.all(np.diff(heights) < 0)
     gfe = sorted((tmp_path / "measurements_used_gfe").glob("*.ecsv"))
     assert len(gfe) == 5
-    used = {s.sensor_id: s for s in est.series}
+    # As used: the search's shifts and the filter's refinements of the clocks applied.
+    used = {s.sensor_id: s for s in prod.series_used}
     for path in gfe:
         (back,) = read_gfe(path)
         s = used[back.sensor_id]

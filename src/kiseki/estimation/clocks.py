@@ -262,6 +262,26 @@ def _first_guess(t, ell, ref_t, ref_ell, centre) -> float:
     return float(np.median(t - np.interp(ell, fv, g)))
 
 
+def _anchor(t, j, ell, usable, quality, centre) -> tuple[int, np.ndarray]:
+    """The camera the first guesses are made against, and those guesses ``(S,)`` (s; NaN
+    for unusable cameras): the best camera (by quality) among those that put the most
+    others within +-10 s of themselves, so that one camera a minute off, however good,
+    cannot leave every other camera beyond the search."""
+    choice = None
+    for a in sorted(np.flatnonzero(usable), key=lambda s: -quality[s]):
+        ma = j == a
+        off0 = np.full(usable.size, np.nan)
+        for s in np.flatnonzero(usable):
+            off0[s] = 0.0 if s == a else _first_guess(t[j == s], ell[j == s], t[ma], ell[ma],
+                                                      centre)
+        within = int(np.count_nonzero(np.abs(off0) <= MAX_OFFSET_S))
+        if choice is None or within > choice[0]:
+            choice = (within, a, off0)
+        if within == np.count_nonzero(usable):
+            break
+    return choice[1], choice[2]
+
+
 def _joint_fit(t, j, ell, scale, offsets0, fixed: int, centre: float):
     """Robust fit of one cubic in true time and every camera's offset but ``fixed``'s.
 
@@ -331,12 +351,7 @@ def find_clock_offsets(obs: ObservationSet, reference: str | None = None
     # Quality: points per unit along-track variance, over the stretch of track covered.
     span = np.array([np.ptp(ell[j == s]) if counts[s] else 0.0 for s in range(s_count)])
     quality = np.where(usable, counts * span / np.where(usable, scale, 1.0) ** 2, -np.inf)
-    best = int(np.argmax(quality))
-    off0 = np.full(s_count, np.nan)
-    mb = j == best
-    for s in np.flatnonzero(usable):
-        off0[s] = 0.0 if s == best else _first_guess(t[j == s], ell[j == s], t[mb], ell[mb],
-                                                     centre)
+    best, off0 = _anchor(t, j, ell, usable, quality, centre)
     far = ~(np.abs(off0) <= MAX_OFFSET_S) & usable
     usable &= ~far
     if np.count_nonzero(usable) < 2:
@@ -366,16 +381,17 @@ def find_clock_offsets(obs: ObservationSet, reference: str | None = None
             rescued.append(s)
         counts = np.bincount(j, minlength=s_count)
         off_line = [s for s in off_line if s not in rescued]
-    lost = [s for s in candidates if not usable[s]]
+    # Warned about here: a camera whose first guess was beyond the search and the scan did
+    # not save (one off the line is named with the rejected cameras, as before).
+    lost = [s for s in np.flatnonzero(far) if not usable[s]]
     if lost:
-        guess = np.where(far, off0_first, np.nan)
         warnings.warn("clock search: " + ", ".join(
-            f"camera '{ids[s]}'" + (f" (first guess {guess[s]:+.0f} s)" if np.isfinite(
-                guess[s]) else "") for s in lost)
-            + f": no offset within +-{MAX_OFFSET_S:g} s puts its lines of sight on the "
-            f"trajectory of the others (best camera '{ids[best]}'), so its offset lies "
-            f"beyond the {MAX_OFFSET_S:g} s searched or its station or angles are wrong; its "
-            "clock is left as it is (check its time zone and date)", stacklevel=3)
+            f"camera '{ids[s]}'" + (f" (first guess {off0_first[s]:+.0f} s)" if np.isfinite(
+                off0_first[s]) else " (with no overlap)") for s in lost)
+            + f": no offset within +-{MAX_OFFSET_S:g} s of the best camera '{ids[best]}' puts "
+            f"its lines of sight on the trajectory of the others, beyond the "
+            f"{MAX_OFFSET_S:g} s searched; its clock is left as it is (check its time zone "
+            "and date)", stacklevel=3)
     off, sig, _ = _joint_fit(t, j, ell, np.where(usable, scale, 1.0), off0, best, centre)
     chosen_by = "user"
     if reference is None:

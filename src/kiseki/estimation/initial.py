@@ -123,7 +123,11 @@ def straight_line_fit(obs: ObservationSet) -> tuple[np.ndarray, np.ndarray, np.n
                         loss="soft_l1", f_scale=300.0)
     point, u = unpack(fit.x)
     ell = along_track(point, u, sites, d)
-    if np.polyfit(t, ell, 1)[0] < 0:
+    # Along the motion by the cameras' own sense of it (the median of each one's slope in
+    # its own time), not a slope through every point pooled: one clock a minute off would
+    # turn that round.
+    slopes = [np.polyfit(t[j == s], ell[j == s], 1)[0] for s in stations]
+    if np.median(slopes) < 0:
         u = -u
     return point, u, miss_distances(point, u, sites, d)
 
