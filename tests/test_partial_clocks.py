@@ -40,10 +40,10 @@ PARTIAL = "FRST01"
 LAST_SHARE = 0.15
 
 
-def _partial_event(folder):
+def _partial_event(folder, seed: int = 5):
     cams = tuple(replace(c, clock_offset_s=OFFSETS[c.camera_id], stale_frames=0,
                          duplicated_rows=0) for c in FIVE_NETWORKS)
-    ev = simulate_five_network_event(seed=5, cameras=cams)
+    ev = simulate_five_network_event(seed=seed, cameras=cams)
     duration = (ev.epochs[-1] - ev.epochs[0]).to_value("s")
     series = []
     for c, s, true in zip(ev.cameras, ev.series, ev.true_epochs, strict=True):
@@ -212,3 +212,38 @@ def test_no_product_row_beyond_the_last_accepted_point(partial, tmp_path):
     np.testing.assert_array_equal(prod.no_cams, accepted[rows].sum(axis=1))
     with open(tmp_path / "residuals.csv") as f:
         assert sum(1 for _ in f) - 1 == obs.count
+
+
+@pytest.mark.parametrize("seed", [1, 3, 11])
+def test_other_noise_draws_give_every_offset_within_three_sigma(seed, tmp_path):
+    """Three more noise draws of the same event, those that broke the first version: with
+    the reference chosen by points per along-track variance (N L / s^2) the partial view,
+    close and sharp, became the reference in 8 of 12 draws (its end-only cubic biased every
+    other offset: 10-16 sigma); draw 11 has a camera 0.25 s off, left unshifted by the
+    search and held by a 20 ms prior (140 sigma). Measured over draws 1-12: 48 of 48
+    offsets within 3 sigma (largest 2.1), no point of the partial view rejected."""
+    series = _partial_event(tmp_path, seed)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        est = solve_series(series)
+    c = clock_offsets(est)
+    assert c["reference"] != PARTIAL
+    truth = _truth(c["reference"])
+    for sid in OFFSETS:
+        if sid != c["reference"]:
+            assert abs(c[sid]["offset_s"] - truth[sid]) < 3 * c[sid]["sigma_s"], (sid, c[sid])
+    obs, res = est.observations, est.result
+    j = [s.id for s in obs.sensors].index(PARTIAL)
+    assert not np.any(res.status[obs.valid[:, j], j] == GATED)
+
+
+def test_a_clock_left_unshifted_gets_a_prior_that_covers_what_the_search_measured():
+    """The filter's prior for a camera the search did not shift (under 0.25 s) is at least
+    the offset measured; a shifted one keeps the given sigma about its shift."""
+    from kiseki.estimation.solve import clock_priors
+
+    search = clocks.ClockSearch(("A", "B", "C"), np.array([0.0, 0.24, 3.0]),
+                                np.array([0.0, 0.002, 0.002]), "A", "quality",
+                                np.ones(3), np.full(3, 50), applied_s={"C": 3.0})
+    assert clock_priors(search) == {"A": 0.02, "B": 0.24, "C": 0.02}
+    assert clock_priors(search, 0.5)["B"] == 0.5

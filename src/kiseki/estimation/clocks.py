@@ -348,9 +348,13 @@ def find_clock_offsets(obs: ObservationSet, reference: str | None = None
     usable = np.isfinite(scale)
     if np.count_nonzero(usable) < 2:
         return None
-    # Quality: points per unit along-track variance, over the stretch of track covered.
+    # Quality: how well a camera fixes the motion along the track, the information on a
+    # speed from N points over a stretch L with scatter s (N L^2 / s^2): a camera that saw
+    # only the end of the flight, close and sharp, fixes less of it than one that saw it
+    # all (issue 20: with N L / s^2 the partial view became the reference, and its cubic,
+    # fitted to the decelerating end alone, biased every other offset by tens of ms).
     span = np.array([np.ptp(ell[j == s]) if counts[s] else 0.0 for s in range(s_count)])
-    quality = np.where(usable, counts * span / np.where(usable, scale, 1.0) ** 2, -np.inf)
+    quality = np.where(usable, counts * span**2 / np.where(usable, scale, 1.0) ** 2, -np.inf)
     best, off0 = _anchor(t, j, ell, usable, quality, centre)
     far = ~(np.abs(off0) <= MAX_OFFSET_S) & usable
     usable &= ~far

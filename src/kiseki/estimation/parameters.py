@@ -120,15 +120,18 @@ class ParameterRegistry:
         return cls(tuple(params))
 
     def with_clocks(self, sensor_ids, reference: str | None = None,
-                    prior_sigma_s: float | None = None) -> ParameterRegistry:
+                    prior_sigma_s: float | dict | None = None) -> ParameterRegistry:
         """This registry and a clock offset for every sensor but ``reference`` (default: the
         first, the time reference), with prior 1-sigma ``prior_sigma_s`` (default: the
-        parameter's). The one place the list of clock parameters is built."""
+        parameter's; a dict gives it by sensor id, the default for those it leaves out).
+        The one place the list of clock parameters is built."""
         ids = list(sensor_ids)
         ref = ids[0] if reference is None and ids else reference
         names = [CLOCK + sid for sid in ids if sid != ref]
-        over = {} if prior_sigma_s is None else {n: {"prior_sigma": prior_sigma_s}
-                                                 for n in names}
+        by_id = prior_sigma_s if isinstance(prior_sigma_s, dict) else \
+            {} if prior_sigma_s is None else {sid: prior_sigma_s for sid in ids}
+        over = {CLOCK + sid: {"prior_sigma": g} for sid, g in by_id.items()
+                if CLOCK + sid in names}
         return ParameterRegistry(self.parameters + ParameterRegistry.of(*names, **over)
                                  .parameters)
 

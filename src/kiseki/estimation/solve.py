@@ -171,6 +171,20 @@ def estimate(measurements, sensors=(), initial: InitialState | None = None,
                         clock_offsets, reference_clock, clock_sigma_s)
 
 
+def clock_priors(search, clock_sigma_s: float | None = None) -> dict[str, float]:
+    """Each camera's prior 1-sigma for the filter's clock offset (s): ``clock_sigma_s``
+    (default 20 ms) about the shift applied, and for a camera the search measured but did
+    not shift (under 0.25 s) at least what it measured, so that the prior covers it (issue
+    20: a camera 0.25 s off, left unshifted, was held 12 sigma from its clock by a 20 ms
+    prior and ended 140 sigma off the truth)."""
+    sigma = DEFAULT_CLOCK_SIGMA_S if clock_sigma_s is None else clock_sigma_s
+    out = {}
+    for sid, off in zip(search.sensors, search.offset_s, strict=True):
+        left = 0.0 if sid in search.applied_s or not np.isfinite(off) else abs(float(off))
+        out[sid] = max(sigma, left)
+    return out
+
+
 def solve_series(series, sensors=(), initial=None, vehicle=None,
                  config: FilterConfig | None = None, estimator: str = DEFAULT_ESTIMATOR,
                  clock_offsets: bool = False, reference_clock: str | None = None,
@@ -180,7 +194,8 @@ def solve_series(series, sensors=(), initial=None, vehicle=None,
     Without an initial state (or with ``reference_clock``) the cameras' clocks are searched
     first (:func:`~kiseki.estimation.clocks.synchronise`); offsets beyond 0.25 s are applied,
     and then (or with ``clock_offsets`` / ``clock_sigma_s``) the filter refines every
-    camera's offset but the reference's with a prior of ``clock_sigma_s`` (default 20 ms).
+    camera's offset but the reference's with a prior of ``clock_sigma_s`` (default 20 ms;
+    for a camera the search measured but did not shift, at least what it measured).
     Cameras without per-point errors (and no sigma in ``sensors``) get their sigma from
     their residuals (:mod:`kiseki.estimation.noise`)."""
     search = None
@@ -194,9 +209,8 @@ def solve_series(series, sensors=(), initial=None, vehicle=None,
     refine = search is not None and bool(search.applied_s or clock_offsets
                                          or clock_sigma_s is not None)
     if refine:
-        sigma = DEFAULT_CLOCK_SIGMA_S if clock_sigma_s is None else clock_sigma_s
         config = replace(config, parameters=config.parameters.with_clocks(
-            search.sensors, search.reference, sigma))
+            search.sensors, search.reference, clock_priors(search, clock_sigma_s)))
     columns = unknown_noise_columns(obs, used, [s.id for s in sensors or ()])
     est, noise = solve_with_unknown_noise(
         obs, columns, lambda o: solve(o, initial, vehicle, config, estimator=estimator,
