@@ -8,12 +8,17 @@ time at all, so it gives each measurement an along-track position ``l`` free of 
 Every camera then sees one motion ``l = f(t_true)``; a camera whose clock reads ``t_true +
 dt`` sees ``l = f(t - dt)``. The search:
 
-1. the line, and each point's along-track position ``l`` (a camera whose lines of sight
-   miss the line far more than the others' is left out and the line refitted; points
-   missing it by more than five robust sigmas of their camera, or 500 m, take no part);
+1. the line, and each point's along-track position ``l``, Earth-fixed (:func:`earth_fixed`:
+   a site taken at a wrong tag does not move; a camera whose lines of sight miss the line
+   far more than the others' is left out and the line refitted; points missing it by more
+   than five robust sigmas of their camera, or 500 m, take no part);
 2. each camera's along-track scatter ``s_j`` (robust, about a cubic in its own time);
-3. a first offset per camera against the best camera's cubic ``f`` (its inverse: the time
-   at which the best camera put the object at each of this camera's ``l``), the median;
+3. a first offset per camera against an anchor camera's cubic ``f`` (its inverse: the time
+   at which the anchor put the object at each of this camera's ``l``), the median; the
+   anchor is the best camera among those that put the most others within 10 s. A camera
+   left without an offset (off the line, too few points on it, or beyond 10 s) is then
+   scanned over +-10 s against the others' trajectory (:func:`scan_offset`) before it is
+   given up;
 4. one robust least-squares fit of a cubic ``f`` and every offset (soft L1 beyond 2 ``s_j``,
    so one bad camera cannot pull the others), the offsets relative to one reference clock;
 5. the reference: ``reference`` when named, else the best camera of the largest group
