@@ -7,7 +7,7 @@ Capsule: the Hayabusa scenario's nominal trajectory where it crosses 35 km, with
 covariance (100 m per position axis, 5 m/s per velocity axis, 1-sigma, ITRS), US76 with an
 assumed 3 m/s wind sigma per component in still mean air, the Hayabusa capsule and recovery
 of ``kiseki.descent.bodies``. Meteorite: the Murrili end point (DFN's sigmas) and WRF profile
-from ``../shared/data/dfn-murrili-darkflight`` when present (2 m/s wind sigma), a 1.68 kg
+from ``tests/data/dfn-murrili-darkflight`` (2 m/s wind sigma), a 1.68 kg
 sphere with 20 % mass and 10 % drag 1-sigma.
 """
 
@@ -28,7 +28,7 @@ from kiseki.io.wind_profile import read_dfn_profile
 from kiseki.propagate import descend_to_height
 from kiseki.simulation.simulate import nominal_dynamics
 
-MURRILI = Path(__file__).parents[2] / "shared" / "data" / "dfn-murrili-darkflight"
+MURRILI = Path(__file__).resolve().parents[1] / "tests" / "data" / "dfn-murrili-darkflight"
 
 
 def hayabusa_35km() -> CartesianStart:

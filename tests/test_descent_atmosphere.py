@@ -12,7 +12,7 @@ from kiseki.errors import InputError
 from kiseki.io.wind_profile import read_dfn_profile
 
 AUTH = Path(__file__).parent / "authorities" / "us76_reference.csv"
-MURRILI = Path(__file__).parents[2] / "shared" / "data" / "dfn-murrili-darkflight"
+MURRILI = Path(__file__).parent / "data" / "dfn-murrili-darkflight"  # copied from the shared data
 
 
 def test_us76_against_ambiance():
@@ -115,7 +115,6 @@ def test_reader_refuses_wrong_columns(tmp_path):
         read_dfn_profile(_write(tmp_path, GOOD, "# Height, Press, TempK, RHum, Wind, WDir\n"))
 
 
-@pytest.mark.skipif(not MURRILI.is_dir(), reason="shared Murrili data folder not present")
 def test_reads_the_murrili_profile():
     prof = read_dfn_profile(MURRILI / "DN151127_01_wind_profile.csv")
     assert prof.height_m.size == 59 and prof.height_m[-1] == pytest.approx(30726.79)

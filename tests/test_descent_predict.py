@@ -15,7 +15,7 @@ from kiseki.frames import enu_basis, geodetic_to_itrs
 from kiseki.io.darkflight_cfg import read_darkflight_cfg
 from kiseki.io.wind_profile import read_dfn_profile
 
-MURRILI = Path(__file__).parents[2] / "shared" / "data" / "dfn-murrili-darkflight"
+MURRILI = Path(__file__).parent / "data" / "dfn-murrili-darkflight"  # copied from the shared data
 #: The find (Meteoritical Bulletin) and the lake-bed ground level.
 FIND_LAT_DEG, FIND_LON_DEG, GROUND_M = -29.26089, 137.53765, -15.0
 #: Wind uncertainty we assume for the WRF profile (DFN's file states none): 2 m/s per
@@ -30,7 +30,6 @@ def _distance_to_polyline(points_en, p):
     return float(np.min(np.linalg.norm(a + s[:, None] * ab - p, axis=1)))
 
 
-@pytest.mark.skipif(not MURRILI.is_dir(), reason="shared Murrili data folder not present")
 def test_murrili_fall_line_and_prediction():
     end = read_darkflight_cfg(MURRILI / "DN151127_01_end_point.cfg")
     prof = read_dfn_profile(MURRILI / "DN151127_01_wind_profile.csv", WIND_SIGMA_M_S)

@@ -18,7 +18,7 @@ from kiseki.estimation.model import GaussianState
 from kiseki.frames import EarthRotation, enu_basis, geodetic_to_itrs
 from kiseki.io.oem import OemSegment, write_oem
 
-MURRILI = Path(__file__).parents[2] / "shared" / "data" / "dfn-murrili-darkflight"
+MURRILI = Path(__file__).parent / "data" / "dfn-murrili-darkflight"  # copied from the shared data
 EPOCH = Time("2010-06-13T13:52:00", scale="utc")
 
 
@@ -88,7 +88,6 @@ def test_land_from_an_oem_writes_every_product(tmp_path, capsys):
     assert "predicted landing" in capsys.readouterr().out
 
 
-@pytest.mark.skipif(not MURRILI.is_dir(), reason="shared Murrili data folder not present")
 def test_land_from_a_darkflight_cfg_with_the_wind(tmp_path):
     out = tmp_path / "m"
     assert main(["land", str(MURRILI / "DN151127_01_end_point.cfg"), "--wind",
