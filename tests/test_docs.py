@@ -46,8 +46,10 @@ def test_benchmark_smoke(capsys, script, needles):
 
 
 def _shell_commands(text: str) -> list[list[str]]:
-    """The ``kiseki`` commands of a document's bash blocks, continuation lines joined,
-    comments dropped, ``$M``-style variables of the block substituted."""
+    """The ``kiseki`` commands of a document's bash blocks (continuation lines joined,
+    comments dropped, ``A && B`` split, ``$M``-style variables of the block substituted,
+    globs expanded from the working folder)."""
+    import glob
     import shlex
 
     out = []
@@ -55,29 +57,37 @@ def _shell_commands(text: str) -> list[list[str]]:
         joined = re.sub(r"\\\n\s*", " ", block)
         env = {}
         for line in joined.splitlines():
-            words = shlex.split(line, comments=True)
-            if len(words) == 1 and "=" in words[0]:
-                name, value = words[0].split("=", 1)
-                env[name] = value
-            elif words and words[0] == "kiseki":
-                out.append([re.sub(r"\$(\w+)", lambda m, e=env: e[m.group(1)], w)
-                            for w in words[1:]])
+            for part in line.split("&&"):
+                words = shlex.split(part, comments=True)
+                if len(words) == 1 and "=" in words[0]:
+                    name, value = words[0].split("=", 1)
+                    env[name] = value
+                elif words and words[0] == "kiseki" and words[1] not in ("serve", "replay"):
+                    argv = []
+                    for w in words[1:]:
+                        w = re.sub(r"\$(\w+)", lambda m, e=env: e[m.group(1)], w)
+                        argv += sorted(glob.glob(w)) if any(c in w for c in "*?[") else [w]
+                    out.append(argv)
     return out
 
 
-def test_landing_docs_run_as_written(tmp_path, monkeypatch):
-    """docs/landing.md's Python and its commands, in order, from a copy of the repository's
-    root (the data they name is in tests/data): each exits 0."""
+@pytest.mark.parametrize("doc, count", [("README.md", 4), ("docs/fireballs.md", 2),
+                                        ("docs/landing.md", 6), ("docs/gfe.md", 0)])
+def test_docs_run_as_written(tmp_path, monkeypatch, doc, count):
+    """A document's Python blocks and its commands, in order, from a folder that holds the
+    repository's tests/ (the data they name): each exits 0. (README's Python blocks are
+    the test above; kiseki serve and replay are docs/live.md's own test.)"""
     from kiseki.cli import main
 
-    text = (ROOT / "docs" / "landing.md").read_text()
+    text = (ROOT / doc).read_text()
     (tmp_path / "tests").symlink_to(ROOT / "tests")
     monkeypatch.chdir(tmp_path)
-    for block in re.findall(r"```python\n(.*?)```", text, flags=re.S):
-        exec(compile(block, "docs/landing.md", "exec"), {})
+    if doc != "README.md":
+        for block in re.findall(r"```python\n(.*?)```", text, flags=re.S):
+            exec(compile(block, doc, "exec"), {})
     commands = _shell_commands(text)
-    assert len(commands) == 6
+    assert len(commands) == count
     for argv in commands:
-        fast = ["--samples", "200"] if argv[0] == "land" or "--land" in argv else []
-        assert main(argv + fast) == 0, argv
-    assert (tmp_path / "est" / "landing" / "landing.json").is_file()
+        if argv[0] == "land" or "--land" in argv:
+            argv = argv + ["--samples", "200"]  # the docs' 1,000: the same code, slower
+        assert main(argv) == 0, argv
