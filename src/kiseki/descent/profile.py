@@ -118,28 +118,7 @@ class Profile:
         top = float(self.height_m[-1])
         if top >= top_m:
             return self
-        h_new = np.arange(top + step_m, top_m + step_m, step_m)
-        t0, p0, rho0 = us76(top)
-        t, p, rho = us76(h_new)
-        t = t + (self.temperature_k[-1] - t0)
-        p = p * (self.pressure_pa[-1] / p0)
-        rho = rho * (self.density_kg_m3[-1] / rho0)
-        ones = np.ones_like(h_new)
-
-        def cat(a, b):
-            return np.concatenate([a, b])
-
-        text = (f"{self.description}; above its top level {top:.0f} m: US Standard Atmosphere "
-                f"1976 matched at that level (density x{self.density_kg_m3[-1] / rho0:.3f}, "
-                f"temperature {self.temperature_k[-1] - t0:+.1f} K), wind held at its top "
-                f"value")
-        return replace(
-            self, height_m=cat(self.height_m, h_new), density_kg_m3=cat(self.density_kg_m3, rho),
-            temperature_k=cat(self.temperature_k, t), pressure_pa=cat(self.pressure_pa, p),
-            wind_east_m_s=cat(self.wind_east_m_s, self.wind_east_m_s[-1] * ones),
-            wind_north_m_s=cat(self.wind_north_m_s, self.wind_north_m_s[-1] * ones),
-            wind_sigma_m_s=cat(self.wind_sigma_m_s, self.wind_sigma_m_s[-1] * ones),
-            description=text)
+        return self._continued(np.arange(top + step_m, top_m + step_m, step_m), -1)
 
     def extended_down_to(self, bottom_m: float) -> Profile:
         """This profile, continued below its lowest level down to ``bottom_m`` if it starts
@@ -149,28 +128,27 @@ class Profile:
         low = float(self.height_m[0])
         if low <= bottom_m:
             return self
-        h_new = np.arange(low - 500.0, bottom_m - 500.0, -500.0)[::-1]
-        t0, p0, rho0 = us76(low)
+        return self._continued(np.arange(low - 500.0, bottom_m - 500.0, -500.0)[::-1], 0)
+
+    def _continued(self, h_new: np.ndarray, k: int) -> Profile:
+        """This profile with levels ``h_new`` beyond its level ``k`` (-1 the top, 0 the
+        lowest): US76 matched at level ``k``, the wind and its sigma held there."""
+        t0, p0, rho0 = us76(float(self.height_m[k]))
         t, p, rho = us76(h_new)
-        t = t + (self.temperature_k[0] - t0)
-        p = p * (self.pressure_pa[0] / p0)
-        rho = rho * (self.density_kg_m3[0] / rho0)
-        ones = np.ones_like(h_new)
-
-        def cat(a, b):
-            return np.concatenate([a, b])
-
-        text = (f"{self.description}; below its lowest level {low:.0f} m: US Standard "
-                f"Atmosphere 1976 matched at that level (density "
-                f"x{self.density_kg_m3[0] / rho0:.3f}, temperature "
-                f"{self.temperature_k[0] - t0:+.1f} K), wind held at its lowest value")
-        return replace(
-            self, height_m=cat(h_new, self.height_m), density_kg_m3=cat(rho, self.density_kg_m3),
-            temperature_k=cat(t, self.temperature_k), pressure_pa=cat(p, self.pressure_pa),
-            wind_east_m_s=cat(self.wind_east_m_s[0] * ones, self.wind_east_m_s),
-            wind_north_m_s=cat(self.wind_north_m_s[0] * ones, self.wind_north_m_s),
-            wind_sigma_m_s=cat(self.wind_sigma_m_s[0] * ones, self.wind_sigma_m_s),
-            description=text)
+        new = {"height_m": h_new, "temperature_k": t + (self.temperature_k[k] - t0),
+               "pressure_pa": p * (self.pressure_pa[k] / p0),
+               "density_kg_m3": rho * (self.density_kg_m3[k] / rho0)}
+        for name in ("wind_east_m_s", "wind_north_m_s", "wind_sigma_m_s"):
+            new[name] = np.full(h_new.shape, getattr(self, name)[k])
+        where = (f"above its top level {self.height_m[k]:.0f} m" if k == -1 else
+                 f"below its lowest level {self.height_m[k]:.0f} m")
+        text = (f"{self.description}; {where}: US Standard Atmosphere 1976 matched at that "
+                f"level (density x{self.density_kg_m3[k] / rho0:.3f}, temperature "
+                f"{self.temperature_k[k] - t0:+.1f} K), wind held at its "
+                f"{'top' if k == -1 else 'lowest'} value")
+        return replace(self, description=text, **{
+            name: (np.concatenate([getattr(self, name), v]) if k == -1 else
+                   np.concatenate([v, getattr(self, name)])) for name, v in new.items()})
 
     def resampled(self, max_levels: int = MAX_LEVELS) -> Profile:
         """This profile on at most ``max_levels`` evenly spaced heights (interpolated as
