@@ -28,6 +28,8 @@ from kiseki.errors import InputError
 EPOCH_FORM = re.compile(r"\d{4}-\d{2}-\d{2}T\d{2}:\d{2}:\d{2}(\.\d{1,9})?Z?", re.ASCII)
 #: Longest accepted epoch text (characters).
 MAX_EPOCH_CHARS = 40
+#: Seconds in a day (ERFA's ``DAYSEC``: the day of Julian dates and of the rotation rate).
+SECONDS_PER_DAY = erfa.DAYSEC
 #: MJD of the POSIX epoch 1970-01-01.
 _MJD_UNIX = 40587.0
 
@@ -91,7 +93,7 @@ def parse_epoch(text, *, source: str | None = None, field: str | None = None,
         unix_s = float(_utc_time(iso, text, source, field).unix)
     if covered:
         lo, hi = iers_mjd_range()
-        if not lo <= unix_s / 86400.0 + _MJD_UNIX <= hi:
+        if not lo <= unix_s / SECONDS_PER_DAY + _MJD_UNIX <= hi:
             raise EpochOutOfRange(
                 f"epoch {iso} UTC is outside the bundled Earth orientation tables (MJD "
                 f"{lo:.0f} to {hi:.0f}); update the astropy-iers-data package",
@@ -143,8 +145,7 @@ class TimeFrame:
 
 #: The Unix epoch as a Julian date (the origin of numpy's datetime64).
 _JD_1970 = 2440587.5
-#: Seconds per day and the units of numpy's datetime64 for each number of decimals.
-_DAY_S = 86400.0
+#: The units of numpy's datetime64 for each number of decimals.
 _UNITS = {0: "s", 3: "ms", 6: "us", 9: "ns"}
 
 
@@ -167,8 +168,8 @@ def iso_strings(t: Time, precision: int = 6) -> list[str]:
     day = np.floor(t.jd1 - _JD_1970)
     frac = (t.jd1 - _JD_1970 - day) + t.jd2  # exact parts first: jd1 is whole or half
     extra = np.floor(frac)
-    ticks = np.floor((frac - extra) * (_DAY_S * scale) + 0.5).astype(np.int64)  # half up
-    per_day = int(_DAY_S * scale)
+    ticks = np.floor((frac - extra) * (SECONDS_PER_DAY * scale) + 0.5).astype(np.int64)  # 0.5 up
+    per_day = int(SECONDS_PER_DAY * scale)
     total = (day + extra).astype(np.int64) * per_day + ticks
     return np.datetime_as_string(total.astype(f"datetime64[{unit}]"), unit=unit).tolist()
 

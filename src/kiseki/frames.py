@@ -25,7 +25,7 @@ import numpy as np
 from astropy.time import Time
 
 from kiseki import _offline  # astropy offline before it is used; its EOP table
-from kiseki.epochs import TimeFrame, check_iers_coverage
+from kiseki.epochs import SECONDS_PER_DAY, TimeFrame, check_iers_coverage
 from kiseki.numerics import flat, jit
 
 #: WGS84 semi-major axis, m.
@@ -37,8 +37,6 @@ WGS84_E2 = WGS84_F * (2.0 - WGS84_F)
 _EP2 = WGS84_E2 / (1.0 - WGS84_E2)
 _A_OVER_B = WGS84_A_M / WGS84_B_M
 
-#: Seconds in a day (ERFA's ``DAYSEC``: the day of Julian dates and of the rotation rate).
-SECONDS_PER_DAY = erfa.DAYSEC
 #: Rate of the Earth rotation angle, rad per SI second of UT1 (IERS Conventions eq. 5.15).
 ERA_RATE_RAD_S = 2.0 * np.pi * 1.00273781191135448 / SECONDS_PER_DAY
 

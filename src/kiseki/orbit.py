@@ -44,7 +44,8 @@ from astropy.time import Time
 
 from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.dynamics import MU_EARTH_M3_S2
-from kiseki.frames import SECONDS_PER_DAY, EarthRotation, frame_bias_matrix
+from kiseki.epochs import SECONDS_PER_DAY
+from kiseki.frames import EarthRotation, frame_bias_matrix
 from kiseki.measurements import radec
 
 #: Heliocentric gravitational constant (m^3/s^2; IAU 2015 nominal / DE430).

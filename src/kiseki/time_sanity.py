@@ -17,8 +17,8 @@ import numpy as np
 from astropy.time import Time
 
 from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
+from kiseki.epochs import SECONDS_PER_DAY
 from kiseki.errors import InputError
-from kiseki.frames import SECONDS_PER_DAY
 from kiseki.observations import AngleSeries
 from kiseki.propagate import DEFAULT_MAX_STEP_S
 

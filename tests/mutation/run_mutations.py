@@ -312,7 +312,7 @@ MUTATIONS: tuple[Mutation, ...] = (
        '{"START": 0.5, "MIDDLE": 0.0, "END": -0.5}', '{"START": -0.5, "MIDDLE": 0.0, "END": 0.5}',
        "tests/test_tdm.py", "epochs tagged at the start of an integration moved back"),
     _m("iso_strings_truncated", "epochs.py",
-       "(_DAY_S * scale) + 0.5).astype", "(_DAY_S * scale)).astype",
+       "(SECONDS_PER_DAY * scale) + 0.5).astype", "(SECONDS_PER_DAY * scale)).astype",
        "tests/test_epochs.py", "epoch text truncated to the last decimal, not rounded"),
     _m("ecsv_floats_15_digits", "io/ecsv.py",
        'cells.append("%r")', 'cells.append("%.15g")',

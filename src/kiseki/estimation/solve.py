@@ -142,10 +142,11 @@ def solve(observations: ObservationSet, initial: InitialState | None = None,
     if run.smoothed is not None:
         # The passes have served the smoother: their filtered moments are what is kept
         # (the predicted moments and cross covariances are two thirds of a long arc's).
-        same = realtime is result
-        result = result.filtered_only()
-        realtime = result if same else None if realtime is None else realtime.filtered_only()
-    passes.clear()
+        kept = result.filtered_only()
+        if realtime is not None:
+            realtime = kept if realtime is result else realtime.filtered_only()
+        result = kept
+    passes.clear()  # the full passes go now, not after the product check below
     runs.clear()
     converged = None if run.converged is None else bool(np.all(run.converged))
     if converged is False:

@@ -473,12 +473,8 @@ class _TdmReader(KvnReader):
             return None
         if t.size > 1 and not np.all(np.diff(t.jd1) + np.diff(t.jd2) > 0.0):
             return None
-        return TdmSegment(
-            participant=meta["PARTICIPANT_1"], angle_type=angle_type,
-            reference_frame=meta.get("REFERENCE_FRAME") if angle_type == "RADEC" else None,
-            time_system=time_system, epochs=t, angle_1_deg=v1, angle_2_deg=v2,
-            lines=block.number + step * np.arange(len(epochs)), metadata=dict(meta),
-            source=self.source)
+        return self._built(meta, angle_type, time_system, t, v1, v2,
+                           block.number + step * np.arange(len(epochs)))
 
     def _unpaired(self, rec: _Record) -> InputError:
         other = "ANGLE_2" if rec.keyword == "ANGLE_1" else "ANGLE_1"
@@ -515,19 +511,21 @@ class _TdmReader(KvnReader):
         lines = [a1.line for a1, _ in points]
         epochs = epochs_to_utc([a1.epoch for a1, _ in points], time_system,
                                source=self.source, lines=lines, field="ANGLE_1")
+        return self._built(
+            meta, angle_type, time_system, epochs,
+            np.array([a1.value for a1, _ in points], dtype=float),
+            None if points[0][1] is None else np.array([a2.value for _, a2 in points],
+                                                       dtype=float),
+            np.array(lines, dtype=int))
+
+    def _built(self, meta: dict[str, str], angle_type: str, time_system: str, epochs: Time,
+               angle_1_deg, angle_2_deg, lines) -> TdmSegment:
+        """The segment of a data block, read at once or line by line."""
         return TdmSegment(
-            participant=meta["PARTICIPANT_1"],
-            angle_type=angle_type,
+            participant=meta["PARTICIPANT_1"], angle_type=angle_type,
             reference_frame=meta.get("REFERENCE_FRAME") if angle_type == "RADEC" else None,
-            time_system=time_system,
-            epochs=epochs,
-            angle_1_deg=np.array([a1.value for a1, _ in points], dtype=float),
-            angle_2_deg=None if points[0][1] is None
-            else np.array([a2.value for _, a2 in points], dtype=float),
-            lines=np.array(lines, dtype=int),
-            metadata=dict(meta),
-            source=self.source,
-        )
+            time_system=time_system, epochs=epochs, angle_1_deg=angle_1_deg,
+            angle_2_deg=angle_2_deg, lines=lines, metadata=dict(meta), source=self.source)
 
 
 def tdm_declared_span(seg: TdmSegment) -> tuple[Time | None, Time | None]:
