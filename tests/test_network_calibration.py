@@ -111,3 +111,56 @@ def test_every_network_figure_has_a_source():
     for name, acc in NETWORK_ACCURACY.items():
         assert acc.arcsec > 0 and acc.source, name
     assert systematic.DEFAULT_ACCURACY_ARCSEC == DEFAULT_ACCURACY.arcsec
+
+
+def _posterior(rng, scale2, prior_var, r):
+    """A bias drawn from N(0, scale2 * prior_var I), measured with covariance ``r``, and its
+    posterior (mean, covariance) under the prior N(0, prior_var I)."""
+    b = rng.normal(0.0, np.sqrt(scale2 * prior_var), 2)
+    y = rng.multivariate_normal(b, r)
+    p = np.linalg.inv(np.eye(2) / prior_var + np.linalg.inv(r))
+    return p @ np.linalg.solve(r, y), p
+
+
+def test_the_datas_scale_is_the_marginal_likelihoods_maximum():
+    """Against scipy's multivariate normal: the data's own estimate of the bias (its
+    information ``J = P^-1 - I / prior``, estimate ``J^-1 P^-1 b``) has the covariance
+    ``q g I + J^-1``; the scale returned is where that density peaks on a fine grid
+    (0.2 % steps: within 0.5 %) and the likelihood ratio is the density's (to 1e-6)."""
+    from scipy.stats import multivariate_normal
+
+    rng = np.random.default_rng(3)
+    q0, prior_var = 1.0, 1.3  # the prior at the point has walked 30 % past the start's
+    b, p = _posterior(rng, 30.0, prior_var, np.array([[0.4, 0.1], [0.1, 2.0]]))
+    q, lr = systematic.prior_scale(b, p, q0, prior_var, q_max=1e6)
+    j = np.linalg.inv(p) - np.eye(2) / prior_var
+    z = np.linalg.solve(j, np.linalg.inv(p) @ b)
+
+    def log_density(qq):
+        return multivariate_normal.logpdf(z, np.zeros(2), qq * prior_var / q0 * np.eye(2)
+                                          + np.linalg.inv(j))
+
+    grid = np.exp(np.linspace(0.0, 8.0, 4001))
+    peak = grid[np.argmax([log_density(g) for g in grid])]
+    assert q == pytest.approx(peak, rel=0.005)
+    assert lr == pytest.approx(2.0 * (log_density(q) - log_density(q0)), abs=1e-6)
+
+
+def test_a_right_prior_is_rarely_called_contradicted_and_a_wrong_one_is_seen():
+    """Biases drawn from the prior itself: the likelihood ratio passes the chi-square(1)
+    99 % line in 0.1-0.4 % of 4000 draws (measured, three noise shapes; the bound q >= q0
+    halves chi-square's 1 %), asserted under 1 %; drawn ten times wider on the sky (100 in
+    variance), the scale is raised in most draws (measured 72-92 % of 400: one sample of
+    the bias, so a draw that happens to lie near zero in the directions measured is not
+    seen; asserted over 60 %). A direction the data hardly fix says nothing: (q0, 0)."""
+    rng = np.random.default_rng(1)
+    q0, prior_var = 1.0, 1.3
+    for r in (np.diag([0.3, 5.0]), np.diag([0.5, 0.5]), np.array([[0.4, 0.1], [0.1, 50.0]])):
+        lr = [systematic.prior_scale(*_posterior(rng, 1.0, prior_var, r), q0, prior_var,
+                                     q_max=1e6)[1] for _ in range(4000)]
+        assert np.mean(np.array(lr) > systematic.CONTRADICTED_LR) < 0.01
+        wide = [systematic.prior_scale(*_posterior(rng, 100.0, prior_var, r), q0, prior_var,
+                                       q_max=1e6)[1] for _ in range(400)]
+        assert np.mean(np.array(wide) > systematic.CONTRADICTED_LR) > 0.6
+    b, p = _posterior(rng, 100.0, prior_var, np.diag([1e3, 1e3]))  # information 0.0013
+    assert systematic.prior_scale(b, p, q0, prior_var, q_max=1e6) == (q0, 0.0)

@@ -32,6 +32,18 @@ of its network (:data:`NETWORK_ACCURACY`, by the network the file names: a GFE `
 a CMN INF file), or :data:`DEFAULT_ACCURACY_ARCSEC` for a network without a published
 figure here, on the sky (1/sqrt(2) of it per component), walking as above. The residual
 sigma is then the white part alone (the bias takes the smooth part out of the residuals).
+A network's figure is a typical camera's, and a camera may be far worse (issue 20: one
+without per-point errors 0.1-0.5 deg off; its clock offset then takes the part of the
+error along the track, which a clock cannot tell from a pointing error, and is 5 of its
+sigmas wrong). So the data may contradict it (:func:`data_accuracy`): after the solve, the
+camera's smoothed bias and its covariance give the maximum-likelihood scale of its prior
+(type-II, on the directions the data fix: across the track), and where the likelihood
+ratio over the network's figure passes chi-square(1)'s 99 % (:data:`CONTRADICTED_LR`) the
+camera is solved again with the scale its data say, and warned about. The along-track
+part, which its clock takes, then has the same prior as the part across the track that
+was measured: the calibration error is isotropic on the sky. It is the camera's own data
+and the others' of the same solve: a cross-validation's solve without a camera finds it
+again without that camera.
 
 Which cameras carry one (``pointing_bias``): by default (``"auto"``) those whose network
 file gives both its station and its per-point errors (DFN / GFE ECSV: a fireball network's
@@ -144,3 +156,94 @@ def pointing_priors(obs: ObservationSet, columns, accuracy_rad=None
         sigma[sid] = s
         walk[sid] = s / np.sqrt(span)
     return sigma, walk
+
+
+#: The likelihood ratio (chi-square with 1 degree of freedom, 99 %) beyond which a camera's
+#: own data contradict the calibration accuracy its network is taken to have.
+CONTRADICTED_LR = 6.635
+#: The least information the data must carry on a direction of the bias (as a share of the
+#: prior's, ``1 / prior variance``) for its estimate there to count: one the prior holds
+#: nearly alone is the linearisation's more than the data's (the CMN event's two cameras,
+#: whose smoothed biases sit at 5-6 prior sigma with the prior's variance unreduced,
+#: 0.08 of it, the smoother not converging).
+MIN_INFORMATION = 0.5
+#: The largest calibration error (rad on the sky per component) a scale is fitted up to:
+#: beyond a degree the camera is not measuring this object.
+MAX_SCALE_RAD = np.radians(1.0)
+
+
+def _scale_loglik(q: float, j: np.ndarray, y: np.ndarray, g: float) -> float:
+    """The marginal log-likelihood (constants dropped) of a bias prior variance ``q`` per
+    component from the data's information ``j`` (eigenvalues) and its projections ``y``
+    (of ``P^-1 b``) on the eigenvectors; ``g`` scales ``q`` to the prior variance at the
+    point (its walk since the start)."""
+    keep = j > 0.0
+    jk, yk = j[keep], y[keep]
+    a = 1.0 + q * g * jk
+    return float(-0.5 * np.sum(np.log(a) + yk**2 / (jk * a)))
+
+
+def data_accuracy(est, sensor_ids) -> dict[str, tuple[float, float]]:
+    """For each camera in ``sensor_ids`` that carries a pointing bias in ``est`` and kept a
+    point: the calibration accuracy its own data say (rad on the sky: the maximum-likelihood
+    prior scale, never below the prior used) and the likelihood ratio of that scale over
+    the prior's (2 ln; chi-square with 1 degree of freedom where the prior is right).
+
+    The smoothed bias ``b`` at the camera's first kept point, with its covariance ``P``,
+    is the prior (variance ``s0^2`` per component, walked since the start) updated by the
+    data; the data's own information is ``J = P^-1 - I / prior`` and their estimate
+    ``J^-1 P^-1 b``, which has the covariance ``s^2 I + J^-1`` for a prior of ``s``: the
+    marginal likelihood of ``s`` (type-II maximum likelihood, a Gaussian in the linearised
+    fit). A direction the data do not fix (``J`` near zero: a bias along the track, which a
+    clock offset can take) says nothing of ``s``; one they fix does."""
+    from kiseki.estimation.model import GATED
+
+    obs = est.observations
+    reg = est.model.config.parameters
+    ids = [s.id for s in obs.sensors]
+    pointings = reg.pointings()
+    out = {}
+    for sid in sensor_ids:
+        par = pointings.get(sid)
+        if par is None or sid not in ids:
+            continue
+        col = ids.index(sid)
+        kept = np.flatnonzero(obs.valid[:, col] & (est.result.status[:, col] != GATED))
+        if kept.size == 0:
+            continue
+        k = int(kept[0])
+        i = reg.index(par.name)
+        s0 = float(par.prior_sigma)
+        prior_k = s0**2 + float(par.walk) ** 2 * float(obs.t_s[k] - obs.t_s[0])
+        try:
+            q, lr = prior_scale(est.x[k, i:i + 2], est.p[k, i:i + 2, i:i + 2], s0**2, prior_k)
+        except np.linalg.LinAlgError:
+            continue
+        out[sid] = (float(np.sqrt(q) / PRIOR_FRACTION), lr)
+    return out
+
+
+def prior_scale(b: np.ndarray, p: np.ndarray, q0: float, prior_var: float,
+                q_max: float = MAX_SCALE_RAD**2) -> tuple[float, float]:
+    """The maximum-likelihood prior variance per component ``q >= q0`` of a bias whose
+    posterior is ``b`` ``(n,)`` with covariance ``p`` ``(n, n)`` under a prior ``N(0,
+    prior_var I)`` (``prior_var`` being ``q0`` walked to the point: ``q`` scales it), and
+    the likelihood ratio ``2 (ln L(q) - ln L(q0))``. Raises ``LinAlgError`` for a singular
+    ``p``. ``q`` is sought up to ``q_max``. Directions where the data's information is under :data:`MIN_INFORMATION` of the
+    prior's are left out; with none left, ``(q0, 0)``."""
+    from scipy.optimize import minimize_scalar
+
+    p_inv = np.linalg.inv(p)
+    info = p_inv - np.eye(b.size) / prior_var
+    j, v = np.linalg.eigh(0.5 * (info + info.T))
+    j = np.where(j * prior_var >= MIN_INFORMATION, j, 0.0)
+    if not np.any(j > 0.0):
+        return q0, 0.0
+    y = v.T @ (p_inv @ b)
+    g = prior_var / q0
+    at_prior = _scale_loglik(q0, j, y, g)
+    best = minimize_scalar(lambda u: -_scale_loglik(np.exp(u), j, y, g),
+                           bounds=(np.log(q0), np.log(max(q_max, q0))),
+                           method="bounded")
+    q = float(np.exp(best.x))
+    return q, max(2.0 * (-float(best.fun) - at_prior), 0.0)
