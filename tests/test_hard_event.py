@@ -17,6 +17,7 @@ import pytest
 from kiseki.errors import InputError
 from kiseki.estimation.clocks import synchronise
 from kiseki.estimation.initial import initial_state_from_lines
+from kiseki.estimation.systematic import PRIOR_FRACTION
 from kiseki.frames import EarthRotation
 from kiseki.io.formats import read_measurement_files
 from kiseki.simulation_fireball import (
@@ -207,3 +208,35 @@ def test_an_uncalibrated_cameras_offset_is_also_fitted_beside_its_pointing_error
     assert sigma < 0.5 * prior_alone
     for sid in ("DE000A", "FRST01"):
         assert np.isnan(search.pointing_sigma_s[search.sensors.index(sid)])
+
+
+def test_a_camera_whose_data_contradict_its_networks_accuracy_carries_what_they_say(tmp_path):
+    """Seed 22, estimated as ``kiseki estimate`` would: CAMS (no per-point errors) is 0.2
+    deg (720") off where kiseki takes its network's 60". With that prior its smoothed bias
+    sat at 225-292" (5-7 of the prior's sigma) and its clock offset took the rest: -36.0 +-
+    6.6 ms from its mean timing error (5.5 sigma; 7 of 50 seeds outside 3 sigma). Its own
+    data now put its calibration at 377" (likelihood ratio 37 against the 60"), it is
+    solved again with that, warned about, and its offset is -25.4 +- 16.0 ms (1.6 sigma).
+    The other uncalibrated cameras' data agree with the 60" (ratio 0.0 and 0.3): kept."""
+    from kiseki.estimation.solve import solve_series
+    from kiseki.products.estimate import clock_offsets, pointing_biases
+
+    ev = simulate_hard_event(seed=22)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the files' faults, named by the tests above
+        series = read_measurement_files(write_five_network_event(ev, tmp_path))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        est = solve_series(series)
+    said = [str(w.message) for w in caught if "its own data put" in str(w.message)]
+    assert len(said) == 1 and "'CAMS0451'" in said[0] and "'AMS77'" not in said[0], said
+    biases = pointing_biases(est)
+    assert biases["CAMS0451"]["prior_from"].startswith("the camera's own data")
+    three_hundred = 300.0  # measured 377" on the sky (a one-sample estimate of 720")
+    assert biases["CAMS0451"]["prior_sigma_arcsec"] / PRIOR_FRACTION > three_hundred
+    for sid in ("UKF_MUC01", "AMS77"):
+        assert "network accuracy" in biases[sid]["prior_from"]
+    truth = ev.mean_timing_error_s()
+    c = clock_offsets(est)
+    err = c["CAMS0451"]["offset_s"] - (truth["CAMS0451"] - truth[c["reference"]])
+    assert abs(err) <= 3.0 * c["CAMS0451"]["sigma_s"], (err, c["CAMS0451"]["sigma_s"])

@@ -600,6 +600,21 @@ MUTATIONS: tuple[Mutation, ...] = (
        "            _, pending = await asyncio.wait(pending)\n",
        "tests/test_live_service.py", "the shutdown cancels its loops once and waits: a loop "
        "whose cancellation was swallowed (Python 3.11's wait_for) holds it for ever"),
+    _m("data_scale_prior_information_kept", "estimation/systematic.py",
+       "    info = p_inv - np.eye(b.size) / prior_var\n", "    info = p_inv\n",
+       "tests/test_network_calibration.py",
+       "the data's information on a bias taken as the posterior's, the prior's counted as data"),
+    _m("contradicted_accuracy_test_inverted", "estimation/solve.py",
+       "             if lr > CONTRADICTED_LR}", "             if lr <= CONTRADICTED_LR}",
+       "tests/test_hard_event.py",
+       "every uncalibrated camera whose data agree with its network's accuracy given the "
+       "data's scale instead, and the one they contradict kept at the network's"),
+    _m("uninformative_bias_direction_counted", "estimation/systematic.py",
+       "    j = np.where(j * prior_var >= MIN_INFORMATION, j, 0.0)\n",
+       "    j = np.where(j > 0.0, j, 0.0)\n",
+       "tests/test_network_calibration.py",
+       "a direction of a bias the data hardly fix (the CMN event's) read as evidence of its "
+       "scale"),
 )
 
 

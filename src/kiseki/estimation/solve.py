@@ -31,7 +31,13 @@ from kiseki.estimation.parameters import POINTING, ParameterRegistry, default_pa
 from kiseki.estimation.registry import EstimatorRun, get_estimators, run_estimators
 from kiseki.estimation.sequential import FilterResult
 from kiseki.estimation.smoother import SmootherResult, without_prior
-from kiseki.estimation.systematic import network_accuracy, pointing_columns, pointing_priors
+from kiseki.estimation.systematic import (
+    CONTRADICTED_LR,
+    data_accuracy,
+    network_accuracy,
+    pointing_columns,
+    pointing_priors,
+)
 from kiseki.frames import itrs_to_geodetic
 from kiseki.ingest import ingest
 from kiseki.measurements import ARCSEC_PER_RAD
@@ -405,6 +411,7 @@ def solve_series(series, sensors=(), initial=None, vehicle=None,
     given_ids = [s.id for s in sensors or ()]
     columns = unknown_noise_columns(obs, used, given_ids)
     base = config
+    raised: dict[str, tuple[float, float]] = {}  # the data's accuracy (rad), its LR
 
     def configure(columns):
         """The config with each biased camera's pointing prior, and where it came from."""
@@ -424,6 +431,11 @@ def solve_series(series, sensors=(), initial=None, vehicle=None,
                 accuracy[sid] = acc.arcsec / ARCSEC_PER_RAD
                 origin[sid] = f"{name or 'unnamed'} network accuracy {acc.arcsec:g}\" " \
                               f"({acc.source})"
+                if sid in raised:
+                    accuracy[sid], lr = raised[sid]
+                    origin[sid] = (f"the camera's own data: {accuracy[sid] * ARCSEC_PER_RAD:.0f}"
+                                   f"\" (likelihood ratio {lr:.1f} against the "
+                                   f"{origin[sid]})")
             else:
                 origin[sid] = "the camera's median per-point error"
         sigma, walk = pointing_priors(obs, biased, accuracy)
@@ -452,6 +464,20 @@ def solve_series(series, sensors=(), initial=None, vehicle=None,
             + ": the sensors file's sigma is not these cameras' noise, so their sigmas "
               "come from their residuals", stacklevel=2)
         columns = sorted(columns + bad)
+        est, noise, run, config, origin = solve_noise(columns)
+    # A camera whose calibration nothing states takes its network's accuracy, unless its own
+    # data contradict it (systematic.data_accuracy): then it is solved again with the
+    # accuracy they say (issue 20's hard event: CAMS's 0.2 deg against the 60" assumed).
+    stated = [sid for sid, why in origin.items() if "network accuracy" in why]
+    found = {sid: (acc, lr) for sid, (acc, lr) in data_accuracy(est, stated).items()
+             if lr > CONTRADICTED_LR}
+    if found:
+        warnings.warn("; ".join(
+            f"camera '{sid}': its own data put its calibration error at "
+            f"{acc * ARCSEC_PER_RAD:.0f}\" against the {origin[sid].split(' (')[0]} "
+            f"(likelihood ratio {lr:.1f})" for sid, (acc, lr) in found.items())
+            + ": its pointing bias is carried at that size", stacklevel=2)
+        raised.update(found)
         est, noise, run, config, origin = solve_noise(columns)
     white_est = None
     if formal and config.parameters.pointings():
