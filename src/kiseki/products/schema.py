@@ -342,9 +342,11 @@ ESTIMATE: tuple[Line, ...] = HEADER + (
      "(kiseki.estimation.systematic)"),
     ("pointing_bias.<camera>.prior_sigma_arcsec", "arcsec", "on the sky", "the bias's prior "
      "1-sigma per component: the camera's median per-point sigma, or (no per-point errors "
-     "in its file) its network's calibration accuracy, over sqrt(2)"),
+     "in its file) its network's calibration accuracy, or the accuracy the camera's own "
+     "data say where they contradict the network's, over sqrt(2)"),
     ("pointing_bias.<camera>.prior_from", "text", "-", "where the prior comes from (the "
-     "per-point errors, or the network's accuracy and its source)"),
+     "per-point errors; the network's accuracy and its source; or the camera's own data, "
+     "with the likelihood ratio against the network's)"),
     ("pointing_bias.<camera>.walk_arcsec_per_sqrt_second", "arcsec/sqrt(s)", "on the sky", "its "
      "random walk (adds the prior's variance again over the camera's span)"),
     ("pointing_bias.<camera>.<end>.x_arcsec", "arcsec", "GCRS (along RA cos Dec)", "the "
