@@ -168,3 +168,33 @@ def test_estimate_runs_the_cmn_event_with_nothing_else(tmp_path):
     assert ph["camera_differences_mag"]["APO - KOP"] > 2.0
     assert dy["determined"] and ph["mass_kg"] < dy["mass_p16_kg"]
     assert "LOWER BOUND" in (out / "report.txt").read_text()
+
+
+def test_a_sensors_files_sigma_leaves_a_network_cameras_calibration_in():
+    """Issue 20's check, the CMN event with each station's sigma given by hand at 60":
+    the stations' files name their network (CMN) and give no per-point errors, so they
+    keep CMN's calibration as a pointing bias beside the given white sigma. Without it
+    (the sensors file's sigma the whole error, main before 2026-12-25) APO held to 60" of
+    white noise pulled the two-station solution to 6.45 +- 0.43 km/s, 11.8 combined sigma
+    from the run without a sensors file (12.12 +- 0.21); with it 12.65 +- 0.19 km/s, +1.9
+    (`benchmarks/cmn_given_sigmas.py`: the iterated smoother does not converge on this
+    event, so the answer moves with any weight; 120" gives +0.1). Asserted: the bias's
+    prior is CMN's and the speed within 3 combined sigma."""
+    from dataclasses import replace
+
+    from kiseki.apps.estimate import estimate_files
+    from kiseki.products.estimate import derive, pointing_biases
+
+    files = [APO, KOP]
+    runs = []
+    for sensors in ((), tuple(replace(read_cmn(f).sensor, sigma_arcsec=60.0) for f in files)):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the smoother's passes, KOP's contradiction
+            est = estimate_files(sensors, None, None, files)
+            runs.append((est, derive(est, None, "test").summary["fireball"]))
+    given, fireball = runs[1]
+    apo = pointing_biases(given)["APO"]
+    assert apo["prior_from"].startswith("CMN network accuracy 60")
+    (v, s), (v0, s0) = ((f["speed_initial_m_s"]["value"], f["speed_initial_m_s"]["sigma"])
+                        for f in (fireball, runs[0][1]))
+    assert abs(v - v0) <= 3.0 * np.hypot(s, s0), (v, s, v0, s0)

@@ -53,6 +53,9 @@ def test_the_network_is_the_one_the_file_names(five):
 
 
 def test_auto_gives_cameras_without_errors_a_bias_and_a_sensors_file_none(five):
+    """A network's camera keeps its calibration whoever states its white sigma; a camera
+    whose file names no network and whose sigma a sensors file gives (a campaign's own
+    instrument) carries a bias only when asked."""
     obs, used = five
     ids = [s.id for s in obs.sensors]
     unknown = noise.unknown_noise_columns(obs, used)
@@ -60,10 +63,17 @@ def test_auto_gives_cameras_without_errors_a_bias_and_a_sensors_file_none(five):
     auto = pointing_columns(obs, used, unknown, "auto")
     assert sorted(ids[j] for j in auto) == sorted(ids)  # errors in the file, or none
     assert pointing_columns(obs, used, unknown, False) == []
-    # Given by a sensors file (not unknown, no errors in the file): a bias only when asked.
+    # Given by a sensors file (not unknown, no errors in the file), its file naming its
+    # network: still carried.
     given = [j for j in unknown if ids[j] != "AMS77"]
-    assert ids.index("AMS77") not in pointing_columns(obs, used, given, "auto")
-    assert ids.index("AMS77") in pointing_columns(obs, used, given, True)
+    assert network_accuracy([a for a in used if a.sensor_id == "AMS77"])[0] is not None
+    assert ids.index("AMS77") in pointing_columns(obs, used, given, "auto")
+    # The same camera with no network named: a bias only when asked.
+    unnamed = [replace(a, metadata={k: v for k, v in (a.metadata or {}).items()
+                                    if k not in ("network", "origin")})
+               if a.sensor_id == "AMS77" else a for a in used]
+    assert ids.index("AMS77") not in pointing_columns(obs, unnamed, given, "auto")
+    assert ids.index("AMS77") in pointing_columns(obs, unnamed, given, True)
 
 
 def test_the_prior_is_the_network_accuracy_whatever_the_sigma(five):

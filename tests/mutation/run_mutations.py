@@ -615,6 +615,12 @@ MUTATIONS: tuple[Mutation, ...] = (
        "tests/test_network_calibration.py",
        "a direction of a bias the data hardly fix (the CMN event's) read as evidence of its "
        "scale"),
+    _m("sensors_file_sigma_drops_network_calibration", "estimation/systematic.py",
+       "a.sensor is not None and a.sigma_arcsec is not None for a in mine) and not (",
+       "a.sensor is not None and a.sigma_arcsec is not None for a in mine) and (",
+       "tests/test_cmn.py",
+       "a network's camera whose white sigma a sensors file gives loses its calibration "
+       "(the CMN event given 60\": 12 combined sigma off the run without)"),
 )
 
 

@@ -37,6 +37,7 @@ from kiseki.estimation.systematic import (
     network_accuracy,
     pointing_columns,
     pointing_priors,
+    uncalibrated,
 )
 from kiseki.frames import itrs_to_geodetic
 from kiseki.ingest import ingest
@@ -426,8 +427,11 @@ def solve_series(series, sensors=(), initial=None, vehicle=None,
         accuracy, origin = {}, {}
         for j in biased:
             sid = obs.sensors[j].id
-            if j in columns:  # no per-point errors: the network's accuracy, not the fit's
-                name, acc = network_accuracy([a for a in used if a.sensor_id == sid])
+            mine = [a for a in used if a.sensor_id == sid]
+            # No per-point errors in its files (its sigma from its residuals, or a sensors
+            # file's for a network's camera): the network's accuracy, not the fit's.
+            if j in columns or (pointing_bias == "auto" and uncalibrated(mine)):
+                name, acc = network_accuracy(mine)
                 accuracy[sid] = acc.arcsec / ARCSEC_PER_RAD
                 origin[sid] = f"{name or 'unnamed'} network accuracy {acc.arcsec:g}\" " \
                               f"({acc.source})"

@@ -47,10 +47,13 @@ again without that camera.
 
 Which cameras carry one (``pointing_bias``): by default (``"auto"``) those whose network
 file gives both its station and its per-point errors (DFN / GFE ECSV: a fireball network's
-calibrated cameras), and those whose sigma comes from their residuals (the network's
-accuracy as the prior). A sensors file's sigma is the user's own statement of a camera's
-error (a campaign's instruments, a simulation, the live service's stations): a bias there
-only on request (``True``). Bearings (an aircraft's tracker) carry none.
+calibrated cameras), those whose sigma comes from their residuals, and those whose file
+names a network and gives no per-point errors whatever gives their sigma (the network's
+accuracy as the prior: a sensors file that states a network camera's white sigma does not
+calibrate it). A sensors file's sigma for a camera whose file names no network is the
+user's own statement of its whole error (a campaign's instruments, a simulation, the live
+service's stations): a bias there only on request (``True``). Bearings (an aircraft's
+tracker) carry none.
 """
 
 from __future__ import annotations
@@ -118,7 +121,11 @@ def pointing_columns(obs: ObservationSet, series, unknown_noise, choice) -> list
     """The camera columns of ``obs`` that carry a pointing bias for ``choice`` (``"auto"``,
     ``True`` or ``False``): never bearings; the ``unknown_noise`` columns (sigmas from
     residuals) unless ``False``; for ``"auto"`` else only cameras whose file (``series``, as
-    read) gives its station and its per-point errors (``True``: a sensors file's too)."""
+    read) gives its station and its per-point errors, and cameras whose file names a
+    network (:func:`network_accuracy`) and gives no per-point errors, whatever gives their
+    sigma (a network's camera keeps its calibration when a sensors file states its white
+    sigma; the CMN event given 60": -11.8 combined sigma without it, +2.1 with); ``True``:
+    every camera, a sensors file's too."""
     if choice not in ("auto", True, False):
         raise InputError(f"must be auto, on or off, got {choice!r}", field="--pointing-bias")
     if choice is False:
@@ -130,10 +137,17 @@ def pointing_columns(obs: ObservationSet, series, unknown_noise, choice) -> list
             continue
         mine = [a for a in series if a.sensor_id == sensor.id]
         if choice == "auto" and j not in unknown_noise and not any(
-                a.sensor is not None and a.sigma_arcsec is not None for a in mine):
+                a.sensor is not None and a.sigma_arcsec is not None for a in mine) and not (
+                uncalibrated(mine) and network_accuracy(mine)[0] is not None):
             continue
         out.append(j)
     return out
+
+
+def uncalibrated(series) -> bool:
+    """Whether a camera's ``series`` (as read) give no per-point errors: its calibration is
+    then its network's accuracy (or what its own data say), not its files'."""
+    return not any(a.sigma_arcsec is not None for a in series)
 
 
 def pointing_priors(obs: ObservationSet, columns, accuracy_rad=None
@@ -229,8 +243,8 @@ def prior_scale(b: np.ndarray, p: np.ndarray, q0: float, prior_var: float,
     posterior is ``b`` ``(n,)`` with covariance ``p`` ``(n, n)`` under a prior ``N(0,
     prior_var I)`` (``prior_var`` being ``q0`` walked to the point: ``q`` scales it), and
     the likelihood ratio ``2 (ln L(q) - ln L(q0))``. Raises ``LinAlgError`` for a singular
-    ``p``. ``q`` is sought up to ``q_max``. Directions where the data's information is under :data:`MIN_INFORMATION` of the
-    prior's are left out; with none left, ``(q0, 0)``."""
+    ``p``. ``q`` is sought up to ``q_max``. Directions where the data's information is
+    under :data:`MIN_INFORMATION` of the prior's are left out; with none left, ``(q0, 0)``."""
     from scipy.optimize import minimize_scalar
 
     p_inv = np.linalg.inv(p)
