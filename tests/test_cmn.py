@@ -176,10 +176,11 @@ def test_a_sensors_files_sigma_leaves_a_network_cameras_calibration_in():
     keep CMN's calibration as a pointing bias beside the given white sigma. Without it
     (the sensors file's sigma the whole error, main before 2026-12-25) APO held to 60" of
     white noise pulled the two-station solution to 6.45 +- 0.43 km/s, 11.8 combined sigma
-    from the run without a sensors file (12.12 +- 0.21); with it 12.65 +- 0.19 km/s, +1.9
-    (`benchmarks/cmn_given_sigmas.py`: the iterated smoother does not converge on this
-    event, so the answer moves with any weight; 120" gives +0.1). Asserted: the bias's
-    prior is CMN's and the speed within 3 combined sigma."""
+    from the run without a sensors file (12.12 +- 0.21); with it 12.65 km/s, +1.9 against
+    its formal +- 0.19 km/s. The iterated smoother does not converge on this run (its
+    passes wander from 8.3 to 14.4 km/s), so its covariance is widened by the last passes'
+    spread: +- 4.3 km/s, +0.1 combined sigma (`benchmarks/cmn_given_sigmas.py`). Asserted:
+    the bias's prior is CMN's and the speed within 3 combined sigma."""
     from dataclasses import replace
 
     from kiseki.apps.estimate import estimate_files
@@ -198,3 +199,6 @@ def test_a_sensors_files_sigma_leaves_a_network_cameras_calibration_in():
     (v, s), (v0, s0) = ((f["speed_initial_m_s"]["value"], f["speed_initial_m_s"]["sigma"])
                         for f in (fireball, runs[0][1]))
     assert abs(v - v0) <= 3.0 * np.hypot(s, s0), (v, s, v0, s0)
+    if not given.smoother_converged:  # its passes wander by km/s: the sigma says so
+        one_km_s = 1000.0  # measured 4300 m/s (the formal part 193)
+        assert s > one_km_s

@@ -16,6 +16,7 @@ import kiseki
 from kiseki.apps.simulate import simulate_files
 from kiseki.cli import main
 from kiseki.errors import InputError, NumericalError
+from kiseki.estimation import smoother as smoother_module
 from kiseki.estimation import solve as solve_module
 from kiseki.estimation.ekf import run_ekf
 from kiseki.estimation.health import (
@@ -127,6 +128,23 @@ def test_iterated_smoother_on_the_low_arc(low_arc):
     it = iterated_smooth(case.model, case.observations, case.initial, first=res)
     assert np.all(it.converged) and np.all(np.isfinite(it.smoothed.x))
     assert np.all(diagnose(it.smoothed.p) == "")
+    assert it.spread is None  # converged: nothing widened
+
+
+def test_an_unconverged_iterations_spread_is_its_last_passes_covariance():
+    """Passes that cycle between two states a, b, a (the CMN event's gate cycle): the
+    spread is numpy's sample covariance of the three (Delta^2 / 3 along the difference,
+    whatever else), zero for a run of the batch that converged, none when all did."""
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(2, 4, 3))  # two runs, four epochs, three state components
+    b = a + rng.normal(size=a.shape)
+    converged = np.array([False, True])
+    got = smoother_module.pass_spread([b, a, b, a], converged)  # the last three count
+    for k in range(4):
+        want = np.cov(np.stack([a[0, k], b[0, k], a[0, k]]), rowvar=False)
+        np.testing.assert_allclose(got[0, k], want, rtol=1e-12, atol=1e-15)
+    assert np.all(got[1] == 0.0)
+    assert smoother_module.pass_spread([a, b], np.array([True, True])) is None
 
 
 @pytest.fixture(scope="module")

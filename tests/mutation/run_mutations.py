@@ -621,6 +621,17 @@ MUTATIONS: tuple[Mutation, ...] = (
        "tests/test_cmn.py",
        "a network's camera whose white sigma a sensors file gives loses its calibration "
        "(the CMN event given 60\": 12 combined sigma off the run without)"),
+    _m("unconverged_spread_not_applied", "estimation/solve.py",
+       "            smoothed = replace(smoothed, p=smoothed.p + run.spread)",
+       "            smoothed = replace(smoothed, p=smoothed.p)",
+       "tests/test_cmn.py",
+       "an iterated smoother that stopped unconverged reports its last pass's sigma, not "
+       "the passes' wandering (the CMN event given 60\": +- 0.19 km/s where its passes span "
+       "8.3 to 14.4)"),
+    _m("pass_spread_population", "estimation/smoother.py",
+       "    cov = np.einsum(\"p...i,p...j->...ij\", dev, dev) / (stack.shape[0] - 1)",
+       "    cov = np.einsum(\"p...i,p...j->...ij\", dev, dev) / stack.shape[0]",
+       "tests/test_numerics.py", "the passes' spread divided by their number, not one less"),
 )
 
 

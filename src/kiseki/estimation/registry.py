@@ -45,6 +45,7 @@ class EstimatorRun:
     iterations: int = 0
     converged: np.ndarray | None = None
     last_change_sigma: np.ndarray | None = None
+    spread: np.ndarray | None = None  # an unconverged iteration's (smoother.pass_spread)
 
 
 @dataclass(frozen=True)
@@ -81,7 +82,7 @@ def _iterated(model, obs, initial, base, progress=None) -> EstimatorRun:
     sm = it.smoothed
     return EstimatorRun("iterated_smoother", sm.x, sm.p,
                         base.seconds + time.perf_counter() - t0, it.result, sm, it.iterations,
-                        it.converged, it.last_change_sigma)
+                        it.converged, it.last_change_sigma, it.spread)
 
 
 def _batch(model, obs, initial, base, progress=None) -> EstimatorRun:

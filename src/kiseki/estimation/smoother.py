@@ -281,6 +281,29 @@ class IteratedSmoothing:
     iterations: int
     converged: np.ndarray
     last_change_sigma: np.ndarray
+    #: ``(..., K, n, n)``: the covariance of the last :data:`SPREAD_PASSES` passes' smoothed
+    #: states about their mean, for runs that did not converge (zero for those that did);
+    #: ``None`` when every run converged.
+    spread: np.ndarray | None = None
+
+
+#: How many of the last passes an unconverged iteration's spread is taken over.
+SPREAD_PASSES = 3
+
+
+def pass_spread(states, converged: np.ndarray) -> np.ndarray | None:
+    """The sample covariance ``(..., K, n, n)`` of the smoothed states of the last passes
+    (``states``: a list of ``(..., K, n)``) for the runs not ``converged`` (zero for the
+    rest); ``None`` when every run converged or fewer than two passes are given. Where the
+    passes stop without settling (a cycle of gate decisions: the CMN event's speed at the
+    first point 12117, 11348, 12117, 11348 m/s over passes 8-11 against a sigma of 206),
+    the answer is only known to within their wandering: the spread says how far."""
+    if np.all(converged) or len(states) < 2:
+        return None
+    stack = np.stack(states[-SPREAD_PASSES:])  # (P, ..., K, n)
+    dev = stack - stack.mean(axis=0)
+    cov = np.einsum("p...i,p...j->...ij", dev, dev) / (stack.shape[0] - 1)
+    return np.where(np.asarray(converged)[..., None, None, None], 0.0, cov)
 
 
 def _smoothed_initial(result: FilterResult, smoothed: SmootherResult, x0: np.ndarray,
@@ -324,6 +347,7 @@ def iterated_smooth(model, observations, initial, first: FilterResult | None = N
     # arc are hundreds of MB); it is run again, about the same trajectory, only when the
     # next pass fails and it is the answer.
     about_before = None  # what ``result`` was linearised about (None: the first pass)
+    recent = [smoothed.x]  # the last passes' smoothed states (pass_spread)
     while done < max_iterations and not np.all(converged):
         done += 1
         status_before = result.status
@@ -346,9 +370,11 @@ def iterated_smooth(model, observations, initial, first: FilterResult | None = N
         converged = np.all(small, axis=-1) & same_gate
         change = np.max(moved / sigma, axis=-1)
         result, smoothed, about_before = new_result, new, about
+        recent = (recent + [new.x])[-SPREAD_PASSES:]
         del new_result
         x_init = _smoothed_initial(result, smoothed, initial.x, same)
-    return IteratedSmoothing(result, smoothed, x_init, done, converged, change)
+    return IteratedSmoothing(result, smoothed, x_init, done, converged, change,
+                             pass_spread(recent, converged))
 
 
 def _first_pass(model, observations, initial, first: FilterResult | None) -> FilterResult:

@@ -331,7 +331,10 @@ def solve(observations: ObservationSet, initial: InitialState | None = None,
     if converged is False:
         warnings.warn(f"the iterated smoother stopped after {run.iterations} passes before "
                       f"converging (last change {float(np.max(run.last_change_sigma)):.2g} "
-                      "sigma); the trajectory is the last pass", stacklevel=2)
+                      "sigma); the trajectory is the last pass, its covariance widened by "
+                      "the spread of the last passes", stacklevel=2)
+        if smoothed is not None and run.spread is not None:
+            smoothed = replace(smoothed, p=smoothed.p + run.spread)
     product = ("filtered", result.x, result.p) if smoothed is None else \
         ("smoothed", smoothed.x, smoothed.p)
     check_estimate(obs, [product])  # never a product with a NaN or non-PD covariance
