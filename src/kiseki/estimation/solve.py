@@ -416,6 +416,7 @@ def solve_series(series, sensors=(), initial=None, vehicle=None,
     columns = unknown_noise_columns(obs, used, given_ids)
     base = config
     raised: dict[str, tuple[float, float]] = {}  # the data's accuracy (rad), its LR
+    stated: dict[str, str] = {}  # cameras whose prior is their network's: its figure, said
 
     def configure(columns):
         """The config with each biased camera's pointing prior, and where it came from."""
@@ -435,6 +436,7 @@ def solve_series(series, sensors=(), initial=None, vehicle=None,
             # file's for a network's camera): the network's accuracy, not the fit's.
             if j in columns or (pointing_bias == "auto" and uncalibrated(mine)):
                 name, acc = network_accuracy(mine)
+                stated[sid] = f"{name or 'unnamed'} network's {acc.arcsec:g}\""
                 accuracy[sid] = acc.arcsec / ARCSEC_PER_RAD
                 origin[sid] = f"{name or 'unnamed'} network accuracy {acc.arcsec:g}\" " \
                               f"({acc.source})"
@@ -475,13 +477,12 @@ def solve_series(series, sensors=(), initial=None, vehicle=None,
     # A camera whose calibration nothing states takes its network's accuracy, unless its own
     # data contradict it (systematic.data_accuracy): then it is solved again with the
     # accuracy they say (issue 20's hard event: CAMS's 0.2 deg against the 60" assumed).
-    stated = [sid for sid, why in origin.items() if "network accuracy" in why]
-    found = {sid: (acc, lr) for sid, (acc, lr) in data_accuracy(est, stated).items()
+    found = {sid: (acc, lr) for sid, (acc, lr) in data_accuracy(est, list(stated)).items()
              if lr > CONTRADICTED_LR}
     if found:
         warnings.warn("; ".join(
             f"camera '{sid}': its own data put its calibration error at "
-            f"{acc * ARCSEC_PER_RAD:.0f}\" against the {origin[sid].split(' (')[0]} "
+            f"{acc * ARCSEC_PER_RAD:.0f}\" against the {stated[sid]} "
             f"(likelihood ratio {lr:.1f})" for sid, (acc, lr) in found.items())
             + ": its pointing bias is carried at that size", stacklevel=2)
         raised.update(found)

@@ -63,6 +63,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from kiseki.errors import InputError
+from kiseki.estimation.model import GATED
 from kiseki.observations import ObservationSet
 
 #: The command line's words for ``pointing_bias``.
@@ -210,8 +211,6 @@ def data_accuracy(est, sensor_ids) -> dict[str, tuple[float, float]]:
     marginal likelihood of ``s`` (type-II maximum likelihood, a Gaussian in the linearised
     fit). A direction the data do not fix (``J`` near zero: a bias along the track, which a
     clock offset can take) says nothing of ``s``; one they fix does."""
-    from kiseki.estimation.model import GATED
-
     obs = est.observations
     reg = est.model.config.parameters
     ids = [s.id for s in obs.sensors]
