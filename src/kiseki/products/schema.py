@@ -233,7 +233,7 @@ ESTIMATE: tuple[Line, ...] = HEADER + (
     ("trajectory", "text", "-", '"smoothed" or "filtered": which one the products give'),
     ("smoother_iterations", "count", "-", "Gauss-Newton passes of the iterated smoother"),
     ("smoother_converged", "bool", "-", "whether they converged (null: no smoother ran; "
-     "false: every covariance carries the spread of the last three passes)"),
+     "false: the smoothed covariances carry the spread of the last three passes)"),
     ("estimated_parameters", "text", "-", "the parameters estimated beside position and velocity"),
     ("atmosphere.model", "text", "-", '"exponential" (Vallado / CIRA-72 bands, the default) '
      'or "msis" (an NRLMSIS table): the density model of the estimate and of every product '
