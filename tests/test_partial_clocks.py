@@ -28,30 +28,14 @@ from kiseki.products.estimate import (
     report_text,
 )
 from kiseki.products.schema import undescribed
-from kiseki.simulation_fireball import (
-    FIVE_NETWORKS,
-    simulate_five_network_event,
-    write_five_network_event,
-)
+from kiseki.simulation_fireball import write_five_network_event
+from kiseki.simulation_hard import PARTIAL, PARTIAL_OFFSETS, partial_view_event
 
-#: Camera clock minus true UTC (s): none right; FRST01 far off and seeing only the end.
-OFFSETS = {"UKF_MUC01": 0.05, "DE000A": -0.6, "FRST01": -9.5, "AMS77": 2.0, "CAMS0451": 0.3}
-PARTIAL = "FRST01"
-#: Share of the flight (by true time) the partial camera saw: the last 15 %.
-LAST_SHARE = 0.15
+OFFSETS = PARTIAL_OFFSETS
 
 
 def _partial_event(folder, seed: int = 5):
-    cams = tuple(replace(c, clock_offset_s=OFFSETS[c.camera_id], stale_frames=0,
-                         duplicated_rows=0) for c in FIVE_NETWORKS)
-    ev = simulate_five_network_event(seed=seed, cameras=cams)
-    duration = (ev.epochs[-1] - ev.epochs[0]).to_value("s")
-    series = []
-    for c, s, true in zip(ev.cameras, ev.series, ev.true_epochs, strict=True):
-        if c.camera_id == PARTIAL:
-            s = s.take((true - ev.epochs[0]).to_value("s") >= (1 - LAST_SHARE) * duration)
-        series.append(s)
-    paths = write_five_network_event(replace(ev, series=tuple(series)), folder)
+    paths = write_five_network_event(partial_view_event(seed), folder)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return read_measurement_files(paths)

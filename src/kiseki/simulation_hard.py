@@ -36,7 +36,7 @@ five-network event (``truth_clocks.csv`` beside the truth: each camera's mean ti
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -44,6 +44,7 @@ from kiseki import _offline  # noqa: F401  (astropy offline before it is used)
 from kiseki.descent.standard_atmosphere import us76
 from kiseki.dynamics import MU_EARTH_M3_S2
 from kiseki.simulation_fireball import (
+    FIVE_NETWORKS,
     FireballEntry,
     FireballEvent,
     SimulatedCamera,
@@ -178,3 +179,33 @@ def simulate_hard_event(seed: int = 20, cameras=HARD_CAMERAS,
     """The hard event (seeded: the same numbers on every machine): the one simulation path
     with the hard cameras and the fragmenting entry."""
     return simulate_five_network_event(seed, cameras, entry or FragmentingEntry())
+
+
+#: The partial-view event's clocks (camera clock minus true UTC, s): none right, and
+#: :data:`PARTIAL` far off and seeing only the last :data:`LAST_SHARE` of the flight.
+PARTIAL_OFFSETS = {"UKF_MUC01": 0.05, "DE000A": -0.6, "FRST01": -9.5, "AMS77": 2.0,
+                   "CAMS0451": 0.3}
+PARTIAL = "FRST01"
+#: Share of the flight (by true time) the partial camera saw: the last 15 %.
+LAST_SHARE = 0.15
+
+
+def partial_view_event(seed: int = 5) -> FireballEvent:
+    """Issue 20's partial-view event: the five-network fireball with no clock right
+    (:data:`PARTIAL_OFFSETS`) and :data:`PARTIAL`'s rows cut to the last
+    :data:`LAST_SHARE` of the flight (its true epochs and timing errors with them)."""
+    cams = tuple(replace(c, clock_offset_s=PARTIAL_OFFSETS[c.camera_id], stale_frames=0,
+                         duplicated_rows=0) for c in FIVE_NETWORKS)
+    ev = simulate_five_network_event(seed=seed, cameras=cams)
+    duration = (ev.epochs[-1] - ev.epochs[0]).to_value("s")
+    series, true_epochs, errors = [], [], []
+    for c, s, true, err in zip(ev.cameras, ev.series, ev.true_epochs, ev.timing_error_s,
+                               strict=True):
+        if c.camera_id == PARTIAL:
+            keep = (true - ev.epochs[0]).to_value("s") >= (1 - LAST_SHARE) * duration
+            s, true, err = s.take(keep), true[keep], err[keep]
+        series.append(s)
+        true_epochs.append(true)
+        errors.append(err)
+    return replace(ev, series=tuple(series), true_epochs=tuple(true_epochs),
+                   timing_error_s=tuple(errors))
