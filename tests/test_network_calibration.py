@@ -174,3 +174,21 @@ def test_a_right_prior_is_rarely_called_contradicted_and_a_wrong_one_is_seen():
         assert np.mean(np.array(wide) > systematic.CONTRADICTED_LR) > 0.6
     b, p = _posterior(rng, 100.0, prior_var, np.diag([1e3, 1e3]))  # information 0.0013
     assert systematic.prior_scale(b, p, q0, prior_var, q_max=1e6) == (q0, 0.0)
+
+
+def test_a_camera_far_off_in_a_direction_its_data_fix_to_a_quarter_is_seen():
+    """Issue 20's hard event, seed 4: CAMS (no per-point errors, its network's 60" prior,
+    0.2 deg = 720" off in truth, alone on the first points). Its smoothed bias at its first
+    kept point and covariance, as the solve left them: the data fix one direction to 0.29
+    of the prior's information and the other to 1.30. Counting directions down to 0.2 of it
+    (MIN_INFORMATION), its data say 669" on the sky, likelihood ratio 49 (the 99 % line
+    6.63): it is solved again at that size. At 0.5 the direction that shows the error was
+    left out (ratio 0.009) and its speed at the first point was 7.7 sigma off."""
+    b = np.array([-0.00013675596147777, 0.0007501109184318])
+    p = np.array([[2.0528264507821456e-08, -5.1501417387882413e-09],
+                  [-5.1501417387882413e-09, 3.0575208085415181e-08]])
+    s0, prior_var = 0.00020568902491473914, 4.230797497037618e-08
+    q, lr = systematic.prior_scale(b, p, s0**2, prior_var)
+    assert lr > systematic.CONTRADICTED_LR
+    on_sky = np.sqrt(q) / PRIOR_FRACTION * ARCSEC_PER_RAD
+    assert 500.0 < on_sky < 900.0  # measured 669" (truth 720"): one draw of the bias

@@ -604,6 +604,11 @@ MUTATIONS: tuple[Mutation, ...] = (
        "    info = p_inv - np.eye(b.size) / prior_var\n", "    info = p_inv\n",
        "tests/test_network_calibration.py",
        "the data's information on a bias taken as the posterior's, the prior's counted as data"),
+    _m("calibration_information_floor_back_to_half", "estimation/systematic.py",
+       "MIN_INFORMATION = 0.2", "MIN_INFORMATION = 0.5",
+       "tests/test_network_calibration.py",
+       "a bias direction the data fix to a quarter of the prior's information left out: the "
+       "hard event's CAMS, 0.2 deg off, kept at its network's 60\""),
     _m("contradicted_accuracy_test_inverted", "estimation/solve.py",
        "             if lr > CONTRADICTED_LR}", "             if lr <= CONTRADICTED_LR}",
        "tests/test_hard_event.py",

@@ -180,8 +180,12 @@ CONTRADICTED_LR = 6.635
 #: prior's, ``1 / prior variance``) for its estimate there to count: one the prior holds
 #: nearly alone is the linearisation's more than the data's (the CMN event's two cameras,
 #: whose smoothed biases sit at 5-6 prior sigma with the prior's variance unreduced,
-#: 0.08 of it, the smoother not converging).
-MIN_INFORMATION = 0.5
+#: 0.08 of it, the smoother not converging). At 0.5 it also left out issue 20's hard event's
+#: CAMS camera, 0.2 deg off and alone on the first points, in draws where the direction its
+#: error shows in carried 0.26-0.29 of it (seeds 1 and 4: its data said 368" and 669",
+#: likelihood ratios 12.7 and 49; with its 60" prior its speed at the first point was 9 and
+#: 8 sigma off).
+MIN_INFORMATION = 0.2
 #: The largest calibration error (rad on the sky per component) a scale is fitted up to:
 #: beyond a degree the camera is not measuring this object.
 MAX_SCALE_RAD = np.radians(1.0)
