@@ -9,7 +9,9 @@ through ``kiseki estimate``'s path with its default settings (the same as on rea
 Draws of the model's size make this a check that the estimator carries its error model
 consistently, not that the model is right (the real events check that); the rigid turn's
 shape is not the model's (one offset along each point's RA and Dec axes, walking), which is
-what issue 21 found carries the excess NEES (docs/fireballs.md).
+what issue 21 found carries the excess NEES (docs/fireballs.md). ``--event hard`` and
+``--event partial`` run issue 20's two events instead, as they are made for its clocks (the
+events issue 21's figure names), judged on the reference camera's clock.
 
 Printed: per realisation and summarised, the normalised errors against the truth at the
 first point (Earth-relative speed; the radiant as a Mahalanobis distance on its 2 dof; the
