@@ -28,7 +28,6 @@ point.
 from __future__ import annotations
 
 import argparse
-import sys
 import tempfile
 import time
 import warnings
@@ -37,29 +36,37 @@ from pathlib import Path
 import numpy as np
 from bench_filter import machine
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from test_partial_clocks import OFFSETS, _partial_event  # noqa: E402
+from kiseki.estimation.clocks import synchronise
+from kiseki.estimation.model import GATED
+from kiseki.estimation.solve import solve_series
+from kiseki.io.formats import read_measurement_files
+from kiseki.products.estimate import clock_offsets, product_rows
+from kiseki.simulation_fireball import write_five_network_event
+from kiseki.simulation_hard import (
+    PARTIAL_OFFSETS,
+    REJECTED,
+    partial_view_event,
+    simulate_hard_event,
+)
 
-from kiseki.estimation.clocks import synchronise  # noqa: E402
-from kiseki.estimation.model import GATED  # noqa: E402
-from kiseki.estimation.solve import solve_series  # noqa: E402
-from kiseki.io.formats import read_measurement_files  # noqa: E402
-from kiseki.products.estimate import clock_offsets, product_rows  # noqa: E402
-from kiseki.simulation_fireball import write_five_network_event  # noqa: E402
-from kiseki.simulation_hard import REJECTED, simulate_hard_event  # noqa: E402
+
+def _read(ev, folder: Path):
+    """The event's files as written, read back (their faults warn: named by their tests)."""
+    paths = write_five_network_event(ev, folder)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return read_measurement_files(paths)
 
 
 def _partial(folder: Path, seed: int):
-    return _partial_event(folder, seed=seed), OFFSETS, dict.fromkeys(OFFSETS, 0.0), ()
+    return (_read(partial_view_event(seed), folder), PARTIAL_OFFSETS,
+            dict.fromkeys(PARTIAL_OFFSETS, 0.0), ())
 
 
 def _hard(folder: Path, seed: int):
     ev = simulate_hard_event(seed)
-    paths = write_five_network_event(ev, folder)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the files' faults, named by their own tests
-        return (read_measurement_files(paths), ev.mean_timing_error_s(),
-                {c.camera_id: c.rate for c in ev.cameras}, (REJECTED,))
+    return (_read(ev, folder), ev.mean_timing_error_s(),
+            {c.camera_id: c.rate for c in ev.cameras}, (REJECTED,))
 
 
 EVENTS = {"partial": _partial, "hard": _hard}
